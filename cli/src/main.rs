@@ -1,0 +1,38 @@
+//! `csm`: the one user-facing binary. Each subcommand lives in its own module; `main` only
+//! parses arguments and maps errors to exit codes (a message on stderr, exit status 2 for
+//! bad input, 1 for everything else).
+
+mod configs_cmd;
+mod single;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "csm", version, about = "Transport coefficients of core-shell particle suspensions by the force multipole method")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Single-particle scattering coefficients A_l0, A_l1, A_l2, B_l2 and the isolated-particle transport properties.
+    Single(single::SingleArgs),
+    /// Generate equilibrium hard-sphere configurations in a periodic cube.
+    Configs(configs_cmd::ConfigsArgs),
+    /// Measure g(r) and S(k) of a set of configuration files.
+    Structure(configs_cmd::StructureArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Single(args) => single::run(args),
+        Command::Configs(args) => configs_cmd::run_configs(args),
+        Command::Structure(args) => configs_cmd::run_structure(args),
+    };
+    if let Err(err) = result {
+        eprintln!("error: {err:#}");
+        std::process::exit(1);
+    }
+}

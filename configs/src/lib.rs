@@ -1,0 +1,1 @@
+//! Equilibrium hard-sphere configurations (in progress).

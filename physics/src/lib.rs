@@ -1,0 +1,1 @@
+//! Single-particle physics (in progress).
