@@ -1,1 +1,19 @@
-//! Single-particle physics (in progress).
+//! Physics of core-shell particles in Stokes flow, in units b = 1, eta0 = 1.
+//!
+//! This crate knows nothing of HTTP, SQL or JSON: it takes numbers and returns numbers, with
+//! typed errors. Layers (each its own module, each tested against external references):
+//!
+//! * [`single_particle`]: the exact scattering coefficients `A_l0, A_l1, A_l2, B_l2` and the
+//!   single-particle friction operator Z0 — the only place the particle model enters.
+//! * [`units`]: conversion of the dimensionless results to SI units.
+//!
+//! [`real`] and [`bessel`] are the numerical substrate of the single-particle layer.
+
+pub mod bessel;
+pub mod real;
+pub mod single_particle;
+pub mod units;
+
+pub use single_particle::{
+    Coefficients, CoreShell, Method, ScatteringCoefficients, SingleParticleError, Z0Block,
+};
