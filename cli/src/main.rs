@@ -2,7 +2,9 @@
 //! parses arguments and maps errors to exit codes (a message on stderr, exit status 2 for
 //! bad input, 1 for everything else).
 
+mod bench;
 mod configs_cmd;
+mod parse;
 mod single;
 
 use clap::{Parser, Subcommand};
@@ -22,6 +24,8 @@ enum Command {
     Configs(configs_cmd::ConfigsArgs),
     /// Measure g(r) and S(k) of a set of configuration files.
     Structure(configs_cmd::StructureArgs),
+    /// Benchmarks: print timings (never asserted).
+    Bench(bench::BenchArgs),
 }
 
 fn main() {
@@ -30,6 +34,7 @@ fn main() {
         Command::Single(args) => single::run(args),
         Command::Configs(args) => configs_cmd::run_configs(args),
         Command::Structure(args) => configs_cmd::run_structure(args),
+        Command::Bench(args) => bench::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

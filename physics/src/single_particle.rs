@@ -130,6 +130,8 @@ pub struct Coefficients {
     pub particle: CoreShell,
     pub orders: Vec<ScatteringCoefficients>,
     pub method: Method,
+    /// `A_20`, kept even when `lmax = 1` (it is the intrinsic viscosity).
+    a_20: f64,
 }
 
 /// The single-particle friction operator Z0 of order `l` in the basis of
@@ -223,6 +225,9 @@ impl CoreShell {
         if lmax == 0 || lmax > LMAX_LIMIT {
             return Err(SingleParticleError::InvalidLmax(lmax));
         }
+        let asked = lmax;
+        // Order 2 is always computed: A_20 is the intrinsic viscosity.
+        let lmax = lmax.max(2);
         let (gamma, y) = (self.gamma, self.y);
         let (orders, method) = if gamma == 1.0 || y == f64::INFINITY {
             ((1..=lmax).map(ScatteringCoefficients::hard_sphere).collect(), Method::HardSphereLimit)
@@ -265,7 +270,10 @@ impl CoreShell {
                 return Err(SingleParticleError::NonFinite { gamma, y, l: c.l });
             }
         }
-        Ok(Coefficients { particle: *self, orders, method })
+        let a_20 = orders[1].a_l0;
+        let mut orders = orders;
+        orders.truncate(asked);
+        Ok(Coefficients { particle: *self, orders, method, a_20 })
     }
 }
 
@@ -285,17 +293,9 @@ impl Coefficients {
     pub fn d0r_ratio(&self) -> f64 {
         1.0 / self.orders[0].a_l1
     }
-    /// Intrinsic viscosity `[eta] = A_20 / b^3` (hard sphere 5/2); needs lmax >= 2, else the
-    /// l = 2 coefficient is computed on purpose for it.
+    /// Intrinsic viscosity `[eta] = A_20 / b^3` (hard sphere 5/2), whatever `lmax` was.
     pub fn intrinsic_viscosity(&self) -> f64 {
-        match self.orders.get(1) {
-            Some(c) => c.a_l0,
-            None => self
-                .particle
-                .coefficients(2)
-                .map(|c| c.orders[1].a_l0)
-                .unwrap_or(f64::NAN),
-        }
+        self.a_20
     }
 }
 

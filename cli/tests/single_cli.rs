@@ -1,0 +1,92 @@
+//! `csm single` as a user runs it: the real binary, its JSON document and its error messages.
+
+use std::process::Command;
+
+fn csm(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_csm")).args(args).output().expect("csm runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn json_document_has_the_promised_fields() {
+    let (code, out, err) = csm(&["single", "--gamma", "0", "--y", "5", "--lmax", "4", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["gamma"], 0.0);
+    assert_eq!(v["y"], 5.0);
+    let c = v["coefficients"].as_array().unwrap();
+    assert_eq!(c.len(), 4);
+    assert_eq!(c[0]["l"], 1);
+    for key in ["A_l0", "A_l1", "A_l2", "B_l2"] {
+        assert!(c[3][key].as_f64().unwrap() > 0.0, "{key}");
+    }
+    // multipole-formalism.md 3.6: hat A_10(0, 5) = 0.763375312417, so D0t ratio = 1/0.7633...
+    let d0t = v["D0t_ratio"].as_f64().unwrap();
+    assert!((d0t - 1.0 / 0.763375312417).abs() < 1e-11, "{d0t}");
+    assert!((v["D0r_ratio"].as_f64().unwrap() - 1.0 / 0.519945517611).abs() < 1e-11);
+    assert!((v["intrinsic_viscosity"].as_f64().unwrap() - 2.5 * 0.430426239959).abs() < 1e-11);
+    assert!(!out.contains("NaN") && !out.contains("nan"));
+}
+
+#[test]
+fn impermeable_and_invisible_limits_print_inf_not_nan() {
+    let (code, out, _) = csm(&["single", "--gamma", "0.3", "--y", "inf", "--lmax", "1", "--json"]);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["y"], "inf");
+    assert_eq!(v["D0t_ratio"], 1.0);
+    assert_eq!(v["intrinsic_viscosity"], 2.5);
+    let (code, out, _) = csm(&["single", "--gamma", "0", "--y", "0", "--json"]);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["D0t_ratio"], "inf");
+    assert!(!out.to_lowercase().contains("nan"));
+}
+
+#[test]
+fn si_units_reproduce_stokes_einstein_for_a_hard_sphere() {
+    let (code, out, err) = csm(&[
+        "single", "--b", "1e-7", "--a", "1e-7", "--penetration-depth", "1e-9", "--eta0", "1e-3",
+        "--temperature", "300", "--lmax", "2", "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["gamma"], 1.0);
+    assert_eq!(v["y"], 100.0);
+    let d0t = v["physical"]["D0t_m2_per_s"].as_f64().unwrap();
+    let se = 1.380649e-23 * 300.0 / (6.0 * std::f64::consts::PI * 1e-3 * 1e-7);
+    assert!((d0t / se - 1.0).abs() < 1e-14, "{d0t} vs {se}");
+    // A permeable shell diffuses faster than the hard sphere of the same outer radius.
+    let (_, out, _) = csm(&["single", "--b", "1e-7", "--a", "5e-8", "--penetration-depth", "1e-8", "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v["D0t_ratio"].as_f64().unwrap() > 1.0);
+    assert!(v["physical"]["D0r_per_s"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn bad_input_names_the_argument_and_fails() {
+    let cases: &[(&[&str], &str)] = &[
+        (&["single", "--gamma", "1.5", "--y", "1"], "--gamma"),
+        (&["single", "--gamma", "-0.1", "--y", "1"], "--gamma"),
+        (&["single", "--gamma", "nan", "--y", "1"], "--gamma"),
+        (&["single", "--gamma", "0.5", "--y", "-1"], "--y"),
+        (&["single", "--gamma", "0.5", "--y", "NaN"], "--y"),
+        (&["single", "--gamma", "0.5", "--y", "abc"], "--y"),
+        (&["single", "--gamma", "0.5", "--y", "1", "--lmax", "0"], "--lmax"),
+        (&["single", "--gamma", "0.5", "--y", "1", "--lmax", "x"], "--lmax"),
+        (&["single", "--y", "1"], "--gamma"),
+        (&["single", "--gamma", "0.5"], "--y"),
+        (&["single", "--b", "1e-7", "--a", "2e-7", "--y", "3"], "core radius"),
+        (&["single", "--gamma", "0.5", "--y", "1", "--eta0", "0"], "--eta0"),
+    ];
+    for (args, needle) in cases {
+        let (code, out, err) = csm(args);
+        assert_ne!(code, 0, "{args:?} should fail");
+        assert!(out.is_empty(), "{args:?} printed {out}");
+        assert!(err.contains(needle), "{args:?}: message should name {needle}: {err}");
+    }
+}
