@@ -1,0 +1,20 @@
+//! The force multipole method for N core-shell spheres in unbounded fluid
+//! (multipole-formalism.md sections 2 and 4; green-operator.md sections 1-4).
+//!
+//! Units b = 1, eta0 = 1. Per particle the unknowns are the force multipoles `m_{l m rho}`,
+//! `l = 1..=L`, `m = -l..=l`, `rho = 0, 1, 2`: `3 L (L + 2)` of them (see [`basis`]).
+//!
+//! * [`basis`] — index layout, the pairing constants `P_{l sigma}`, the real basis.
+//! * [`coaxial`] — the closed-form displacement along the z axis, `S^z(m; d)`.
+//! * [`wigner`] — rotation matrices `D^l(phi, theta, 0)`.
+//! * [`displacement`] — `S(R)` for any direction (rotate, translate, rotate back) and the
+//!   Green operator `G(ij) = S(R_ij) P^-1 J` in the real basis.
+//! * [`solver`] — the symmetrized system `I + Z0^(1/2) G Z0^(1/2)`, its Cholesky factor, and
+//!   the projections onto forces, torques and stresslets.
+
+pub mod basis;
+pub mod coaxial;
+pub mod pair;
+pub mod displacement;
+pub mod solver;
+pub mod wigner;

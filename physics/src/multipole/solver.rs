@@ -1,0 +1,430 @@
+//! The N-body multipole solve in unbounded fluid (multipole-formalism.md 2.4, 5.4).
+//!
+//! With `Z` the single-particle friction operator (block diagonal) and `G` the Green operator,
+//! the force multipoles answer the incident field by `m = Z^(1/2) M^-1 Z^(1/2) (c_rig - c_ext)`
+//! with the symmetric positive definite `M = I + Z^(1/2) G Z^(1/2)` (unit diagonal). `M` is
+//! assembled (lower triangle only) in the real basis, factored in place by Cholesky
+//! (`M = L L^T`), and every projection needs only `L^-1` applied to a few right-hand sides:
+//!
+//! * rigid motions: `X` holds `Z^(1/2) c` for unit `U` and `Omega` of each particle, and the
+//!   friction (force and torque exerted on the fluid per unit velocity) is `(L^-1 X)^T (L^-1 X)`;
+//! * an imposed strain (5 unit strains `E_k = 2 Q_k`, `c_{2k2} = 1` on every particle): the
+//!   force- and torque-free velocities follow from the friction, then one full solve per strain
+//!   gives every particle's stresslet.
+//!
+//! Normalization of the outputs: the mobility `mu = zeta^-1` in units of `1/(6 pi eta0 b)`
+//! (tt), `1/(8 pi eta0 b^3)` (rr) and `1/(6 pi eta0 b^2)` (tr, rt), ordered per particle
+//! `(U_x, U_y, U_z, Omega_x, Omega_y, Omega_z)` against `(F_x, .., T_z)`: an isolated hard sphere
+//! gives identity tt and rr blocks. Stresslets in units of `(20/3) pi eta0 b^3 |E|` (an isolated
+//! hard sphere in strain `E` has `S = -E` in these units).
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::{LltRegularization, cholesky_in_place, cholesky_in_place_scratch};
+use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
+use faer::{Mat, MatMut, MatRef, Par};
+use rayon::prelude::*;
+use thiserror::Error;
+use tracing::info_span;
+
+use super::basis::{block_size, index};
+use super::displacement::green_real;
+use crate::single_particle::{Coefficients, SingleParticleError};
+
+/// Why a configuration could not be solved.
+#[derive(Debug, Error)]
+pub enum SolveError {
+    #[error("multipole order must be between 1 and {max}, got {got}")]
+    InvalidOrder { got: usize, max: usize },
+    #[error("the configuration has no particles")]
+    Empty,
+    #[error("particles {i} and {j} overlap (centre distance {distance} < 2b)")]
+    Overlap { i: usize, j: usize, distance: f64 },
+    #[error("particle {0} has a non-finite position")]
+    NonFinitePosition(usize),
+    #[error("the single-particle coefficients do not reach order {0}")]
+    MissingOrders(usize),
+    #[error(transparent)]
+    SingleParticle(#[from] SingleParticleError),
+    #[error(
+        "the multipole matrix is not positive definite (Cholesky failed at pivot {pivot}); the configuration is too close to contact for this order"
+    )]
+    NotPositiveDefinite { pivot: usize },
+    #[error("the solve produced a non-finite {0}")]
+    NonFinite(&'static str),
+}
+
+/// Highest order accepted by the unbounded solver.
+pub const MAX_ORDER: usize = 20; // the real-basis slots are tabulated up to |m| = 20
+
+/// Overlap tolerance: centre distances down to `2 (1 - OVERLAP_TOLERANCE)` count as touching.
+pub const OVERLAP_TOLERANCE: f64 = 1e-10;
+
+/// The symmetric square root of one order's Z0 block, in the same layout as `Z0Block`.
+#[derive(Clone, Copy, Debug)]
+struct SqrtBlock {
+    s00: f64,
+    s02: f64,
+    s22: f64,
+    s11: f64,
+}
+
+fn sqrt_blocks(coefficients: &Coefficients, order: usize) -> Result<Vec<SqrtBlock>, SolveError> {
+    if coefficients.orders.len() < order {
+        return Err(SolveError::MissingOrders(order));
+    }
+    Ok(coefficients.orders[..order]
+        .iter()
+        .map(|c| {
+            let z = c.z0_block();
+            // sqrt of a 2x2 SPD matrix A: (A + sqrt(det) I) / sqrt(tr A + 2 sqrt(det)).
+            let det = (z.z00 * z.z22 - z.z02 * z.z02).max(0.0).sqrt();
+            let t = (z.z00 + z.z22 + 2.0 * det).sqrt();
+            SqrtBlock { s00: (z.z00 + det) / t, s02: z.z02 / t, s22: (z.z22 + det) / t, s11: z.z11.sqrt() }
+        })
+        .collect())
+}
+
+/// Applies `Z^(1/2)` to one particle's block of a vector (in place).
+fn apply_sqrt(v: &mut [f64], s: &[SqrtBlock], order: usize) {
+    for l in 1..=order {
+        let b = s[l - 1];
+        for m in -(l as i32)..=(l as i32) {
+            let (i0, i1, i2) = (index(l, m, 0), index(l, m, 1), index(l, m, 2));
+            let (a, c) = (v[i0], v[i2]);
+            v[i0] = b.s00 * a + b.s02 * c;
+            v[i2] = b.s02 * a + b.s22 * c;
+            v[i1] *= b.s11;
+        }
+    }
+}
+
+/// `Z^(1/2) G Z^(1/2)` for one pair, as a column-major `nb x nb` block.
+fn scaled_pair_block(r: [f64; 3], s: &[SqrtBlock], order: usize) -> Vec<f64> {
+    let nb = block_size(order);
+    let g = green_real(r, order); // row-major
+    // Left scaling acts on each column, right scaling on each row: do it on the row-major
+    // data (columns are strided), then transpose into column-major.
+    let mut a = g;
+    for row in 0..nb {
+        apply_sqrt(&mut a[row * nb..(row + 1) * nb], s, order); // right: G Z^(1/2)
+    }
+    let mut t = vec![0.0; nb * nb]; // column-major of a: t[c*nb + r] = a[r*nb + c]
+    for r_ in 0..nb {
+        for c in 0..nb {
+            t[c * nb + r_] = a[r_ * nb + c];
+        }
+    }
+    for col in 0..nb {
+        apply_sqrt(&mut t[col * nb..(col + 1) * nb], s, order); // left: Z^(1/2) (.)
+    }
+    t
+}
+
+/// Checks positions: finite, and no pair closer than contact (minus a rounding tolerance).
+pub fn check_positions(positions: &[[f64; 3]]) -> Result<(), SolveError> {
+    if positions.is_empty() {
+        return Err(SolveError::Empty);
+    }
+    for (i, p) in positions.iter().enumerate() {
+        if p.iter().any(|v| !v.is_finite()) {
+            return Err(SolveError::NonFinitePosition(i));
+        }
+    }
+    for i in 0..positions.len() {
+        for j in 0..i {
+            let d = distance(positions[i], positions[j]);
+            if d < 2.0 * (1.0 - OVERLAP_TOLERANCE) {
+                return Err(SolveError::Overlap { i: j, j: i, distance: d });
+            }
+        }
+    }
+    Ok(())
+}
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Everything the solve of one configuration yields.
+#[derive(Clone, Debug)]
+pub struct Solution {
+    pub n_particles: usize,
+    pub order: usize,
+    /// `6N x 6N` mobility, row-major, normalized as in the module docs.
+    pub mobility: Vec<f64>,
+    /// For each of the 5 unit strains `E_k` (`E_k = 2 Q_k`, real basis order m = -2..2), each
+    /// particle's stresslet as a row-major 3x3 tensor in units of `(20/3) pi eta0 b^3`.
+    pub stresslets: Vec<Vec<[f64; 9]>>,
+    /// The unit strains themselves (row-major 3x3 velocity gradients).
+    pub strains: Vec<[f64; 9]>,
+    /// `nu = -(1/5N) sum_k S_total : E_k / ((20/3) pi E_k : E_k)`: 1 for one isolated hard
+    /// sphere, `A_20 / (5/2)` for one core-shell particle; in a periodic cell
+    /// `eta_inf / eta0 = 1 + (5/2) phi nu`.
+    /// `None` at order 1, which has no stresslet.
+    pub viscosity_per_particle: Option<f64>,
+    /// Relative residual `|M x - b| / |b|` of the strain solves, with `M` re-assembled.
+    pub residual: f64,
+    /// `(max L_ii / min L_ii)^2`: a cheap lower bound on the condition number of `M`.
+    pub condition_estimate: f64,
+    /// Timings in seconds: assembly of `M`, Cholesky, projections.
+    pub seconds_assembly: f64,
+    pub seconds_factor: f64,
+    pub seconds_projection: f64,
+}
+
+impl Solution {
+    /// Mobility element `(row, col)` of the 6N x 6N matrix.
+    pub fn mobility_at(&self, row: usize, col: usize) -> f64 {
+        self.mobility[row * 6 * self.n_particles + col]
+    }
+}
+
+/// The real-basis slots of the Cartesian directions at l = 1 (x, y, z).
+const CARTESIAN_SLOTS: [i32; 3] = [1, -1, 0];
+
+/// The traceless symmetric tensors `Q_k` with `r^2 Y^R_{2k} = r . Q_k . r`, slots -2..=2.
+fn q_tensors() -> [[f64; 9]; 5] {
+    use std::f64::consts::PI;
+    let a = (15.0 / (4.0 * PI)).sqrt();
+    let b = (15.0 / (16.0 * PI)).sqrt();
+    let c = (5.0 / (16.0 * PI)).sqrt();
+    [
+        [0.0, a / 2.0, 0.0, a / 2.0, 0.0, 0.0, 0.0, 0.0, 0.0],   // -2: a xy
+        [0.0, 0.0, 0.0, 0.0, 0.0, a / 2.0, 0.0, a / 2.0, 0.0],   // -1: a yz
+        [-c, 0.0, 0.0, 0.0, -c, 0.0, 0.0, 0.0, 2.0 * c],         //  0: c (3z^2 - r^2)
+        [0.0, 0.0, a / 2.0, 0.0, 0.0, 0.0, a / 2.0, 0.0, 0.0],   //  1: a xz
+        [b, 0.0, 0.0, 0.0, -b, 0.0, 0.0, 0.0, 0.0],              //  2: b (x^2 - y^2)
+    ]
+}
+
+/// Solves one configuration in unbounded fluid at multipole order `order`.
+/// `coefficients` must hold at least `order` orders of the particle's scattering coefficients.
+pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, order: usize) -> Result<Solution, SolveError> {
+    let _span = info_span!("solve", n = positions.len(), order).entered();
+    if order == 0 || order > MAX_ORDER {
+        return Err(SolveError::InvalidOrder { got: order, max: MAX_ORDER });
+    }
+    check_positions(positions)?;
+    let sqrt = sqrt_blocks(coefficients, order)?;
+    let np = positions.len();
+    let nb = block_size(order);
+    let n = np * nb;
+
+    // Assembly: column block j holds the blocks (i, j) for i >= j (lower triangle only).
+    let t0 = std::time::Instant::now();
+    let mut data = vec![0.0f64; n * n];
+    data.par_chunks_mut(n * nb).enumerate().for_each(|(j, cols)| {
+        for c in 0..nb {
+            cols[c * n + j * nb + c] = 1.0;
+        }
+        for i in j + 1..np {
+            let r = [positions[i][0] - positions[j][0], positions[i][1] - positions[j][1], positions[i][2] - positions[j][2]];
+            let blk = scaled_pair_block(r, &sqrt, order);
+            for c in 0..nb {
+                cols[c * n + i * nb..c * n + (i + 1) * nb].copy_from_slice(&blk[c * nb..(c + 1) * nb]);
+            }
+        }
+    });
+    let seconds_assembly = t0.elapsed().as_secs_f64();
+
+    // Cholesky in place (lower triangle).
+    let t1 = std::time::Instant::now();
+    let par = Par::rayon(0);
+    {
+        let a = MatMut::from_column_major_slice_mut(&mut data, n, n);
+        let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
+        let stack = MemStack::new(&mut mem);
+        cholesky_in_place(a, LltRegularization::default(), par, stack, Default::default())
+            .map_err(|e| SolveError::NotPositiveDefinite { pivot: match e { faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index } => index } })?;
+    }
+    let seconds_factor = t1.elapsed().as_secs_f64();
+
+    let t2 = std::time::Instant::now();
+    let l_factor = MatRef::from_column_major_slice(&data, n, n);
+    let (mut lmin, mut lmax) = (f64::INFINITY, 0.0f64);
+    for k in 0..n {
+        let v = l_factor[(k, k)];
+        lmin = lmin.min(v);
+        lmax = lmax.max(v);
+    }
+    let condition_estimate = (lmax / lmin).powi(2);
+
+    // Right-hand sides: 6N rigid motions, then 5 strains.
+    let unit = (4.0 * std::f64::consts::PI / 3.0).sqrt();
+    let nr = 6 * np;
+    let mut rhs = Mat::<f64>::zeros(n, nr + 5);
+    let mut block = vec![0.0; nb];
+    for p in 0..np {
+        for (k, &slot) in CARTESIAN_SLOTS.iter().enumerate() {
+            block.iter_mut().for_each(|v| *v = 0.0);
+            block[index(1, slot, 2)] = unit; // U_k = 1: c_{1k2} = sqrt(4pi/3)
+            apply_sqrt(&mut block, &sqrt, order);
+            for (q, v) in block.iter().enumerate() {
+                rhs[(p * nb + q, 6 * p + k)] = *v;
+            }
+            block.iter_mut().for_each(|v| *v = 0.0);
+            block[index(1, slot, 1)] = -unit; // Omega_k = 1: c_{1k1} = -sqrt(4pi/3)
+            apply_sqrt(&mut block, &sqrt, order);
+            for (q, v) in block.iter().enumerate() {
+                rhs[(p * nb + q, 6 * p + 3 + k)] = *v;
+            }
+        }
+    }
+    let strain_rhs = |k: usize, out: &mut Vec<f64>| {
+        out.clear();
+        out.resize(nb, 0.0);
+        if order >= 2 {
+            out[index(2, k as i32 - 2, 2)] = 1.0;
+            apply_sqrt(out, &sqrt, order);
+        }
+    };
+    for k in 0..5 {
+        strain_rhs(k, &mut block);
+        for p in 0..np {
+            for (q, v) in block.iter().enumerate() {
+                rhs[(p * nb + q, nr + k)] = *v;
+            }
+        }
+    }
+    let b_strain: Mat<f64> = rhs.subcols(nr, 5).to_owned();
+    solve_lower_triangular_in_place(l_factor, rhs.as_mut(), par);
+    let y = rhs.subcols(0, nr);
+    let ye = rhs.subcols(nr, 5);
+    let friction: Mat<f64> = y.transpose() * y; // force/torque on the fluid per unit velocity
+    let coupling: Mat<f64> = y.transpose() * ye;
+
+    // Mobility = friction^-1 (SPD): Cholesky of the 6N x 6N friction.
+    let fr_llt = friction.llt(faer::Side::Lower).map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
+    let mobility_raw: Mat<f64> = faer::linalg::solvers::DenseSolveCore::inverse(&fr_llt);
+    let q: Mat<f64> = &mobility_raw * &coupling; // rigid velocities making particles force/torque free
+    let mut mobility = vec![0.0; nr * nr];
+    for r_ in 0..nr {
+        for c in 0..nr {
+            // tt: 6pi, rr: 8pi, tr/rt: 6pi (units of the module docs).
+            let s = if r_ % 6 >= 3 && c % 6 >= 3 { 8.0 * std::f64::consts::PI } else { 6.0 * std::f64::consts::PI };
+            mobility[r_ * nr + c] = mobility_raw[(r_, c)] * s;
+        }
+    }
+
+    // Full solves of the strain problems: M x = Z^(1/2)(c_rig(q) - c_ext).
+    let mut sol: Mat<f64> = {
+        let x_cols = {
+            // Recover X (the rigid-motion right-hand sides before the triangular solve).
+            let mut x = Mat::<f64>::zeros(n, nr);
+            for p in 0..np {
+                for (k, &slot) in CARTESIAN_SLOTS.iter().enumerate() {
+                    for (col, (ri, val)) in [(6 * p + k, (2usize, unit)), (6 * p + 3 + k, (1usize, -unit))] {
+                        block.iter_mut().for_each(|v| *v = 0.0);
+                        block[index(1, slot, ri)] = val;
+                        apply_sqrt(&mut block, &sqrt, order);
+                        for (qq, v) in block.iter().enumerate() {
+                            x[(p * nb + qq, col)] = *v;
+                        }
+                    }
+                }
+            }
+            x
+        };
+        &x_cols * &q - &b_strain
+    };
+    let b_full = sol.clone();
+    solve_lower_triangular_in_place(l_factor, sol.as_mut(), par);
+    solve_upper_triangular_in_place(l_factor.transpose(), sol.as_mut(), par);
+    let residual = residual_of(positions, &sqrt, order, &sol, &b_full);
+
+    // Stresslets: m = Z^(1/2) x; S_f = (4pi/15) sum_k m_{2k2} Q_k, in units of (20/3) pi.
+    let qs = q_tensors();
+    let mut stresslets = vec![vec![[0.0; 9]; np]; 5];
+    let mut total = 0.0;
+    for (k, per_strain) in stresslets.iter_mut().enumerate() {
+        for (p, s_out) in per_strain.iter_mut().enumerate() {
+            let mut v: Vec<f64> = (0..nb).map(|qq| sol[(p * nb + qq, k)]).collect();
+            apply_sqrt(&mut v, &sqrt, order);
+            if order >= 2 {
+                for (kp, qt) in qs.iter().enumerate() {
+                    let mk = v[index(2, kp as i32 - 2, 2)];
+                    for e in 0..9 {
+                        s_out[e] += (4.0 * std::f64::consts::PI / 15.0) * mk * qt[e] / (20.0 * std::f64::consts::PI / 3.0);
+                    }
+                }
+                total += v[index(2, k as i32 - 2, 2)];
+            }
+        }
+    }
+    // sum_k S:E_k = sum_k m_{2k2}; E_k:E_k = 15/(2 pi); isolated hard sphere: m = -50.
+    let viscosity_per_particle = (order >= 2).then(|| -total / (5.0 * np as f64 * 50.0));
+    let strains = qs.map(|q| q.map(|v| 2.0 * v));
+    let seconds_projection = t2.elapsed().as_secs_f64();
+
+    if mobility.iter().any(|v| !v.is_finite()) {
+        return Err(SolveError::NonFinite("mobility"));
+    }
+    if viscosity_per_particle.is_some_and(|v| !v.is_finite()) || !residual.is_finite() {
+        return Err(SolveError::NonFinite("stresslet"));
+    }
+    Ok(Solution {
+        n_particles: np,
+        order,
+        mobility,
+        stresslets,
+        strains: strains.to_vec(),
+        viscosity_per_particle,
+        residual,
+        condition_estimate,
+        seconds_assembly,
+        seconds_factor,
+        seconds_projection,
+    })
+}
+
+/// `max_k |M x_k - b_k| / |b_k|`, with `M` applied block by block from a fresh assembly (the
+/// factored matrix has overwritten it), so the residual checks assembly and factor together.
+fn residual_of(positions: &[[f64; 3]], sqrt: &[SqrtBlock], order: usize, x: &Mat<f64>, b: &Mat<f64>) -> f64 {
+    let np = positions.len();
+    let nb = block_size(order);
+    let ncols = x.ncols();
+    let rows: Vec<Vec<f64>> = (0..np)
+        .into_par_iter()
+        .map(|i| {
+            let mut acc = vec![0.0; nb * ncols];
+            for c in 0..ncols {
+                for q in 0..nb {
+                    acc[c * nb + q] = x[(i * nb + q, c)];
+                }
+            }
+            for j in 0..np {
+                if i == j {
+                    continue;
+                }
+                let r = [positions[i][0] - positions[j][0], positions[i][1] - positions[j][1], positions[i][2] - positions[j][2]];
+                let blk = scaled_pair_block(r, sqrt, order); // column-major (i, j) block
+                for c in 0..ncols {
+                    for col in 0..nb {
+                        let xv = x[(j * nb + col, c)];
+                        if xv != 0.0 {
+                            for q in 0..nb {
+                                acc[c * nb + q] += blk[col * nb + q] * xv;
+                            }
+                        }
+                    }
+                }
+            }
+            acc
+        })
+        .collect();
+    let mut worst = 0.0f64;
+    for c in 0..ncols {
+        let (mut num, mut den) = (0.0, 0.0);
+        for i in 0..np {
+            for q in 0..nb {
+                let bv = b[(i * nb + q, c)];
+                num += (rows[i][c * nb + q] - bv).powi(2);
+                den += bv * bv;
+            }
+        }
+        if den > 0.0 {
+            worst = worst.max((num / den).sqrt());
+        }
+    }
+    worst
+}
