@@ -6,6 +6,7 @@ mod bench;
 mod configs_cmd;
 mod parse;
 mod single;
+mod solve;
 
 use clap::{Parser, Subcommand};
 
@@ -24,6 +25,10 @@ enum Command {
     Configs(configs_cmd::ConfigsArgs),
     /// Measure g(r) and S(k) of a set of configuration files.
     Structure(configs_cmd::StructureArgs),
+    /// Solve one configuration by the force multipole method (unbounded fluid for now).
+    Solve(solve::SolveArgs),
+    /// Two-body virial coefficients lambda_t, lambda_r, lambda_K from high-order pair solves.
+    Virial(solve::VirialArgs),
     /// Benchmarks: print timings (never asserted).
     Bench(bench::BenchArgs),
 }
@@ -34,6 +39,8 @@ fn main() {
         Command::Single(args) => single::run(args),
         Command::Configs(args) => configs_cmd::run_configs(args),
         Command::Structure(args) => configs_cmd::run_structure(args),
+        Command::Solve(args) => solve::run_solve(args),
+        Command::Virial(args) => solve::run_virial(args),
         Command::Bench(args) => bench::run(args),
     };
     if let Err(err) = result {

@@ -28,8 +28,10 @@ const ORDER: usize = 4;
 /// Quadrature grid: green-operator.md pitfall 6 needs about 100 x 200 points for 1e-13.
 const N_THETA: usize = 100;
 const N_PHI: usize = 200;
-/// Scaled tolerances: for `l, l' <= 3`, and for the rest (where the oracle's own error,
-/// from dividing by `rho^(l+1)`, grows).
+/// Scaled tolerances: for `l, l' <= 3`, and for the rest. The oracle's own floor is rounding:
+/// the sampled field peaks at `(|R|/2)^(-l'-sigma')` and the coefficient is divided by
+/// `(|R|/2)^(l+1-rho)`, so about `2^(l+l'+sigma'+1-rho)` ulps of the scaled element are lost
+/// (measured: <= 3.2e-13 for `l, l' <= 3`, <= 2.5e-12 with `l = 4`).
 const TOL_LOW: f64 = 1e-12;
 const TOL_HIGH: f64 = 1e-10;
 

@@ -56,8 +56,9 @@ pub enum SolveError {
 /// Highest order accepted by the unbounded solver.
 pub const MAX_ORDER: usize = 20; // the real-basis slots are tabulated up to |m| = 20
 
-/// Overlap tolerance: centre distances down to `2 (1 - OVERLAP_TOLERANCE)` count as touching.
-pub const OVERLAP_TOLERANCE: f64 = 1e-10;
+/// Overlap tolerance: centre distances down to `2 - OVERLAP_TOLERANCE` count as touching (the
+/// same number the configuration files are checked with, so every valid file solves).
+pub const OVERLAP_TOLERANCE: f64 = 1e-9;
 
 /// The symmetric square root of one order's Z0 block, in the same layout as `Z0Block`.
 #[derive(Clone, Copy, Debug)]
@@ -133,7 +134,7 @@ pub fn check_positions(positions: &[[f64; 3]]) -> Result<(), SolveError> {
     for i in 0..positions.len() {
         for j in 0..i {
             let d = distance(positions[i], positions[j]);
-            if d < 2.0 * (1.0 - OVERLAP_TOLERANCE) {
+            if d < 2.0 - OVERLAP_TOLERANCE {
                 return Err(SolveError::Overlap { i: j, j: i, distance: d });
             }
         }

@@ -1,0 +1,142 @@
+//! `csm solve` (one configuration file) and `csm virial` (two-body coefficients).
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use csm_physics::CoreShell;
+use csm_physics::multipole::pair::virial;
+use csm_physics::multipole::solver::{MAX_ORDER, solve_unbounded};
+use csm_shared::solve::{SolveReport, VirialReport};
+
+use crate::parse;
+
+#[derive(Args, Debug)]
+pub struct SolveArgs {
+    /// Configuration file: first line `N L` (L = 0: unbounded fluid), then N lines `x y z`.
+    #[arg(long)]
+    config: PathBuf,
+    /// a/b in [0, 1].
+    #[arg(long, value_parser = parse::unit_interval)]
+    gamma: f64,
+    /// kappa b in [0, inf].
+    #[arg(long, value_parser = parse::non_negative_or_inf)]
+    y: f64,
+    /// Multipole order L.
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=MAX_ORDER as i64))]
+    order: u16,
+    /// Print one JSON object instead of a summary.
+    #[arg(long)]
+    json: bool,
+    /// Include the 6N x 6N mobility matrix in the JSON.
+    #[arg(long)]
+    matrix: bool,
+}
+
+pub fn run_solve(args: SolveArgs) -> Result<()> {
+    let config = csm_configs::io::read_config(&args.config)?;
+    if config.is_periodic() {
+        bail!(
+            "{}: periodic configurations (L = {} > 0) need the Ewald-summed periodic solver, which is not available yet; use L = 0 for unbounded fluid",
+            args.config.display(),
+            config.box_length
+        );
+    }
+    let order = args.order as usize;
+    let particle = CoreShell::new(args.gamma, args.y)?;
+    if args.gamma == 0.0 && args.y == 0.0 {
+        bail!("gamma = 0 and y = 0 is a hydrodynamically invisible particle: there is no friction to solve for");
+    }
+    let coefficients = particle.coefficients(order.max(2))?;
+    let sol = solve_unbounded(&config.positions, &coefficients, order).context("solving the configuration")?;
+    let np = sol.n_particles;
+    let nr = 6 * np;
+    let (mu0t, mu0r) = (coefficients.d0t_ratio(), coefficients.d0r_ratio());
+    let (mut st, mut sr, mut ct) = (0.0, 0.0, 0.0);
+    for i in 0..np {
+        for k in 0..3 {
+            st += sol.mobility_at(6 * i + k, 6 * i + k);
+            sr += sol.mobility_at(6 * i + 3 + k, 6 * i + 3 + k);
+            for j in 0..np {
+                ct += sol.mobility_at(6 * i + k, 6 * j + k);
+            }
+        }
+    }
+    let norm = 3.0 * np as f64;
+    let report = SolveReport {
+        code_version: csm_shared::CODE_VERSION.to_string(),
+        config: args.config.display().to_string(),
+        n: np,
+        box_length: config.box_length,
+        gamma: args.gamma,
+        y: args.y,
+        order,
+        self_translational: st / norm / mu0t,
+        self_rotational: sr / norm / mu0r,
+        collective_translational: ct / norm / mu0t,
+        viscosity_per_particle: sol.viscosity_per_particle,
+        residual: sol.residual,
+        condition_estimate: sol.condition_estimate,
+        seconds_assembly: sol.seconds_assembly,
+        seconds_factor: sol.seconds_factor,
+        seconds_projection: sol.seconds_projection,
+        mobility: args.matrix.then(|| (0..nr).map(|r| sol.mobility[r * nr..(r + 1) * nr].to_vec()).collect()),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!("{}: N = {np}, unbounded fluid, gamma = {}, y = {}, L = {order}", report.config, report.gamma, report.y);
+        println!("  self translational mobility / mu0   = {:.10}", report.self_translational);
+        println!("  self rotational mobility / mu0r     = {:.10}", report.self_rotational);
+        println!("  collective translational / mu0      = {:.10}", report.collective_translational);
+        if let Some(nu) = report.viscosity_per_particle {
+            println!("  stresslet viscosity per particle nu = {nu:.10}");
+        }
+        println!("  residual {:.1e}, condition >= {:.1e}", report.residual, report.condition_estimate);
+        println!("  time: assembly {:.3} s, Cholesky {:.3} s, projections {:.3} s", report.seconds_assembly, report.seconds_factor, report.seconds_projection);
+    }
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct VirialArgs {
+    /// a/b in [0, 1].
+    #[arg(long, value_parser = parse::unit_interval)]
+    gamma: f64,
+    /// kappa b in [0, inf].
+    #[arg(long, value_parser = parse::non_negative_or_inf)]
+    y: f64,
+    /// Highest multipole order of the pair solves (extrapolated from order - 2 .. order).
+    #[arg(long, default_value_t = 12, value_parser = clap::value_parser!(u16).range(3..=MAX_ORDER as i64))]
+    order: u16,
+    /// Gauss–Legendre points per panel of the separation integral.
+    #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u16).range(2..=64))]
+    points: u16,
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run_virial(args: VirialArgs) -> Result<()> {
+    if args.gamma == 0.0 && args.y == 0.0 {
+        bail!("gamma = 0 and y = 0 is a hydrodynamically invisible particle: all virial coefficients vanish");
+    }
+    let order = args.order as usize;
+    let c = CoreShell::new(args.gamma, args.y)?.coefficients(order)?;
+    let v = virial(&c, order, args.points as usize)?;
+    let report = VirialReport {
+        code_version: csm_shared::CODE_VERSION.to_string(),
+        gamma: args.gamma,
+        y: args.y,
+        order,
+        extrapolation: format!("Aitken over L = {}..{order}, per separation", order - 2),
+        lambda_t: v.lambda_t,
+        lambda_r: v.lambda_r,
+        lambda_k: v.lambda_k,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!("gamma = {}, y = {}: lambda_t = {:.5}, lambda_r = {:.5}, lambda_K = {:.5}  ({})", report.gamma, report.y, v.lambda_t, v.lambda_r, v.lambda_k, report.extrapolation);
+    }
+    Ok(())
+}

@@ -1,0 +1,55 @@
+//! The JSON document of `csm solve` (one configuration).
+
+use serde::{Deserialize, Serialize};
+
+/// Per-configuration observables of a multipole solve.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolveReport {
+    pub code_version: String,
+    pub config: String,
+    pub n: usize,
+    /// Cube edge in units of b; 0 = unbounded fluid.
+    pub box_length: f64,
+    pub gamma: f64,
+    #[serde(with = "crate::extended_f64")]
+    pub y: f64,
+    /// Multipole order L.
+    pub order: usize,
+    /// `(1/3N) sum_i tr mu_ii^tt / mu0`: self translational mobility relative to the isolated
+    /// particle (the configuration's Dt/D0t).
+    pub self_translational: f64,
+    /// `(1/3N) sum_i tr mu_ii^rr / mu0r` (Dr/D0r).
+    pub self_rotational: f64,
+    /// `(1/3N) sum_ij tr mu_ij^tt / mu0`: mean velocity under equal forces, relative to the
+    /// isolated particle (in unbounded fluid, no backflow).
+    pub collective_translational: f64,
+    /// `nu`: total stresslet response per particle, 1 for an isolated hard sphere (null at L = 1).
+    pub viscosity_per_particle: Option<f64>,
+    /// `|M x - b| / |b|` of the strain solves.
+    pub residual: f64,
+    /// Lower bound on the condition number of the multipole matrix.
+    pub condition_estimate: f64,
+    pub seconds_assembly: f64,
+    pub seconds_factor: f64,
+    pub seconds_projection: f64,
+    /// The 6N x 6N mobility (rows), with `--matrix`: per particle (U, Omega) against (F, T),
+    /// tt in 1/(6 pi eta0 b), rr in 1/(8 pi eta0 b^3), tr and rt in 1/(6 pi eta0 b^2).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub mobility: Option<Vec<Vec<f64>>>,
+}
+
+/// First-order virial coefficients (`csm virial`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VirialReport {
+    pub code_version: String,
+    pub gamma: f64,
+    #[serde(with = "crate::extended_f64")]
+    pub y: f64,
+    pub order: usize,
+    pub extrapolation: String,
+    pub lambda_t: f64,
+    pub lambda_r: f64,
+    pub lambda_k: f64,
+}
