@@ -90,3 +90,40 @@ fn bad_input_names_the_argument_and_fails() {
         assert!(err.contains(needle), "{args:?}: message should name {needle}: {err}");
     }
 }
+
+#[test]
+fn solve_reads_a_configuration_and_reports_observables() {
+    let dir = std::env::temp_dir().join(format!("csm-solve-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let good = dir.join("pair.txt");
+    std::fs::write(&good, "2 0\n0 0 0\n0 0 4\n").unwrap();
+    let (code, out, err) = csm(&["solve", "--config", good.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "10", "--json", "--matrix"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["n"], 2);
+    let m = v["mobility"].as_array().unwrap();
+    assert_eq!(m.len(), 12);
+    // Stimson–Jeffery along the line at d = 4: 1/(x11a + x12a) = 0.742258285069.
+    let lambda = 1.0 / (m[2][2].as_f64().unwrap() + m[2][8].as_f64().unwrap());
+    assert!((lambda - 0.742258285069).abs() < 1e-6, "{lambda}");
+    assert!(v["residual"].as_f64().unwrap() < 1e-12);
+
+    let overlap = dir.join("overlap.txt");
+    std::fs::write(&overlap, "2 0\n0 0 0\n0 0 1.5\n").unwrap();
+    let periodic = dir.join("periodic.txt");
+    std::fs::write(&periodic, "1 10\n1 1 1\n").unwrap();
+    let bad: &[(&[&str], &str)] = &[
+        (&["solve", "--config", overlap.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "2"], "overlap"),
+        (&["solve", "--config", periodic.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "2"], "periodic"),
+        (&["solve", "--config", "/nonexistent/file", "--gamma", "1", "--y", "inf", "--order", "2"], "/nonexistent/file"),
+        (&["solve", "--config", good.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "0"], "--order"),
+        (&["solve", "--config", good.to_str().unwrap(), "--gamma", "2", "--y", "inf", "--order", "2"], "--gamma"),
+    ];
+    for (args, needle) in bad {
+        let (code, out, err) = csm(args);
+        assert_ne!(code, 0, "{args:?}");
+        assert!(out.is_empty());
+        assert!(err.to_lowercase().contains(&needle.to_lowercase()), "{args:?}: {err}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -120,6 +120,26 @@ fn stimson_jeffery_co_translation() {
     assert!((1.0 / (f.x11a + f.x12a) - 0.6729155135).abs() < 2e-10);
 }
 
+/// green-operator.md 8.6: broadside co-translation without rotation at d/a = 4,
+/// lambda = F/(6 pi eta a U) with both spheres moving along x and their rotation held at zero:
+/// the translational part of the pair friction (the inverse of the physical mobility).
+#[test]
+fn broadside_co_translation_without_rotation() {
+    let hs = CoreShell::new(1.0, f64::INFINITY).unwrap().coefficients(12).unwrap();
+    for (order, want) in [(2usize, 0.8387946584), (4, 0.8388254539), (6, 0.8388261520), (10, 0.8388261579), (12, 0.8388261579)] {
+        let sol = solve_unbounded(&[[0.0, 0.0, 0.0], [0.0, 0.0, 4.0]], &hs, order).unwrap();
+        let scale = |k: usize| if k % 6 < 3 { 6.0 * std::f64::consts::PI } else { 8.0 * std::f64::consts::PI };
+        // Physical mobility: tt / 6pi, rr / 8pi, tr and rt / 6pi (the solver's units).
+        let phys = faer::Mat::<f64>::from_fn(12, 12, |i, j| {
+            let s = if i % 6 >= 3 && j % 6 >= 3 { scale(i) } else { 6.0 * std::f64::consts::PI };
+            sol.mobility_at(i, j) / s
+        });
+        let friction = faer::linalg::solvers::DenseSolveCore::inverse(&phys.llt(faer::Side::Lower).unwrap());
+        let lambda = (friction[(0, 0)] + friction[(0, 6)]) / (6.0 * std::f64::consts::PI);
+        assert!((lambda - want).abs() < 2e-10, "L={order}: {lambda} vs {want}");
+    }
+}
+
 fn symmetric_eigen_min(a: &[f64], n: usize) -> f64 {
     let m = faer::Mat::<f64>::from_fn(n, n, |i, j| a[i * n + j]);
     let ev = m.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();

@@ -198,6 +198,63 @@ fn q_tensors() -> [[f64; 9]; 5] {
     ]
 }
 
+/// Global ordering of the unknowns: orders descending (`l = L` first, `l = 1` last), then
+/// particle, then `(m, rho)`. With the rigid-motion unknowns (l = 1) last and the strain ones
+/// (l = 2) just before, their right-hand sides live in the trailing rows, so `L^-1` applied to
+/// them only needs the trailing triangle of the factor (the Schur complement onto l <= 2):
+/// the projections cost almost nothing next to the Cholesky.
+struct Layout {
+    np: usize,
+    nb: usize,
+    /// For each local index (particle-major layout of `basis::index`): its global offset
+    /// minus `p * width(l)`, and `width(l) = 3 (2l + 1)`.
+    base: Vec<usize>,
+    width: Vec<usize>,
+    /// First global row of section l (index l; entry 0 unused) and of the l <= 2 tail.
+    section: Vec<usize>,
+}
+
+impl Layout {
+    fn new(np: usize, order: usize) -> Self {
+        let nb = block_size(order);
+        let mut section = vec![0usize; order + 2];
+        let mut offset = 0;
+        for l in (1..=order).rev() {
+            section[l] = offset;
+            offset += np * 3 * (2 * l + 1);
+        }
+        let (mut base, mut width) = (vec![0; nb], vec![0; nb]);
+        for l in 1..=order {
+            for m in -(l as i32)..=(l as i32) {
+                for rho in 0..3 {
+                    let local = index(l, m, rho);
+                    base[local] = section[l] + (local - 3 * (l * l - 1));
+                    width[local] = 3 * (2 * l + 1);
+                }
+            }
+        }
+        Layout { np, nb, base, width, section }
+    }
+    fn n(&self) -> usize {
+        self.np * self.nb
+    }
+    fn global(&self, p: usize, local: usize) -> usize {
+        self.base[local] + p * self.width[local]
+    }
+    /// First global row of the order-`l` section.
+    fn start_of(&self, l: usize) -> usize {
+        self.section[l]
+    }
+}
+
+/// Raw pointer to the matrix storage for the parallel assembly, where every task writes a
+/// disjoint set of elements (each unordered pair of unknowns belongs to exactly one particle
+/// pair), so no element is written twice.
+#[derive(Clone, Copy)]
+struct SharedMut(*mut f64);
+unsafe impl Send for SharedMut {}
+unsafe impl Sync for SharedMut {}
+
 /// Solves one configuration in unbounded fluid at multipole order `order`.
 /// `coefficients` must hold at least `order` orders of the particle's scattering coefficients.
 pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, order: usize) -> Result<Solution, SolveError> {
@@ -208,21 +265,32 @@ pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, orde
     check_positions(positions)?;
     let sqrt = sqrt_blocks(coefficients, order)?;
     let np = positions.len();
-    let nb = block_size(order);
-    let n = np * nb;
+    let layout = Layout::new(np, order);
+    let nb = layout.nb;
+    let n = layout.n();
 
-    // Assembly: column block j holds the blocks (i, j) for i >= j (lower triangle only).
+    // Assembly of the lower triangle (column-major): unit diagonal, then every pair block once,
+    // each element stored at (max, min) of its global row and column (M is symmetric).
     let t0 = std::time::Instant::now();
     let mut data = vec![0.0f64; n * n];
-    data.par_chunks_mut(n * nb).enumerate().for_each(|(j, cols)| {
-        for c in 0..nb {
-            cols[c * n + j * nb + c] = 1.0;
-        }
+    for k in 0..n {
+        data[k * n + k] = 1.0;
+    }
+    let ptr = SharedMut(data.as_mut_ptr());
+    (0..np).into_par_iter().for_each(|j| {
+        let ptr = ptr;
         for i in j + 1..np {
             let r = [positions[i][0] - positions[j][0], positions[i][1] - positions[j][1], positions[i][2] - positions[j][2]];
-            let blk = scaled_pair_block(r, &sqrt, order);
+            let blk = scaled_pair_block(r, &sqrt, order); // column-major (i, j) block
             for c in 0..nb {
-                cols[c * n + i * nb..c * n + (i + 1) * nb].copy_from_slice(&blk[c * nb..(c + 1) * nb]);
+                let gc = layout.global(j, c);
+                for q in 0..nb {
+                    let gr = layout.global(i, q);
+                    let (row, col) = if gr >= gc { (gr, gc) } else { (gc, gr) };
+                    // SAFETY: (row, col) is in bounds, and the element belongs to the unordered
+                    // particle pair (i, j) alone, which only this iteration handles.
+                    unsafe { *ptr.0.add(col * n + row) = blk[c * nb + q] };
+                }
             }
         }
     });
@@ -235,8 +303,11 @@ pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, orde
         let a = MatMut::from_column_major_slice_mut(&mut data, n, n);
         let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
         let stack = MemStack::new(&mut mem);
-        cholesky_in_place(a, LltRegularization::default(), par, stack, Default::default())
-            .map_err(|e| SolveError::NotPositiveDefinite { pivot: match e { faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index } => index } })?;
+        cholesky_in_place(a, LltRegularization::default(), par, stack, Default::default()).map_err(|e| SolveError::NotPositiveDefinite {
+            pivot: match e {
+                faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index } => index,
+            },
+        })?;
     }
     let seconds_factor = t1.elapsed().as_secs_f64();
 
@@ -250,49 +321,47 @@ pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, orde
     }
     let condition_estimate = (lmax / lmin).powi(2);
 
-    // Right-hand sides: 6N rigid motions, then 5 strains.
+    // Right-hand sides, all inside the trailing rows from `tail` on (l <= 2).
+    let tail = if order >= 2 { layout.start_of(2) } else { layout.start_of(1) };
+    let nt = n - tail;
     let unit = (4.0 * std::f64::consts::PI / 3.0).sqrt();
     let nr = 6 * np;
-    let mut rhs = Mat::<f64>::zeros(n, nr + 5);
+    let mut x = Mat::<f64>::zeros(nt, nr);
+    let mut e = Mat::<f64>::zeros(nt, 5);
     let mut block = vec![0.0; nb];
-    for p in 0..np {
-        for (k, &slot) in CARTESIAN_SLOTS.iter().enumerate() {
-            block.iter_mut().for_each(|v| *v = 0.0);
-            block[index(1, slot, 2)] = unit; // U_k = 1: c_{1k2} = sqrt(4pi/3)
-            apply_sqrt(&mut block, &sqrt, order);
-            for (q, v) in block.iter().enumerate() {
-                rhs[(p * nb + q, 6 * p + k)] = *v;
+    let scatter = |block: &[f64], p: usize, out: &mut Mat<f64>, col: usize| {
+        for (q, v) in block.iter().enumerate() {
+            if *v != 0.0 {
+                out[(layout.global(p, q) - tail, col)] = *v;
             }
-            block.iter_mut().for_each(|v| *v = 0.0);
-            block[index(1, slot, 1)] = -unit; // Omega_k = 1: c_{1k1} = -sqrt(4pi/3)
-            apply_sqrt(&mut block, &sqrt, order);
-            for (q, v) in block.iter().enumerate() {
-                rhs[(p * nb + q, 6 * p + 3 + k)] = *v;
-            }
-        }
-    }
-    let strain_rhs = |k: usize, out: &mut Vec<f64>| {
-        out.clear();
-        out.resize(nb, 0.0);
-        if order >= 2 {
-            out[index(2, k as i32 - 2, 2)] = 1.0;
-            apply_sqrt(out, &sqrt, order);
         }
     };
-    for k in 0..5 {
-        strain_rhs(k, &mut block);
-        for p in 0..np {
-            for (q, v) in block.iter().enumerate() {
-                rhs[(p * nb + q, nr + k)] = *v;
+    for p in 0..np {
+        for (k, &slot) in CARTESIAN_SLOTS.iter().enumerate() {
+            for (col, rho, val) in [(6 * p + k, 2usize, unit), (6 * p + 3 + k, 1usize, -unit)] {
+                // U_k = 1: c_{1k2} = sqrt(4pi/3); Omega_k = 1: c_{1k1} = -sqrt(4pi/3).
+                block.iter_mut().for_each(|v| *v = 0.0);
+                block[index(1, slot, rho)] = val;
+                apply_sqrt(&mut block, &sqrt, order);
+                scatter(&block, p, &mut x, col);
+            }
+        }
+        if order >= 2 {
+            for k in 0..5 {
+                block.iter_mut().for_each(|v| *v = 0.0);
+                block[index(2, k as i32 - 2, 2)] = 1.0; // c_{2k2} = 1 on every particle
+                apply_sqrt(&mut block, &sqrt, order);
+                scatter(&block, p, &mut e, k);
             }
         }
     }
-    let b_strain: Mat<f64> = rhs.subcols(nr, 5).to_owned();
-    solve_lower_triangular_in_place(l_factor, rhs.as_mut(), par);
-    let y = rhs.subcols(0, nr);
-    let ye = rhs.subcols(nr, 5);
-    let friction: Mat<f64> = y.transpose() * y; // force/torque on the fluid per unit velocity
-    let coupling: Mat<f64> = y.transpose() * ye;
+    let l_tail = l_factor.submatrix(tail, tail, nt, nt);
+    let mut y = x.clone();
+    solve_lower_triangular_in_place(l_tail, y.as_mut(), par);
+    let mut ye = e.clone();
+    solve_lower_triangular_in_place(l_tail, ye.as_mut(), par);
+    let friction: Mat<f64> = y.transpose() * &y; // force/torque on the fluid per unit velocity
+    let coupling: Mat<f64> = y.transpose() * &ye;
 
     // Mobility = friction^-1 (SPD): Cholesky of the 6N x 6N friction.
     let fr_llt = friction.llt(faer::Side::Lower).map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
@@ -307,45 +376,41 @@ pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, orde
         }
     }
 
-    // Full solves of the strain problems: M x = Z^(1/2)(c_rig(q) - c_ext).
-    let mut sol: Mat<f64> = {
-        let x_cols = {
-            // Recover X (the rigid-motion right-hand sides before the triangular solve).
-            let mut x = Mat::<f64>::zeros(n, nr);
-            for p in 0..np {
-                for (k, &slot) in CARTESIAN_SLOTS.iter().enumerate() {
-                    for (col, (ri, val)) in [(6 * p + k, (2usize, unit)), (6 * p + 3 + k, (1usize, -unit))] {
-                        block.iter_mut().for_each(|v| *v = 0.0);
-                        block[index(1, slot, ri)] = val;
-                        apply_sqrt(&mut block, &sqrt, order);
-                        for (qq, v) in block.iter().enumerate() {
-                            x[(p * nb + qq, col)] = *v;
-                        }
-                    }
-                }
-            }
-            x
-        };
-        &x_cols * &q - &b_strain
-    };
-    let b_full = sol.clone();
-    solve_lower_triangular_in_place(l_factor, sol.as_mut(), par);
+    // Full solves of the strain problems, M m~ = Z^(1/2)(c_rig(q) - c_ext): forward on the
+    // tail (the right-hand side lives there), backward over everything.
+    let b_tail: Mat<f64> = &x * &q - &e;
+    let mut sol = Mat::<f64>::zeros(n, 5);
+    let mut fwd = b_tail.clone();
+    solve_lower_triangular_in_place(l_tail, fwd.as_mut(), par);
+    sol.as_mut().submatrix_mut(tail, 0, nt, 5).copy_from(&fwd);
     solve_upper_triangular_in_place(l_factor.transpose(), sol.as_mut(), par);
-    let residual = residual_of(positions, &sqrt, order, &sol, &b_full);
+    let mut b_full = Mat::<f64>::zeros(n, 5);
+    b_full.as_mut().submatrix_mut(tail, 0, nt, 5).copy_from(&b_tail);
+    let residual = if order >= 2 {
+        residual_of(positions, &sqrt, &layout, &sol, &b_full)
+    } else {
+        // No strain at L = 1: check the solve of all particles translating along x instead.
+        let ones = Mat::<f64>::from_fn(nr, 1, |r_, _| if r_ % 6 == 0 { 1.0 } else { 0.0 });
+        let b1: Mat<f64> = &x * &ones;
+        let mut x1 = b1.clone();
+        solve_lower_triangular_in_place(l_tail, x1.as_mut(), par);
+        solve_upper_triangular_in_place(l_tail.transpose(), x1.as_mut(), par);
+        residual_of(positions, &sqrt, &layout, &x1, &b1)
+    };
 
     // Stresslets: m = Z^(1/2) x; S_f = (4pi/15) sum_k m_{2k2} Q_k, in units of (20/3) pi.
     let qs = q_tensors();
     let mut stresslets = vec![vec![[0.0; 9]; np]; 5];
     let mut total = 0.0;
-    for (k, per_strain) in stresslets.iter_mut().enumerate() {
-        for (p, s_out) in per_strain.iter_mut().enumerate() {
-            let mut v: Vec<f64> = (0..nb).map(|qq| sol[(p * nb + qq, k)]).collect();
-            apply_sqrt(&mut v, &sqrt, order);
-            if order >= 2 {
+    if order >= 2 {
+        for (k, per_strain) in stresslets.iter_mut().enumerate() {
+            for (p, s_out) in per_strain.iter_mut().enumerate() {
+                let mut v: Vec<f64> = (0..nb).map(|qq| sol[(layout.global(p, qq), k)]).collect();
+                apply_sqrt(&mut v, &sqrt, order);
                 for (kp, qt) in qs.iter().enumerate() {
                     let mk = v[index(2, kp as i32 - 2, 2)];
-                    for e in 0..9 {
-                        s_out[e] += (4.0 * std::f64::consts::PI / 15.0) * mk * qt[e] / (20.0 * std::f64::consts::PI / 3.0);
+                    for c in 0..9 {
+                        s_out[c] += (4.0 * std::f64::consts::PI / 15.0) * mk * qt[c] / (20.0 * std::f64::consts::PI / 3.0);
                     }
                 }
                 total += v[index(2, k as i32 - 2, 2)];
@@ -378,30 +443,39 @@ pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, orde
     })
 }
 
-/// `max_k |M x_k - b_k| / |b_k|`, with `M` applied block by block from a fresh assembly (the
-/// factored matrix has overwritten it), so the residual checks assembly and factor together.
-fn residual_of(positions: &[[f64; 3]], sqrt: &[SqrtBlock], order: usize, x: &Mat<f64>, b: &Mat<f64>) -> f64 {
+/// Most particles whose rows enter the residual; beyond this they are sampled evenly.
+pub const RESIDUAL_SAMPLE: usize = 16;
+
+/// `max_k |M x_k - b_k| / |b_k|` over the rows of up to [`RESIDUAL_SAMPLE`] particles (all of
+/// them for small N, evenly spaced ones otherwise), with `M` applied from freshly assembled
+/// pair blocks: the factored matrix has overwritten it, and this checks assembly and factor
+/// together at a cost of `16 N` pair blocks instead of `N^2 / 2`.
+fn residual_of(positions: &[[f64; 3]], sqrt: &[SqrtBlock], layout: &Layout, x: &Mat<f64>, b: &Mat<f64>) -> f64 {
     let np = positions.len();
-    let nb = block_size(order);
+    let nb = layout.nb;
+    let order = sqrt.len();
     let ncols = x.ncols();
-    let rows: Vec<Vec<f64>> = (0..np)
-        .into_par_iter()
-        .map(|i| {
+    let sample: Vec<usize> = if np <= RESIDUAL_SAMPLE { (0..np).collect() } else { (0..RESIDUAL_SAMPLE).map(|k| k * np / RESIDUAL_SAMPLE).collect() };
+    let parts: Vec<(Vec<f64>, Vec<f64>)> = sample
+        .par_iter()
+        .map(|&i| {
+            let mut num = vec![0.0; ncols];
+            let mut den = vec![0.0; ncols];
             let mut acc = vec![0.0; nb * ncols];
             for c in 0..ncols {
                 for q in 0..nb {
-                    acc[c * nb + q] = x[(i * nb + q, c)];
+                    acc[c * nb + q] = x[(layout.global(i, q), c)];
                 }
             }
             for j in 0..np {
-                if i == j {
+                if j == i {
                     continue;
                 }
                 let r = [positions[i][0] - positions[j][0], positions[i][1] - positions[j][1], positions[i][2] - positions[j][2]];
-                let blk = scaled_pair_block(r, sqrt, order); // column-major (i, j) block
+                let blk = scaled_pair_block(r, sqrt, order);
                 for c in 0..ncols {
                     for col in 0..nb {
-                        let xv = x[(j * nb + col, c)];
+                        let xv = x[(layout.global(j, col), c)];
                         if xv != 0.0 {
                             for q in 0..nb {
                                 acc[c * nb + q] += blk[col * nb + q] * xv;
@@ -410,19 +484,20 @@ fn residual_of(positions: &[[f64; 3]], sqrt: &[SqrtBlock], order: usize, x: &Mat
                     }
                 }
             }
-            acc
+            for c in 0..ncols {
+                for q in 0..nb {
+                    let bv = b[(layout.global(i, q), c)];
+                    num[c] += (acc[c * nb + q] - bv).powi(2);
+                    den[c] += bv * bv;
+                }
+            }
+            (num, den)
         })
         .collect();
     let mut worst = 0.0f64;
     for c in 0..ncols {
-        let (mut num, mut den) = (0.0, 0.0);
-        for i in 0..np {
-            for q in 0..nb {
-                let bv = b[(i * nb + q, c)];
-                num += (rows[i][c * nb + q] - bv).powi(2);
-                den += bv * bv;
-            }
-        }
+        let num: f64 = parts.iter().map(|p| p.0[c]).sum();
+        let den: f64 = parts.iter().map(|p| p.1[c]).sum();
         if den > 0.0 {
             worst = worst.max((num / den).sqrt());
         }
