@@ -321,15 +321,17 @@ pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, orde
     }
     let condition_estimate = (lmax / lmin).powi(2);
 
-    // Right-hand sides, all inside the trailing rows from `tail` on (l <= 2).
-    let tail = if order >= 2 { layout.start_of(2) } else { layout.start_of(1) };
-    let nt = n - tail;
+    // Right-hand sides: the rigid motions live in the l = 1 rows (from `tail1` on), the strains
+    // in the l <= 2 rows (from `tail2` on); `L^-1` of each needs only that trailing triangle.
+    let tail1 = layout.start_of(1);
+    let tail2 = if order >= 2 { layout.start_of(2) } else { tail1 };
+    let (nt1, nt2) = (n - tail1, n - tail2);
     let unit = (4.0 * std::f64::consts::PI / 3.0).sqrt();
     let nr = 6 * np;
-    let mut x = Mat::<f64>::zeros(nt, nr);
-    let mut e = Mat::<f64>::zeros(nt, 5);
+    let mut x = Mat::<f64>::zeros(nt1, nr);
+    let mut e = Mat::<f64>::zeros(nt2, 5);
     let mut block = vec![0.0; nb];
-    let scatter = |block: &[f64], p: usize, out: &mut Mat<f64>, col: usize| {
+    let scatter = |block: &[f64], p: usize, out: &mut Mat<f64>, col: usize, tail: usize| {
         for (q, v) in block.iter().enumerate() {
             if *v != 0.0 {
                 out[(layout.global(p, q) - tail, col)] = *v;
@@ -343,7 +345,7 @@ pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, orde
                 block.iter_mut().for_each(|v| *v = 0.0);
                 block[index(1, slot, rho)] = val;
                 apply_sqrt(&mut block, &sqrt, order);
-                scatter(&block, p, &mut x, col);
+                scatter(&block, p, &mut x, col, tail1);
             }
         }
         if order >= 2 {
@@ -351,17 +353,18 @@ pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, orde
                 block.iter_mut().for_each(|v| *v = 0.0);
                 block[index(2, k as i32 - 2, 2)] = 1.0; // c_{2k2} = 1 on every particle
                 apply_sqrt(&mut block, &sqrt, order);
-                scatter(&block, p, &mut e, k);
+                scatter(&block, p, &mut e, k, tail2);
             }
         }
     }
-    let l_tail = l_factor.submatrix(tail, tail, nt, nt);
+    let l_tail1 = l_factor.submatrix(tail1, tail1, nt1, nt1);
+    let l_tail2 = l_factor.submatrix(tail2, tail2, nt2, nt2);
     let mut y = x.clone();
-    solve_lower_triangular_in_place(l_tail, y.as_mut(), par);
+    solve_lower_triangular_in_place(l_tail1, y.as_mut(), par);
     let mut ye = e.clone();
-    solve_lower_triangular_in_place(l_tail, ye.as_mut(), par);
+    solve_lower_triangular_in_place(l_tail2, ye.as_mut(), par);
     let friction: Mat<f64> = y.transpose() * &y; // force/torque on the fluid per unit velocity
-    let coupling: Mat<f64> = y.transpose() * &ye;
+    let coupling: Mat<f64> = y.transpose() * ye.subrows(nt2 - nt1, nt1);
 
     // Mobility = friction^-1 (SPD): Cholesky of the 6N x 6N friction.
     let fr_llt = friction.llt(faer::Side::Lower).map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
@@ -377,15 +380,20 @@ pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, orde
     }
 
     // Full solves of the strain problems, M m~ = Z^(1/2)(c_rig(q) - c_ext): forward on the
-    // tail (the right-hand side lives there), backward over everything.
-    let b_tail: Mat<f64> = &x * &q - &e;
+    // l <= 2 tail (the right-hand side lives there), backward over everything.
+    let mut b_tail: Mat<f64> = -&e;
+    {
+        let xq: Mat<f64> = &x * &q;
+        let mut rows = b_tail.as_mut().subrows_mut(nt2 - nt1, nt1);
+        rows += &xq;
+    }
     let mut sol = Mat::<f64>::zeros(n, 5);
     let mut fwd = b_tail.clone();
-    solve_lower_triangular_in_place(l_tail, fwd.as_mut(), par);
-    sol.as_mut().submatrix_mut(tail, 0, nt, 5).copy_from(&fwd);
+    solve_lower_triangular_in_place(l_tail2, fwd.as_mut(), par);
+    sol.as_mut().submatrix_mut(tail2, 0, nt2, 5).copy_from(&fwd);
     solve_upper_triangular_in_place(l_factor.transpose(), sol.as_mut(), par);
     let mut b_full = Mat::<f64>::zeros(n, 5);
-    b_full.as_mut().submatrix_mut(tail, 0, nt, 5).copy_from(&b_tail);
+    b_full.as_mut().submatrix_mut(tail2, 0, nt2, 5).copy_from(&b_tail);
     let residual = if order >= 2 {
         residual_of(positions, &sqrt, &layout, &sol, &b_full)
     } else {
@@ -393,8 +401,8 @@ pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, orde
         let ones = Mat::<f64>::from_fn(nr, 1, |r_, _| if r_ % 6 == 0 { 1.0 } else { 0.0 });
         let b1: Mat<f64> = &x * &ones;
         let mut x1 = b1.clone();
-        solve_lower_triangular_in_place(l_tail, x1.as_mut(), par);
-        solve_upper_triangular_in_place(l_tail.transpose(), x1.as_mut(), par);
+        solve_lower_triangular_in_place(l_tail1, x1.as_mut(), par);
+        solve_upper_triangular_in_place(l_tail1.transpose(), x1.as_mut(), par);
         residual_of(positions, &sqrt, &layout, &x1, &b1)
     };
 
