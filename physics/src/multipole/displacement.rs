@@ -86,8 +86,12 @@ pub fn displacement_rotated(r: [f64; 3], order: usize) -> Vec<Complex64> {
 /// `G(ij) = S(R_ij) P^-1 J` in the complex basis: column `(l', m', rho')` is the column
 /// `(l', m', bar rho')` of `S` divided by `P_{l' bar rho'}` (multipole-formalism.md 2.4).
 pub fn green_complex(r: [f64; 3], order: usize) -> Vec<Complex64> {
+    green_from_displacement(&displacement_complex(r, order), order)
+}
+
+/// `G = S P^-1 J` from a displacement matrix (free-space or periodic).
+pub fn green_from_displacement(s: &[Complex64], order: usize) -> Vec<Complex64> {
     let n = block_size(order);
-    let s = displacement_complex(r, order);
     let mut g = vec![Complex64::new(0.0, 0.0); n * n];
     for lp in 1..=order {
         for mp in -(lp as i32)..=(lp as i32) {

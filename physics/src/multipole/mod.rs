@@ -15,6 +15,8 @@
 pub mod basis;
 pub mod coaxial;
 pub mod pair;
+pub mod periodic;
 pub mod displacement;
+pub mod harmonics;
 pub mod solver;
 pub mod wigner;

@@ -27,7 +27,8 @@ use thiserror::Error;
 use tracing::info_span;
 
 use super::basis::{block_size, index};
-use super::displacement::green_real;
+use super::displacement::{green_from_displacement, green_real, to_real_basis};
+use super::periodic::Ewald;
 use crate::single_particle::{Coefficients, SingleParticleError};
 
 /// Why a configuration could not be solved.
@@ -49,6 +50,10 @@ pub enum SolveError {
         "the multipole matrix is not positive definite (Cholesky failed at pivot {pivot}); the configuration is too close to contact for this order"
     )]
     NotPositiveDefinite { pivot: usize },
+    #[error("the periodic cube edge must be a finite number >= 2 (units of b), got {0}")]
+    BadBox(f64),
+    #[error("the Ewald tolerance must lie in [1e-16, 1e-2], got {0}")]
+    BadTolerance(f64),
     #[error("the solve produced a non-finite {0}")]
     NonFinite(&'static str),
 }
@@ -99,10 +104,50 @@ fn apply_sqrt(v: &mut [f64], s: &[SqrtBlock], order: usize) {
     }
 }
 
-/// `Z^(1/2) G Z^(1/2)` for one pair, as a column-major `nb x nb` block.
-fn scaled_pair_block(r: [f64; 3], s: &[SqrtBlock], order: usize) -> Vec<f64> {
+/// Where the particles live: unbounded fluid, or a periodic cube (Hasimoto frame).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Boundary {
+    Unbounded,
+    /// Cube edge in units of b, and the relative tolerance of the Ewald sums.
+    Periodic { box_length: f64, tolerance: f64 },
+}
+
+/// The scaled Green operator `Z^(1/2) G Z^(1/2)` between and on particles.
+struct Operator<'a> {
+    sqrt: &'a [SqrtBlock],
+    order: usize,
+    ewald: Option<Ewald>,
+}
+
+impl Operator<'_> {
+    /// Block `(i, j)` for `r = R_i - R_j`, column-major `nb x nb`.
+    fn pair_block(&self, r: [f64; 3]) -> Vec<f64> {
+        let g = match &self.ewald {
+            None => green_real(r, self.order),
+            Some(ew) => to_real_basis(&green_from_displacement(&ew.displacement(r, self.order, false), self.order), self.order).0,
+        };
+        scale_block(g, self.sqrt, self.order)
+    }
+    /// `Z^(1/2) G(ii) Z^(1/2)` (zero in unbounded fluid), column-major.
+    fn self_block(&self) -> Option<Vec<f64>> {
+        let ew = self.ewald.as_ref()?;
+        let g = to_real_basis(&green_from_displacement(&ew.displacement([0.0; 3], self.order, true), self.order), self.order).0;
+        Some(scale_block(g, self.sqrt, self.order))
+    }
+    /// `R_i - R_j`, reduced to the minimum image in a periodic cube (the periodic operator
+    /// is periodic in R; the reduction keeps the real-space image sum centred).
+    fn separation(&self, a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+        let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+        match &self.ewald {
+            None => d,
+            Some(ew) => d.map(|v| v - ew.box_length * (v / ew.box_length).round()),
+        }
+    }
+}
+
+/// `Z^(1/2) G Z^(1/2)` from a row-major real `G`, as a column-major `nb x nb` block.
+fn scale_block(g: Vec<f64>, s: &[SqrtBlock], order: usize) -> Vec<f64> {
     let nb = block_size(order);
-    let g = green_real(r, order); // row-major
     // Left scaling acts on each column, right scaling on each row: do it on the row-major
     // data (columns are strided), then transpose into column-major.
     let mut a = g;
@@ -119,6 +164,38 @@ fn scaled_pair_block(r: [f64; 3], s: &[SqrtBlock], order: usize) -> Vec<f64> {
         apply_sqrt(&mut t[col * nb..(col + 1) * nb], s, order); // left: Z^(1/2) (.)
     }
     t
+}
+
+/// Checks positions: finite, and no pair closer than contact (minus a rounding tolerance),
+/// with the minimum image in a periodic cube (which must be at least 2 wide).
+pub fn check_positions_in(positions: &[[f64; 3]], boundary: &Boundary) -> Result<(), SolveError> {
+    let Boundary::Periodic { box_length, .. } = *boundary else {
+        return check_positions(positions);
+    };
+    if !(box_length.is_finite() && box_length >= 2.0 - OVERLAP_TOLERANCE) {
+        return Err(SolveError::BadBox(box_length));
+    }
+    if positions.is_empty() {
+        return Err(SolveError::Empty);
+    }
+    for (i, p) in positions.iter().enumerate() {
+        if p.iter().any(|v| !v.is_finite()) {
+            return Err(SolveError::NonFinitePosition(i));
+        }
+    }
+    for i in 0..positions.len() {
+        for j in 0..i {
+            let d = [0, 1, 2].map(|a| {
+                let v = positions[i][a] - positions[j][a];
+                v - box_length * (v / box_length).round()
+            });
+            let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            if dist < 2.0 - OVERLAP_TOLERANCE {
+                return Err(SolveError::Overlap { i: j, j: i, distance: dist });
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Checks positions: finite, and no pair closer than contact (minus a rounding tolerance).
@@ -169,6 +246,8 @@ pub struct Solution {
     pub condition_estimate: f64,
     /// Timings in seconds: assembly of `M`, Cholesky, projections.
     pub seconds_assembly: f64,
+    /// Part of the assembly: setting up the Ewald sums and the self term (periodic only).
+    pub seconds_ewald_setup: f64,
     pub seconds_factor: f64,
     pub seconds_projection: f64,
 }
@@ -258,12 +337,31 @@ unsafe impl Sync for SharedMut {}
 /// Solves one configuration in unbounded fluid at multipole order `order`.
 /// `coefficients` must hold at least `order` orders of the particle's scattering coefficients.
 pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, order: usize) -> Result<Solution, SolveError> {
+    solve(positions, &Boundary::Unbounded, coefficients, order)
+}
+
+/// Solves one configuration at multipole order `order`, in unbounded fluid or in a periodic
+/// cube (all images, Hasimoto frame: velocities relative to the zero-volume-flux frame).
+pub fn solve(positions: &[[f64; 3]], boundary: &Boundary, coefficients: &Coefficients, order: usize) -> Result<Solution, SolveError> {
     let _span = info_span!("solve", n = positions.len(), order).entered();
     if order == 0 || order > MAX_ORDER {
         return Err(SolveError::InvalidOrder { got: order, max: MAX_ORDER });
     }
-    check_positions(positions)?;
+    check_positions_in(positions, boundary)?;
     let sqrt = sqrt_blocks(coefficients, order)?;
+    let t_ewald = std::time::Instant::now();
+    let ewald = match *boundary {
+        Boundary::Unbounded => None,
+        Boundary::Periodic { box_length, tolerance } => {
+            if !(1e-16..=1e-2).contains(&tolerance) {
+                return Err(SolveError::BadTolerance(tolerance));
+            }
+            Some(Ewald::new(box_length, order, tolerance))
+        }
+    };
+    let op = Operator { sqrt: &sqrt, order, ewald };
+    let self_block = op.self_block();
+    let seconds_ewald_setup = t_ewald.elapsed().as_secs_f64();
     let np = positions.len();
     let layout = Layout::new(np, order);
     let nb = layout.nb;
@@ -276,12 +374,26 @@ pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, orde
     for k in 0..n {
         data[k * n + k] = 1.0;
     }
+    if let Some(sb) = &self_block {
+        // I + Z^(1/2) G(ii) Z^(1/2), the same for every particle (lower triangle).
+        for p in 0..np {
+            for c in 0..nb {
+                let gc = layout.global(p, c);
+                for q in 0..nb {
+                    let gr = layout.global(p, q);
+                    if gr >= gc {
+                        data[gc * n + gr] += sb[c * nb + q];
+                    }
+                }
+            }
+        }
+    }
     let ptr = SharedMut(data.as_mut_ptr());
     (0..np).into_par_iter().for_each(|j| {
         let ptr = ptr;
         for i in j + 1..np {
-            let r = [positions[i][0] - positions[j][0], positions[i][1] - positions[j][1], positions[i][2] - positions[j][2]];
-            let blk = scaled_pair_block(r, &sqrt, order); // column-major (i, j) block
+            let r = op.separation(positions[i], positions[j]);
+            let blk = op.pair_block(r); // column-major (i, j) block
             for c in 0..nb {
                 let gc = layout.global(j, c);
                 for q in 0..nb {
@@ -395,7 +507,7 @@ pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, orde
     let mut b_full = Mat::<f64>::zeros(n, 5);
     b_full.as_mut().submatrix_mut(tail2, 0, nt2, 5).copy_from(&b_tail);
     let residual = if order >= 2 {
-        residual_of(positions, &sqrt, &layout, &sol, &b_full)
+        residual_of(positions, &op, self_block.as_deref(), &layout, &sol, &b_full)
     } else {
         // No strain at L = 1: check the solve of all particles translating along x instead.
         let ones = Mat::<f64>::from_fn(nr, 1, |r_, _| if r_ % 6 == 0 { 1.0 } else { 0.0 });
@@ -403,7 +515,7 @@ pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, orde
         let mut x1 = b1.clone();
         solve_lower_triangular_in_place(l_tail1, x1.as_mut(), par);
         solve_upper_triangular_in_place(l_tail1.transpose(), x1.as_mut(), par);
-        residual_of(positions, &sqrt, &layout, &x1, &b1)
+        residual_of(positions, &op, self_block.as_deref(), &layout, &x1, &b1)
     };
 
     // Stresslets: m = Z^(1/2) x; S_f = (4pi/15) sum_k m_{2k2} Q_k, in units of (20/3) pi.
@@ -445,7 +557,8 @@ pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, orde
         viscosity_per_particle,
         residual,
         condition_estimate,
-        seconds_assembly,
+        seconds_assembly: seconds_assembly + seconds_ewald_setup,
+        seconds_ewald_setup,
         seconds_factor,
         seconds_projection,
     })
@@ -458,10 +571,9 @@ pub const RESIDUAL_SAMPLE: usize = 16;
 /// them for small N, evenly spaced ones otherwise), with `M` applied from freshly assembled
 /// pair blocks: the factored matrix has overwritten it, and this checks assembly and factor
 /// together at a cost of `16 N` pair blocks instead of `N^2 / 2`.
-fn residual_of(positions: &[[f64; 3]], sqrt: &[SqrtBlock], layout: &Layout, x: &Mat<f64>, b: &Mat<f64>) -> f64 {
+fn residual_of(positions: &[[f64; 3]], op: &Operator<'_>, self_block: Option<&[f64]>, layout: &Layout, x: &Mat<f64>, b: &Mat<f64>) -> f64 {
     let np = positions.len();
     let nb = layout.nb;
-    let order = sqrt.len();
     let ncols = x.ncols();
     let sample: Vec<usize> = if np <= RESIDUAL_SAMPLE { (0..np).collect() } else { (0..RESIDUAL_SAMPLE).map(|k| k * np / RESIDUAL_SAMPLE).collect() };
     let parts: Vec<(Vec<f64>, Vec<f64>)> = sample
@@ -476,11 +588,16 @@ fn residual_of(positions: &[[f64; 3]], sqrt: &[SqrtBlock], layout: &Layout, x: &
                 }
             }
             for j in 0..np {
-                if j == i {
-                    continue;
-                }
-                let r = [positions[i][0] - positions[j][0], positions[i][1] - positions[j][1], positions[i][2] - positions[j][2]];
-                let blk = scaled_pair_block(r, sqrt, order);
+                let owned;
+                let blk: &[f64] = if j == i {
+                    match self_block {
+                        Some(sb) => sb,
+                        None => continue,
+                    }
+                } else {
+                    owned = op.pair_block(op.separation(positions[i], positions[j]));
+                    &owned
+                };
                 for c in 0..ncols {
                     for col in 0..nb {
                         let xv = x[(layout.global(j, col), c)];
