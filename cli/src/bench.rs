@@ -44,6 +44,9 @@ enum BenchKind {
         gamma: f64,
         #[arg(long, value_parser = crate::parse::non_negative_or_inf, default_value_t = 20.0)]
         y: f64,
+        /// Solve in the periodic cube of the configuration (Ewald sums) instead of unbounded fluid.
+        #[arg(long)]
+        periodic: bool,
     },
 }
 
@@ -71,7 +74,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             }
             Ok(())
         }
-        BenchKind::Solve { n, orders, phi, gamma, y } => bench_solve(&n, &orders, phi, gamma, y),
+        BenchKind::Solve { n, orders, phi, gamma, y, periodic } => bench_solve(&n, &orders, phi, gamma, y, periodic),
     }
 }
 
@@ -100,19 +103,21 @@ fn bare_cholesky_seconds(dim: usize) -> f64 {
     t.elapsed().as_secs_f64()
 }
 
-fn bench_solve(ns: &[usize], orders: &[usize], phi: f64, gamma: f64, y: f64) -> Result<()> {
+fn bench_solve(ns: &[usize], orders: &[usize], phi: f64, gamma: f64, y: f64, periodic: bool) -> Result<()> {
     use csm_physics::multipole::basis::block_size;
-    use csm_physics::multipole::solver::solve_unbounded;
+    use csm_physics::multipole::solver::{Boundary, solve};
     let coefficients = CoreShell::new(gamma, y)?.coefficients(orders.iter().copied().max().unwrap_or(1).max(2))?;
-    println!("unbounded multipole solve, gamma = {gamma}, y = {y}, configurations from phi = {phi} (seed 1), {} threads", rayon::current_num_threads());
-    println!("{:>5} {:>2} {:>7} {:>10} {:>10} {:>10} {:>10} {:>10} {:>7} {:>9} {:>9} {:>14}", "N", "L", "dim", "assemble", "cholesky", "project", "total [s]", "bare [s]", "ratio", "peak MiB", "residual", "Dt/D0t(self)");
+    let kind = if periodic { "periodic (Ewald, tolerance 1e-10)" } else { "unbounded" };
+    println!("{kind} multipole solve, gamma = {gamma}, y = {y}, configurations from phi = {phi} (seed 1), {} threads", rayon::current_num_threads());
+    println!("{:>5} {:>2} {:>7} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>7} {:>9} {:>9} {:>14}", "N", "L", "dim", "assemble", "ewald-set", "cholesky", "project", "total [s]", "bare [s]", "ratio", "peak MiB", "residual", "Dt/D0t(self)");
     for &n in ns {
         let generated = csm_configs::generate(1, 0, n, phi)?;
+        let boundary = if periodic { Boundary::Periodic { box_length: generated.config.box_length, tolerance: 1e-10 } } else { Boundary::Unbounded };
         let positions = generated.config.positions;
         for &order in orders {
             let dim = n * block_size(order);
             reset_peak_rss();
-            let sol = solve_unbounded(&positions, &coefficients, order)?;
+            let sol = solve(&positions, &boundary, &coefficients, order)?;
             let peak = peak_rss_mib().unwrap_or(f64::NAN);
             let total = sol.seconds_assembly + sol.seconds_factor + sol.seconds_projection;
             let bare = bare_cholesky_seconds(dim);
@@ -124,11 +129,11 @@ fn bench_solve(ns: &[usize], orders: &[usize], phi: f64, gamma: f64, y: f64) -> 
             }
             self_t /= 3.0 * n as f64 * coefficients.d0t_ratio();
             println!(
-                "{n:>5} {order:>2} {dim:>7} {:>10.4} {:>10.4} {:>10.4} {total:>10.4} {bare:>10.4} {:>7.2} {peak:>9.0} {:>9.1e} {self_t:>14.8}",
-                sol.seconds_assembly, sol.seconds_factor, sol.seconds_projection, total / bare, sol.residual
+                "{n:>5} {order:>2} {dim:>7} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {total:>10.4} {bare:>10.4} {:>7.2} {peak:>9.0} {:>9.1e} {self_t:>14.8}",
+                sol.seconds_assembly, sol.seconds_ewald_setup, sol.seconds_factor, sol.seconds_projection, total / bare, sol.residual
             );
         }
     }
-    println!("ratio = (assembly + Cholesky + projections) / bare Cholesky of the same dimension");
+    println!("assemble includes ewald-set (Ewald tables and the self term); ratio = (assembly + Cholesky + projections) / bare Cholesky of the same dimension");
     Ok(())
 }

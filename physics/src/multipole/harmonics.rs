@@ -45,10 +45,28 @@ pub fn clebsch_gordan(j1: i64, m1: i64, j2: i64, m2: i64, jj: i64, mm: i64) -> f
     pre * sum
 }
 
+/// Normalization constants `sqrt((2N+1)/(4 pi) (N-M)!/(N+M)!)` at index `N^2 + N + M`, `M >= 0`.
+pub fn solid_norms(nmax: usize) -> Vec<f64> {
+    let mut out = vec![0.0; (nmax + 1) * (nmax + 1)];
+    for n in 0..=nmax {
+        for m in 0..=n {
+            out[n * n + n + m] = ((2 * n + 1) as f64 / (4.0 * std::f64::consts::PI) * factorial(n - m) / factorial(n + m)).sqrt();
+        }
+    }
+    out
+}
+
 /// Regular solid harmonics `Phi^+_{NM}(x) = r^N Y_NM(x/r)` (orthonormal, Condon–Shortley) for
 /// all `N <= nmax`, `|M| <= N`, at index `N^2 + N + M`; by the standard recurrences in x, y, z.
 pub fn solid_regular(x: [f64; 3], nmax: usize) -> Vec<Complex64> {
     let mut out = vec![Complex64::new(0.0, 0.0); (nmax + 1) * (nmax + 1)];
+    solid_regular_into(x, nmax, &solid_norms(nmax), &mut out);
+    out
+}
+
+/// [`solid_regular`] into a caller's buffer with precomputed [`solid_norms`] (the hot path of
+/// the lattice sums).
+pub fn solid_regular_into(x: [f64; 3], nmax: usize, norms: &[f64], out: &mut [Complex64]) {
     let (z, r2) = (x[2], x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
     let xy = Complex64::new(x[0], x[1]);
     // Unnormalized P_N^M solid: p(M,M) = (-1)^M (2M-1)!! (x+iy)^M,
@@ -69,8 +87,7 @@ pub fn solid_regular(x: [f64; 3], nmax: usize) -> Vec<Complex64> {
                 p_prev = p_cur;
                 p_cur = next;
             }
-            let norm = ((2 * n + 1) as f64 / (4.0 * std::f64::consts::PI) * factorial(n - m) / factorial(n + m)).sqrt();
-            let v = p_cur * norm;
+            let v = p_cur * norms[n * n + n + m];
             out[n * n + n + m] = v;
             if m > 0 {
                 let sign = if m % 2 == 0 { 1.0 } else { -1.0 };
@@ -78,7 +95,6 @@ pub fn solid_regular(x: [f64; 3], nmax: usize) -> Vec<Complex64> {
             }
         }
     }
-    out
 }
 
 /// Irregular solid harmonics `Phi^-_{NM}(x) = r^(-N-1) Y_NM` from the regular ones.

@@ -17,12 +17,21 @@ use std::f64::consts::PI;
 use num_complex::Complex64;
 
 use super::basis::{block_size, index};
-use super::harmonics::{CgPlan, Kernels, double_factorial_odd, solid_regular};
+use super::harmonics::{CgPlan, Kernels, double_factorial_odd, solid_norms, solid_regular, solid_regular_into};
 
 /// Default relative tolerance of the lattice sums.
 pub const DEFAULT_TOLERANCE: f64 = 1e-10;
 
-/// One reciprocal lattice vector and its (box-only) weights for every kernel `(N, M)`.
+/// Splitting parameter in units of `sqrt(pi)/L_b`. The reciprocal sums of all pairs are one
+/// batch of matrix products ([`Ewald::reciprocal_table`]) and far cheaper per term than the
+/// real-space images of each pair, so the split leans towards reciprocal space: 1.6 cuts the
+/// images about four-fold for four times the wave vectors (measured with `csm bench solve
+/// --periodic`). The result does not depend on it (tested).
+pub const DEFAULT_SPLITTING: f64 = 1.6;
+
+/// One reciprocal lattice vector of the half space (its partner `-k` is folded in through
+/// `Phi^+_{NM}(-ik) = (-1)^N Phi^+_{NM}(ik)`: the pair contributes `w (e + (-1)^N conj e)`, i.e.
+/// `2 w cos(k.R)` for even N and `2i w sin(k.R)` for odd N), with its box-only weights.
 struct Wave {
     k: [f64; 3],
     harmonic: Vec<Complex64>,
@@ -38,13 +47,14 @@ pub struct Ewald {
     nmax: usize,
     waves: Vec<Wave>,
     plan: CgPlan,
+    norms: Vec<f64>,
 }
 
 impl Ewald {
     /// Sums accurate to `tolerance` (relative) for multipole order `order` in a cube of edge
     /// `box_length` (units of b).
     pub fn new(box_length: f64, order: usize, tolerance: f64) -> Self {
-        Self::with_splitting(box_length, order, tolerance, 1.0)
+        Self::with_splitting(box_length, order, tolerance, DEFAULT_SPLITTING)
     }
 
     /// As [`Ewald::new`] with the splitting parameter scaled by `factor` (the cutoffs follow,
@@ -61,7 +71,8 @@ impl Ewald {
         for a in -nk..=nk {
             for b in -nk..=nk {
                 for c in -nk..=nk {
-                    if a == 0 && b == 0 && c == 0 {
+                    // Half space: a > 0, or a = 0 and b > 0, or a = b = 0 and c > 0.
+                    if !(a > 0 || (a == 0 && (b > 0 || (b == 0 && c > 0)))) {
                         continue;
                     }
                     let k = [2.0 * PI * a as f64 / box_length, 2.0 * PI * b as f64 / box_length, 2.0 * PI * c as f64 / box_length];
@@ -93,17 +104,23 @@ impl Ewald {
                 }
             }
         }
-        Ewald { box_length, lambda, r_cut, k_cut, nmax, waves, plan: CgPlan::new(order) }
+        Ewald { box_length, lambda, r_cut, k_cut, nmax, waves, plan: CgPlan::new(order), norms: solid_norms(nmax) }
     }
 
-    /// Number of reciprocal vectors summed.
+    /// Number of reciprocal vectors summed (both halves of the space).
     pub fn wave_count(&self) -> usize {
-        self.waves.len()
+        2 * self.waves.len()
     }
 
     /// The periodic kernels at separation `r` (any representative), or the self kernels
     /// (`self_term`: `r` must be zero; the `n = 0` image is dropped).
     pub fn kernels(&self, r: [f64; 3], self_term: bool) -> Kernels {
+        self.kernels_with(r, self_term, None)
+    }
+
+    /// As [`Ewald::kernels`], with the reciprocal-space part taken from a precomputed table
+    /// (`Some((table, i, j))` for the pair `R_i - R_j`).
+    pub fn kernels_with(&self, r: [f64; 3], self_term: bool, table: Option<(&ReciprocalTable, usize, usize)>) -> Kernels {
         let lb = self.box_length;
         let nmax = self.nmax;
         let len = (nmax + 1) * (nmax + 1);
@@ -116,6 +133,7 @@ impl Ewald {
         let span = (self.r_cut / lb).ceil() as i64 + 1;
         let inv_fact: Vec<f64> = (0..=nmax).map(|nn| 1.0 / double_factorial_odd(nn as i64)).collect();
         let mut bn = vec![0.0; nmax + 1];
+        let mut phi = vec![Complex64::new(0.0, 0.0); len];
         for a in -span..=span {
             for b in -span..=span {
                 for c in -span..=span {
@@ -137,7 +155,7 @@ impl Ewald {
                         pw *= 2.0 * lam2;
                         bn[nn] = ((2 * nn - 1) as f64 * bn[nn - 1] + pw * gauss / (lam * PI.sqrt())) / d2;
                     }
-                    let phi = solid_regular(x, nmax);
+                    solid_regular_into(x, nmax, &self.norms, &mut phi);
                     let mut pw2 = 1.0; // (2 lambda^2)^(N-1)
                     for nn in 0..=nmax {
                         let f1 = bn[nn] * inv_fact[nn];
@@ -162,13 +180,13 @@ impl Ewald {
             }
         }
         // Reciprocal space.
-        for w in &self.waves {
-            let phase = w.k[0] * r[0] + w.k[1] * r[1] + w.k[2] * r[2];
-            let e = Complex64::from_polar(1.0, phase);
+        if let Some((t, i, j)) = table {
             for idx in 0..len {
-                harmonic[idx] += w.harmonic[idx] * e;
-                biharmonic[idx] += w.biharmonic[idx] * e;
+                harmonic[idx] += t.get(0, idx, i, j);
+                biharmonic[idx] += t.get(1, idx, i, j);
             }
+        } else {
+            self.add_reciprocal(r, &mut harmonic, &mut biharmonic);
         }
         // Zero-mean background of the N = 0 harmonic kernel (and its self limit).
         let y00 = 1.0 / (4.0 * PI).sqrt();
@@ -180,12 +198,85 @@ impl Ewald {
         Kernels { harmonic, biharmonic }
     }
 
+    /// The reciprocal sums of every kernel for every particle pair at once, as dense matrix
+    /// products: with `C_ik = cos(k.R_i)`, `S_ik = sin(k.R_i)` and the weights `w_k` of one
+    /// kernel, `sum_k 2 w_k cos(k.(R_i - R_j)) = 2 (C W C^T + S W S^T)_ij` (even N) and
+    /// `sum_k 2i w_k sin(k.(R_i - R_j)) = 2i (S W C^T - C W S^T)_ij` (odd N). Same numbers as the
+    /// pair-by-pair sum, at matrix-multiply speed.
+    pub fn reciprocal_table(&self, positions: &[[f64; 3]]) -> ReciprocalTable {
+        use faer::Mat;
+        let np = positions.len();
+        let nw = self.waves.len();
+        let len = (self.nmax + 1) * (self.nmax + 1);
+        let c = Mat::<f64>::from_fn(np, nw, |i, k| (self.waves[k].k[0] * positions[i][0] + self.waves[k].k[1] * positions[i][1] + self.waves[k].k[2] * positions[i][2]).cos());
+        let sn = Mat::<f64>::from_fn(np, nw, |i, k| (self.waves[k].k[0] * positions[i][0] + self.waves[k].k[1] * positions[i][1] + self.waves[k].k[2] * positions[i][2]).sin());
+        let mut data = vec![Complex64::new(0.0, 0.0); 2 * len * np * np];
+        for kind in 0..2usize {
+            for nn in 0..=self.nmax {
+                if kind == 1 && nn < 2 {
+                    continue;
+                }
+                for idx in nn * nn..(nn + 1) * (nn + 1) {
+                    let w = |k: usize| if kind == 0 { self.waves[k].harmonic[idx] } else { self.waves[k].biharmonic[idx] };
+                    let mut out = [Mat::<f64>::zeros(np, np), Mat::<f64>::zeros(np, np)];
+                    for (part, o) in out.iter_mut().enumerate() {
+                        let wk = |k: usize| 2.0 * if part == 0 { w(k).re } else { w(k).im };
+                        let cw = Mat::<f64>::from_fn(np, nw, |i, k| c[(i, k)] * wk(k));
+                        let sw = Mat::<f64>::from_fn(np, nw, |i, k| sn[(i, k)] * wk(k));
+                        *o = if nn % 2 == 0 { &cw * c.transpose() + &sw * sn.transpose() } else { &sw * c.transpose() - &cw * sn.transpose() };
+                    }
+                    for j in 0..np {
+                        for i in 0..np {
+                            let (re, im) = (out[0][(i, j)], out[1][(i, j)]);
+                            // even N: w (2 cos) -> re + i im; odd N: 2i w sin -> i (re + i im).
+                            data[((j * np + i) * 2 + kind) * len + idx] = if nn % 2 == 0 { Complex64::new(re, im) } else { Complex64::new(-im, re) };
+                        }
+                    }
+                }
+            }
+        }
+        ReciprocalTable { np, len, data }
+    }
+
+    fn add_reciprocal(&self, r: [f64; 3], harmonic: &mut [Complex64], biharmonic: &mut [Complex64]) {
+        let nmax = self.nmax;
+        for w in &self.waves {
+            let (sin, cos) = (w.k[0] * r[0] + w.k[1] * r[1] + w.k[2] * r[2]).sin_cos();
+            for nn in 0..=nmax {
+                let f = if nn % 2 == 0 { Complex64::new(2.0 * cos, 0.0) } else { Complex64::new(0.0, 2.0 * sin) };
+                for idx in nn * nn..(nn + 1) * (nn + 1) {
+                    harmonic[idx] += w.harmonic[idx] * f;
+                    biharmonic[idx] += w.biharmonic[idx] * f;
+                }
+            }
+        }
+    }
+
     /// `S^per(R)` (or `S^self` when `self_term`) in the complex basis, row-major.
     pub fn displacement(&self, r: [f64; 3], order: usize, self_term: bool) -> Vec<Complex64> {
+        self.displacement_with(r, order, self_term, None)
+    }
+
+    /// As [`Ewald::displacement`] with the reciprocal part from a [`ReciprocalTable`].
+    pub fn displacement_with(&self, r: [f64; 3], order: usize, self_term: bool, table: Option<(&ReciprocalTable, usize, usize)>) -> Vec<Complex64> {
         assert_eq!(order, self.plan.order, "Ewald sums were set up for another order");
-        let mut s = self.plan.apply(&self.kernels(r, self_term));
+        let mut s = self.plan.apply(&self.kernels_with(r, self_term, table));
         add_constants(&mut s, order, self.box_length.powi(3));
         s
+    }
+}
+
+/// Reciprocal-space kernel sums for every particle pair (see [`Ewald::reciprocal_table`]).
+pub struct ReciprocalTable {
+    np: usize,
+    len: usize,
+    data: Vec<Complex64>,
+}
+
+impl ReciprocalTable {
+    /// Laid out pair by pair, so one pair's kernels are contiguous.
+    fn get(&self, kind: usize, idx: usize, i: usize, j: usize) -> Complex64 {
+        self.data[((j * self.np + i) * 2 + kind) * self.len + idx]
     }
 }
 
@@ -287,6 +378,23 @@ mod tests {
         for &(a, c, re) in cases {
             let v = el(a, c);
             assert!(close(v, re, 0.0, 1e-11), "{a:?};{c:?}: {v} vs {re}");
+        }
+    }
+
+    #[test]
+    fn reciprocal_table_equals_the_pairwise_sum() {
+        let pos = [[0.1, 0.2, 0.3], [2.9, -1.1, 0.4], [4.4, 3.3, -2.0]];
+        let ew = Ewald::new(6.0, 3, 1e-12);
+        let t = ew.reciprocal_table(&pos);
+        for i in 0..3 {
+            for j in 0..3 {
+                let r = [0, 1, 2].map(|a| pos[i][a] - pos[j][a]);
+                let a = ew.kernels(r, i == j);
+                let b = ew.kernels_with(r, i == j, Some((&t, i, j)));
+                for (u, v) in a.harmonic.iter().zip(&b.harmonic).chain(a.biharmonic.iter().zip(&b.biharmonic)) {
+                    assert!((u - v).norm() <= 1e-13 * (1.0 + u.norm()), "{i},{j}: {u} vs {v}");
+                }
+            }
         }
     }
 

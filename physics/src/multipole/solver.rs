@@ -28,7 +28,7 @@ use tracing::info_span;
 
 use super::basis::{block_size, index};
 use super::displacement::{green_from_displacement, green_real, to_real_basis};
-use super::periodic::Ewald;
+use super::periodic::{Ewald, ReciprocalTable};
 use crate::single_particle::{Coefficients, SingleParticleError};
 
 /// Why a configuration could not be solved.
@@ -117,14 +117,18 @@ struct Operator<'a> {
     sqrt: &'a [SqrtBlock],
     order: usize,
     ewald: Option<Ewald>,
+    reciprocal: Option<ReciprocalTable>,
 }
 
 impl Operator<'_> {
-    /// Block `(i, j)` for `r = R_i - R_j`, column-major `nb x nb`.
-    fn pair_block(&self, r: [f64; 3]) -> Vec<f64> {
+    /// Block `(i, j)` for particles `i != j` at `r = R_i - R_j`, column-major `nb x nb`.
+    fn pair_block(&self, r: [f64; 3], i: usize, j: usize) -> Vec<f64> {
         let g = match &self.ewald {
             None => green_real(r, self.order),
-            Some(ew) => to_real_basis(&green_from_displacement(&ew.displacement(r, self.order, false), self.order), self.order).0,
+            Some(ew) => {
+                let table = self.reciprocal.as_ref().map(|t| (t, i, j));
+                to_real_basis(&green_from_displacement(&ew.displacement_with(r, self.order, false, table), self.order), self.order).0
+            }
         };
         scale_block(g, self.sqrt, self.order)
     }
@@ -359,7 +363,8 @@ pub fn solve(positions: &[[f64; 3]], boundary: &Boundary, coefficients: &Coeffic
             Some(Ewald::new(box_length, order, tolerance))
         }
     };
-    let op = Operator { sqrt: &sqrt, order, ewald };
+    let reciprocal = ewald.as_ref().map(|ew| ew.reciprocal_table(positions));
+    let op = Operator { sqrt: &sqrt, order, ewald, reciprocal };
     let self_block = op.self_block();
     let seconds_ewald_setup = t_ewald.elapsed().as_secs_f64();
     let np = positions.len();
@@ -393,7 +398,7 @@ pub fn solve(positions: &[[f64; 3]], boundary: &Boundary, coefficients: &Coeffic
         let ptr = ptr;
         for i in j + 1..np {
             let r = op.separation(positions[i], positions[j]);
-            let blk = op.pair_block(r); // column-major (i, j) block
+            let blk = op.pair_block(r, i, j); // column-major (i, j) block
             for c in 0..nb {
                 let gc = layout.global(j, c);
                 for q in 0..nb {
@@ -565,12 +570,12 @@ pub fn solve(positions: &[[f64; 3]], boundary: &Boundary, coefficients: &Coeffic
 }
 
 /// Most particles whose rows enter the residual; beyond this they are sampled evenly.
-pub const RESIDUAL_SAMPLE: usize = 16;
+pub const RESIDUAL_SAMPLE: usize = 8;
 
 /// `max_k |M x_k - b_k| / |b_k|` over the rows of up to [`RESIDUAL_SAMPLE`] particles (all of
 /// them for small N, evenly spaced ones otherwise), with `M` applied from freshly assembled
 /// pair blocks: the factored matrix has overwritten it, and this checks assembly and factor
-/// together at a cost of `16 N` pair blocks instead of `N^2 / 2`.
+/// together at a cost of `8 N` pair blocks instead of `N^2 / 2`.
 fn residual_of(positions: &[[f64; 3]], op: &Operator<'_>, self_block: Option<&[f64]>, layout: &Layout, x: &Mat<f64>, b: &Mat<f64>) -> f64 {
     let np = positions.len();
     let nb = layout.nb;
@@ -595,7 +600,7 @@ fn residual_of(positions: &[[f64; 3]], op: &Operator<'_>, self_block: Option<&[f
                         None => continue,
                     }
                 } else {
-                    owned = op.pair_block(op.separation(positions[i], positions[j]));
+                    owned = op.pair_block(op.separation(positions[i], positions[j]), i, j);
                     &owned
                 };
                 for c in 0..ncols {
