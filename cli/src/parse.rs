@@ -33,6 +33,12 @@ pub fn positive(s: &str) -> Result<f64, String> {
     if v > 0.0 { Ok(v) } else { Err(format!("must be > 0, got {v}")) }
 }
 
+/// A relative tolerance of the Ewald sums, in [1e-16, 1e-2].
+pub fn tolerance(s: &str) -> Result<f64, String> {
+    let v = number(s)?;
+    if (1e-16..=1e-2).contains(&v) { Ok(v) } else { Err(format!("must lie in [1e-16, 1e-2], got {v}")) }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

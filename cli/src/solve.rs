@@ -6,7 +6,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use csm_physics::CoreShell;
 use csm_physics::multipole::pair::virial;
-use csm_physics::multipole::solver::{MAX_ORDER, solve_unbounded};
+use csm_physics::multipole::solver::{Boundary, MAX_ORDER, solve};
 use csm_shared::solve::{SolveReport, VirialReport};
 
 use crate::parse;
@@ -31,24 +31,25 @@ pub struct SolveArgs {
     /// Include the 6N x 6N mobility matrix in the JSON.
     #[arg(long)]
     matrix: bool,
+    /// Relative tolerance of the Ewald sums (periodic files).
+    #[arg(long, value_parser = parse::tolerance, default_value_t = csm_physics::multipole::periodic::DEFAULT_TOLERANCE)]
+    tolerance: f64,
 }
 
 pub fn run_solve(args: SolveArgs) -> Result<()> {
     let config = csm_configs::io::read_config(&args.config)?;
-    if config.is_periodic() {
-        bail!(
-            "{}: periodic configurations (L = {} > 0) need the Ewald-summed periodic solver, which is not available yet; use L = 0 for unbounded fluid",
-            args.config.display(),
-            config.box_length
-        );
-    }
+    let boundary = if config.is_periodic() {
+        Boundary::Periodic { box_length: config.box_length, tolerance: args.tolerance }
+    } else {
+        Boundary::Unbounded
+    };
     let order = args.order as usize;
     let particle = CoreShell::new(args.gamma, args.y)?;
     if args.gamma == 0.0 && args.y == 0.0 {
         bail!("gamma = 0 and y = 0 is a hydrodynamically invisible particle: there is no friction to solve for");
     }
     let coefficients = particle.coefficients(order.max(2))?;
-    let sol = solve_unbounded(&config.positions, &coefficients, order).context("solving the configuration")?;
+    let sol = solve(&config.positions, &boundary, &coefficients, order).context("solving the configuration")?;
     let np = sol.n_particles;
     let nr = 6 * np;
     let (mu0t, mu0r) = (coefficients.d0t_ratio(), coefficients.d0r_ratio());
@@ -63,6 +64,7 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
         }
     }
     let norm = 3.0 * np as f64;
+    let phi = config.volume_fraction();
     let report = SolveReport {
         code_version: csm_shared::CODE_VERSION.to_string(),
         config: args.config.display().to_string(),
@@ -71,10 +73,13 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
         gamma: args.gamma,
         y: args.y,
         order,
-        self_translational: st / norm / mu0t,
-        self_rotational: sr / norm / mu0r,
-        collective_translational: ct / norm / mu0t,
+        phi,
+        dt: st / norm / mu0t,
+        dr: sr / norm / mu0r,
+        k: ct / norm / mu0t,
+        eta: phi.and_then(|phi| sol.viscosity_per_particle.map(|nu| 1.0 + 2.5 * phi * nu)),
         viscosity_per_particle: sol.viscosity_per_particle,
+        ewald_tolerance: config.is_periodic().then_some(args.tolerance),
         residual: sol.residual,
         condition_estimate: sol.condition_estimate,
         seconds_assembly: sol.seconds_assembly,
@@ -85,10 +90,17 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
-        println!("{}: N = {np}, unbounded fluid, gamma = {}, y = {}, L = {order}", report.config, report.gamma, report.y);
-        println!("  self translational mobility / mu0   = {:.10}", report.self_translational);
-        println!("  self rotational mobility / mu0r     = {:.10}", report.self_rotational);
-        println!("  collective translational / mu0      = {:.10}", report.collective_translational);
+        let place = match phi {
+            Some(phi) => format!("periodic cube L = {} (phi = {phi:.4})", config.box_length),
+            None => "unbounded fluid".to_string(),
+        };
+        println!("{}: N = {np}, {place}, gamma = {}, y = {}, L = {order}", report.config, report.gamma, report.y);
+        println!("  Dt/D0t = {:.10}", report.dt);
+        println!("  Dr/D0r = {:.10}", report.dr);
+        println!("  K      = {:.10}", report.k);
+        if let Some(eta) = report.eta {
+            println!("  eta_inf/eta0 = {eta:.10}");
+        }
         if let Some(nu) = report.viscosity_per_particle {
             println!("  stresslet viscosity per particle nu = {nu:.10}");
         }

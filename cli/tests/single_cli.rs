@@ -110,11 +110,12 @@ fn solve_reads_a_configuration_and_reports_observables() {
 
     let overlap = dir.join("overlap.txt");
     std::fs::write(&overlap, "2 0\n0 0 0\n0 0 1.5\n").unwrap();
-    let periodic = dir.join("periodic.txt");
-    std::fs::write(&periodic, "1 10\n1 1 1\n").unwrap();
+    let tiny_box = dir.join("tiny.txt");
+    std::fs::write(&tiny_box, "1 1.5\n0.5 0.5 0.5\n").unwrap();
     let bad: &[(&[&str], &str)] = &[
         (&["solve", "--config", overlap.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "2"], "overlap"),
-        (&["solve", "--config", periodic.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "2"], "periodic"),
+        (&["solve", "--config", tiny_box.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "2"], "tiny.txt"),
+        (&["solve", "--config", good.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "2", "--tolerance", "0.5"], "tolerance"),
         (&["solve", "--config", "/nonexistent/file", "--gamma", "1", "--y", "inf", "--order", "2"], "/nonexistent/file"),
         (&["solve", "--config", good.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "0"], "--order"),
         (&["solve", "--config", good.to_str().unwrap(), "--gamma", "2", "--y", "inf", "--order", "2"], "--gamma"),
@@ -125,5 +126,18 @@ fn solve_reads_a_configuration_and_reports_observables() {
         assert!(out.is_empty());
         assert!(err.to_lowercase().contains(&needle.to_lowercase()), "{args:?}: {err}");
     }
+    // A periodic file: one sphere per cell of the simple cubic array at phi = 0.125, whose
+    // mobility at L = 10 is 1/4.291589 (green-operator.md 8.5; Zick & Homsy 4.292).
+    let cell = (4.0 * std::f64::consts::PI / (3.0 * 0.125f64)).cbrt();
+    let lattice = dir.join("lattice.txt");
+    std::fs::write(&lattice, format!("1 {cell}\n0 0 0\n")).unwrap();
+    let (code, out, err) = csm(&["solve", "--config", lattice.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "10", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    for key in ["Dt", "Dr", "K", "eta", "residual"] {
+        assert!(v[key].as_f64().is_some(), "{key} missing: {out}");
+    }
+    assert!((v["Dt"].as_f64().unwrap() - 0.2330139149).abs() < 1e-9);
+    assert_eq!(v["Dt"], v["K"]); // one particle per cell: self = collective
     std::fs::remove_dir_all(&dir).ok();
 }

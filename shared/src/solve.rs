@@ -16,20 +16,30 @@ pub struct SolveReport {
     pub y: f64,
     /// Multipole order L.
     pub order: usize,
-    /// `(1/3N) sum_i tr mu_ii^tt / mu0`: self translational mobility relative to the isolated
-    /// particle (the configuration's Dt/D0t).
-    pub self_translational: f64,
-    /// `(1/3N) sum_i tr mu_ii^rr / mu0r` (Dr/D0r).
-    pub self_rotational: f64,
-    /// `(1/3N) sum_ij tr mu_ij^tt / mu0`: mean velocity under equal forces, relative to the
-    /// isolated particle (in unbounded fluid, no backflow).
-    pub collective_translational: f64,
+    /// Volume fraction `4 pi N / (3 L^3)` of the periodic cube; null in unbounded fluid.
+    pub phi: Option<f64>,
+    /// `Dt/D0t = (1/3N) sum_i tr mu_ii^tt / mu0`: self translational mobility relative to the
+    /// isolated particle (physics.md 2).
+    #[serde(rename = "Dt")]
+    pub dt: f64,
+    /// `Dr/D0r = (1/3N) sum_i tr mu_ii^rr / mu0r`.
+    #[serde(rename = "Dr")]
+    pub dr: f64,
+    /// `K = (1/3N) sum_ij tr mu_ij^tt / mu0`: mean velocity under equal forces relative to the
+    /// isolated particle; in a periodic cube in the zero-volume-flux frame (sedimentation
+    /// coefficient), in unbounded fluid the cluster's collective mobility.
+    #[serde(rename = "K")]
+    pub k: f64,
+    /// `eta_inf/eta0 = 1 + (5/2) phi nu` (periodic only; null at L = 1, which has no stresslet).
+    pub eta: Option<f64>,
     /// `nu`: total stresslet response per particle, 1 for an isolated hard sphere (null at L = 1).
     pub viscosity_per_particle: Option<f64>,
     /// `|M x - b| / |b|` of the strain solves.
     pub residual: f64,
     /// Lower bound on the condition number of the multipole matrix.
     pub condition_estimate: f64,
+    /// Relative tolerance of the Ewald sums (periodic only).
+    pub ewald_tolerance: Option<f64>,
     pub seconds_assembly: f64,
     pub seconds_factor: f64,
     pub seconds_projection: f64,
