@@ -7,6 +7,7 @@ mod configs_cmd;
 mod parse;
 mod single;
 mod solve;
+mod study;
 
 use clap::{Parser, Subcommand};
 
@@ -29,6 +30,8 @@ enum Command {
     Solve(solve::SolveArgs),
     /// Two-body virial coefficients lambda_t, lambda_r, lambda_K from high-order pair solves.
     Virial(solve::VirialArgs),
+    /// Finite-size study: Dt, K, Dr, eta at several N and the fit in N^(-1/3).
+    FiniteSize(study::FiniteSizeArgs),
     /// Benchmarks: print timings (never asserted).
     Bench(bench::BenchArgs),
 }
@@ -41,6 +44,7 @@ fn main() {
         Command::Structure(args) => configs_cmd::run_structure(args),
         Command::Solve(args) => solve::run_solve(args),
         Command::Virial(args) => solve::run_virial(args),
+        Command::FiniteSize(args) => study::run(args),
         Command::Bench(args) => bench::run(args),
     };
     if let Err(err) = result {

@@ -106,3 +106,49 @@ fn periodic_mobility_is_symmetric_positive_definite_at_phi_045() {
         assert!(sol.residual < 1e-10);
     }
 }
+
+/// Dilute random hard-sphere suspensions reproduce the solver's own two-body virial slopes
+/// (issue: "within statistical error"). phi = 0.05, N = 64, 24 equilibrium configurations,
+/// L = 2; Dt and K corrected for the periodic images by the Ladd-type law
+/// `X(inf) = X(N) + 1.7601 (phi/N)^(1/3) (eta0/eta_inf) [x S(0) for K]` (verified separately by
+/// `csm finite-size`), then compared with `1 + lambda phi + c2 phi^2`, with lambda from our
+/// pair integrals at the same L and c2 the literature second virial coefficients (0.88 for Dt,
+/// 21.918 for K; validation-data.md 3.1), which at phi = 0.05 are 0.002 and 0.055.
+#[test]
+fn dilute_suspensions_reproduce_the_virial_slopes() {
+    let (phi, n, count, order) = (0.05, 64usize, 24u64, 2usize);
+    let c = hs(order);
+    let v = csm_physics::multipole::pair::virial(&c, order, 6).unwrap();
+    let (mut dt, mut kk, mut eta) = (vec![], vec![], vec![]);
+    for index in 0..count {
+        let g = csm_configs::generate(11, index, n, phi).unwrap();
+        let boundary = Boundary::Periodic { box_length: g.config.box_length, tolerance: 1e-10 };
+        let sol = solve(&g.config.positions, &boundary, &c, order).unwrap();
+        let (mut st, mut ct) = (0.0, 0.0);
+        for i in 0..n {
+            for a in 0..3 {
+                st += sol.mobility_at(6 * i + a, 6 * i + a);
+                for j in 0..n {
+                    ct += sol.mobility_at(6 * i + a, 6 * j + a);
+                }
+            }
+        }
+        dt.push(st / (3.0 * n as f64));
+        kk.push(ct / (3.0 * n as f64));
+        eta.push(1.0 + 2.5 * phi * sol.viscosity_per_particle.unwrap());
+    }
+    let mean_se = |x: &[f64]| {
+        let m = x.iter().sum::<f64>() / x.len() as f64;
+        let var = x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (x.len() - 1) as f64;
+        (m, (var / x.len() as f64).sqrt())
+    };
+    let ((d, sd), (k, sk), (e, _)) = (mean_se(&dt), mean_se(&kk), mean_se(&eta));
+    let s0 = (1.0 - phi).powi(4) / ((1.0 + 2.0 * phi).powi(2) + phi.powi(3) * (phi - 4.0));
+    let corr = 1.7601 * (phi / n as f64).cbrt() / e;
+    let (d_inf, k_inf) = (d + corr, k + corr * s0);
+    let (d_want, k_want) = (1.0 + v.lambda_t * phi + 0.88 * phi * phi, 1.0 + v.lambda_k * phi + 21.918 * phi * phi);
+    println!("phi = {phi}, N = {n}, L = {order}: Dt(inf) = {d_inf:.4} ± {sd:.4} vs {d_want:.4}; K(inf) = {k_inf:.4} ± {sk:.4} vs {k_want:.4} (lambda_t = {:.4}, lambda_K = {:.4})", v.lambda_t, v.lambda_k);
+    // 3 sigma, plus 0.002 for the finite-size law and the phi^2 coefficient's truncation at L = 2.
+    assert!((d_inf - d_want).abs() < 3.0 * sd + 0.002, "Dt");
+    assert!((k_inf - k_want).abs() < 3.0 * sk + 0.01, "K");
+}

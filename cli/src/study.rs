@@ -1,0 +1,105 @@
+//! `csm finite-size`: averages over equilibrium configurations at several N and the fit of
+//! Dt and K in N^(-1/3), against the Ladd-type prediction (physics.md 2).
+
+use anyhow::Result;
+use clap::Args;
+use csm_physics::CoreShell;
+use csm_physics::multipole::solver::{Boundary, solve};
+
+use crate::parse;
+
+#[derive(Args, Debug)]
+pub struct FiniteSizeArgs {
+    #[arg(long, value_parser = parse::unit_interval, default_value_t = 1.0)]
+    gamma: f64,
+    #[arg(long, value_parser = parse::non_negative_or_inf, default_value = "inf")]
+    y: f64,
+    #[arg(long, default_value_t = 0.25)]
+    phi: f64,
+    /// Particle counts.
+    #[arg(long, value_delimiter = ',', default_value = "27,64,125,256")]
+    n: Vec<usize>,
+    /// Configurations per particle count (one value, or one per N).
+    #[arg(long, value_delimiter = ',', default_value = "16,8,4,2")]
+    configs: Vec<usize>,
+    #[arg(long, default_value_t = 2)]
+    order: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+/// Mean and standard error of the mean.
+fn mean_se(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    if v.len() < 2 {
+        return (m, f64::NAN);
+    }
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+    (m, (var / n).sqrt())
+}
+
+/// Weighted least-squares line `a + b x` with standard errors of a and b.
+fn fit_line(x: &[f64], y: &[f64], se: &[f64]) -> (f64, f64, f64, f64) {
+    let w: Vec<f64> = se.iter().map(|s| 1.0 / (s * s).max(1e-30)).collect();
+    let sw: f64 = w.iter().sum();
+    let sx: f64 = w.iter().zip(x).map(|(w, x)| w * x).sum();
+    let sy: f64 = w.iter().zip(y).map(|(w, y)| w * y).sum();
+    let sxx: f64 = w.iter().zip(x).map(|(w, x)| w * x * x).sum();
+    let sxy: f64 = w.iter().zip(x.iter().zip(y)).map(|(w, (x, y))| w * x * y).sum();
+    let det = sw * sxx - sx * sx;
+    let b = (sw * sxy - sx * sy) / det;
+    let a = (sxx * sy - sx * sxy) / det;
+    (a, (sxx / det).sqrt(), b, (sw / det).sqrt())
+}
+
+pub fn run(args: FiniteSizeArgs) -> Result<()> {
+    let c = CoreShell::new(args.gamma, args.y)?.coefficients(args.order.max(2))?;
+    let (mu0t, mu0r) = (c.d0t_ratio(), c.d0r_ratio());
+    println!("finite-size study: gamma = {}, y = {}, phi = {}, L = {}, seed {}", args.gamma, args.y, args.phi, args.order, args.seed);
+    println!("{:>5} {:>4} {:>22} {:>22} {:>22} {:>22} {:>8}", "N", "cfg", "Dt", "K", "Dr", "eta", "s/cfg");
+    let mut rows = Vec::new();
+    for (k, &n) in args.n.iter().enumerate() {
+        let count = *args.configs.get(k).or(args.configs.last()).unwrap_or(&1);
+        let (mut dt, mut kk, mut dr, mut eta) = (vec![], vec![], vec![], vec![]);
+        let t = std::time::Instant::now();
+        for index in 0..count as u64 {
+            let g = csm_configs::generate(args.seed, index, n, args.phi)?;
+            let boundary = Boundary::Periodic { box_length: g.config.box_length, tolerance: 1e-10 };
+            let sol = solve(&g.config.positions, &boundary, &c, args.order)?;
+            let (mut st, mut sr, mut ct) = (0.0, 0.0, 0.0);
+            for i in 0..n {
+                for a in 0..3 {
+                    st += sol.mobility_at(6 * i + a, 6 * i + a);
+                    sr += sol.mobility_at(6 * i + 3 + a, 6 * i + 3 + a);
+                    for j in 0..n {
+                        ct += sol.mobility_at(6 * i + a, 6 * j + a);
+                    }
+                }
+            }
+            let norm = 3.0 * n as f64;
+            dt.push(st / norm / mu0t);
+            dr.push(sr / norm / mu0r);
+            kk.push(ct / norm / mu0t);
+            eta.push(1.0 + 2.5 * args.phi * sol.viscosity_per_particle.unwrap_or(f64::NAN));
+        }
+        let per = t.elapsed().as_secs_f64() / count as f64;
+        let (a, b, cc, d) = (mean_se(&dt), mean_se(&kk), mean_se(&dr), mean_se(&eta));
+        println!("{n:>5} {count:>4} {:>13.6} ± {:>6.4} {:>13.6} ± {:>6.4} {:>13.6} ± {:>6.4} {:>13.6} ± {:>6.4} {per:>8.2}", a.0, a.1, b.0, b.1, cc.0, cc.1, d.0, d.1);
+        rows.push((n, a, b, d));
+    }
+    if rows.len() >= 2 {
+        let x: Vec<f64> = rows.iter().map(|r| (r.0 as f64).powf(-1.0 / 3.0)).collect();
+        let eta_inf = rows.last().map(|r| r.3.0).unwrap_or(1.0);
+        let s0 = (1.0 - args.phi).powi(4) / ((1.0 + 2.0 * args.phi).powi(2) + args.phi.powi(3) * (args.phi - 4.0));
+        // Ladd: X(N) = X(inf) - 1.7601 (phi/N)^(1/3) (eta0/eta_inf) (D0t_hs/D0t) [x S(0) for K].
+        let pred_dt = -1.7601 * args.phi.cbrt() / eta_inf * c.orders[0].normalized().a_l0;
+        for (name, idx, pred) in [("Dt", 0usize, pred_dt), ("K", 1, pred_dt * s0)] {
+            let y: Vec<f64> = rows.iter().map(|r| if idx == 0 { r.1.0 } else { r.2.0 }).collect();
+            let se: Vec<f64> = rows.iter().map(|r| if idx == 0 { r.1.1 } else { r.2.1 }).collect();
+            let (a, sa, b, sb) = fit_line(&x, &y, &se);
+            println!("{name}: fit {name}(N) = {a:.5}(±{sa:.5}) + {b:.5}(±{sb:.5}) N^(-1/3); Ladd slope {pred:.5} (eta_inf = {eta_inf:.4}, S(0)_CS = {s0:.5}); {name}(inf) = {a:.5} ± {sa:.5}");
+        }
+    }
+    Ok(())
+}
