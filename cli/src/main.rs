@@ -1,6 +1,6 @@
 //! `csm`: the one user-facing binary. Each subcommand lives in its own module; `main` only
-//! parses arguments and maps errors to exit codes (a message on stderr, exit status 2 for
-//! bad input, 1 for everything else).
+//! parses arguments and maps errors to exit codes: clap's usage errors (an argument out of
+//! range, unparsable, missing) exit 2, every other error prints `error: ...` and exits 1.
 
 mod bench;
 mod configs_cmd;
@@ -26,7 +26,7 @@ enum Command {
     Configs(configs_cmd::ConfigsArgs),
     /// Measure g(r) and S(k) of a set of configuration files.
     Structure(configs_cmd::StructureArgs),
-    /// Solve one configuration by the force multipole method (unbounded fluid for now).
+    /// Solve one configuration file by the force multipole method (unbounded or periodic).
     Solve(solve::SolveArgs),
     /// Two-body virial coefficients lambda_t, lambda_r, lambda_K from high-order pair solves.
     Virial(solve::VirialArgs),
