@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use csm_physics::CoreShell;
+use csm_physics::multipole::observables::transport;
 use csm_physics::multipole::pair::virial;
 use csm_physics::multipole::solver::{Boundary, MAX_ORDER, solve};
 use csm_shared::solve::{SolveReport, VirialReport};
@@ -52,19 +53,8 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
     let sol = solve(&config.positions, &boundary, &coefficients, order).context("solving the configuration")?;
     let np = sol.n_particles;
     let nr = 6 * np;
-    let (mu0t, mu0r) = (coefficients.d0t_ratio(), coefficients.d0r_ratio());
-    let (mut st, mut sr, mut ct) = (0.0, 0.0, 0.0);
-    for i in 0..np {
-        for k in 0..3 {
-            st += sol.mobility_at(6 * i + k, 6 * i + k);
-            sr += sol.mobility_at(6 * i + 3 + k, 6 * i + 3 + k);
-            for j in 0..np {
-                ct += sol.mobility_at(6 * i + k, 6 * j + k);
-            }
-        }
-    }
-    let norm = 3.0 * np as f64;
     let phi = config.volume_fraction();
+    let t = transport(&sol, &coefficients, phi);
     let report = SolveReport {
         code_version: csm_shared::CODE_VERSION.to_string(),
         config: args.config.display().to_string(),
@@ -74,10 +64,10 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
         y: args.y,
         order,
         phi,
-        dt: st / norm / mu0t,
-        dr: sr / norm / mu0r,
-        k: ct / norm / mu0t,
-        eta: phi.and_then(|phi| sol.viscosity_per_particle.map(|nu| 1.0 + 2.5 * phi * nu)),
+        dt: t.dt,
+        dr: t.dr,
+        k: t.k,
+        eta: t.eta,
         viscosity_per_particle: sol.viscosity_per_particle,
         ewald_tolerance: config.is_periodic().then_some(args.tolerance),
         residual: sol.residual,

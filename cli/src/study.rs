@@ -4,6 +4,7 @@
 use anyhow::Result;
 use clap::Args;
 use csm_physics::CoreShell;
+use csm_physics::multipole::observables::transport;
 use csm_physics::multipole::solver::{Boundary, solve};
 
 use crate::parse;
@@ -55,7 +56,6 @@ fn fit_line(x: &[f64], y: &[f64], se: &[f64]) -> (f64, f64, f64, f64) {
 
 pub fn run(args: FiniteSizeArgs) -> Result<()> {
     let c = CoreShell::new(args.gamma, args.y)?.coefficients(args.order.max(2))?;
-    let (mu0t, mu0r) = (c.d0t_ratio(), c.d0r_ratio());
     println!("finite-size study: gamma = {}, y = {}, phi = {}, L = {}, seed {}", args.gamma, args.y, args.phi, args.order, args.seed);
     println!("{:>5} {:>4} {:>22} {:>22} {:>22} {:>22} {:>8}", "N", "cfg", "Dt", "K", "Dr", "eta", "s/cfg");
     let mut rows = Vec::new();
@@ -67,21 +67,11 @@ pub fn run(args: FiniteSizeArgs) -> Result<()> {
             let g = csm_configs::generate(args.seed, index, n, args.phi)?;
             let boundary = Boundary::Periodic { box_length: g.config.box_length, tolerance: 1e-10 };
             let sol = solve(&g.config.positions, &boundary, &c, args.order)?;
-            let (mut st, mut sr, mut ct) = (0.0, 0.0, 0.0);
-            for i in 0..n {
-                for a in 0..3 {
-                    st += sol.mobility_at(6 * i + a, 6 * i + a);
-                    sr += sol.mobility_at(6 * i + 3 + a, 6 * i + 3 + a);
-                    for j in 0..n {
-                        ct += sol.mobility_at(6 * i + a, 6 * j + a);
-                    }
-                }
-            }
-            let norm = 3.0 * n as f64;
-            dt.push(st / norm / mu0t);
-            dr.push(sr / norm / mu0r);
-            kk.push(ct / norm / mu0t);
-            eta.push(1.0 + 2.5 * args.phi * sol.viscosity_per_particle.unwrap_or(f64::NAN));
+            let tr = transport(&sol, &c, Some(args.phi));
+            dt.push(tr.dt);
+            dr.push(tr.dr);
+            kk.push(tr.k);
+            eta.push(tr.eta.unwrap_or(f64::NAN));
         }
         let per = t.elapsed().as_secs_f64() / count as f64;
         let (a, b, cc, d) = (mean_se(&dt), mean_se(&kk), mean_se(&dr), mean_se(&eta));

@@ -18,5 +18,6 @@ pub mod pair;
 pub mod periodic;
 pub mod displacement;
 pub mod harmonics;
+pub mod observables;
 pub mod solver;
 pub mod wigner;

@@ -173,27 +173,28 @@ fn scale_block(g: Vec<f64>, s: &[SqrtBlock], order: usize) -> Vec<f64> {
 /// Checks positions: finite, and no pair closer than contact (minus a rounding tolerance),
 /// with the minimum image in a periodic cube (which must be at least 2 wide).
 pub fn check_positions_in(positions: &[[f64; 3]], boundary: &Boundary) -> Result<(), SolveError> {
-    let Boundary::Periodic { box_length, .. } = *boundary else {
-        return check_positions(positions);
+    let box_length = match *boundary {
+        Boundary::Unbounded => None,
+        Boundary::Periodic { box_length, .. } => {
+            if !(box_length.is_finite() && box_length >= 2.0 - OVERLAP_TOLERANCE) {
+                return Err(SolveError::BadBox(box_length));
+            }
+            Some(box_length)
+        }
     };
-    if !(box_length.is_finite() && box_length >= 2.0 - OVERLAP_TOLERANCE) {
-        return Err(SolveError::BadBox(box_length));
-    }
     if positions.is_empty() {
         return Err(SolveError::Empty);
     }
-    for (i, p) in positions.iter().enumerate() {
-        if p.iter().any(|v| !v.is_finite()) {
-            return Err(SolveError::NonFinitePosition(i));
-        }
+    if let Some(i) = positions.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
+        return Err(SolveError::NonFinitePosition(i));
     }
     for i in 0..positions.len() {
         for j in 0..i {
-            let d = [0, 1, 2].map(|a| {
-                let v = positions[i][a] - positions[j][a];
-                v - box_length * (v / box_length).round()
-            });
-            let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            let mut d = [0, 1, 2].map(|a| positions[i][a] - positions[j][a]);
+            if let Some(lb) = box_length {
+                d = d.map(|v| v - lb * (v / lb).round());
+            }
+            let dist = distance(d, [0.0; 3]);
             if dist < 2.0 - OVERLAP_TOLERANCE {
                 return Err(SolveError::Overlap { i: j, j: i, distance: dist });
             }
@@ -202,25 +203,9 @@ pub fn check_positions_in(positions: &[[f64; 3]], boundary: &Boundary) -> Result
     Ok(())
 }
 
-/// Checks positions: finite, and no pair closer than contact (minus a rounding tolerance).
+/// Checks positions in unbounded fluid: finite, no pair closer than contact.
 pub fn check_positions(positions: &[[f64; 3]]) -> Result<(), SolveError> {
-    if positions.is_empty() {
-        return Err(SolveError::Empty);
-    }
-    for (i, p) in positions.iter().enumerate() {
-        if p.iter().any(|v| !v.is_finite()) {
-            return Err(SolveError::NonFinitePosition(i));
-        }
-    }
-    for i in 0..positions.len() {
-        for j in 0..i {
-            let d = distance(positions[i], positions[j]);
-            if d < 2.0 - OVERLAP_TOLERANCE {
-                return Err(SolveError::Overlap { i: j, j: i, distance: d });
-            }
-        }
-    }
-    Ok(())
+    check_positions_in(positions, &Boundary::Unbounded)
 }
 
 fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
