@@ -4,6 +4,7 @@
 use anyhow::Result;
 use clap::Args;
 use csm_physics::CoreShell;
+use csm_physics::extrapolation::{Stats, carnahan_starling_s0, finite_size_correction};
 use csm_physics::multipole::observables::transport;
 use csm_physics::multipole::solver::{Boundary, solve};
 
@@ -29,15 +30,10 @@ pub struct FiniteSizeArgs {
     seed: u64,
 }
 
-/// Mean and standard error of the mean.
+/// Mean and standard error of the mean (NaN below two values).
 fn mean_se(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    if v.len() < 2 {
-        return (m, f64::NAN);
-    }
-    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
-    (m, (var / n).sqrt())
+    let s = Stats::from_values(v);
+    (s.mean, s.standard_error().unwrap_or(f64::NAN))
 }
 
 /// Weighted least-squares line `a + b x` with standard errors of a and b.
@@ -81,9 +77,10 @@ pub fn run(args: FiniteSizeArgs) -> Result<()> {
     if rows.len() >= 2 {
         let x: Vec<f64> = rows.iter().map(|r| (r.0 as f64).powf(-1.0 / 3.0)).collect();
         let eta_inf = rows.last().map(|r| r.3.0).unwrap_or(1.0);
-        let s0 = (1.0 - args.phi).powi(4) / ((1.0 + 2.0 * args.phi).powi(2) + args.phi.powi(3) * (args.phi - 4.0));
-        // Ladd: X(N) = X(inf) - 1.7601 (phi/N)^(1/3) (eta0/eta_inf) (D0t_hs/D0t) [x S(0) for K].
-        let pred_dt = -1.7601 * args.phi.cbrt() / eta_inf * c.orders[0].normalized().a_l0;
+        let s0 = carnahan_starling_s0(args.phi);
+        // Ladd: X(N) = X(inf) - 1.7601 (phi/N)^(1/3) (eta0/eta_inf) (D0t_hs/D0t) [x S(0) for K];
+        // the slope in N^(-1/3) is the correction at N = 1.
+        let pred_dt = -finite_size_correction(args.phi, 1, eta_inf, c.orders[0].normalized().a_l0);
         for (name, idx, pred) in [("Dt", 0usize, pred_dt), ("K", 1, pred_dt * s0)] {
             let y: Vec<f64> = rows.iter().map(|r| if idx == 0 { r.1.0 } else { r.2.0 }).collect();
             let se: Vec<f64> = rows.iter().map(|r| if idx == 0 { r.1.1 } else { r.2.1 }).collect();

@@ -10,6 +10,7 @@
 //! [`real`] and [`bessel`] are the numerical substrate of the single-particle layer.
 
 pub mod bessel;
+pub mod extrapolation;
 pub mod lubrication;
 pub mod multipole;
 pub mod real;

@@ -143,8 +143,8 @@ fn dilute_suspensions_reproduce_the_virial_slopes() {
         (m, (var / x.len() as f64).sqrt())
     };
     let ((d, sd), (k, sk), (e, _)) = (mean_se(&dt), mean_se(&kk), mean_se(&eta));
-    let s0 = (1.0 - phi).powi(4) / ((1.0 + 2.0 * phi).powi(2) + phi.powi(3) * (phi - 4.0));
-    let corr = 1.7601 * (phi / n as f64).cbrt() / e;
+    let s0 = csm_physics::extrapolation::carnahan_starling_s0(phi);
+    let corr = csm_physics::extrapolation::finite_size_correction(phi, n, e, 1.0);
     let (d_inf, k_inf) = (d + corr, k + corr * s0);
     let (d_want, k_want) = (1.0 + v.lambda_t * phi + 0.88 * phi * phi, 1.0 + v.lambda_k * phi + 21.918 * phi * phi);
     println!("phi = {phi}, N = {n}, L = {order}: Dt(inf) = {d_inf:.4} ± {sd:.4} vs {d_want:.4}; K(inf) = {k_inf:.4} ± {sk:.4} vs {k_want:.4} (lambda_t = {:.4}, lambda_K = {:.4})", v.lambda_t, v.lambda_k);
