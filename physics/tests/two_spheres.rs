@@ -208,3 +208,11 @@ fn core_shell_pairs_converge_in_l_and_reach_their_limits() {
         }
     }
 }
+
+#[test]
+fn oversized_problems_are_refused_before_allocating() {
+    let c = CoreShell::new(1.0, f64::INFINITY).unwrap().coefficients(20).unwrap();
+    let pos: Vec<[f64; 3]> = (0..2000).map(|k| [3.0 * (k % 13) as f64, 3.0 * ((k / 13) % 13) as f64, 3.0 * (k / 169) as f64]).collect();
+    let err = solve_unbounded(&pos, &c, 20).unwrap_err();
+    assert!(err.to_string().contains("GiB"), "{err}");
+}

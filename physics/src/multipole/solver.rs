@@ -50,6 +50,10 @@ pub enum SolveError {
         "the multipole matrix is not positive definite (Cholesky failed at pivot {pivot}); the configuration is too close to contact for this order"
     )]
     NotPositiveDefinite { pivot: usize },
+    #[error(
+        "the multipole matrix would have dimension {dimension} ({gib:.1} GiB), above the {limit_gib} GiB this solver allows: use fewer particles or a lower order"
+    )]
+    TooLarge { dimension: usize, gib: f64, limit_gib: f64 },
     #[error("the periodic cube edge must be a finite number >= 2 (units of b), got {0}")]
     BadBox(f64),
     #[error("the Ewald tolerance must lie in [1e-16, 1e-2], got {0}")]
@@ -57,6 +61,10 @@ pub enum SolveError {
     #[error("the solve produced a non-finite {0}")]
     NonFinite(&'static str),
 }
+
+/// Largest dense multipole matrix allocated, in GiB (the machines this runs on have 24 GiB;
+/// refusing up front beats an allocation abort).
+pub const MAX_MATRIX_GIB: f64 = 16.0;
 
 /// Highest order accepted by the unbounded solver.
 pub const MAX_ORDER: usize = 20; // the real-basis slots are tabulated up to |m| = 20
@@ -337,6 +345,11 @@ pub fn solve(positions: &[[f64; 3]], boundary: &Boundary, coefficients: &Coeffic
         return Err(SolveError::InvalidOrder { got: order, max: MAX_ORDER });
     }
     check_positions_in(positions, boundary)?;
+    let dimension = positions.len() * block_size(order);
+    let gib = (dimension as f64).powi(2) * 8.0 / f64::powi(1024.0, 3);
+    if gib > MAX_MATRIX_GIB {
+        return Err(SolveError::TooLarge { dimension, gib, limit_gib: MAX_MATRIX_GIB });
+    }
     let sqrt = sqrt_blocks(coefficients, order)?;
     let t_ewald = std::time::Instant::now();
     let ewald = match *boundary {
