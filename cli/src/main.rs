@@ -5,6 +5,7 @@
 mod bench;
 mod configs_cmd;
 mod parse;
+mod service_cmd;
 mod single;
 mod solve;
 mod study;
@@ -34,6 +35,18 @@ enum Command {
     FiniteSize(study::FiniteSizeArgs),
     /// Benchmarks: print timings (never asserted).
     Bench(bench::BenchArgs),
+    /// Server + local workers in one process on an embedded SQLite file: submit, follow, print the results.
+    Run(service_cmd::RunArgs),
+    /// The job server (HTTP API over a SQLite store).
+    Serve(service_cmd::ServeArgs),
+    /// A worker: lease configuration batches from a server and solve them.
+    Work(service_cmd::WorkArgs),
+    /// Submit a job to a server; prints its id.
+    Submit(service_cmd::SubmitArgs),
+    /// Show a job (or list the latest jobs) of a server.
+    Status(service_cmd::StatusArgs),
+    /// Wait for a job to finish and print its results.
+    Wait(service_cmd::WaitArgs),
 }
 
 fn main() {
@@ -46,6 +59,12 @@ fn main() {
         Command::Virial(args) => solve::run_virial(args),
         Command::FiniteSize(args) => study::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Run(args) => service_cmd::run_run(args),
+        Command::Serve(args) => service_cmd::run_serve(args),
+        Command::Work(args) => service_cmd::run_work(args),
+        Command::Submit(args) => service_cmd::run_submit(args),
+        Command::Status(args) => service_cmd::run_status(args),
+        Command::Wait(args) => service_cmd::run_wait(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -11,6 +11,7 @@
 pub mod extended_f64;
 pub mod single_particle;
 pub mod solve;
+pub mod service;
 
 /// Version of the code that produced a document (recorded in every result).
 pub const CODE_VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -1,2 +1,336 @@
-//! The worker that leases configuration batches from the server and runs the solver. Empty until
-//! the service issue.
+//! The csm worker: leases a batch (a few configurations of one level) from the server,
+//! regenerates each configuration from its seed stream (`csm_configs::generate(seed, k, N,
+//! phi)`), solves it by the force multipole method in the periodic cube, and posts the
+//! per-configuration observables with their partial sums. A heartbeat thread keeps the lease
+//! while the batch runs; a lost lease (409) abandons the batch, since someone else now owns it.
+//!
+//! Stopping: when the `stop` flag rises (SIGTERM), each loop finishes the configuration in
+//! progress, releases its batch to the server (no failure counted) and returns.
+
+pub mod client;
+pub mod observables;
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use csm_physics::CoreShell;
+use csm_physics::multipole::solver::{Boundary, solve};
+use csm_physics::single_particle::Coefficients;
+use csm_shared::service::{ConfigObservables, Lease, Partial, ResultPost};
+
+pub use client::{Client, ClientError};
+pub use observables::{Observables, observables};
+
+/// Why one configuration could not be computed.
+#[derive(Debug, thiserror::Error)]
+pub enum SolveFailure {
+    #[error("particle: {0}")]
+    Particle(#[from] csm_physics::single_particle::SingleParticleError),
+    #[error("configuration {index}: {source}")]
+    Config { index: u64, source: csm_configs::ConfigError },
+    #[error("configuration {index}: {source}")]
+    Solve { index: u64, source: csm_physics::multipole::solver::SolveError },
+    #[error("configuration {index}: the solve gave a non-finite {what}")]
+    NonFinite { index: u64, what: &'static str },
+}
+
+/// What a level needs to solve its configurations.
+#[derive(Clone, Debug)]
+pub struct LevelJob {
+    pub gamma: f64,
+    pub y: f64,
+    pub phi: f64,
+    pub seed: u64,
+    pub n: usize,
+    pub order: usize,
+    pub ewald_tolerance: f64,
+}
+
+impl LevelJob {
+    pub fn of(lease: &Lease) -> LevelJob {
+        LevelJob { gamma: lease.gamma, y: lease.y, phi: lease.phi, seed: lease.seed, n: lease.n as usize, order: lease.order as usize, ewald_tolerance: lease.ewald_tolerance }
+    }
+
+    /// The single-particle coefficients the solves need (to order `max(L, 2)`).
+    pub fn coefficients(&self) -> Result<Coefficients, SolveFailure> {
+        Ok(CoreShell::new(self.gamma, self.y)?.coefficients(self.order.max(2))?)
+    }
+
+    /// Regenerates configuration `index` and solves it.
+    pub fn solve_configuration(&self, coefficients: &Coefficients, index: u64) -> Result<ConfigObservables, SolveFailure> {
+        let _span = tracing::info_span!("solve", index, n = self.n, order = self.order).entered();
+        let start = Instant::now();
+        let generated = csm_configs::generate(self.seed, index, self.n, self.phi).map_err(|source| SolveFailure::Config { index, source })?;
+        let config = generated.config;
+        let boundary = Boundary::Periodic { box_length: config.box_length, tolerance: self.ewald_tolerance };
+        let sol = solve(&config.positions, &boundary, coefficients, self.order).map_err(|source| SolveFailure::Solve { index, source })?;
+        let phi = config.volume_fraction().unwrap_or(self.phi);
+        let o = observables(&sol, coefficients, phi);
+        for (what, v) in [("Dt", Some(o.dt)), ("Dr", Some(o.dr)), ("K", Some(o.k)), ("eta", o.eta), ("residual", Some(sol.residual))] {
+            if v.is_some_and(|v| !v.is_finite()) {
+                return Err(SolveFailure::NonFinite { index, what });
+            }
+        }
+        let seconds = start.elapsed().as_secs_f64();
+        tracing::debug!(seconds, dt = o.dt, "configuration solved");
+        Ok(ConfigObservables {
+            index,
+            dt: o.dt,
+            dr: o.dr,
+            k: o.k,
+            eta: o.eta,
+            nu: o.nu,
+            residual: sol.residual,
+            condition_estimate: if sol.condition_estimate.is_finite() { sol.condition_estimate } else { f64::MAX },
+            seconds,
+        })
+    }
+}
+
+/// Settings of a worker process.
+#[derive(Clone, Debug)]
+pub struct WorkerOptions {
+    pub server: String,
+    pub token: Option<String>,
+    /// Batches solved at once (each by one loop); also the size of the solver's thread pool.
+    pub threads: usize,
+    /// Name recorded with each lease (`host:pid` by default).
+    pub name: String,
+    /// Host recorded in the provenance.
+    pub host: String,
+    /// Wait between two empty lease answers.
+    pub poll: Duration,
+    /// Stop once the server has had nothing to hand out for this long (`None`: never).
+    pub exit_when_idle: Option<Duration>,
+    /// Sleep before each configuration (a test hook for fault tests: `CSM_WORKER_DEBUG_DELAY_MS`).
+    pub debug_delay: Duration,
+}
+
+impl WorkerOptions {
+    pub fn new(server: &str, token: Option<String>, threads: usize) -> WorkerOptions {
+        let host = hostname();
+        WorkerOptions {
+            server: server.to_string(),
+            token,
+            threads: threads.max(1),
+            name: format!("{host}:{}", std::process::id()),
+            host,
+            poll: Duration::from_millis(500),
+            exit_when_idle: None,
+            debug_delay: std::env::var("CSM_WORKER_DEBUG_DELAY_MS").ok().and_then(|v| v.parse().ok()).map(Duration::from_millis).unwrap_or_default(),
+        }
+    }
+}
+
+/// This machine's name (`$HOSTNAME`, `/etc/hostname`, or `localhost`).
+pub fn hostname() -> String {
+    std::env::var("HOSTNAME")
+        .ok()
+        .filter(|h| !h.is_empty())
+        .or_else(|| std::fs::read_to_string("/etc/hostname").ok().map(|h| h.trim().to_string()).filter(|h| !h.is_empty()))
+        .unwrap_or_else(|| "localhost".to_string())
+}
+
+/// What a worker did.
+#[derive(Debug, Default)]
+pub struct WorkerReport {
+    pub batches: u64,
+    pub configurations: u64,
+    pub released: u64,
+    pub lost: u64,
+    pub failed: u64,
+}
+
+#[derive(Default)]
+struct Counters {
+    batches: AtomicU64,
+    configurations: AtomicU64,
+    released: AtomicU64,
+    lost: AtomicU64,
+    failed: AtomicU64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum WorkerError {
+    #[error("the server refuses this worker: {0}")]
+    Refused(ClientError),
+}
+
+/// Sleeps `d` in small steps, returning early when `stop` rises.
+fn nap(d: Duration, stop: &AtomicBool) {
+    let end = Instant::now() + d;
+    while !stop.load(Ordering::Relaxed) {
+        let now = Instant::now();
+        if now >= end {
+            break;
+        }
+        std::thread::sleep((end - now).min(Duration::from_millis(50)));
+    }
+}
+
+/// Runs `options.threads` batch loops until `stop` rises (or the server stays idle for
+/// `exit_when_idle`).
+pub fn run(options: &WorkerOptions, stop: Arc<AtomicBool>) -> Result<WorkerReport, WorkerError> {
+    let counters = Counters::default();
+    let client = Client::new(&options.server, options.token.clone());
+    let result: Result<(), WorkerError> = std::thread::scope(|scope| {
+        let (client, stop, counters) = (&client, &stop, &counters);
+        let handles: Vec<_> = (0..options.threads).map(|t| scope.spawn(move || worker_loop(t, options, client, stop, counters))).collect();
+        let mut out = Ok(());
+        for h in handles {
+            if let Ok(Err(e)) = h.join() {
+                stop.store(true, Ordering::Relaxed);
+                out = Err(e);
+            }
+        }
+        out
+    });
+    result?;
+    Ok(WorkerReport {
+        batches: counters.batches.load(Ordering::Relaxed),
+        configurations: counters.configurations.load(Ordering::Relaxed),
+        released: counters.released.load(Ordering::Relaxed),
+        lost: counters.lost.load(Ordering::Relaxed),
+        failed: counters.failed.load(Ordering::Relaxed),
+    })
+}
+
+fn worker_loop(thread: usize, options: &WorkerOptions, client: &Client, stop: &AtomicBool, counters: &Counters) -> Result<(), WorkerError> {
+    let name = format!("{}/{thread}", options.name);
+    let mut idle_since = Instant::now();
+    let mut backoff = Duration::from_millis(200);
+    while !stop.load(Ordering::Relaxed) {
+        match client.lease(&name) {
+            Ok(Some(lease)) => {
+                backoff = Duration::from_millis(200);
+                run_batch(&lease, options, client, stop, counters);
+                idle_since = Instant::now();
+            }
+            Ok(None) => {
+                if options.exit_when_idle.is_some_and(|d| idle_since.elapsed() >= d) {
+                    break;
+                }
+                nap(options.poll, stop);
+            }
+            Err(e) if matches!(e.status(), Some(401) | Some(403)) => return Err(WorkerError::Refused(e)),
+            Err(e) => {
+                tracing::warn!(error = %e, "lease failed; retrying");
+                nap(backoff, stop);
+                backoff = (backoff * 2).min(Duration::from_secs(5));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Keeps the lease alive until told to stop; raises `lost` when the server says it is gone.
+fn heartbeat_loop(client: &Client, lease: &Lease, done: mpsc::Receiver<()>, lost: &AtomicBool) {
+    let every = Duration::from_secs_f64((lease.lease_seconds as f64 / 4.0).clamp(0.2, 15.0));
+    loop {
+        match done.recv_timeout(every) {
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            _ => return,
+        }
+        match client.heartbeat(lease.batch_id, &lease.token) {
+            Ok(_) => {}
+            Err(e) if matches!(e.status(), Some(404) | Some(409)) => {
+                tracing::warn!(error = %e, "lease lost");
+                lost.store(true, Ordering::Relaxed);
+                return;
+            }
+            Err(e) => tracing::warn!(error = %e, "heartbeat failed; retrying"),
+        }
+    }
+}
+
+/// Retries `f` while the server is unreachable (a restart), for at most `patience`.
+fn with_retries<T>(patience: Duration, mut f: impl FnMut() -> Result<T, ClientError>) -> Result<T, ClientError> {
+    let end = Instant::now() + patience;
+    let mut wait = Duration::from_millis(100);
+    loop {
+        match f() {
+            Err(e) if e.is_transport() && Instant::now() < end => {
+                tracing::warn!(error = %e, "server unreachable; retrying");
+                std::thread::sleep(wait);
+                wait = (wait * 2).min(Duration::from_secs(2));
+            }
+            other => return other,
+        }
+    }
+}
+
+fn run_batch(lease: &Lease, options: &WorkerOptions, client: &Client, stop: &AtomicBool, counters: &Counters) {
+    let span = tracing::info_span!("batch", batch_id = lease.batch_id, job_id = lease.job_id, n = lease.n, order = lease.order, first = lease.first_index, count = lease.count);
+    let _entered = span.enter();
+    tracing::info!(attempt = lease.attempt, "batch leased");
+    let lost = AtomicBool::new(false);
+    let (done_tx, done_rx) = mpsc::channel();
+    let patience = Duration::from_secs(lease.lease_seconds.max(1) * 2);
+    std::thread::scope(|scope| {
+        let hb = scope.spawn(|| heartbeat_loop(client, lease, done_rx, &lost));
+        let level = LevelJob::of(lease);
+        let outcome: Result<Option<Vec<ConfigObservables>>, SolveFailure> = (|| {
+            let coefficients = level.coefficients()?;
+            let mut configs = Vec::with_capacity(lease.count as usize);
+            for index in lease.first_index..lease.first_index + lease.count as u64 {
+                if !options.debug_delay.is_zero() {
+                    nap(options.debug_delay, stop);
+                }
+                if stop.load(Ordering::Relaxed) || lost.load(Ordering::Relaxed) {
+                    return Ok(None);
+                }
+                configs.push(level.solve_configuration(&coefficients, index)?);
+            }
+            Ok(Some(configs))
+        })();
+        let _ = done_tx.send(());
+        let _ = hb.join();
+        if lost.load(Ordering::Relaxed) {
+            counters.lost.fetch_add(1, Ordering::Relaxed);
+            tracing::warn!("batch abandoned: the lease was lost");
+            return;
+        }
+        match outcome {
+            Ok(Some(configs)) => {
+                let post = ResultPost { token: lease.token.clone(), host: options.host.clone(), partial: Partial::of(&configs), configs };
+                match with_retries(patience, || client.post_result(lease.batch_id, &post)) {
+                    Ok(ack) => {
+                        counters.batches.fetch_add(1, Ordering::Relaxed);
+                        counters.configurations.fetch_add(post.configs.len() as u64, Ordering::Relaxed);
+                        tracing::info!(duplicate = ack.duplicate, job_status = ack.job_status.as_str(), "result posted");
+                    }
+                    Err(e) => {
+                        counters.lost.fetch_add(1, Ordering::Relaxed);
+                        tracing::warn!(error = %e, "result refused");
+                    }
+                }
+            }
+            Ok(None) => {
+                counters.released.fetch_add(1, Ordering::Relaxed);
+                match with_retries(Duration::from_secs(5), || client.release(lease.batch_id, &lease.token)) {
+                    Ok(_) => tracing::info!("batch released (stopping)"),
+                    Err(e) => tracing::warn!(error = %e, "release failed; the lease will expire"),
+                }
+            }
+            Err(failure) => {
+                counters.failed.fetch_add(1, Ordering::Relaxed);
+                tracing::error!(error = %failure, "batch failed");
+                if let Err(e) = with_retries(patience, || client.fail(lease.batch_id, &lease.token, &failure.to_string())) {
+                    tracing::warn!(error = %e, "failure report refused");
+                }
+            }
+        }
+    });
+}
+
+/// Sets `stop` on SIGTERM and SIGINT (a second signal of either kind exits at once).
+pub fn stop_on_signals() -> std::io::Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register_conditional_shutdown(sig, 1, Arc::clone(&stop))?;
+        signal_hook::flag::register(sig, Arc::clone(&stop))?;
+    }
+    Ok(stop)
+}

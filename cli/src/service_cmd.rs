@@ -1,0 +1,383 @@
+//! The job service from the command line: `csm serve` (the server), `csm work` (a worker),
+//! `csm run` (server, local workers and client in one process on an embedded SQLite file: the
+//! README's main command), and `csm submit`, `csm status`, `csm wait` (clients of a remote
+//! server).
+
+use std::io::IsTerminal;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use csm_shared::service::{Estimate, JobRequest, JobStatus, JobView, LevelSpec, Summary};
+use csm_worker::{Client, WorkerOptions};
+
+use crate::parse;
+
+fn init_tracing(default: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| default.into());
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
+fn env_or(flag: Option<String>, var: &str) -> Option<String> {
+    flag.or_else(|| std::env::var(var).ok()).filter(|s| !s.is_empty())
+}
+
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+fn runtime() -> Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().context("starting the async runtime")
+}
+
+#[derive(Args, Debug)]
+pub struct ServeArgs {
+    /// Address to listen on (a non-loopback address needs both tokens).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    listen: SocketAddr,
+    /// SQLite file of the job store (created if missing).
+    #[arg(long, default_value = "csm.sqlite")]
+    db: PathBuf,
+    /// Bearer token of clients (or CSM_CLIENT_TOKEN).
+    #[arg(long)]
+    client_token: Option<String>,
+    /// Bearer token of workers (or CSM_WORKER_TOKEN).
+    #[arg(long)]
+    worker_token: Option<String>,
+    /// Lease length in seconds (heartbeats extend it).
+    #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u64).range(1..=3600))]
+    lease_seconds: u64,
+}
+
+/// `csm serve`: runs until SIGTERM or Ctrl-C.
+pub fn run_serve(args: ServeArgs) -> Result<()> {
+    init_tracing("info");
+    let mut config = csm_server::ServerConfig::new(args.listen, args.db);
+    config.client_token = env_or(args.client_token, "CSM_CLIENT_TOKEN");
+    config.worker_token = env_or(args.worker_token, "CSM_WORKER_TOKEN");
+    config.lease = Duration::from_secs(args.lease_seconds);
+    config.upkeep_interval = Duration::from_millis((args.lease_seconds * 1000 / 4).clamp(100, 1000));
+    let rt = runtime()?;
+    rt.block_on(async move {
+        let running = csm_server::start(config).await?;
+        eprintln!("csm server listening on http://{}", running.addr);
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => {}
+            _ = term.recv() => {}
+        }
+        tracing::info!("shutting down");
+        running.shutdown().await?;
+        Ok(())
+    })
+}
+
+#[derive(Args, Debug)]
+pub struct WorkArgs {
+    /// Server URL (or CSM_SERVER).
+    #[arg(long)]
+    server: Option<String>,
+    /// Worker bearer token (or CSM_WORKER_TOKEN).
+    #[arg(long)]
+    token: Option<String>,
+    /// Batches solved at once, and solver threads (default: the number of cores).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
+    threads: Option<u16>,
+}
+
+/// `csm work`: a worker until SIGTERM (which releases the batch in progress).
+pub fn run_work(args: WorkArgs) -> Result<()> {
+    init_tracing("info");
+    let server = env_or(args.server, "CSM_SERVER").unwrap_or_else(|| "http://127.0.0.1:8080".to_string());
+    let threads = args.threads.map_or_else(cores, |t| t as usize);
+    let _ = rayon::ThreadPoolBuilder::new().num_threads(threads).build_global();
+    let stop = csm_worker::stop_on_signals()?;
+    let options = WorkerOptions::new(&server, env_or(args.token, "CSM_WORKER_TOKEN"), threads);
+    tracing::info!(server = %server, threads, name = %options.name, "worker started");
+    let report = csm_worker::run(&options, stop)?;
+    tracing::info!(?report, "worker stopped");
+    Ok(())
+}
+
+/// A level `N:L:M` (particles, order, configurations).
+fn level(s: &str) -> Result<LevelSpec, String> {
+    let parts: Vec<&str> = s.split(':').collect();
+    let [n, l, m] = parts[..] else { return Err(format!("expected N:L:M (particles:order:configurations), got {s:?}")) };
+    let p = |v: &str, what: &str| v.parse::<u32>().map_err(|_| format!("{what} must be a non-negative integer, got {v:?}"));
+    Ok(LevelSpec { n: p(n, "N")?, order: p(l, "L")?, configs: p(m, "M")?, two_body: false })
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct JobArgs {
+    /// a/b in [0, 1].
+    #[arg(long, value_parser = parse::unit_interval)]
+    gamma: f64,
+    /// kappa b in [0, inf].
+    #[arg(long, value_parser = parse::non_negative_or_inf)]
+    y: f64,
+    /// Volume fraction in (0, 0.55].
+    #[arg(long, value_parser = parse::positive)]
+    phi: f64,
+    /// Accuracy target: relative standard error (the server chooses the plan; default 0.01).
+    #[arg(long, value_parser = parse::positive, conflicts_with = "level")]
+    target: Option<f64>,
+    /// An explicit level N:L:M instead of a target (repeat for several).
+    #[arg(long, value_parser = level)]
+    level: Vec<LevelSpec>,
+    /// Seed of the configuration streams (default 1).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Configurations per batch (default: from the cost of one).
+    #[arg(long)]
+    batch_size: Option<u32>,
+}
+
+impl JobArgs {
+    fn request(&self) -> JobRequest {
+        let plan = (!self.level.is_empty()).then(|| self.level.clone());
+        let target = if plan.is_none() { Some(self.target.unwrap_or(0.01)) } else { None };
+        JobRequest { gamma: self.gamma, y: self.y, phi: self.phi, target, plan, seed: self.seed, batch_size: self.batch_size }
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    #[command(flatten)]
+    job: JobArgs,
+    /// SQLite file of the embedded job store.
+    #[arg(long, default_value = "csm.sqlite")]
+    db: PathBuf,
+    /// Local solver threads (default: the number of cores).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
+    threads: Option<u16>,
+    /// Folder the JSON result is written to.
+    #[arg(long, default_value = "csm-results")]
+    out: PathBuf,
+    /// Print the job as JSON instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// `csm run`: server, local workers and client in one process.
+pub fn run_run(args: RunArgs) -> Result<()> {
+    init_tracing("warn");
+    let started = Instant::now();
+    let threads = args.threads.map_or_else(cores, |t| t as usize);
+    let _ = rayon::ThreadPoolBuilder::new().num_threads(threads).build_global();
+    let rt = runtime()?;
+    let mut config = csm_server::ServerConfig::new("127.0.0.1:0".parse().expect("literal address"), args.db.clone());
+    config.requeue_on_start = true;
+    let running = rt.block_on(csm_server::start(config)).with_context(|| format!("starting the embedded server on {}", args.db.display()))?;
+    let url = format!("http://{}", running.addr);
+    let stop = csm_worker::stop_on_signals()?;
+    let done = Arc::new(AtomicBool::new(false));
+    let mut options = WorkerOptions::new(&url, None, threads);
+    options.poll = Duration::from_millis(100);
+    let worker_stop = Arc::new(AtomicBool::new(false));
+    let ws = Arc::clone(&worker_stop);
+    let (st, dn) = (Arc::clone(&stop), Arc::clone(&done));
+    let watcher = std::thread::spawn(move || {
+        while !st.load(Ordering::Relaxed) && !dn.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        ws.store(true, Ordering::Relaxed);
+    });
+    let ws2 = Arc::clone(&worker_stop);
+    let workers = std::thread::spawn(move || csm_worker::run(&options, ws2));
+    let client = Client::new(&url, None);
+    let outcome = (|| -> Result<JobView> {
+        let submitted = client.submit(&args.job.request())?;
+        if submitted.deduplicated {
+            eprintln!("job {} already in {} ({}): reusing it", submitted.id, args.db.display(), submitted.status.as_str());
+        }
+        follow(&client, submitted.id, &stop, None)
+    })();
+    done.store(true, Ordering::Relaxed);
+    let _ = watcher.join();
+    let _ = workers.join();
+    let _ = rt.block_on(running.shutdown());
+    let job = outcome?;
+    print_job(&job, args.json)?;
+    if job.status == JobStatus::Succeeded {
+        std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+        let path = args.out.join(format!("job-{}.json", job.id));
+        std::fs::write(&path, serde_json::to_string_pretty(&job)?).with_context(|| format!("writing {}", path.display()))?;
+        println!("result: {}", path.display());
+        eprintln!("done in {:.1} s", started.elapsed().as_secs_f64());
+        Ok(())
+    } else {
+        bail!("job {} {}: {}", job.id, job.status.as_str(), job.error.as_deref().unwrap_or("no error recorded"))
+    }
+}
+
+/// Polls a job until it is terminal, drawing a progress bar on a terminal (log lines
+/// otherwise). Returns early with an error when `stop` rises or `timeout` passes.
+fn follow(client: &Client, id: i64, stop: &AtomicBool, timeout: Option<Duration>) -> Result<JobView> {
+    let tty = std::io::stderr().is_terminal();
+    let start = Instant::now();
+    let mut last_line = Instant::now();
+    loop {
+        let job = client.job(id)?;
+        let (done, total) = (job.progress.done, job.progress.total);
+        if tty {
+            let width = 40;
+            let filled = if total > 0 { (done as usize * width) / total as usize } else { 0 };
+            eprint!("\r[{}{}] {done}/{total} configurations  {:.0} s  ", "#".repeat(filled), ".".repeat(width - filled), start.elapsed().as_secs_f64());
+        } else if last_line.elapsed() >= Duration::from_secs(5) || job.status.is_terminal() {
+            eprintln!("job {id}: {} {done}/{total} configurations after {:.0} s", job.status.as_str(), start.elapsed().as_secs_f64());
+            last_line = Instant::now();
+        }
+        if job.status.is_terminal() {
+            if tty {
+                eprintln!();
+            }
+            return Ok(job);
+        }
+        if stop.load(Ordering::Relaxed) {
+            bail!("interrupted: job {id} stays in the store and resumes when the same command is run again");
+        }
+        if timeout.is_some_and(|t| start.elapsed() >= t) {
+            bail!("job {id} is still {} after {:.0} s", job.status.as_str(), start.elapsed().as_secs_f64());
+        }
+        std::thread::sleep(Duration::from_millis(250));
+    }
+}
+
+fn est(e: &Estimate) -> String {
+    match e.stderr {
+        Some(s) => format!("{:.6} ± {:.6}", e.value, s),
+        None => format!("{:.6}", e.value),
+    }
+}
+
+fn summ(s: &Option<Summary>) -> String {
+    match s {
+        Some(s) => est(&Estimate { value: s.mean, stderr: s.stderr }),
+        None => "-".to_string(),
+    }
+}
+
+/// The results table (or the job as JSON).
+fn print_job(job: &JobView, json: bool) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(job)?);
+        return Ok(());
+    }
+    let s = &job.spec;
+    println!("job {}: {} (gamma = {}, y = {}, phi = {}, seed {})", job.id, job.status.as_str(), s.gamma, s.y, s.phi, s.seed);
+    println!("  {:>4} {:>2} {:>8}  {:>22} {:>22} {:>22} {:>22}", "N", "L", "configs", "Dt/D0t", "Dr/D0r", "K", "eta_inf/eta0");
+    for (l, p) in job.result.levels.iter().zip(&job.progress.levels) {
+        println!("  {:>4} {:>2} {:>8}  {:>22} {:>22} {:>22} {:>22}", l.n, l.order, format!("{}/{}", p.done, p.total), summ(&l.dt), summ(&l.dr), summ(&l.k), summ(&l.eta));
+    }
+    if let (Some(c), Some(x)) = (&job.result.coefficients, &job.result.extrapolation) {
+        println!("coefficients ({}):", x.note);
+        println!("  Dt/D0t       = {}", est(&c.dt));
+        println!("  Dr/D0r       = {}", est(&c.dr));
+        println!("  K            = {}", est(&c.k));
+        if let Some(eta) = &c.eta {
+            println!("  eta_inf/eta0 = {}", est(eta));
+        }
+    }
+    if let Some(e) = &job.error {
+        println!("error: {e}");
+    }
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct RemoteArgs {
+    /// Server URL (or CSM_SERVER; default http://127.0.0.1:8080).
+    #[arg(long)]
+    server: Option<String>,
+    /// Client bearer token (or CSM_CLIENT_TOKEN).
+    #[arg(long)]
+    token: Option<String>,
+}
+
+impl RemoteArgs {
+    fn client(&self) -> Client {
+        let server = env_or(self.server.clone(), "CSM_SERVER").unwrap_or_else(|| "http://127.0.0.1:8080".to_string());
+        Client::new(&server, env_or(self.token.clone(), "CSM_CLIENT_TOKEN"))
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct SubmitArgs {
+    #[command(flatten)]
+    remote: RemoteArgs,
+    #[command(flatten)]
+    job: JobArgs,
+    /// Print the answer as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// `csm submit`: prints the job id (an identical job's id if one exists).
+pub fn run_submit(args: SubmitArgs) -> Result<()> {
+    let r = args.remote.client().submit(&args.job.request())?;
+    if args.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        println!("{}", r.id);
+        eprintln!("job {} {}{}", r.id, r.status.as_str(), if r.deduplicated { " (an identical job existed)" } else { "" });
+    }
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct StatusArgs {
+    #[command(flatten)]
+    remote: RemoteArgs,
+    /// Job id (none: list the latest jobs).
+    id: Option<i64>,
+    #[arg(long)]
+    json: bool,
+}
+
+/// `csm status [ID]`.
+pub fn run_status(args: StatusArgs) -> Result<()> {
+    let client = args.remote.client();
+    match args.id {
+        Some(id) => print_job(&client.job(id)?, args.json),
+        None => {
+            let list = client.jobs("?limit=50")?;
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&list)?);
+            } else {
+                for j in &list.results {
+                    println!("{:>6}  {:<9}  gamma = {}, y = {}, phi = {}  {}/{}", j.id, j.status.as_str(), j.spec.gamma, j.spec.y, j.spec.phi, j.progress.done, j.progress.total);
+                }
+            }
+            Ok(())
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct WaitArgs {
+    #[command(flatten)]
+    remote: RemoteArgs,
+    /// Job id.
+    id: i64,
+    /// Give up after this many seconds.
+    #[arg(long)]
+    timeout: Option<u64>,
+    #[arg(long)]
+    json: bool,
+}
+
+/// `csm wait ID`: follows a job to its end and prints its results; fails unless it succeeded.
+pub fn run_wait(args: WaitArgs) -> Result<()> {
+    let client = args.remote.client();
+    let stop = csm_worker::stop_on_signals()?;
+    let job = follow(&client, args.id, &stop, args.timeout.map(Duration::from_secs))?;
+    print_job(&job, args.json)?;
+    if job.status != JobStatus::Succeeded {
+        bail!("job {} {}", job.id, job.status.as_str());
+    }
+    Ok(())
+}

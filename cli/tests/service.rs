@@ -1,0 +1,162 @@
+//! End to end: the real `csm serve` binary on a temporary SQLite file and real `csm work`
+//! processes on loopback run small jobs (N = 8, L = 2) to completion; the merged result must
+//! equal the same configurations solved directly. Faults: a worker killed with SIGKILL while it
+//! holds a lease (the batch is leased again, the result is the same), and the server killed
+//! and restarted mid-job on the same file (nothing is lost).
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use csm_shared::service::{BatchView, JobRequest, JobStatus, JobView, LevelSpec, Partial};
+use csm_worker::{Client, LevelJob};
+
+const CSM: &str = env!("CARGO_BIN_EXE_csm");
+
+/// A child process killed (SIGKILL) when dropped.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts `csm serve` on `listen` and returns it with its URL (read from its stderr).
+fn serve(db: &std::path::Path, listen: &str, lease_seconds: u32) -> (Proc, String) {
+    let mut child = Command::new(CSM)
+        .args(["serve", "--listen", listen, "--db"])
+        .arg(db)
+        .args(["--lease-seconds", &lease_seconds.to_string()])
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("csm serve starts");
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(url) = line.split("listening on ").nth(1) {
+                let _ = tx.send(url.trim().to_string());
+            }
+        }
+    });
+    let url = rx.recv_timeout(Duration::from_secs(30)).expect("the server says where it listens");
+    (Proc(child), url)
+}
+
+fn work(url: &str, delay_ms: u64) -> Proc {
+    Proc(
+        Command::new(CSM)
+            .args(["work", "--server", url, "--threads", "1"])
+            .env("RUST_LOG", "warn")
+            .env("CSM_WORKER_DEBUG_DELAY_MS", delay_ms.to_string())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("csm work starts"),
+    )
+}
+
+fn until<T>(what: &str, timeout: Duration, mut f: impl FnMut() -> Option<T>) -> T {
+    let start = Instant::now();
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn finished(client: &Client, id: i64) -> JobView {
+    until("the job to finish", Duration::from_secs(120), || client.job(id).ok().filter(|j| j.status.is_terminal()))
+}
+
+fn batches(client: &Client, id: i64) -> Vec<BatchView> {
+    let (_, text) = client.raw("GET", &format!("/v1/jobs/{id}/batches"), None).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+/// The job's level statistics equal those of the same configurations solved here.
+fn check_against_direct(job: &JobView) {
+    assert_eq!(job.status, JobStatus::Succeeded, "{:?}", job.error);
+    let s = &job.spec;
+    for (level, result) in s.plan.iter().zip(&job.result.levels) {
+        let lj = LevelJob { gamma: s.gamma, y: s.y, phi: s.phi, seed: s.seed, n: level.n as usize, order: level.order as usize, ewald_tolerance: s.ewald_tolerance };
+        let c = lj.coefficients().unwrap();
+        let direct: Vec<_> = (0..level.configs as u64).map(|k| lj.solve_configuration(&c, k).unwrap()).collect();
+        let d = Partial::of(&direct);
+        assert_eq!(result.configs, level.configs as u64);
+        let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
+        for (name, got, want) in [("dt", result.dt, d.dt), ("dr", result.dr, d.dr), ("k", result.k, d.k), ("eta", result.eta, d.eta.unwrap())] {
+            let got = got.unwrap();
+            assert_eq!(got.count, want.count, "{name}");
+            assert!(rel(got.mean, want.mean) < 1e-12, "{name}: mean {} vs {}", got.mean, want.mean);
+            assert!(rel(got.stderr.unwrap(), want.stderr().unwrap()) < 1e-9, "{name}: stderr {:?} vs {:?}", got.stderr, want.stderr());
+        }
+    }
+    let coefficients = job.result.coefficients.as_ref().expect("coefficients of a finished job");
+    assert_eq!(coefficients.dt.value, job.result.levels[job.result.extrapolation.as_ref().unwrap().from_level].dt.unwrap().mean);
+    assert!(!job.result.extrapolation.as_ref().unwrap().extrapolated);
+    assert!(!job.result.provenance.worker_hosts.is_empty());
+}
+
+fn request(configs: u32, seed: u64) -> JobRequest {
+    JobRequest { gamma: 0.9, y: 10.0, phi: 0.2, target: None, plan: Some(vec![LevelSpec { n: 8, order: 2, configs, two_body: false }]), seed: Some(seed), batch_size: Some(2) }
+}
+
+#[test]
+fn two_workers_finish_a_job_after_one_is_killed_mid_batch() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_server, url) = serve(&dir.path().join("jobs.sqlite"), "127.0.0.1:0", 2);
+    let client = Client::new(&url, None);
+    let id = client.submit(&request(6, 3)).unwrap().id;
+    // A worker that leases a batch and then sits on it (heartbeating) until killed.
+    let mut stuck = work(&url, 600_000);
+    let held = until("a batch leased", Duration::from_secs(30), || batches(&client, id).into_iter().find(|b| b.status == "leased"));
+    stuck.0.kill().unwrap();
+    let _ = stuck.0.wait();
+    let start = Instant::now();
+    let a = work(&url, 0);
+    let b = work(&url, 0);
+    let job = finished(&client, id);
+    eprintln!("job finished {:.2} s after the kill", start.elapsed().as_secs_f64());
+    check_against_direct(&job);
+    let again = batches(&client, id).into_iter().find(|x| x.id == held.id).unwrap();
+    assert_eq!(again.status, "done");
+    assert!(again.attempts >= 2 && again.failures >= 1, "{again:?}");
+    // Resubmitting the same job returns it.
+    let dup = client.submit(&request(6, 3)).unwrap();
+    assert!(dup.deduplicated && dup.id == id);
+    // SIGTERM stops the idle workers cleanly.
+    for w in [a, b] {
+        let pid = w.0.id().to_string();
+        assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+        let mut w = w;
+        let status = until("the worker to exit", Duration::from_secs(20), || w.0.try_wait().unwrap());
+        assert!(status.success(), "{status:?}");
+    }
+}
+
+#[test]
+fn a_server_restart_mid_job_loses_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("jobs.sqlite");
+    let (server, url) = serve(&db, "127.0.0.1:0", 5);
+    let client = Client::new(&url, None);
+    let id = client.submit(&request(10, 11)).unwrap().id;
+    let _worker = work(&url, 150);
+    until("some progress", Duration::from_secs(60), || client.job(id).ok().filter(|j| j.progress.done >= 2));
+    drop(server); // SIGKILL
+    std::thread::sleep(Duration::from_millis(300));
+    let listen = url.trim_start_matches("http://").to_string();
+    let (_server, url2) = serve(&db, &listen, 5);
+    assert_eq!(url2, url);
+    let job = finished(&client, id);
+    check_against_direct(&job);
+    assert_eq!(job.progress.done, 10);
+}

@@ -1,0 +1,439 @@
+//! Routes, extractors and handlers. Request bodies go through [`ApiJson`], which reports the
+//! path of the offending field for any malformed, mistyped or unknown field; query strings
+//! and path ids are parsed by hand for the same reason.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use axum::Router;
+use axum::body::Bytes;
+use axum::extract::rejection::PathRejection;
+use axum::extract::{DefaultBodyLimit, FromRequest, Path, Query, Request, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::middleware::{self, Next};
+use axum::response::{Html, IntoResponse, Response};
+use axum::routing::{get, post};
+use csm_shared::service::{
+    FailPost, HeartbeatResponse, JobRequest, JobStatus, Lease, LeaseRequest, ResultPost, SingleParticleAnswer, SubmitResponse, TokenBody,
+};
+use serde::de::DeserializeOwned;
+use subtle::ConstantTimeEq;
+use tracing::Instrument;
+
+use crate::ServerConfig;
+use crate::error::ApiError;
+use crate::store::Store;
+use crate::time::{now_ms, rfc3339};
+
+/// Largest request body accepted (a result post of 1000 configurations is about 250 kB).
+pub const BODY_LIMIT: usize = 1 << 20;
+
+/// Counters since start-up, for `/metrics`.
+#[derive(Default)]
+pub struct Metrics {
+    pub batches_leased: AtomicU64,
+    pub batches_expired: AtomicU64,
+    pub batches_failed: AtomicU64,
+    pub results_accepted: AtomicU64,
+    pub results_duplicate: AtomicU64,
+    pub results_rejected: AtomicU64,
+    pub configurations: AtomicU64,
+    pub jobs_submitted: AtomicU64,
+}
+
+#[derive(Clone)]
+pub struct AppState {
+    pub store: Store,
+    pub config: Arc<ServerConfig>,
+    pub metrics: Arc<Metrics>,
+    started_ms: i64,
+}
+
+impl AppState {
+    pub fn new(store: Store, config: Arc<ServerConfig>) -> AppState {
+        AppState { store, config, metrics: Arc::new(Metrics::default()), started_ms: now_ms() }
+    }
+
+    fn lease_ms(&self) -> i64 {
+        self.config.lease.as_millis() as i64
+    }
+
+    /// Re-queues expired leases (called by the upkeep loop).
+    pub async fn upkeep(&self) {
+        match self.store.requeue_expired(now_ms()).await {
+            Ok(up) => {
+                if up.requeued + up.failed > 0 {
+                    tracing::warn!(requeued = up.requeued, failed = up.failed, "expired leases");
+                }
+                self.metrics.batches_expired.fetch_add(up.requeued + up.failed, Ordering::Relaxed);
+                self.metrics.batches_failed.fetch_add(up.failed, Ordering::Relaxed);
+            }
+            Err(e) => tracing::error!(error = %e, "upkeep failed"),
+        }
+    }
+}
+
+/// The whole API.
+pub fn router(state: AppState) -> Router {
+    let client = Router::new()
+        .route("/v1/jobs", post(submit).get(list_jobs))
+        .route("/v1/jobs/{id}", get(get_job))
+        .route("/v1/jobs/{id}/cancel", post(cancel_job))
+        .route("/v1/jobs/{id}/batches", get(job_batches))
+        .route("/v1/single-particle", get(single_particle))
+        .route("/metrics", get(metrics))
+        .route_layer(middleware::from_fn_with_state(state.clone(), client_auth));
+    let worker = Router::new()
+        .route("/v1/batches/lease", post(lease))
+        .route("/v1/batches/{id}/heartbeat", post(heartbeat))
+        .route("/v1/batches/{id}/result", post(post_result))
+        .route("/v1/batches/{id}/fail", post(fail))
+        .route("/v1/batches/{id}/release", post(release))
+        .route_layer(middleware::from_fn_with_state(state.clone(), worker_auth));
+    Router::new()
+        .route("/", get(page))
+        .route("/healthz", get(healthz))
+        .route("/v1/openapi.json", get(openapi))
+        .merge(client)
+        .merge(worker)
+        .fallback(not_found)
+        .method_not_allowed_fallback(method_not_allowed)
+        .layer(DefaultBodyLimit::max(BODY_LIMIT))
+        .with_state(state)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Extractors.
+
+/// A JSON body whose errors name the field: `plan[0].n`, `colour` (unknown), ...
+pub struct ApiJson<T>(pub T);
+
+impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+        let bytes = Bytes::from_request(req, state).await.map_err(|e| {
+            if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+                ApiError::TooLarge(BODY_LIMIT)
+            } else {
+                ApiError::BadRequest { code: "unreadable_body", field: None, message: e.body_text() }
+            }
+        })?;
+        parse_json(&bytes).map(ApiJson)
+    }
+}
+
+/// Parses a JSON document, naming the field at fault in any error.
+pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let value: Result<T, _> = serde_path_to_error::deserialize(&mut de);
+    if value.is_ok() {
+        de.end().map_err(|e| ApiError::BadRequest { code: "malformed_json", field: None, message: format!("the body is not valid JSON: {e}") })?;
+    }
+    value.map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        let message = inner.to_string();
+        let named = |after: &str| message.split(after).nth(1).and_then(|r| r.split('`').next()).map(str::to_string);
+        let prefix = if path == "." { String::new() } else { format!("{path}.") };
+        match inner.classify() {
+            serde_json::error::Category::Syntax | serde_json::error::Category::Eof | serde_json::error::Category::Io => {
+                ApiError::BadRequest { code: "malformed_json", field: (path != ".").then_some(path), message: format!("the body is not valid JSON: {message}") }
+            }
+            serde_json::error::Category::Data => {
+                if let Some(f) = named("unknown field `") {
+                    let field = if path.ends_with(&f) { path } else { format!("{prefix}{f}") };
+                    ApiError::BadRequest { code: "unknown_field", field: Some(field), message }
+                } else if let Some(f) = named("missing field `") {
+                    ApiError::BadRequest { code: "missing_field", field: Some(format!("{prefix}{f}")), message }
+                } else {
+                    let field = if path == "." { None } else { Some(path.clone()) };
+                    let message = match &field {
+                        Some(f) => format!("{f}: {message}"),
+                        None => message,
+                    };
+                    ApiError::BadRequest { code: "invalid_type", field, message }
+                }
+            }
+        }
+    })
+}
+
+fn parse_id(path: Result<Path<String>, PathRejection>, what: &str) -> Result<i64, ApiError> {
+    let Path(raw) = path.map_err(|e| ApiError::BadRequest { code: "invalid_path", field: Some("id".into()), message: e.body_text() })?;
+    raw.parse::<i64>().ok().filter(|v| *v > 0).ok_or_else(|| ApiError::NotFound(format!("no {what} {raw:?} (ids are positive integers)")))
+}
+
+type Params = Result<Query<HashMap<String, String>>, axum::extract::rejection::QueryRejection>;
+
+fn params(q: Params, allowed: &[&str]) -> Result<HashMap<String, String>, ApiError> {
+    let Query(map) = q.map_err(|e| ApiError::BadRequest { code: "invalid_query", field: None, message: e.body_text() })?;
+    if let Some(k) = map.keys().find(|k| !allowed.contains(&k.as_str())) {
+        return Err(ApiError::BadRequest { code: "unknown_field", field: Some(k.clone()), message: format!("unknown query parameter {k:?}; expected one of {allowed:?}") });
+    }
+    Ok(map)
+}
+
+fn number(map: &HashMap<String, String>, name: &str) -> Result<Option<f64>, ApiError> {
+    map.get(name)
+        .map(|s| {
+            if s == "inf" {
+                return Ok(f64::INFINITY);
+            }
+            s.parse::<f64>().ok().filter(|v| !v.is_nan()).ok_or_else(|| ApiError::invalid(name, format!("{name} must be a number (or inf), got {s:?}")))
+        })
+        .transpose()
+}
+
+// ---------------------------------------------------------------------------------------------
+// Auth.
+
+fn check_token(expected: Option<&str>, headers: &HeaderMap) -> Result<(), ApiError> {
+    let Some(expected) = expected else { return Ok(()) };
+    let got = headers.get(header::AUTHORIZATION).and_then(|v| v.to_str().ok()).and_then(|v| v.strip_prefix("Bearer ")).unwrap_or("");
+    if bool::from(got.as_bytes().ct_eq(expected.as_bytes())) { Ok(()) } else { Err(ApiError::Unauthorized) }
+}
+
+async fn client_auth(State(s): State<AppState>, req: Request, next: Next) -> Response {
+    match check_token(s.config.client_token.as_deref(), req.headers()) {
+        Ok(()) => next.run(req).await,
+        Err(e) => e.into_response(),
+    }
+}
+
+async fn worker_auth(State(s): State<AppState>, req: Request, next: Next) -> Response {
+    match check_token(s.config.worker_token.as_deref(), req.headers()) {
+        Ok(()) => next.run(req).await,
+        Err(e) => e.into_response(),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Handlers.
+
+async fn not_found() -> ApiError {
+    ApiError::NotFound("no such route (see /v1/openapi.json)".to_string())
+}
+
+async fn method_not_allowed() -> ApiError {
+    ApiError::MethodNotAllowed
+}
+
+async fn healthz() -> impl IntoResponse {
+    axum::Json(serde_json::json!({ "status": "ok", "code_version": csm_shared::CODE_VERSION }))
+}
+
+async fn openapi() -> impl IntoResponse {
+    ([(header::CONTENT_TYPE, "application/json")], crate::openapi::document())
+}
+
+async fn page() -> Html<&'static str> {
+    Html(crate::page::PAGE)
+}
+
+async fn submit(State(s): State<AppState>, body: Result<ApiJson<JobRequest>, ApiError>) -> Result<Response, ApiError> {
+    let ApiJson(req) = body?;
+    let spec = crate::plan::normalize(&req)?;
+    let (id, status, created) = s.store.submit(&spec, now_ms()).await?;
+    let span = tracing::info_span!("job", job_id = id);
+    span.in_scope(|| tracing::info!(created, gamma = spec.gamma, y = spec.y, phi = spec.phi, levels = spec.plan.len(), "job submitted"));
+    if created {
+        s.metrics.jobs_submitted.fetch_add(1, Ordering::Relaxed);
+    }
+    let location = format!("/v1/jobs/{id}");
+    let body = SubmitResponse { id, status, deduplicated: !created, location: location.clone() };
+    let code = if created { StatusCode::CREATED } else { StatusCode::OK };
+    Ok((code, [(header::LOCATION, location)], axum::Json(body)).into_response())
+}
+
+async fn get_job(State(s): State<AppState>, path: Result<Path<String>, PathRejection>) -> Result<Response, ApiError> {
+    let id = parse_id(path, "job")?;
+    match s.store.job(id).await? {
+        Some(j) => Ok(axum::Json(j).into_response()),
+        None => Err(ApiError::NotFound(format!("no job {id}"))),
+    }
+}
+
+async fn job_batches(State(s): State<AppState>, path: Result<Path<String>, PathRejection>) -> Result<Response, ApiError> {
+    let id = parse_id(path, "job")?;
+    match s.store.batches(id).await? {
+        Some(b) => Ok(axum::Json(b).into_response()),
+        None => Err(ApiError::NotFound(format!("no job {id}"))),
+    }
+}
+
+async fn list_jobs(State(s): State<AppState>, q: Params) -> Result<Response, ApiError> {
+    let map = params(q, &["status", "limit", "from"])?;
+    let mut statuses = Vec::new();
+    if let Some(list) = map.get("status") {
+        for part in list.split(',').filter(|p| !p.is_empty()) {
+            statuses.push(JobStatus::parse(part).ok_or_else(|| ApiError::invalid("status", format!("unknown status {part:?}; expected queued, running, succeeded, failed or canceled")))?);
+        }
+    }
+    let limit = match map.get("limit") {
+        None => 20,
+        Some(v) => v.parse::<u32>().ok().filter(|l| (1..=100).contains(l)).ok_or_else(|| ApiError::invalid("limit", format!("limit must be an integer in 1..=100, got {v:?}")))?,
+    };
+    let from = match map.get("from") {
+        None => None,
+        Some(v) => Some(v.parse::<i64>().ok().filter(|f| *f > 0).ok_or_else(|| ApiError::invalid("from", format!("from must be a positive job id, got {v:?}")))?),
+    };
+    Ok(axum::Json(s.store.jobs(&statuses, limit, from).await?).into_response())
+}
+
+async fn cancel_job(State(s): State<AppState>, path: Result<Path<String>, PathRejection>) -> Result<Response, ApiError> {
+    let id = parse_id(path, "job")?;
+    s.store.cancel(id, now_ms()).instrument(tracing::info_span!("job", job_id = id)).await?;
+    tracing::info!(job_id = id, "job canceled");
+    match s.store.job(id).await? {
+        Some(j) => Ok(axum::Json(j).into_response()),
+        None => Err(ApiError::NotFound(format!("no job {id}"))),
+    }
+}
+
+async fn single_particle(q: Params) -> Result<Response, ApiError> {
+    let map = params(q, &["gamma", "y"])?;
+    let gamma = number(&map, "gamma")?.ok_or_else(|| ApiError::BadRequest { code: "missing_field", field: Some("gamma".into()), message: "gamma is required".into() })?;
+    let y = number(&map, "y")?.ok_or_else(|| ApiError::BadRequest { code: "missing_field", field: Some("y".into()), message: "y is required".into() })?;
+    if !(0.0..=1.0).contains(&gamma) {
+        return Err(ApiError::invalid("gamma", format!("gamma = a/b must lie in [0, 1], got {gamma}")));
+    }
+    if y < 0.0 {
+        return Err(ApiError::invalid("y", format!("y = kappa b must lie in [0, inf], got {y}")));
+    }
+    let particle = csm_physics::CoreShell::new(gamma, y).map_err(|e| ApiError::invalid("y", e.to_string()))?;
+    let c = tokio::task::spawn_blocking(move || particle.coefficients(2))
+        .await
+        .map_err(|e| ApiError::Corrupt(e.to_string()))?
+        .map_err(|e| ApiError::invalid("y", e.to_string()))?;
+    let answer = SingleParticleAnswer {
+        gamma,
+        y,
+        d0t_ratio: c.d0t_ratio(),
+        d0r_ratio: c.d0r_ratio(),
+        intrinsic_viscosity: c.intrinsic_viscosity(),
+        code_version: csm_shared::CODE_VERSION.to_string(),
+    };
+    if [answer.d0t_ratio, answer.d0r_ratio, answer.intrinsic_viscosity].iter().any(|v| !v.is_finite()) {
+        return Err(ApiError::invalid("y", "this particle has no finite isolated-particle mobility (gamma = 0 and y = 0 is invisible)"));
+    }
+    Ok(axum::Json(answer).into_response())
+}
+
+async fn lease(State(s): State<AppState>, body: Result<ApiJson<LeaseRequest>, ApiError>) -> Result<Response, ApiError> {
+    let ApiJson(req) = body?;
+    if req.worker.is_empty() || req.worker.len() > 256 {
+        return Err(ApiError::invalid("worker", "worker must be 1 to 256 characters"));
+    }
+    let Some(l) = s.store.lease(&req.worker, now_ms(), s.lease_ms()).await? else {
+        return Ok(StatusCode::NO_CONTENT.into_response());
+    };
+    s.metrics.batches_leased.fetch_add(1, Ordering::Relaxed);
+    let level = l.spec.plan[l.level];
+    tracing::info_span!("batch", batch_id = l.batch_id, job_id = l.job_id)
+        .in_scope(|| tracing::info!(worker = %req.worker, attempt = l.attempt, n = level.n, order = level.order, first = l.first_index, count = l.count, "batch leased"));
+    let lease = Lease {
+        batch_id: l.batch_id,
+        token: l.token,
+        lease_seconds: s.config.lease.as_secs(),
+        deadline: rfc3339(l.deadline_ms),
+        attempt: l.attempt,
+        job_id: l.job_id,
+        gamma: l.spec.gamma,
+        y: l.spec.y,
+        phi: l.spec.phi,
+        seed: l.spec.seed,
+        n: level.n,
+        order: level.order,
+        first_index: l.first_index,
+        count: l.count,
+        ewald_tolerance: l.spec.ewald_tolerance,
+    };
+    Ok(axum::Json(lease).into_response())
+}
+
+async fn heartbeat(State(s): State<AppState>, path: Result<Path<String>, PathRejection>, body: Result<ApiJson<TokenBody>, ApiError>) -> Result<Response, ApiError> {
+    let id = parse_id(path, "batch")?;
+    let ApiJson(b) = body?;
+    let deadline = s.store.heartbeat(id, &b.token, now_ms(), s.lease_ms()).await?;
+    Ok(axum::Json(HeartbeatResponse { deadline: rfc3339(deadline), lease_seconds: s.config.lease.as_secs() }).into_response())
+}
+
+async fn release(State(s): State<AppState>, path: Result<Path<String>, PathRejection>, body: Result<ApiJson<TokenBody>, ApiError>) -> Result<Response, ApiError> {
+    let id = parse_id(path, "batch")?;
+    let ApiJson(b) = body?;
+    s.store.release(id, &b.token).await?;
+    tracing::info_span!("batch", batch_id = id).in_scope(|| tracing::info!("batch released"));
+    Ok(axum::Json(serde_json::json!({ "released": true })).into_response())
+}
+
+async fn fail(State(s): State<AppState>, path: Result<Path<String>, PathRejection>, body: Result<ApiJson<FailPost>, ApiError>) -> Result<Response, ApiError> {
+    let id = parse_id(path, "batch")?;
+    let ApiJson(b) = body?;
+    let error: String = b.error.chars().take(2000).collect();
+    s.store.fail(id, &b.token, &error, now_ms()).await?;
+    tracing::info_span!("batch", batch_id = id).in_scope(|| tracing::warn!(error = %error, "batch failed"));
+    Ok(axum::Json(serde_json::json!({ "recorded": true })).into_response())
+}
+
+async fn post_result(State(s): State<AppState>, path: Result<Path<String>, PathRejection>, body: Result<ApiJson<ResultPost>, ApiError>) -> Result<Response, ApiError> {
+    let id = parse_id(path, "batch")?;
+    let ApiJson(post) = body?;
+    let span = tracing::info_span!("batch", batch_id = id);
+    let ack = s.store.post_result(id, &post, now_ms()).instrument(span.clone()).await;
+    match &ack {
+        Ok(a) if a.accepted => {
+            s.metrics.results_accepted.fetch_add(1, Ordering::Relaxed);
+            s.metrics.configurations.fetch_add(post.configs.len() as u64, Ordering::Relaxed);
+            span.in_scope(|| tracing::info!(host = %post.host, configs = post.configs.len(), job_status = a.job_status.as_str(), "result merged"));
+        }
+        Ok(_) => {
+            s.metrics.results_duplicate.fetch_add(1, Ordering::Relaxed);
+            span.in_scope(|| tracing::info!("duplicate result ignored"));
+        }
+        Err(e) => {
+            s.metrics.results_rejected.fetch_add(1, Ordering::Relaxed);
+            span.in_scope(|| tracing::warn!(error = %e, "result rejected"));
+        }
+    }
+    Ok(axum::Json(ack?).into_response())
+}
+
+async fn metrics(State(s): State<AppState>) -> Result<Response, ApiError> {
+    use std::fmt::Write;
+    let now = now_ms();
+    let window_ms = 60_000.min((now - s.started_ms).max(1000));
+    let (jobs, batches, recent) = s.store.counts(now - window_ms).await?;
+    let m = &s.metrics;
+    let mut out = String::new();
+    let _ = writeln!(out, "# HELP csm_jobs Jobs in the store by status.\n# TYPE csm_jobs gauge");
+    for st in JobStatus::ALL {
+        let c = jobs.iter().find(|(s, _)| s == st.as_str()).map_or(0, |(_, c)| *c);
+        let _ = writeln!(out, "csm_jobs{{status=\"{}\"}} {c}", st.as_str());
+    }
+    let _ = writeln!(out, "# HELP csm_batches Batches in the store by status.\n# TYPE csm_batches gauge");
+    for st in ["pending", "leased", "done", "failed", "canceled"] {
+        let c = batches.iter().find(|(s, _)| s == st).map_or(0, |(_, c)| *c);
+        let _ = writeln!(out, "csm_batches{{status=\"{st}\"}} {c}");
+    }
+    let counters = [
+        ("csm_batches_leased_total", "Leases handed out since start-up.", &m.batches_leased),
+        ("csm_batches_expired_total", "Leases that expired since start-up.", &m.batches_expired),
+        ("csm_batches_failed_total", "Batches failed for good (3 failures or expiries) by the upkeep since start-up.", &m.batches_failed),
+        ("csm_results_accepted_total", "Result posts merged since start-up.", &m.results_accepted),
+        ("csm_results_duplicate_total", "Repeated result posts ignored since start-up.", &m.results_duplicate),
+        ("csm_results_rejected_total", "Result posts refused (stale lease, bad values) since start-up.", &m.results_rejected),
+        ("csm_configurations_total", "Configurations merged since start-up.", &m.configurations),
+        ("csm_jobs_submitted_total", "New jobs since start-up.", &m.jobs_submitted),
+    ];
+    for (name, help, c) in counters {
+        let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} counter\n{name} {}", c.load(Ordering::Relaxed));
+    }
+    let _ = writeln!(
+        out,
+        "# HELP csm_configurations_per_second Configurations merged per second over the last minute.\n# TYPE csm_configurations_per_second gauge\ncsm_configurations_per_second {}",
+        recent as f64 * 1000.0 / window_ms as f64
+    );
+    Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out).into_response())
+}

@@ -1,0 +1,504 @@
+//! Wire types of the job service (`/v1`): what clients submit and read back, and the batch
+//! protocol between the server and its workers. The server and the workers own no JSON types of
+//! their own; everything that crosses the wire is here.
+//!
+//! Every request type rejects unknown fields, so a misspelt field is an error naming it rather
+//! than a silently ignored option.
+//!
+//! Statistics travel as [`Welford`] triples `(count, mean, m2)` (`m2` = sum of squared
+//! deviations from the mean), merged exactly by Chan's formula: merging the partial sums of
+//! any split of a sample gives the statistics of the whole sample up to rounding.
+
+use serde::{Deserialize, Serialize};
+
+/// Status of a job. `queued -> running -> succeeded | failed`; `canceled` from either of the
+/// first two.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[serde(rename_all = "lowercase")]
+pub enum JobStatus {
+    Queued,
+    Running,
+    Succeeded,
+    Failed,
+    Canceled,
+}
+
+impl JobStatus {
+    pub const ALL: [JobStatus; 5] = [JobStatus::Queued, JobStatus::Running, JobStatus::Succeeded, JobStatus::Failed, JobStatus::Canceled];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobStatus::Queued => "queued",
+            JobStatus::Running => "running",
+            JobStatus::Succeeded => "succeeded",
+            JobStatus::Failed => "failed",
+            JobStatus::Canceled => "canceled",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<JobStatus> {
+        JobStatus::ALL.into_iter().find(|v| v.as_str() == s)
+    }
+
+    /// Whether the job can change no more.
+    pub fn is_terminal(self) -> bool {
+        matches!(self, JobStatus::Succeeded | JobStatus::Failed | JobStatus::Canceled)
+    }
+}
+
+/// One level of theory: `configs` equilibrium configurations of `n` particles solved at
+/// multipole order `order`, with or without two-body (lubrication) corrections.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LevelSpec {
+    pub n: u32,
+    pub order: u32,
+    pub configs: u32,
+    /// Two-body (lubrication) corrections. Not available yet: `true` is refused.
+    #[serde(default)]
+    pub two_body: bool,
+}
+
+/// `POST /v1/jobs`: a parameter set and either an accuracy `target` or an explicit `plan`.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct JobRequest {
+    /// a/b in [0, 1].
+    pub gamma: f64,
+    /// kappa b in [0, inf] (`"inf"`: impermeable shell).
+    #[serde(with = "crate::extended_f64")]
+    pub y: f64,
+    /// Volume fraction in (0, 0.55].
+    pub phi: f64,
+    /// Relative standard error aimed at (the server chooses the plan; see the README).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<f64>,
+    /// Explicit levels of theory (instead of `target`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plan: Option<Vec<LevelSpec>>,
+    /// Seed of the configuration streams (default 1): configuration k of a level is
+    /// `csm_configs::generate(seed, k, n, phi)`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Configurations per batch (default: chosen from the cost of one configuration).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub batch_size: Option<u32>,
+}
+
+/// The normalized job as stored: what the result depends on. Two requests with the same
+/// `JobSpec` are the same job.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct JobSpec {
+    pub gamma: f64,
+    #[serde(with = "crate::extended_f64")]
+    pub y: f64,
+    pub phi: f64,
+    pub seed: u64,
+    /// The accuracy target the plan was derived from, if any.
+    pub target: Option<f64>,
+    pub plan: Vec<LevelSpec>,
+    pub batch_size: u32,
+    /// Relative tolerance of the Ewald sums.
+    pub ewald_tolerance: f64,
+}
+
+/// Answer of `POST /v1/jobs` (201 when created, 200 when an identical job existed).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct SubmitResponse {
+    pub id: i64,
+    pub status: JobStatus,
+    /// True when an identical job (same parameters, plan and seed) already existed and is
+    /// returned instead of a new one.
+    pub deduplicated: bool,
+    /// Path of the job (`/v1/jobs/{id}`).
+    pub location: String,
+}
+
+/// Configurations done and total, for one level or the whole job.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct LevelProgress {
+    pub n: u32,
+    pub order: u32,
+    pub done: u64,
+    pub total: u64,
+}
+
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct Progress {
+    pub done: u64,
+    pub total: u64,
+    pub levels: Vec<LevelProgress>,
+}
+
+/// `GET /v1/jobs/{id}`.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct JobView {
+    pub id: i64,
+    pub status: JobStatus,
+    pub spec: JobSpec,
+    /// RFC 3339 UTC timestamps.
+    pub created_at: String,
+    pub started_at: Option<String>,
+    pub finished_at: Option<String>,
+    pub progress: Progress,
+    /// Per-level averages so far; the coefficients once the job has succeeded.
+    pub result: JobResult,
+    /// Why the job failed.
+    pub error: Option<String>,
+}
+
+/// `GET /v1/jobs`: one page, newest first; `next` is the `from` of the next page.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct JobList {
+    pub results: Vec<JobView>,
+    pub limit: u32,
+    pub from: Option<i64>,
+    pub next: Option<i64>,
+    pub total: u64,
+}
+
+/// A value with its standard error.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    pub value: f64,
+    /// Standard error of the mean (`null` from a single configuration).
+    pub stderr: Option<f64>,
+}
+
+/// Statistics of one observable over the configurations of a level.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct Summary {
+    pub count: u64,
+    pub mean: f64,
+    /// Sample standard deviation over configurations (`null` below two).
+    pub std_dev: Option<f64>,
+    /// Standard error of the mean (`null` below two).
+    pub stderr: Option<f64>,
+}
+
+impl Summary {
+    pub fn of(w: &Welford) -> Summary {
+        Summary { count: w.count, mean: w.mean, std_dev: w.std_dev(), stderr: w.stderr() }
+    }
+}
+
+/// Raw averages of one level of theory.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct LevelResult {
+    pub n: u32,
+    pub order: u32,
+    pub two_body: bool,
+    /// Configurations merged so far.
+    pub configs: u64,
+    pub dt: Option<Summary>,
+    pub dr: Option<Summary>,
+    pub k: Option<Summary>,
+    /// `null` at order 1 (no stresslets).
+    pub eta: Option<Summary>,
+    /// Largest solve residual seen.
+    pub residual_max: Option<f64>,
+    /// Solver seconds summed over configurations (as reported by the workers).
+    pub solve_seconds: f64,
+}
+
+/// The four coefficients: `Dt/D0t`, `Dr/D0r`, `K`, `eta_inf/eta0`.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct Coefficients {
+    pub dt: Estimate,
+    pub dr: Estimate,
+    pub k: Estimate,
+    pub eta: Option<Estimate>,
+}
+
+/// How the coefficients were obtained from the levels.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct Extrapolation {
+    /// False until the L and N extrapolation exists: the coefficients are then the raw
+    /// averages of one level (`from_level`), not extrapolated values.
+    pub extrapolated: bool,
+    /// `"none"` for now.
+    pub method: String,
+    /// Index into `levels` of the level the coefficients come from.
+    pub from_level: usize,
+    pub note: String,
+}
+
+/// Where a result comes from.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct Provenance {
+    pub code_version: String,
+    pub seed: u64,
+    /// How configuration k of a level is made.
+    pub configurations: String,
+    /// Configurations merged per level, in plan order.
+    pub counts: Vec<u64>,
+    /// Hosts of the workers whose results were merged.
+    pub worker_hosts: Vec<String>,
+    pub ewald_tolerance: f64,
+}
+
+/// Result of a job: per-level averages always; coefficients once the plan is complete.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct JobResult {
+    pub complete: bool,
+    pub coefficients: Option<Coefficients>,
+    pub extrapolation: Option<Extrapolation>,
+    pub levels: Vec<LevelResult>,
+    pub provenance: Provenance,
+}
+
+/// A batch as listed by `GET /v1/jobs/{id}/batches`.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct BatchView {
+    pub id: i64,
+    pub level: u32,
+    pub first_index: u64,
+    pub count: u32,
+    /// `pending`, `leased`, `done`, `failed` or `canceled`.
+    pub status: String,
+    /// Leases handed out.
+    pub attempts: u32,
+    /// Failures and expiries counted (3 fail the batch).
+    pub failures: u32,
+    pub worker: Option<String>,
+    pub last_error: Option<String>,
+}
+
+// ---------------------------------------------------------------------------------------------
+// Worker protocol.
+
+/// `POST /v1/batches/lease`.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LeaseRequest {
+    /// Who asks (host name and process id), recorded with the lease.
+    pub worker: String,
+}
+
+/// A leased batch: configurations `first_index .. first_index + count` of one level. Valid
+/// while `token` is current: until `deadline` unless heartbeats extend it.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct Lease {
+    pub batch_id: i64,
+    pub token: String,
+    pub lease_seconds: u64,
+    /// RFC 3339 UTC.
+    pub deadline: String,
+    /// Which lease of this batch this is (1 = first).
+    pub attempt: u32,
+    pub job_id: i64,
+    pub gamma: f64,
+    #[serde(with = "crate::extended_f64")]
+    pub y: f64,
+    pub phi: f64,
+    pub seed: u64,
+    pub n: u32,
+    pub order: u32,
+    pub first_index: u64,
+    pub count: u32,
+    pub ewald_tolerance: f64,
+}
+
+/// `POST /v1/batches/{id}/heartbeat` and `/release`.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TokenBody {
+    pub token: String,
+}
+
+/// Answer of a heartbeat: the new deadline.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct HeartbeatResponse {
+    pub deadline: String,
+    pub lease_seconds: u64,
+}
+
+/// The observables of one configuration (as `csm solve` reports them).
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ConfigObservables {
+    pub index: u64,
+    pub dt: f64,
+    pub dr: f64,
+    pub k: f64,
+    /// `null` at order 1.
+    pub eta: Option<f64>,
+    pub nu: Option<f64>,
+    pub residual: f64,
+    pub condition_estimate: f64,
+    pub seconds: f64,
+}
+
+/// Running statistics `(count, mean, m2)`, `m2 = sum (x - mean)^2`.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Welford {
+    pub count: u64,
+    pub mean: f64,
+    pub m2: f64,
+}
+
+impl Welford {
+    /// Adds one value (Welford's update).
+    pub fn push(&mut self, x: f64) {
+        self.count += 1;
+        let delta = x - self.mean;
+        self.mean += delta / self.count as f64;
+        self.m2 += delta * (x - self.mean);
+    }
+
+    /// Statistics of a sample, in order.
+    pub fn of(xs: impl IntoIterator<Item = f64>) -> Welford {
+        let mut w = Welford::default();
+        xs.into_iter().for_each(|x| w.push(x));
+        w
+    }
+
+    /// Chan et al.'s exact combination of the statistics of two disjoint samples.
+    pub fn merge(&self, other: &Welford) -> Welford {
+        if other.count == 0 {
+            return *self;
+        }
+        if self.count == 0 {
+            return *other;
+        }
+        let (na, nb) = (self.count as f64, other.count as f64);
+        let n = na + nb;
+        let delta = other.mean - self.mean;
+        Welford { count: self.count + other.count, mean: self.mean + delta * nb / n, m2: self.m2 + other.m2 + delta * delta * na * nb / n }
+    }
+
+    /// Sample standard deviation (`None` below two values).
+    pub fn std_dev(&self) -> Option<f64> {
+        (self.count >= 2).then(|| (self.m2.max(0.0) / (self.count - 1) as f64).sqrt())
+    }
+
+    /// Standard error of the mean (`None` below two values).
+    pub fn stderr(&self) -> Option<f64> {
+        self.std_dev().map(|s| s / (self.count as f64).sqrt())
+    }
+}
+
+/// Partial sums of one batch, per observable.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Partial {
+    pub dt: Welford,
+    pub dr: Welford,
+    pub k: Welford,
+    /// `null` at order 1.
+    pub eta: Option<Welford>,
+}
+
+impl Partial {
+    /// The partial sums of a list of configurations, in order.
+    pub fn of(configs: &[ConfigObservables]) -> Partial {
+        let eta = if configs.iter().all(|c| c.eta.is_some()) && !configs.is_empty() {
+            Some(Welford::of(configs.iter().filter_map(|c| c.eta)))
+        } else {
+            None
+        };
+        Partial {
+            dt: Welford::of(configs.iter().map(|c| c.dt)),
+            dr: Welford::of(configs.iter().map(|c| c.dr)),
+            k: Welford::of(configs.iter().map(|c| c.k)),
+            eta,
+        }
+    }
+
+    /// Exact merge of two disjoint samples (an absent `eta` on one side stays absent).
+    pub fn merge(&self, other: &Partial) -> Partial {
+        let eta = match (self.eta, other.eta) {
+            (Some(a), Some(b)) => Some(a.merge(&b)),
+            (a, None) if other.dt.count == 0 => a,
+            (None, b) if self.dt.count == 0 => b,
+            _ => None,
+        };
+        Partial { dt: self.dt.merge(&other.dt), dr: self.dr.merge(&other.dr), k: self.k.merge(&other.k), eta }
+    }
+}
+
+/// `POST /v1/batches/{id}/result`: the observables of every configuration of the batch, in
+/// index order, and their partial sums (checked by the server against the values).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ResultPost {
+    pub token: String,
+    /// Host that computed the batch (recorded in the provenance).
+    pub host: String,
+    pub configs: Vec<ConfigObservables>,
+    pub partial: Partial,
+}
+
+/// Answer of a result post.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct ResultAck {
+    /// True when this post was merged; false for a harmless repeat of an accepted post.
+    pub accepted: bool,
+    pub duplicate: bool,
+    pub job_status: JobStatus,
+}
+
+/// `POST /v1/batches/{id}/fail`.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FailPost {
+    pub token: String,
+    pub error: String,
+}
+
+/// Every 4xx and 5xx answer.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct ApiErrorBody {
+    /// Stable machine-readable code (`invalid_value`, `unknown_field`, `malformed_json`,
+    /// `not_found`, `stale_lease`, `unauthorized`, `not_available`, ...).
+    pub code: String,
+    /// A sentence a user can act on.
+    pub message: String,
+    /// The offending field (`plan[0].n`), where one is to blame.
+    pub field: Option<String>,
+}
+
+/// `GET /v1/single-particle?gamma=&y=`.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct SingleParticleAnswer {
+    pub gamma: f64,
+    #[serde(with = "crate::extended_f64")]
+    pub y: f64,
+    pub d0t_ratio: f64,
+    pub d0r_ratio: f64,
+    pub intrinsic_viscosity: f64,
+    pub code_version: String,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chan_merge_equals_the_whole_sample() {
+        let xs: Vec<f64> = (0..37).map(|i| ((i * 7919) % 101) as f64 * 0.013 + 1.0).collect();
+        let whole = Welford::of(xs.iter().copied());
+        for split in [0, 1, 5, 36, 37] {
+            let a = Welford::of(xs[..split].iter().copied());
+            let b = Welford::of(xs[split..].iter().copied());
+            let m = a.merge(&b);
+            assert_eq!(m.count, whole.count);
+            assert!((m.mean - whole.mean).abs() <= 1e-15 * whole.mean.abs());
+            assert!((m.m2 - whole.m2).abs() <= 1e-12 * whole.m2.abs());
+        }
+        let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (xs.len() - 1) as f64;
+        assert!((whole.std_dev().unwrap() - var.sqrt()).abs() < 1e-14);
+    }
+
+    #[test]
+    fn requests_refuse_unknown_fields() {
+        let err = serde_json::from_str::<JobRequest>(r#"{"gamma":0.5,"y":1,"phi":0.1,"colour":1}"#).unwrap_err();
+        assert!(err.to_string().contains("colour"), "{err}");
+        let ok: JobRequest = serde_json::from_str(r#"{"gamma":0.5,"y":"inf","phi":0.1,"plan":[{"n":8,"order":2,"configs":3}]}"#).unwrap();
+        assert_eq!(ok.y, f64::INFINITY);
+        assert!(!ok.plan.unwrap()[0].two_body);
+    }
+}
