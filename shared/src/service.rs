@@ -9,6 +9,7 @@
 //! deviations from the mean), merged exactly by Chan's formula: merging the partial sums of
 //! any split of a sample gives the statistics of the whole sample up to rounding.
 
+use csm_physics::extrapolation::Stats;
 use serde::{Deserialize, Serialize};
 
 /// Status of a job. `queued -> running -> succeeded | failed`; `canceled` from either of the
@@ -339,13 +340,26 @@ pub struct Welford {
     pub m2: f64,
 }
 
+/// The statistics arithmetic lives in `csm_physics::extrapolation::Stats`; this is its
+/// serializable counterpart on the wire.
+impl From<Welford> for Stats {
+    fn from(w: Welford) -> Stats {
+        Stats { count: w.count, mean: w.mean, m2: w.m2 }
+    }
+}
+
+impl From<Stats> for Welford {
+    fn from(s: Stats) -> Welford {
+        Welford { count: s.count, mean: s.mean, m2: s.m2 }
+    }
+}
+
 impl Welford {
     /// Adds one value (Welford's update).
     pub fn push(&mut self, x: f64) {
-        self.count += 1;
-        let delta = x - self.mean;
-        self.mean += delta / self.count as f64;
-        self.m2 += delta * (x - self.mean);
+        let mut s = Stats::from(*self);
+        s.push(x);
+        *self = s.into();
     }
 
     /// Statistics of a sample, in order.
@@ -357,16 +371,7 @@ impl Welford {
 
     /// Chan et al.'s exact combination of the statistics of two disjoint samples.
     pub fn merge(&self, other: &Welford) -> Welford {
-        if other.count == 0 {
-            return *self;
-        }
-        if self.count == 0 {
-            return *other;
-        }
-        let (na, nb) = (self.count as f64, other.count as f64);
-        let n = na + nb;
-        let delta = other.mean - self.mean;
-        Welford { count: self.count + other.count, mean: self.mean + delta * nb / n, m2: self.m2 + other.m2 + delta * delta * na * nb / n }
+        Stats::from(*self).merge(&Stats::from(*other)).into()
     }
 
     /// Sample standard deviation (`None` below two values).
