@@ -33,6 +33,8 @@ enum Command {
     Virial(solve::VirialArgs),
     /// Finite-size study: Dt, K, Dr, eta at several N and the fit in N^(-1/3).
     FiniteSize(study::FiniteSizeArgs),
+    /// Job-store maintenance: `csm db backup DEST`.
+    Db(service_cmd::DbArgs),
     /// Benchmarks: print timings (never asserted).
     Bench(bench::BenchArgs),
     /// Server + local workers in one process on an embedded SQLite file: submit, follow, print the results.
@@ -58,6 +60,7 @@ fn main() {
         Command::Solve(args) => solve::run_solve(args),
         Command::Virial(args) => solve::run_virial(args),
         Command::FiniteSize(args) => study::run(args),
+        Command::Db(args) => service_cmd::run_db(args),
         Command::Bench(args) => bench::run(args),
         Command::Run(args) => service_cmd::run_run(args),
         Command::Serve(args) => service_cmd::run_serve(args),

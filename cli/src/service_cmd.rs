@@ -77,6 +77,41 @@ pub fn run_serve(args: ServeArgs) -> Result<()> {
 }
 
 #[derive(Args, Debug)]
+pub struct DbArgs {
+    #[command(subcommand)]
+    action: DbAction,
+}
+
+#[derive(clap::Subcommand, Debug)]
+enum DbAction {
+    /// A consistent online copy of the job store (safe while a server runs on it);
+    /// `csm serve --db DEST` starts from the copy.
+    Backup {
+        /// The store to copy.
+        #[arg(long, default_value = "csm.sqlite")]
+        db: std::path::PathBuf,
+        /// Where to write the copy (must not exist).
+        dest: std::path::PathBuf,
+    },
+}
+
+/// `csm db backup`.
+pub fn run_db(args: DbArgs) -> Result<()> {
+    let DbAction::Backup { db, dest } = args.action;
+    if !db.exists() {
+        anyhow::bail!("no job store at {}", db.display());
+    }
+    let rt = runtime()?;
+    rt.block_on(async move {
+        let store = csm_server::Store::open(&db).await?;
+        store.backup(&dest).await?;
+        store.close().await;
+        eprintln!("backed up {} to {}", db.display(), dest.display());
+        Ok(())
+    })
+}
+
+#[derive(Args, Debug)]
 pub struct WorkArgs {
     /// Server URL (or CSM_SERVER).
     #[arg(long)]

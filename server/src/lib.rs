@@ -43,6 +43,8 @@ pub enum ServeError {
     Api(#[from] ApiError),
     #[error("the server stopped: {0}")]
     Io(#[from] std::io::Error),
+    #[error("cannot back up the job store: {0}")]
+    Backup(String),
 }
 
 /// Settings of one server.

@@ -62,6 +62,21 @@ fn status_of(s: &str) -> Result<JobStatus, ApiError> {
     JobStatus::parse(s).ok_or_else(|| ApiError::Corrupt(format!("job status {s:?}")))
 }
 
+/// Creates `path` empty with mode 0600 if it does not exist (an existing file is left as is).
+fn create_private(path: &Path) -> std::io::Result<()> {
+    use std::os::unix::fs::OpenOptionsExt;
+    match std::fs::OpenOptions::new().write(true).create_new(true).mode(0o600).open(path) {
+        Ok(_) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(()),
+        Err(e) => Err(e),
+    }
+}
+
+fn set_private(path: &Path) -> std::io::Result<()> {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600))
+}
+
 fn tokens_equal(a: &str, b: &str) -> bool {
     bool::from(a.as_bytes().ct_eq(b.as_bytes()))
 }
@@ -71,8 +86,11 @@ fn new_token() -> String {
 }
 
 impl Store {
-    /// Opens (creating if need be) the store at `path` and applies the migrations.
+    /// Opens (creating if need be) the store at `path` and applies the migrations. A new file
+    /// is created owner-only (0600): it holds every job and result; SQLite gives its WAL and
+    /// shared-memory files the same permissions.
     pub async fn open(path: &Path) -> Result<Store, crate::ServeError> {
+        create_private(path)?;
         let options = SqliteConnectOptions::new()
             .filename(path)
             .create_if_missing(true)
@@ -83,6 +101,19 @@ impl Store {
         let pool = SqlitePoolOptions::new().max_connections(4).connect_with(options).await?;
         sqlx::migrate!("../migrations").run(&pool).await?;
         Ok(Store { pool })
+    }
+
+    /// A consistent online copy of the whole store at `dest` (`VACUUM INTO`: a transactionally
+    /// consistent snapshot while the server keeps running), owner-only. `dest` must not exist;
+    /// `csm serve --db DEST` starts from the copy.
+    pub async fn backup(&self, dest: &Path) -> Result<(), crate::ServeError> {
+        if dest.exists() {
+            return Err(crate::ServeError::Backup(format!("{} already exists; choose a new backup path", dest.display())));
+        }
+        let dest_str = dest.to_str().ok_or_else(|| crate::ServeError::Backup(format!("the path {} is not valid UTF-8", dest.display())))?;
+        sqlx::query("VACUUM INTO ?1").bind(dest_str).execute(&self.pool).await?;
+        set_private(dest)?;
+        Ok(())
     }
 
     /// Stores a new job, or returns the live (or succeeded) job with the same spec:
