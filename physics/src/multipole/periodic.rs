@@ -309,10 +309,8 @@ mod tests {
         let ew = Ewald::new(1.0, 3, 1e-14);
         let r = [0.31, 0.12, -0.23];
         let k = ew.kernels(r, false);
-        let at = |v: &[Complex64], n: usize, m: i64| v[(n * n + n) as usize + m as usize - 0];
         let h = |n: usize, m: i64| k.harmonic[((n * n + n) as i64 + m) as usize];
         let b = |n: usize, m: i64| k.biharmonic[((n * n + n) as i64 + m) as usize];
-        let _ = at;
         assert!(close(h(0, 0), -0.014172958374303, 0.0, 1e-12), "{}", h(0, 0));
         assert!(close(h(1, 1), -1.184727434084560, -0.546745947044473, 1e-12), "{}", h(1, 1));
         assert!(close(h(2, -1), -4.430348353718845, 1.829918057734458, 1e-12), "{}", h(2, -1));

@@ -393,6 +393,9 @@ pub fn solve(positions: &[[f64; 3]], boundary: &Boundary, coefficients: &Coeffic
     }
     let ptr = SharedMut(data.as_mut_ptr());
     (0..np).into_par_iter().for_each(|j| {
+        // Rebinding makes the closure capture the whole (Sync) wrapper rather than, by
+        // edition-2021+ precise capture, its raw-pointer field.
+        #[allow(clippy::redundant_locals)]
         let ptr = ptr;
         for i in j + 1..np {
             let r = op.separation(positions[i], positions[j]);
