@@ -152,3 +152,37 @@ fn dilute_suspensions_reproduce_the_virial_slopes() {
     assert!((d_inf - d_want).abs() < 3.0 * sd + 0.002, "Dt");
     assert!((k_inf - k_want).abs() < 3.0 * sk + 0.01, "K");
 }
+
+/// An end-to-end check against the published table (Abade et al. 2012, Table I subset in
+/// `shared/reference/published-transport-coefficients.csv`): uniformly permeable spheres,
+/// gamma = 0, y = 10, phi = 0.05, where neither lubrication nor high orders matter (L = 3 and
+/// L = 4 differ by 0.07 % in Dt). N = 64, 12 configurations, Dt and K corrected to N -> inf by
+/// the Ladd-type law with the core-shell factor A_10/A_10^hs. Tolerance: the published accuracy
+/// (0.5 %; 1 % for K) plus 3 standard errors.
+#[test]
+fn permeable_spheres_match_the_published_table_at_low_phi() {
+    let (gamma, y, phi, n, order) = (0.0, 10.0, 0.05, 64usize, 3usize);
+    let c = CoreShell::new(gamma, y).unwrap().coefficients(order).unwrap();
+    let mut stats = [csm_physics::extrapolation::Stats::default(); 4];
+    for index in 0..12 {
+        let g = csm_configs::generate(5, index, n, phi).unwrap();
+        let boundary = Boundary::Periodic { box_length: g.config.box_length, tolerance: 1e-10 };
+        let sol = solve(&g.config.positions, &boundary, &c, order).unwrap();
+        let t = csm_physics::multipole::observables::transport(&sol, &c, Some(phi));
+        for (s, v) in stats.iter_mut().zip([t.dt, t.dr, t.k, t.eta.unwrap()]) {
+            s.push(v);
+        }
+    }
+    let eta = stats[3].mean;
+    let corr = csm_physics::extrapolation::finite_size_correction(phi, n, eta, c.orders[0].normalized().a_l0);
+    let s0 = csm_physics::extrapolation::carnahan_starling_s0(phi);
+    let ours = [stats[0].mean + corr, stats[1].mean, stats[2].mean + corr * s0, eta];
+    let published = [0.947, 0.987, 0.763, 1.09];
+    let accuracy = [0.005, 0.005, 0.01, 0.005];
+    for k in 0..4 {
+        let se = stats[k].standard_error().unwrap();
+        let tol = accuracy[k] * published[k] + 3.0 * se;
+        println!("{}: ours {:.4} ± {se:.4}, published {}", ["Dt", "Dr", "K", "eta"][k], ours[k], published[k]);
+        assert!((ours[k] - published[k]).abs() <= tol, "{}: {} vs {}", ["Dt", "Dr", "K", "eta"][k], ours[k], published[k]);
+    }
+}
