@@ -121,13 +121,7 @@ fn bench_solve(ns: &[usize], orders: &[usize], phi: f64, gamma: f64, y: f64, per
             let peak = peak_rss_mib().unwrap_or(f64::NAN);
             let total = sol.seconds_assembly + sol.seconds_factor + sol.seconds_projection;
             let bare = bare_cholesky_seconds(dim);
-            let mut self_t = 0.0;
-            for i in 0..n {
-                for k in 0..3 {
-                    self_t += sol.mobility_at(6 * i + k, 6 * i + k);
-                }
-            }
-            self_t /= 3.0 * n as f64 * coefficients.d0t_ratio();
+            let self_t = csm_physics::multipole::observables::transport(&sol, &coefficients, None).dt;
             println!(
                 "{n:>5} {order:>2} {dim:>7} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {total:>10.4} {bare:>10.4} {:>7.2} {peak:>9.0} {:>9.1e} {self_t:>14.8}",
                 sol.seconds_assembly, sol.seconds_ewald_setup, sol.seconds_factor, sol.seconds_projection, total / bare, sol.residual

@@ -124,23 +124,14 @@ fn dilute_suspensions_reproduce_the_virial_slopes() {
         let g = csm_configs::generate(11, index, n, phi).unwrap();
         let boundary = Boundary::Periodic { box_length: g.config.box_length, tolerance: 1e-10 };
         let sol = solve(&g.config.positions, &boundary, &c, order).unwrap();
-        let (mut st, mut ct) = (0.0, 0.0);
-        for i in 0..n {
-            for a in 0..3 {
-                st += sol.mobility_at(6 * i + a, 6 * i + a);
-                for j in 0..n {
-                    ct += sol.mobility_at(6 * i + a, 6 * j + a);
-                }
-            }
-        }
-        dt.push(st / (3.0 * n as f64));
-        kk.push(ct / (3.0 * n as f64));
-        eta.push(1.0 + 2.5 * phi * sol.viscosity_per_particle.unwrap());
+        let t = csm_physics::multipole::observables::transport(&sol, &c, Some(phi));
+        dt.push(t.dt);
+        kk.push(t.k);
+        eta.push(t.eta.unwrap());
     }
     let mean_se = |x: &[f64]| {
-        let m = x.iter().sum::<f64>() / x.len() as f64;
-        let var = x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (x.len() - 1) as f64;
-        (m, (var / x.len() as f64).sqrt())
+        let s = csm_physics::extrapolation::Stats::from_values(x);
+        (s.mean, s.standard_error().unwrap())
     };
     let ((d, sd), (k, sk), (e, _)) = (mean_se(&dt), mean_se(&kk), mean_se(&eta));
     let s0 = csm_physics::extrapolation::carnahan_starling_s0(phi);
