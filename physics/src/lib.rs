@@ -15,6 +15,7 @@ pub mod lubrication;
 pub mod multipole;
 pub mod real;
 pub mod single_particle;
+pub mod two_body;
 pub mod units;
 
 pub use single_particle::{

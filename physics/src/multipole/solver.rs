@@ -30,6 +30,7 @@ use super::basis::{block_size, index};
 use super::displacement::{green_from_displacement, green_real, to_real_basis};
 use super::periodic::{Ewald, ReciprocalTable};
 use crate::single_particle::{Coefficients, SingleParticleError};
+use crate::two_body::PairCorrection;
 
 /// Why a configuration could not be solved.
 #[derive(Debug, Error)]
@@ -58,6 +59,12 @@ pub enum SolveError {
     BadBox(f64),
     #[error("the Ewald tolerance must lie in [1e-16, 1e-2], got {0}")]
     BadTolerance(f64),
+    #[error(
+        "particles {i} and {j} are hard spheres at contact (centre distance {distance}): their two-body (lubrication) friction is infinite"
+    )]
+    TouchingHardSpheres { i: usize, j: usize, distance: f64 },
+    #[error("the two-body correction was tabulated for order {table}, the solve is at order {order}")]
+    CorrectionOrder { table: usize, order: usize },
     #[error("the solve produced a non-finite {0}")]
     NonFinite(&'static str),
 }
@@ -247,6 +254,8 @@ pub struct Solution {
     pub seconds_ewald_setup: f64,
     pub seconds_factor: f64,
     pub seconds_projection: f64,
+    /// Pairs (image pairs included) that received the two-body correction (0 without one).
+    pub corrected_pairs: usize,
 }
 
 impl Solution {
@@ -340,9 +349,29 @@ pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, orde
 /// Solves one configuration at multipole order `order`, in unbounded fluid or in a periodic
 /// cube (all images, Hasimoto frame: velocities relative to the zero-volume-flux frame).
 pub fn solve(positions: &[[f64; 3]], boundary: &Boundary, coefficients: &Coefficients, order: usize) -> Result<Solution, SolveError> {
-    let _span = info_span!("solve", n = positions.len(), order).entered();
+    solve_corrected(positions, boundary, coefficients, order, None)
+}
+
+/// [`solve`] with the two-body (lubrication) correction of [`crate::two_body`] added to the
+/// rigid-body friction before it is inverted, for every pair closer than the correction's
+/// cutoff: the mobility (so `Dt`, `Dr`, `K`) is corrected. The strain problem (stresslets,
+/// `nu`) stays at order `L` uncorrected: the correction covers the force-velocity block only,
+/// and pairing a corrected `zeta_FU` with an uncorrected `zeta_FE` would be inconsistent.
+pub fn solve_corrected(
+    positions: &[[f64; 3]],
+    boundary: &Boundary,
+    coefficients: &Coefficients,
+    order: usize,
+    correction: Option<&PairCorrection>,
+) -> Result<Solution, SolveError> {
+    let _span = info_span!("solve", n = positions.len(), order, two_body = correction.is_some()).entered();
     if order == 0 || order > MAX_ORDER {
         return Err(SolveError::InvalidOrder { got: order, max: MAX_ORDER });
+    }
+    if let Some(c) = correction
+        && c.order() != order
+    {
+        return Err(SolveError::CorrectionOrder { table: c.order(), order });
     }
     check_positions_in(positions, boundary)?;
     let dimension = positions.len() * block_size(order);
@@ -486,8 +515,21 @@ pub fn solve(positions: &[[f64; 3]], boundary: &Boundary, coefficients: &Coeffic
 
     // Mobility = friction^-1 (SPD): Cholesky of the 6N x 6N friction.
     let fr_llt = friction.llt(faer::Side::Lower).map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
-    let mobility_raw: Mat<f64> = faer::linalg::solvers::DenseSolveCore::inverse(&fr_llt);
-    let q: Mat<f64> = &mobility_raw * &coupling; // rigid velocities making particles force/torque free
+    let mobility_uncorrected: Mat<f64> = faer::linalg::solvers::DenseSolveCore::inverse(&fr_llt);
+    let q: Mat<f64> = &mobility_uncorrected * &coupling; // rigid velocities making particles force/torque free
+    let (mobility_raw, corrected_pairs) = match correction {
+        None => (mobility_uncorrected, 0),
+        Some(c) => {
+            let images = match *boundary {
+                Boundary::Unbounded => vec![[0.0; 3]],
+                Boundary::Periodic { box_length, .. } => crate::two_body::periodic_images(box_length, c.cutoff()),
+            };
+            let mut corrected = friction.clone();
+            let count = crate::two_body::add_to_friction(c, positions, &images, &mut corrected)?;
+            let llt = corrected.llt(faer::Side::Lower).map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
+            (faer::linalg::solvers::DenseSolveCore::inverse(&llt), count)
+        }
+    };
     let mut mobility = vec![0.0; nr * nr];
     for r_ in 0..nr {
         for c in 0..nr {
@@ -567,6 +609,7 @@ pub fn solve(positions: &[[f64; 3]], boundary: &Boundary, coefficients: &Coeffic
         seconds_ewald_setup,
         seconds_factor,
         seconds_projection,
+        corrected_pairs,
     })
 }
 

@@ -1,0 +1,303 @@
+//! The two-body (lubrication) correction of the many-body friction, multipole-formalism.md
+//! 6.1: `zeta ~ zeta_L^(N) + sum_{pairs, s < r_c(L)} [zeta_exact^(2)(r_ij) - zeta_L^(2)(r_ij)]`.
+//!
+//! A finite multipole order `L` misses the near-field part of the friction of close pairs
+//! (for hard spheres it diverges like `1/xi` at contact, a finite `L` stays finite; for
+//! core-shell particles it is finite but converges slowly in `L`). The difference between the
+//! exact pair friction and the same pair at order `L` is short-ranged, so adding it pair by
+//! pair repairs the near field without double counting the far field.
+//!
+//! What is tabulated, once per particle model and order (a [`PairCorrection`]):
+//!
+//! * "exact" pair functions: hard spheres from [`lubrication::resistance`] (Jeffrey–Onishi
+//!   below s = 2.5, order-20 Aitken above); core-shell particles from the multipole pair solve
+//!   at order [`EXACT_ORDER`], Aitken-extrapolated over the last three orders (the shell removes
+//!   the singularity, not the slow convergence: 6.2);
+//! * minus the pair at order `L`, [`lubrication::multipole_resistance`];
+//! * for hard spheres also minus the near-contact forms [`lubrication::near_contact`]
+//!   (`1/xi`, `ln xi`, `xi ln xi`), which are added back analytically at every separation, so
+//!   that what is interpolated is smooth and bounded at contact.
+//!
+//! The remainder is interpolated (cubic Lagrange) on a grid uniform in `ln xi + xi/0.5`
+//! (`xi = s - 2`) from gap [`MIN_GAP`] to the largest cutoff: the near field varies on the
+//! scale of the gap (for core-shell particles down to `1/kappa`), the far part on the scale
+//! of `s`. Below [`MIN_GAP`] the remainder is continued linearly in
+//! `xi` from the first two points (it is smooth in `xi` at contact).
+//!
+//! Cutoffs `r_c(L)`: HYDROLIB's 4.0, 3.8, 3.0, 2.6 (centre distances in units of b) for
+//! L = 1..4, and 2.6 above; beyond them the correction is below [`CUTOFF_SIZE`] of the
+//! contact-scale functions (measured by the test `correction_is_small_at_the_cutoff`).
+
+use std::f64::consts::PI;
+
+use rayon::prelude::*;
+
+use crate::lubrication::{self, LubricationError, ResistanceFunctions};
+use crate::multipole::solver::SolveError;
+use crate::single_particle::{Coefficients, Method};
+
+/// Order of the "exact" core-shell pair solve (Aitken over `EXACT_ORDER - 2..=EXACT_ORDER`).
+pub const EXACT_ORDER: usize = crate::multipole::solver::MAX_ORDER;
+/// Smallest tabulated gap `xi = s - 2`.
+pub const MIN_GAP: f64 = 1e-5;
+/// Grid points of the table (`MIN_GAP` to the cutoff of order 1).
+pub const GRID_POINTS: usize = 96;
+/// Size of the correction at the cutoff relative to its contact value, that the test checks.
+pub const CUTOFF_SIZE: f64 = 2e-2;
+
+/// The centre-distance cutoff `r_c(L)` below which a pair is corrected.
+pub fn cutoff(order: usize) -> f64 {
+    match order {
+        0 | 1 => 4.0,
+        2 => 3.8,
+        3 => 3.0,
+        _ => 2.6,
+    }
+}
+
+/// The tabulated two-body correction for one particle model at one multipole order.
+#[derive(Clone, Debug)]
+pub struct PairCorrection {
+    order: usize,
+    cutoff: f64,
+    hard_sphere: bool,
+    /// The grid variable ([`grid_variable`]) of the grid points, uniformly spaced.
+    log_gap: Vec<f64>,
+    /// The remainder (exact - order L - near-contact forms for hard spheres) at each point.
+    remainder: Vec<[f64; 10]>,
+    /// Largest relative Aitken step of the "exact" core-shell functions over the grid (0 for
+    /// hard spheres, whose exact functions come from the near-field theory near contact).
+    pub exact_extrapolation_step: f64,
+}
+
+/// The "exact" pair functions on a grid, for every order at once: computing them is the
+/// expensive part (three order-20 pair solves per point), so one table serves all orders.
+#[derive(Clone, Debug)]
+pub struct ExactPairTable {
+    hard_sphere: bool,
+    log_gap: Vec<f64>,
+    exact: Vec<[f64; 10]>,
+    step: f64,
+}
+
+/// Gap at which the grid variable turns from logarithmic to linear.
+pub const GAP_SCALE: f64 = 0.5;
+
+/// The grid variable `t = ln xi + xi / GAP_SCALE`: logarithmic near contact, where the near
+/// field varies on the scale of the gap itself, linear far from it, where a log grid would be
+/// too coarse (at s = 3.5 a pure log grid of 96 points is 0.2 apart in s).
+fn grid_variable(xi: f64) -> f64 {
+    xi.ln() + xi / GAP_SCALE
+}
+
+/// The gap of a grid variable value (Newton on `u = ln xi`; `t(u)` is increasing and convex).
+fn gap_of(t: f64) -> f64 {
+    let mut u = t.min((GAP_SCALE * t.max(1e-300)).ln().max(t - 50.0)).min(t);
+    for _ in 0..100 {
+        let e = u.exp() / GAP_SCALE;
+        let step = (u + e - t) / (1.0 + e);
+        u -= step;
+        if step.abs() < 1e-15 * u.abs().max(1.0) {
+            break;
+        }
+    }
+    u.exp()
+}
+
+fn grid() -> Vec<f64> {
+    let (lo, hi) = (grid_variable(MIN_GAP), grid_variable(cutoff(1) - 2.0));
+    (0..GRID_POINTS).map(|i| lo + (hi - lo) * i as f64 / (GRID_POINTS - 1) as f64).collect()
+}
+
+impl ExactPairTable {
+    /// Tabulates the exact pair functions of `coefficients`' particle (its coefficients are
+    /// re-evaluated to order [`EXACT_ORDER`] where needed). Hard spheres: about 10 s; core-shell
+    /// particles: about 64 order-20 pair-solve triples, 0.5–1 min on 2 cores.
+    pub fn new(coefficients: &Coefficients) -> Result<Self, LubricationError> {
+        let _span = tracing::info_span!("two_body_table", gamma = coefficients.particle.gamma(), y = coefficients.particle.y()).entered();
+        let hard_sphere = coefficients.method == Method::HardSphereLimit;
+        let own;
+        let coefficients = if coefficients.orders.len() >= EXACT_ORDER {
+            coefficients
+        } else {
+            own = coefficients.particle.coefficients(EXACT_ORDER).map_err(crate::multipole::solver::SolveError::from)?;
+            &own
+        };
+        let log_gap = grid();
+        let series = if hard_sphere { Some(lubrication::series_coefficients(lubrication::SERIES_TERMS)?) } else { None };
+        let rows: Vec<Result<([f64; 10], f64), LubricationError>> = log_gap
+            .par_iter()
+            .map(|&t| {
+                let s = 2.0 + gap_of(t);
+                match &series {
+                    Some(c) if s < lubrication::JOIN_SEPARATION => Ok((lubrication::jeffrey_onishi_with(c, s)?.to_array(), 0.0)),
+                    Some(_) => Ok((lubrication::resistance(coefficients, s)?.to_array(), 0.0)),
+                    None => {
+                        let (f, step) = lubrication::multipole_resistance_extrapolated(coefficients, s, EXACT_ORDER)?;
+                        Ok((f.to_array(), step))
+                    }
+                }
+            })
+            .collect();
+        let mut exact = Vec::with_capacity(rows.len());
+        let mut step = 0.0f64;
+        for r in rows {
+            let (f, st) = r?;
+            exact.push(f);
+            step = step.max(st);
+        }
+        Ok(ExactPairTable { hard_sphere, log_gap, exact, step })
+    }
+
+    /// The correction at multipole order `order` (cheap: order-`L` pair solves on the grid).
+    pub fn at_order(&self, coefficients: &Coefficients, order: usize) -> Result<PairCorrection, LubricationError> {
+        let _span = tracing::info_span!("two_body_order", order).entered();
+        let rc = cutoff(order);
+        let remainder: Vec<Result<[f64; 10], LubricationError>> = self
+            .log_gap
+            .par_iter()
+            .zip(self.exact.par_iter())
+            .map(|(&t, exact)| {
+                let s = 2.0 + gap_of(t);
+                let approx = lubrication::multipole_resistance(coefficients, s, order)?.to_array();
+                let singular = if self.hard_sphere { lubrication::near_contact(s)?.to_array() } else { [0.0; 10] };
+                Ok(std::array::from_fn(|k| exact[k] - approx[k] - singular[k]))
+            })
+            .collect();
+        let remainder = remainder.into_iter().collect::<Result<Vec<_>, _>>()?;
+        Ok(PairCorrection { order, cutoff: rc, hard_sphere: self.hard_sphere, log_gap: self.log_gap.clone(), remainder, exact_extrapolation_step: self.step })
+    }
+}
+
+impl PairCorrection {
+    /// Tabulates the correction of `coefficients`' particle at order `order` (builds its own
+    /// [`ExactPairTable`]; build that once and call [`ExactPairTable::at_order`] for several).
+    pub fn new(coefficients: &Coefficients, order: usize) -> Result<Self, LubricationError> {
+        ExactPairTable::new(coefficients)?.at_order(coefficients, order)
+    }
+
+    pub fn order(&self) -> usize {
+        self.order
+    }
+
+    /// Pairs at centre distance below this are corrected.
+    pub fn cutoff(&self) -> f64 {
+        self.cutoff
+    }
+
+    /// The ten correction functions (exact minus order L, normalized as
+    /// [`ResistanceFunctions`]) at centre distance `s`; `None` at or beyond the cutoff.
+    /// `s <= 2` (touching or overlapping hard spheres) is an error.
+    pub fn functions(&self, s: f64) -> Result<Option<ResistanceFunctions>, LubricationError> {
+        // Core-shell particles may touch (the friction stays finite; the remainder is held
+        // below MIN_GAP anyway); touching hard spheres have an infinite friction.
+        let touching = s > 2.0 - crate::multipole::solver::OVERLAP_TOLERANCE && s <= 2.0;
+        if !s.is_finite() || (s <= 2.0 && (self.hard_sphere || !touching)) {
+            return Err(LubricationError::InvalidSeparation(s));
+        }
+        if s >= self.cutoff {
+            return Ok(None);
+        }
+        let xi = s - 2.0;
+        let h = self.log_gap[1] - self.log_gap[0];
+        if xi < MIN_GAP {
+            // Linear in xi from the first two points: the remainder is smooth in xi at contact
+            // (hard spheres: its leading terms are O(xi)), not in ln xi.
+            let (x0, x1) = (gap_of(self.log_gap[0]), gap_of(self.log_gap[1]));
+            let w = (xi.max(0.0) - x0) / (x1 - x0);
+            let mut out: [f64; 10] = std::array::from_fn(|k| self.remainder[0][k] + w * (self.remainder[1][k] - self.remainder[0][k]));
+            if self.hard_sphere {
+                let nc = lubrication::near_contact(s)?.to_array();
+                for k in 0..10 {
+                    out[k] += nc[k];
+                }
+            }
+            return Ok(Some(ResistanceFunctions::from_array(out)));
+        }
+        let t = grid_variable(xi);
+        let n = self.log_gap.len();
+        // Four-point Lagrange stencil around t, shifted inward at the ends.
+        let i = (((t - self.log_gap[0]) / h).floor() as usize).clamp(1, n - 3) - 1;
+        let u = (t - self.log_gap[i]) / h; // in [0, 3]
+        let w = [
+            -(u - 1.0) * (u - 2.0) * (u - 3.0) / 6.0,
+            u * (u - 2.0) * (u - 3.0) / 2.0,
+            -u * (u - 1.0) * (u - 3.0) / 2.0,
+            u * (u - 1.0) * (u - 2.0) / 6.0,
+        ];
+        let mut out: [f64; 10] = std::array::from_fn(|k| (0..4).map(|q| w[q] * self.remainder[i + q][k]).sum());
+        if self.hard_sphere {
+            let nc = lubrication::near_contact(s)?.to_array();
+            for k in 0..10 {
+                out[k] += nc[k];
+            }
+        }
+        Ok(Some(ResistanceFunctions::from_array(out)))
+    }
+
+    /// The 12x12 correction of the pair friction (physical units, the layout of
+    /// [`ResistanceFunctions::friction_matrix`]) for particle 2 at `d` from particle 1;
+    /// `None` at or beyond the cutoff.
+    pub fn pair_matrix(&self, d: [f64; 3]) -> Result<Option<[[f64; 12]; 12]>, LubricationError> {
+        let s = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        Ok(match self.functions(s)? {
+            None => None,
+            Some(f) => f.friction_matrix(d),
+        })
+    }
+}
+
+/// Adds the two-body corrections of all pairs closer than the cutoff to a `6N x 6N` friction
+/// matrix (physical units, particle-major `(F, T)` rows).
+/// `images` lists the lattice translations to try for each pair (just `[0, 0, 0]` in
+/// unbounded fluid); a particle's own images are corrected too (halved: each such pair is seen
+/// from both ends). Returns the number of corrected pairs.
+pub fn add_to_friction(correction: &PairCorrection, positions: &[[f64; 3]], images: &[[f64; 3]], friction: &mut faer::Mat<f64>) -> Result<usize, SolveError> {
+    let np = positions.len();
+    let rc2 = correction.cutoff().powi(2);
+    let mut count = 0;
+    for i in 0..np {
+        for j in i..np {
+            for shift in images {
+                let d = [0, 1, 2].map(|k| positions[j][k] + shift[k] - positions[i][k]);
+                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                if r2 >= rc2 || (i == j && r2 == 0.0) {
+                    continue;
+                }
+                let m = correction.pair_matrix(d).map_err(|_| SolveError::TouchingHardSpheres { i, j, distance: r2.sqrt() })?;
+                let Some(m) = m else { continue };
+                count += 1;
+                let weight = if i == j { 0.5 } else { 1.0 };
+                for (a, pa) in [(0, i), (1, j)] {
+                    for (b, pb) in [(0, i), (1, j)] {
+                        for r in 0..6 {
+                            for c in 0..6 {
+                                friction[(6 * pa + r, 6 * pb + c)] += weight * m[6 * a + r][6 * b + c];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(count)
+}
+
+/// The lattice translations that can bring a partner within `cutoff` of a particle in a
+/// periodic cube of side `box_length` (positions anywhere in one cell).
+pub fn periodic_images(box_length: f64, cutoff: f64) -> Vec<[f64; 3]> {
+    let k = 1 + (cutoff / box_length).ceil() as i64;
+    let mut out = Vec::new();
+    for a in -k..=k {
+        for b in -k..=k {
+            for c in -k..=k {
+                out.push([a as f64 * box_length, b as f64 * box_length, c as f64 * box_length]);
+            }
+        }
+    }
+    out
+}
+
+/// The friction scale of the ten functions (`6 pi`, `4 pi`, `8 pi` for A, B, C), for tests and
+/// reports that want physical units.
+pub const SCALES: [f64; 10] = [6.0 * PI, 6.0 * PI, 4.0 * PI, 8.0 * PI, 8.0 * PI, 6.0 * PI, 6.0 * PI, 4.0 * PI, 8.0 * PI, 8.0 * PI];

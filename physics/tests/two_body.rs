@@ -1,0 +1,185 @@
+//! The two-body (lubrication) superposition correction (`csm_physics::two_body`): a pair
+//! solved at a low order with the correction must give the exact pair friction (near contact:
+//! validation-data.md 1.2, s = 2.0001, 2.01, 2.1), for hard spheres and core-shell particles;
+//! inside a many-body solve it must speed up the convergence in the order.
+
+use csm_physics::CoreShell;
+use csm_physics::lubrication::{NAMES, ResistanceFunctions, multipole_resistance_extrapolated, resistance};
+use csm_physics::multipole::solver::{Boundary, SolveError, solve_corrected};
+use csm_physics::two_body::{CUTOFF_SIZE, ExactPairTable, PairCorrection, cutoff};
+use faer::Mat;
+use faer::linalg::solvers::DenseSolveCore;
+use std::f64::consts::PI;
+use std::sync::OnceLock;
+
+/// validation-data.md 1.2 near contact (Townsend's rows at 2.0001 and 2.01 are the asymptotic
+/// forms with 100-term constants, good to 1e-4 and 3.5e-3 of the exact functions: see
+/// tests/lubrication.rs; the 2.1 row is Wilson's exact code, printed to 6 digits).
+const TABLE: [(f64, [f64; 10], f64); 3] = [
+    (2.0001, [2503.07, 2.53337, -2.06378, 1.05168, 2.54508, -2502.42, -1.80871, 2.30108, -0.150142, 0.43311], 1e-4),
+    (2.01, [27.0328, 1.76585, -0.918129, 1.04604, 1.63253, -26.3876, -1.04118, 1.15543, -0.144501, 0.20565], 3.5e-3),
+    (2.1, [4.0321, 1.39301, -0.394506, 1.02831, 1.23303, -3.3812, -0.659875, 0.617144, -0.11683, 0.10174], 2e-5),
+];
+
+/// The exact hard-sphere table (about 30 s), shared by the tests of this file.
+fn hard_sphere_table() -> &'static (csm_physics::Coefficients, ExactPairTable) {
+    static TABLE: OnceLock<(csm_physics::Coefficients, ExactPairTable)> = OnceLock::new();
+    TABLE.get_or_init(|| {
+        let hs = CoreShell::new(1.0, f64::INFINITY).unwrap().coefficients(20).unwrap();
+        let table = ExactPairTable::new(&hs).unwrap();
+        (hs, table)
+    })
+}
+
+/// The exact table of a thin-skinned permeable particle (gamma 0, y 50: the near field of a
+/// hard sphere of radius about 1 - 1/y, the slowest core-shell convergence in L), shared.
+fn core_shell_table() -> &'static (csm_physics::Coefficients, ExactPairTable) {
+    static TABLE: OnceLock<(csm_physics::Coefficients, ExactPairTable)> = OnceLock::new();
+    TABLE.get_or_init(|| {
+        let cs = CoreShell::new(0.0, 50.0).unwrap().coefficients(20).unwrap();
+        let table = ExactPairTable::new(&cs).unwrap();
+        (cs, table)
+    })
+}
+
+/// The ten resistance functions of a pair on the z axis solved at `order` with `correction`
+/// (the inverse of the 12x12 mobility in physical units, normalized as `ResistanceFunctions`).
+fn corrected_pair(coefficients: &csm_physics::Coefficients, s: f64, order: usize, correction: Option<&PairCorrection>) -> ResistanceFunctions {
+    let sol = solve_corrected(&[[0.0; 3], [0.0, 0.0, s]], &Boundary::Unbounded, coefficients, order, correction).unwrap();
+    let scale = |i: usize, j: usize| if i % 6 >= 3 && j % 6 >= 3 { 8.0 * PI } else { 6.0 * PI };
+    let phys = Mat::<f64>::from_fn(12, 12, |i, j| sol.mobility_at(i, j) / scale(i, j));
+    let r = phys.llt(faer::Side::Lower).unwrap().inverse();
+    let (a, b, c) = (6.0 * PI, 4.0 * PI, 8.0 * PI);
+    ResistanceFunctions {
+        xa11: r[(2, 2)] / a,
+        ya11: r[(0, 0)] / a,
+        yb11: r[(3, 1)] / b,
+        xc11: r[(5, 5)] / c,
+        yc11: r[(3, 3)] / c,
+        xa12: r[(2, 8)] / a,
+        ya12: r[(0, 6)] / a,
+        yb12: r[(3, 7)] / b,
+        xc12: r[(5, 11)] / c,
+        yc12: r[(3, 9)] / c,
+    }
+}
+
+/// Largest deviation relative to the size of each function (|f| floored at 0.1, so that the
+/// small Y^B and X^C_12 entries are judged on the scale of the friction, not their own).
+fn worst(got: &ResistanceFunctions, want: &[f64; 10]) -> (f64, &'static str) {
+    got.to_array()
+        .iter()
+        .zip(want)
+        .enumerate()
+        .map(|(k, (g, w))| ((g - w).abs() / w.abs().max(0.1), NAMES[k]))
+        .fold((0.0, ""), |a, b| if b.0 > a.0 { b } else { a })
+}
+
+/// Hard spheres at orders 1..5 with the correction reproduce the table near contact (to the
+/// table's own accuracy) and the exact functions to the interpolation error (1e-5; measured
+/// at most 3.3e-6, L = 5 at s = 2.1); without it the order-3 pair is off by up to 1e3 (X^A
+/// at s = 2.0001).
+#[test]
+fn corrected_hard_sphere_pairs_are_exact_near_contact() {
+    let (hs, table) = hard_sphere_table();
+    let hs = hs.clone();
+    for order in 1..=5 {
+        let corr = table.at_order(&hs, order).unwrap();
+        for (s, row, table_accuracy) in &TABLE {
+            let got = corrected_pair(&hs, *s, order, Some(&corr));
+            let (dev, name) = worst(&got, row);
+            let exact = resistance(&hs, *s).unwrap().to_array();
+            let (dev_exact, name_exact) = worst(&got, &exact);
+            println!("L = {order} s = {s}: vs table {dev:.1e} ({name}), vs exact {dev_exact:.1e} ({name_exact})");
+            assert!(dev <= table_accuracy + 1e-5, "L = {order}, s = {s}: {name} off the table by {dev:.1e}");
+            assert!(dev_exact <= 1e-5, "L = {order}, s = {s}: {name_exact} off the exact functions by {dev_exact:.1e}");
+        }
+        // Between grid points far from contact, where the order-L part dominates.
+        for s in [2.3, 2.55, 2.9] {
+            if s < corr.cutoff() {
+                let got = corrected_pair(&hs, s, order, Some(&corr));
+                let (dev, name) = worst(&got, &resistance(&hs, s).unwrap().to_array());
+                assert!(dev <= 1e-5, "L = {order}, s = {s}: {name} off by {dev:.1e}");
+            }
+        }
+    }
+    let plain = corrected_pair(&hs, 2.0001, 3, None);
+    assert!(worst(&plain, &TABLE[0].1).0 > 0.9, "without the correction the order-3 pair misses the lubrication singularity");
+}
+
+/// Core-shell pairs: with the correction, the order-2 pair equals the order-20 Aitken pair
+/// (what the correction was built from) between the grid points, and its error without the
+/// correction is much larger.
+#[test]
+fn corrected_core_shell_pairs_match_the_high_order_solve() {
+    let (gamma, y) = (0.0, 50.0);
+    {
+        let (cs, table) = core_shell_table();
+        let corr = table.at_order(cs, 2).unwrap();
+        for s in [2.0, 2.003, 2.07, 2.6, 3.3] {
+            let got = corrected_pair(cs, s, 2, Some(&corr));
+            let plain = corrected_pair(cs, s, 2, None);
+            let exact = multipole_resistance_extrapolated(cs, s, 20).unwrap().0.to_array();
+            let (dev, name) = worst(&got, &exact);
+            let (dev_plain, _) = worst(&plain, &exact);
+            println!("gamma {gamma} y {y} s = {s}: corrected {dev:.1e} ({name}), plain {dev_plain:.1e}");
+            assert!(dev <= 1e-5, "gamma {gamma}, y {y}, s = {s}: {name} off by {dev:.1e}");
+            assert!(dev_plain > 20.0 * dev.max(1e-9), "the correction should matter at s = {s}");
+        }
+        assert!(corr.exact_extrapolation_step < 0.05, "Aitken step {}", corr.exact_extrapolation_step);
+    }
+}
+
+/// At the cutoff the correction is small next to its size near contact, and it shrinks with
+/// the order; touching hard spheres are refused with a named error, touching core-shell
+/// particles are not.
+#[test]
+fn correction_is_small_at_the_cutoff_and_contact_is_handled() {
+    let (hs, table) = hard_sphere_table();
+    let hs = hs.clone();
+    let mut previous = f64::INFINITY;
+    for order in 1..=4 {
+        let corr = table.at_order(&hs, order).unwrap();
+        let near = corr.functions(2.1).unwrap().unwrap().to_array();
+        let at_cut = corr.functions(cutoff(order) - 1e-9).unwrap().unwrap().to_array();
+        let scale = near.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let size = at_cut.iter().map(|v| v.abs()).fold(0.0, f64::max) / scale;
+        println!("L = {order}: correction at r_c = {} is {size:.1e} of its size at s = 2.1", cutoff(order));
+        assert!(size < CUTOFF_SIZE, "L = {order}: {size:.1e}");
+        assert!(corr.functions(cutoff(order)).unwrap().is_none());
+        let mid = corr.functions(2.5).unwrap().unwrap().to_array().iter().map(|v| v.abs()).fold(0.0, f64::max);
+        assert!(mid < previous, "the correction at s = 2.5 should shrink with L");
+        previous = mid;
+    }
+    let corr = table.at_order(&hs, 2).unwrap();
+    let err = solve_corrected(&[[0.0; 3], [0.0, 0.0, 2.0]], &Boundary::Unbounded, &hs, 2, Some(&corr)).unwrap_err();
+    assert!(matches!(err, SolveError::TouchingHardSpheres { i: 0, j: 1, .. }), "{err}");
+    let wrong = solve_corrected(&[[0.0; 3], [0.0, 0.0, 3.0]], &Boundary::Unbounded, &hs, 3, Some(&corr)).unwrap_err();
+    assert!(matches!(wrong, SolveError::CorrectionOrder { table: 2, order: 3 }), "{wrong}");
+    let (cs, cs_table) = core_shell_table();
+    let cs_corr = cs_table.at_order(cs, 1).unwrap();
+    let sol = solve_corrected(&[[0.0; 3], [0.0, 0.0, 2.0]], &Boundary::Unbounded, cs, 1, Some(&cs_corr)).unwrap();
+    assert!(sol.mobility.iter().all(|v| v.is_finite()));
+    assert_eq!(sol.corrected_pairs, 1);
+}
+
+/// A periodic cell: a pair closer than the cutoff across the boundary is corrected through its
+/// image, and the corrected friction of a dimer in a large cell equals the unbounded one to
+/// the periodic interaction's size.
+#[test]
+fn periodic_pairs_are_corrected_through_the_nearest_image() {
+    let hs = CoreShell::new(1.0, f64::INFINITY).unwrap().coefficients(3).unwrap();
+    let corr = hard_sphere_table().1.at_order(&hs, 2).unwrap();
+    let lb = 40.0;
+    let positions = [[0.5, 20.0, 20.0], [lb - 1.55, 20.0, 20.0]]; // s = 2.05 across x = 0
+    let boundary = Boundary::Periodic { box_length: lb, tolerance: 1e-10 };
+    let sol = solve_corrected(&positions, &boundary, &hs, 2, Some(&corr)).unwrap();
+    assert_eq!(sol.corrected_pairs, 1);
+    let free = solve_corrected(&[[0.0; 3], [2.05, 0.0, 0.0]], &Boundary::Unbounded, &hs, 2, Some(&corr)).unwrap();
+    // Relative velocity along the line of centres under opposite unit forces: 2 (mu11 - mu12)_xx.
+    let rel = |m: &dyn Fn(usize, usize) -> f64| m(0, 0) - m(0, 6);
+    let per = rel(&|i, j| sol.mobility_at(i, j));
+    let unb = rel(&|i, j| free.mobility_at(i, j));
+    println!("squeezing mobility: periodic {per:.6e}, unbounded {unb:.6e}");
+    assert!(((per - unb) / unb).abs() < 1e-3, "periodic {per} vs unbounded {unb}");
+}
