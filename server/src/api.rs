@@ -40,6 +40,9 @@ pub struct Metrics {
     pub results_rejected: AtomicU64,
     pub configurations: AtomicU64,
     pub jobs_submitted: AtomicU64,
+    /// Responses with a 5xx status (the store failed, e.g. stayed busy past its timeout): load
+    /// and fuzz runs require zero.
+    pub server_errors: AtomicU64,
 }
 
 #[derive(Clone)]
@@ -100,7 +103,20 @@ pub fn router(state: AppState) -> Router {
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
+        .layer(middleware::from_fn_with_state(state.clone(), observe))
         .with_state(state)
+}
+
+/// One span per request (method and path only: tokens travel in headers and bodies, which are
+/// never logged), and the count of 5xx answers for `/metrics`.
+async fn observe(State(s): State<AppState>, req: Request, next: Next) -> Response {
+    let span = tracing::debug_span!("request", method = %req.method(), path = %req.uri().path());
+    let response = next.run(req).instrument(span.clone()).await;
+    if response.status().is_server_error() {
+        s.metrics.server_errors.fetch_add(1, Ordering::Relaxed);
+        span.in_scope(|| tracing::error!(status = response.status().as_u16(), "server error"));
+    }
+    response
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -147,6 +163,9 @@ pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
                     ApiError::BadRequest { code: "unknown_field", field: Some(field), message }
                 } else if let Some(f) = named("missing field `") {
                     ApiError::BadRequest { code: "missing_field", field: Some(format!("{prefix}{f}")), message }
+                } else if let Some(f) = named("duplicate field `") {
+                    // serde reports a repeated key at the enclosing object's path: name the key.
+                    ApiError::BadRequest { code: "duplicate_field", field: Some(format!("{prefix}{f}")), message }
                 } else {
                     let field = if path == "." { None } else { Some(path.clone()) };
                     let message = match &field {
@@ -426,6 +445,7 @@ async fn metrics(State(s): State<AppState>) -> Result<Response, ApiError> {
         ("csm_results_rejected_total", "Result posts refused (stale lease, bad values) since start-up.", &m.results_rejected),
         ("csm_configurations_total", "Configurations merged since start-up.", &m.configurations),
         ("csm_jobs_submitted_total", "New jobs since start-up.", &m.jobs_submitted),
+        ("csm_http_server_errors_total", "Responses with a 5xx status since start-up.", &m.server_errors),
     ];
     for (name, help, c) in counters {
         let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} counter\n{name} {}", c.load(Ordering::Relaxed));

@@ -103,6 +103,15 @@ impl Store {
         Ok(Store { pool })
     }
 
+    /// The durability settings in force on a connection of the pool: `(journal_mode,
+    /// synchronous)`, `("wal", 1)` (1 = NORMAL) by construction. For tests and diagnostics.
+    pub async fn settings(&self) -> Result<(String, i64), ApiError> {
+        let mut conn = self.pool.acquire().await?;
+        let (journal,): (String,) = sqlx::query_as("PRAGMA journal_mode").fetch_one(&mut *conn).await?;
+        let (synchronous,): (i64,) = sqlx::query_as("PRAGMA synchronous").fetch_one(&mut *conn).await?;
+        Ok((journal, synchronous))
+    }
+
     /// A consistent online copy of the whole store at `dest` (`VACUUM INTO`: a transactionally
     /// consistent snapshot while the server keeps running), owner-only. `dest` must not exist;
     /// `csm serve --db DEST` starts from the copy.

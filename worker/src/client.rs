@@ -9,6 +9,9 @@ use csm_shared::service::{
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
+/// Largest answer read: the batch list of a job with the most batches a plan allows, with room.
+pub const MAX_ANSWER_BYTES: u64 = 64 << 20;
+
 #[derive(Debug, thiserror::Error)]
 pub enum ClientError {
     /// The server could not be reached (down, restarting, network): worth retrying.
@@ -75,7 +78,9 @@ impl Client {
             }
         };
         let status = response.status().as_u16();
-        let text = response.body_mut().read_to_string().map_err(|e| ClientError::Transport { url: url.clone(), message: e.to_string() })?;
+        // ureq reads at most 10 MB by default; the batch list of a job at the plan's limit
+        // (100 000 batches, about 150 bytes each) is larger, so allow what the API can send.
+        let text = response.body_mut().with_config().limit(MAX_ANSWER_BYTES).read_to_string().map_err(|e| ClientError::Transport { url: url.clone(), message: e.to_string() })?;
         if (200..300).contains(&status) {
             return Ok((status, text));
         }

@@ -1,0 +1,494 @@
+//! `csm chaos`: fault injection against real processes. It runs a job fault-free (`csm serve`
+//! and `--workers` `csm work` processes on loopback), then the same job (same seeds) on a fresh
+//! store while killing (SIGKILL) random workers and the server at random instants and
+//! restarting them, and requires the two results to agree to 1e-12 relative, configuration by
+//! configuration and in every merged mean and standard error, with every configuration merged
+//! exactly once. Then a poisoned batch: workers that abort on one configuration
+//! (`CSM_WORKER_DEBUG_POISON`), restarted whenever they crash; that batch must end `failed`
+//! after exactly 3 attempts (its leases expire and are re-queued), its job `failed` naming
+//! it, and every other batch of the job done before, not stalled behind it.
+//!
+//! The faults come from a seeded generator (`--chaos-seed`), so a run is reproducible up to
+//! the operating system's timing. Any violation is listed and makes the command fail.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use csm_shared::service::{BatchView, ConfigObservables, JobRequest, JobStatus, JobView, LevelSpec, Partial};
+use csm_worker::Client;
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+
+use crate::parse;
+
+#[derive(Args, Debug)]
+pub struct ChaosArgs {
+    /// Worker processes (one solver thread each).
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=64))]
+    workers: u32,
+    /// Configurations of the job.
+    #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u32).range(2..=100_000))]
+    configs: u32,
+    /// Particles per configuration.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(2..=256))]
+    n: u32,
+    /// Multipole order (2 or more, so that eta is compared too).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(2..=4))]
+    order: u32,
+    /// Configurations per batch.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    batch_size: u32,
+    /// Volume fraction.
+    #[arg(long, default_value_t = 0.2, value_parser = parse::positive)]
+    phi: f64,
+    /// Seed of the job's configuration streams.
+    #[arg(long, default_value_t = 5)]
+    seed: u64,
+    /// Seed of the fault schedule.
+    #[arg(long, default_value_t = 1)]
+    chaos_seed: u64,
+    /// Faults to inject (then the job is left to finish).
+    #[arg(long, default_value_t = 12, value_parser = clap::value_parser!(u32).range(0..=100_000))]
+    faults: u32,
+    /// Mean time between faults, milliseconds.
+    #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u64).range(10..=600_000))]
+    fault_every_ms: u64,
+    /// Fraction of the faults that kill the server (the rest kill a worker).
+    #[arg(long, default_value_t = 0.25, value_parser = parse::unit_interval)]
+    server_fraction: f64,
+    /// Lease length of the servers, seconds (short: killed workers' leases expire quickly).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u64).range(1..=60))]
+    lease_seconds: u64,
+    /// Sleep of the workers before each configuration, milliseconds (keeps batches in flight
+    /// when the faults strike).
+    #[arg(long, default_value_t = 100)]
+    delay_ms: u64,
+    /// Skip the poisoned-batch run.
+    #[arg(long)]
+    no_poison: bool,
+    /// Folder for the stores and the process logs (default: a temporary folder, removed).
+    #[arg(long)]
+    dir: Option<PathBuf>,
+    /// Give up (and fail) after this many seconds per run.
+    #[arg(long, default_value_t = 600)]
+    timeout: u64,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Serialize, Debug, Default)]
+pub struct PoisonReport {
+    pub batch_id: i64,
+    pub status: String,
+    pub attempts: u32,
+    pub failures: u32,
+    pub worker_crashes: u32,
+    pub job_status: String,
+    pub job_error: Option<String>,
+    pub other_batches: usize,
+    pub other_batches_done: usize,
+    /// Seconds from submission until every other batch was done, and until the job failed.
+    pub others_done_after_seconds: Option<f64>,
+    pub failed_after_seconds: f64,
+}
+
+#[derive(Serialize, Debug, Default)]
+pub struct ChaosReport {
+    pub configs: u32,
+    pub batches: usize,
+    pub reference_seconds: f64,
+    pub chaos_seconds: f64,
+    pub worker_kills: u32,
+    pub server_kills: u32,
+    /// Leases handed out beyond the first of each batch (re-queued after a kill or expiry).
+    pub re_leases: u64,
+    /// Expiries and failures the store counted.
+    pub expiries: u64,
+    /// Largest relative difference to the fault-free run (configurations, means, stderrs).
+    pub max_relative_difference: f64,
+    pub poison: Option<PoisonReport>,
+    pub violations: Vec<String>,
+}
+
+/// A child process killed (SIGKILL) when dropped.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Proc {
+    fn kill(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+
+    fn exited(&mut self) -> bool {
+        matches!(self.0.try_wait(), Ok(Some(_)))
+    }
+}
+
+/// Starts processes of this very binary, their stderr appended to log files in `dir`.
+struct Lab {
+    exe: PathBuf,
+    dir: PathBuf,
+    port: u16,
+    lease_seconds: u64,
+}
+
+impl Lab {
+    fn url(&self) -> String {
+        format!("http://127.0.0.1:{}", self.port)
+    }
+
+    fn log(&self, name: &str) -> Result<std::fs::File> {
+        let path = self.dir.join(name);
+        std::fs::OpenOptions::new().create(true).append(true).open(&path).with_context(|| format!("opening {}", path.display()))
+    }
+
+    /// `csm serve` on the lab's port; returns once `/healthz` answers.
+    fn serve(&self, db: &Path) -> Result<Proc> {
+        let child = Command::new(&self.exe)
+            .args(["serve", "--listen", &format!("127.0.0.1:{}", self.port), "--db"])
+            .arg(db)
+            .args(["--lease-seconds", &self.lease_seconds.to_string()])
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .stderr(self.log("server.log")?)
+            .spawn()
+            .context("starting csm serve")?;
+        let mut server = Proc(child);
+        let client = Client::new(&self.url(), None);
+        let start = Instant::now();
+        while client.raw("GET", "/healthz", None).is_err() {
+            if server.exited() || start.elapsed() > Duration::from_secs(30) {
+                bail!("the server did not come up on port {} (see {})", self.port, self.dir.join("server.log").display());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Ok(server)
+    }
+
+    fn work(&self, delay_ms: u64, poison: Option<(u64, u64)>) -> Result<Proc> {
+        let mut cmd = Command::new(&self.exe);
+        cmd.args(["work", "--server", &self.url(), "--threads", "1"])
+            .env("RUST_LOG", "warn")
+            .env("CSM_WORKER_DEBUG_DELAY_MS", delay_ms.to_string())
+            .env_remove("CSM_WORKER_DEBUG_POISON")
+            .stdout(Stdio::null())
+            .stderr(self.log("workers.log")?);
+        if let Some((seed, index)) = poison {
+            cmd.env("CSM_WORKER_DEBUG_POISON", format!("{seed}:{index}"));
+        }
+        Ok(Proc(cmd.spawn().context("starting csm work")?))
+    }
+}
+
+fn free_port() -> Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+fn batches(client: &Client, id: i64) -> Result<Vec<BatchView>> {
+    let (_, text) = client.raw("GET", &format!("/v1/jobs/{id}/batches"), None)?;
+    Ok(serde_json::from_str(&text)?)
+}
+
+/// The per-configuration rows of level 0, read from the store file (its server stopped).
+fn rows(db: &Path, id: i64) -> Result<Vec<ConfigObservables>> {
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    rt.block_on(async {
+        let store = csm_server::Store::open(db).await?;
+        let rows = store.config_results(id, 0).await?;
+        store.close().await;
+        Ok(rows)
+    })
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    if a == b { 0.0 } else { (a - b).abs() / a.abs().max(b.abs()).max(1e-300) }
+}
+
+/// Polls until the job is terminal (a server that is down is waited for).
+fn wait_terminal(client: &Client, id: i64, timeout: Duration, mut tick: impl FnMut() -> Result<()>) -> Result<JobView> {
+    let start = Instant::now();
+    loop {
+        if let Ok(job) = client.job(id)
+            && job.status.is_terminal()
+        {
+            return Ok(job);
+        }
+        if start.elapsed() > timeout {
+            bail!("job {id} did not finish within {} s", timeout.as_secs());
+        }
+        tick()?;
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+pub fn run(args: ChaosArgs) -> Result<()> {
+    let _ = tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into())).with_writer(std::io::stderr).try_init();
+    let tmp;
+    let dir = match &args.dir {
+        Some(d) => {
+            std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+            d.clone()
+        }
+        None => {
+            tmp = tempfile::tempdir()?;
+            tmp.path().to_path_buf()
+        }
+    };
+    let report = chaos(&args, &dir)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!("chaos: {} configurations in {} batches, {} workers", report.configs, report.batches, args.workers);
+        println!("  fault-free run {:.1} s; chaos run {:.1} s", report.reference_seconds, report.chaos_seconds);
+        println!(
+            "  faults: {} worker kills, {} server kills (SIGKILL); {} re-leases, {} expiries counted",
+            report.worker_kills, report.server_kills, report.re_leases, report.expiries
+        );
+        println!("  largest relative difference to the fault-free run: {:.3e}", report.max_relative_difference);
+        if let Some(p) = &report.poison {
+            println!(
+                "  poisoned batch {}: {} after {} attempts ({} failures, {} worker crashes); job {}; {}/{} other batches done",
+                p.batch_id, p.status, p.attempts, p.failures, p.worker_crashes, p.job_status, p.other_batches_done, p.other_batches
+            );
+        }
+    }
+    if !report.violations.is_empty() {
+        bail!("the chaos run found {} problem(s):\n  {}", report.violations.len(), report.violations.join("\n  "));
+    }
+    if !args.json {
+        println!("  every configuration counted exactly once; results identical to the fault-free run");
+    }
+    Ok(())
+}
+
+fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
+    let exe = std::env::current_exe().context("locating this executable")?;
+    let lab = Lab { exe, dir: dir.to_path_buf(), port: free_port()?, lease_seconds: args.lease_seconds };
+    let request = JobRequest {
+        gamma: 0.9,
+        y: 10.0,
+        phi: args.phi,
+        target: None,
+        plan: Some(vec![LevelSpec { n: args.n, order: args.order, configs: args.configs, two_body: false }]),
+        seed: Some(args.seed),
+        batch_size: Some(args.batch_size),
+    };
+    let timeout = Duration::from_secs(args.timeout);
+    let client = Client::new(&lab.url(), None);
+    let mut report = ChaosReport { configs: args.configs, ..ChaosReport::default() };
+
+    // 1. The fault-free run.
+    let reference_db = dir.join("reference.sqlite");
+    let start = Instant::now();
+    let (reference, reference_id) = {
+        let _server = lab.serve(&reference_db)?;
+        let _workers: Vec<Proc> = (0..args.workers).map(|_| lab.work(0, None)).collect::<Result<_>>()?;
+        let id = client.submit(&request)?.id;
+        (wait_terminal(&client, id, timeout, || Ok(()))?, id)
+    };
+    report.reference_seconds = start.elapsed().as_secs_f64();
+    if reference.status != JobStatus::Succeeded {
+        bail!("the fault-free run did not succeed: {:?}", reference.error);
+    }
+    let reference_rows = rows(&reference_db, reference_id)?;
+
+    // 2. The same job under faults.
+    let chaos_db = dir.join("chaos.sqlite");
+    let mut rng = rand::rngs::StdRng::seed_from_u64(args.chaos_seed);
+    let start = Instant::now();
+    let (job, id, batch_list) = {
+        let mut server = lab.serve(&chaos_db)?;
+        let mut workers: Vec<Proc> = (0..args.workers).map(|_| lab.work(args.delay_ms, None)).collect::<Result<_>>()?;
+        let id = client.submit(&request)?.id;
+        let mut next_fault = Instant::now() + Duration::from_millis(rng.random_range(args.fault_every_ms / 2..=args.fault_every_ms * 3 / 2));
+        let (mut worker_kills, mut server_kills) = (0u32, 0u32);
+        let job = wait_terminal(&client, id, timeout, || {
+            if worker_kills + server_kills >= args.faults || Instant::now() < next_fault {
+                return Ok(());
+            }
+            // Evenly spread server kills (fault k is one when k * fraction crosses an integer),
+            // so that a short run has both kinds whatever the seed; the instants and the
+            // workers hit are random.
+            let k = (worker_kills + server_kills) as f64;
+            if ((k + 1.0) * args.server_fraction).floor() > (k * args.server_fraction).floor() {
+                server.kill();
+                server_kills += 1;
+                // Down for up to a quarter of a lease: the workers' heartbeats resume before
+                // their leases run out (a longer outage expires every lease at once, which the
+                // restart test of cli/tests/service.rs covers).
+                std::thread::sleep(Duration::from_millis(rng.random_range(0..=args.lease_seconds * 250)));
+                server = lab.serve(&chaos_db)?;
+            } else {
+                // Spare the worker holding a batch that has already lost two leases: a third
+                // strike is, by design, the poisoned-batch rule (a batch whose worker dies three
+                // times fails its job; tested on its own below), not a fault to survive.
+                let Ok(list) = batches(&client, id) else { return Ok(()) };
+                let at_risk: Vec<String> = list.iter().filter(|b| b.status == "leased" && b.failures >= 2).filter_map(|b| b.worker.clone()).collect();
+                let candidates: Vec<usize> =
+                    (0..workers.len()).filter(|&k| !at_risk.iter().any(|w| w.contains(&format!(":{}/", workers[k].0.id())))).collect();
+                if candidates.is_empty() {
+                    return Ok(());
+                }
+                let k = candidates[rng.random_range(0..candidates.len())];
+                workers[k].kill();
+                worker_kills += 1;
+                workers[k] = lab.work(args.delay_ms, None)?;
+            }
+            next_fault = Instant::now() + Duration::from_millis(rng.random_range(args.fault_every_ms / 2..=args.fault_every_ms * 3 / 2));
+            Ok(())
+        })?;
+        report.worker_kills = worker_kills;
+        report.server_kills = server_kills;
+        let list = batches(&client, id)?;
+        drop(workers);
+        drop(server);
+        (job, id, list)
+    };
+    report.chaos_seconds = start.elapsed().as_secs_f64();
+    report.batches = batch_list.len();
+    report.re_leases = batch_list.iter().map(|b| b.attempts as u64).sum::<u64>().saturating_sub(batch_list.len() as u64);
+    report.expiries = batch_list.iter().map(|b| b.failures as u64).sum();
+    let chaos_rows = rows(&chaos_db, id)?;
+    compare(&reference, &reference_rows, &job, &chaos_rows, &batch_list, &mut report);
+
+    // 3. A poisoned batch.
+    if !args.no_poison {
+        report.poison = Some(poison(args, &lab, &mut report.violations)?);
+    }
+    Ok(report)
+}
+
+/// The chaos run against the fault-free one: same values, each configuration merged once.
+fn compare(reference: &JobView, reference_rows: &[ConfigObservables], job: &JobView, rows: &[ConfigObservables], batch_list: &[BatchView], report: &mut ChaosReport) {
+    let v = &mut report.violations;
+    let mut worst = 0.0f64;
+    if job.status != JobStatus::Succeeded {
+        v.push(format!("the chaos job is {} ({:?})", job.status.as_str(), job.error));
+        return;
+    }
+    let m = job.spec.plan[0].configs as usize;
+    if rows.len() != m || rows.iter().enumerate().any(|(i, c)| c.index != i as u64) {
+        v.push(format!("stored configurations are not exactly 0..{m} ({} rows)", rows.len()));
+    }
+    if reference_rows.len() != rows.len() {
+        v.push(format!("{} configurations in the chaos run, {} in the fault-free run", rows.len(), reference_rows.len()));
+    }
+    for (a, b) in reference_rows.iter().zip(rows) {
+        for (name, x, y) in [("dt", a.dt, b.dt), ("dr", a.dr, b.dr), ("k", a.k, b.k), ("eta", a.eta.unwrap_or(0.0), b.eta.unwrap_or(0.0))] {
+            let d = rel(x, y);
+            worst = worst.max(d);
+            if d > 1e-12 {
+                v.push(format!("configuration {}: {name} {y} vs {x} fault-free", b.index));
+            }
+        }
+    }
+    let (lr, lc) = (&reference.result.levels[0], &job.result.levels[0]);
+    let direct = Partial::of(rows);
+    for (name, r, c, d) in [("dt", lr.dt, lc.dt, direct.dt), ("dr", lr.dr, lc.dr, direct.dr), ("k", lr.k, lc.k, direct.k), ("eta", lr.eta, lc.eta, direct.eta.unwrap_or_default())] {
+        let (Some(r), Some(c)) = (r, c) else {
+            v.push(format!("{name}: missing summary"));
+            continue;
+        };
+        // Counted once: the merged count and mean are those of the stored rows.
+        if c.count != m as u64 || d.count != m as u64 || rel(c.mean, d.mean) > 1e-12 {
+            v.push(format!("{name}: merged count {} / mean {} but {} stored rows with mean {}", c.count, c.mean, d.count, d.mean));
+        }
+        for (what, x, y) in [("mean", r.mean, c.mean), ("stderr", r.stderr.unwrap_or(0.0), c.stderr.unwrap_or(0.0))] {
+            let d = rel(x, y);
+            worst = worst.max(d);
+            if d > 1e-12 {
+                v.push(format!("{name} {what}: {y} vs {x} fault-free (relative {d:.2e})"));
+            }
+        }
+    }
+    if let Some(b) = batch_list.iter().find(|b| b.status != "done") {
+        v.push(format!("batch {} is {}", b.id, b.status));
+    }
+    report.max_relative_difference = worst;
+}
+
+fn poison(args: &ChaosArgs, lab: &Lab, violations: &mut Vec<String>) -> Result<PoisonReport> {
+    let seed = args.seed + 1_000;
+    let batch_size = 2u32;
+    let configs = 12u32;
+    let poisoned = 5u64; // in the third batch (indices 4 and 5)
+    let request = JobRequest {
+        gamma: 0.9,
+        y: 10.0,
+        phi: args.phi,
+        target: None,
+        plan: Some(vec![LevelSpec { n: args.n, order: args.order, configs, two_body: false }]),
+        seed: Some(seed),
+        batch_size: Some(batch_size),
+    };
+    let db = lab.dir.join("poison.sqlite");
+    let client = Client::new(&lab.url(), None);
+    let _server = lab.serve(&db)?;
+    let workers = args.workers.clamp(2, 4);
+    let mut pool: Vec<Proc> = (0..workers).map(|_| lab.work(0, Some((seed, poisoned)))).collect::<Result<_>>()?;
+    let start = Instant::now();
+    let id = client.submit(&request)?.id;
+    let mut crashes = 0u32;
+    let mut others_done: Option<f64> = None;
+    let poisoned_first = poisoned / batch_size as u64 * batch_size as u64;
+    let job = wait_terminal(&client, id, Duration::from_secs(args.timeout), || {
+        for w in pool.iter_mut() {
+            if w.exited() {
+                crashes += 1;
+                *w = lab.work(0, Some((seed, poisoned)))?;
+            }
+        }
+        if others_done.is_none()
+            && let Ok(list) = batches(&client, id)
+            && list.iter().filter(|b| b.first_index != poisoned_first).all(|b| b.status == "done")
+        {
+            others_done = Some(start.elapsed().as_secs_f64());
+        }
+        Ok(())
+    })?;
+    let failed_after = start.elapsed().as_secs_f64();
+    let list = batches(&client, id)?;
+    drop(pool);
+    let Some(bad) = list.iter().find(|b| b.first_index == poisoned_first) else { bail!("the poisoned batch is missing") };
+    let others: Vec<&BatchView> = list.iter().filter(|b| b.id != bad.id).collect();
+    let r = PoisonReport {
+        batch_id: bad.id,
+        status: bad.status.clone(),
+        attempts: bad.attempts,
+        failures: bad.failures,
+        worker_crashes: crashes,
+        job_status: job.status.as_str().to_string(),
+        job_error: job.error.clone(),
+        other_batches: others.len(),
+        other_batches_done: others.iter().filter(|b| b.status == "done").count(),
+        others_done_after_seconds: others_done,
+        failed_after_seconds: failed_after,
+    };
+    if (r.status.as_str(), r.attempts, r.failures) != ("failed", 3, 3) {
+        violations.push(format!("the poisoned batch ended {} after {} attempts and {} failures (want failed, 3, 3)", r.status, r.attempts, r.failures));
+    }
+    if job.status != JobStatus::Failed || !job.error.as_deref().is_some_and(|e| e.contains(&format!("batch {}", bad.id))) {
+        violations.push(format!("the poisoned job is {} with error {:?}", r.job_status, r.job_error));
+    }
+    if r.other_batches_done != r.other_batches {
+        violations.push(format!("only {} of the {} other batches were done: they stalled behind the poisoned one", r.other_batches_done, r.other_batches));
+    }
+    if job.progress.done != (configs - batch_size) as u64 {
+        violations.push(format!("{} configurations merged, {} expected (all but the poisoned batch)", job.progress.done, configs - batch_size));
+    }
+    if crashes < 3 {
+        violations.push(format!("only {crashes} worker crashes were seen for 3 attempts"));
+    }
+    Ok(r)
+}
