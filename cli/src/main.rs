@@ -3,8 +3,13 @@
 //! range, unparsable, missing) exit 2, every other error prints `error: ...` and exits 1.
 
 mod bench;
+mod chaos;
 mod configs_cmd;
+mod figures;
+mod fuzz;
+mod loadtest;
 mod parse;
+mod reproduce;
 mod service_cmd;
 mod single;
 mod solve;
@@ -33,6 +38,8 @@ enum Command {
     Virial(solve::VirialArgs),
     /// Finite-size study: Dt, K, Dr, eta at several N and the fit in N^(-1/3).
     FiniteSize(study::FiniteSizeArgs),
+    /// Reproduce (a subset of) the published tables locally: CSV of our values beside the published ones, SVG figures.
+    Reproduce(reproduce::ReproduceArgs),
     /// Job-store maintenance: `csm db backup DEST`.
     Db(service_cmd::DbArgs),
     /// Benchmarks: print timings (never asserted).
@@ -49,6 +56,12 @@ enum Command {
     Status(service_cmd::StatusArgs),
     /// Wait for a job to finish and print its results.
     Wait(service_cmd::WaitArgs),
+    /// Load test: a loopback server and many workers solving tiny batches; throughput, lease latency, exact bookkeeping.
+    Loadtest(loadtest::LoadtestArgs),
+    /// Fault injection: a job run while workers and the server are killed (SIGKILL), against the fault-free run; a poisoned batch.
+    Chaos(chaos::ChaosArgs),
+    /// Schema-driven fuzzing of the HTTP API from its OpenAPI document.
+    Fuzz(fuzz::FuzzArgs),
 }
 
 fn main() {
@@ -60,6 +73,7 @@ fn main() {
         Command::Solve(args) => solve::run_solve(args),
         Command::Virial(args) => solve::run_virial(args),
         Command::FiniteSize(args) => study::run(args),
+        Command::Reproduce(args) => reproduce::run(args),
         Command::Db(args) => service_cmd::run_db(args),
         Command::Bench(args) => bench::run(args),
         Command::Run(args) => service_cmd::run_run(args),
@@ -68,6 +82,9 @@ fn main() {
         Command::Submit(args) => service_cmd::run_submit(args),
         Command::Status(args) => service_cmd::run_status(args),
         Command::Wait(args) => service_cmd::run_wait(args),
+        Command::Loadtest(args) => loadtest::run(args),
+        Command::Chaos(args) => chaos::run(args),
+        Command::Fuzz(args) => fuzz::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -7,7 +7,7 @@ use clap::Args;
 use csm_physics::CoreShell;
 use csm_physics::multipole::observables::transport;
 use csm_physics::multipole::pair::virial;
-use csm_physics::multipole::solver::{Boundary, MAX_ORDER, solve};
+use csm_physics::multipole::solver::{Boundary, MAX_ORDER, solve_corrected};
 use csm_shared::solve::{SolveReport, VirialReport};
 
 use crate::parse;
@@ -32,6 +32,11 @@ pub struct SolveArgs {
     /// Include the 6N x 6N mobility matrix in the JSON.
     #[arg(long)]
     matrix: bool,
+    /// Add the two-body (lubrication) correction to the rigid-body friction: exact pair
+    /// friction minus the pair at order L for every pair closer than r_c(L). Tabulating it
+    /// costs about 30 s for hard spheres and about a minute for core-shell particles.
+    #[arg(long)]
+    two_body: bool,
     /// Relative tolerance of the Ewald sums (periodic files).
     #[arg(long, value_parser = parse::tolerance, default_value_t = csm_physics::multipole::periodic::DEFAULT_TOLERANCE)]
     tolerance: f64,
@@ -50,7 +55,13 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
         bail!("gamma = 0 and y = 0 is a hydrodynamically invisible particle: there is no friction to solve for");
     }
     let coefficients = particle.coefficients(order.max(2))?;
-    let sol = solve(&config.positions, &boundary, &coefficients, order).context("solving the configuration")?;
+    let correction = if args.two_body {
+        let table = csm_physics::two_body::ExactPairTable::new(&coefficients).context("tabulating the two-body correction")?;
+        Some(table.at_order(&coefficients, order).context("tabulating the two-body correction")?)
+    } else {
+        None
+    };
+    let sol = solve_corrected(&config.positions, &boundary, &coefficients, order, correction.as_ref()).context("solving the configuration")?;
     let np = sol.n_particles;
     let nr = 6 * np;
     let phi = config.volume_fraction();

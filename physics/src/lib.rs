@@ -13,6 +13,7 @@ pub mod bessel;
 pub mod extrapolation;
 pub mod lubrication;
 pub mod multipole;
+pub mod precision;
 pub mod real;
 pub mod single_particle;
 pub mod two_body;

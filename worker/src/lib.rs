@@ -9,6 +9,7 @@
 
 pub mod client;
 pub mod observables;
+pub mod series;
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -106,6 +107,13 @@ pub struct WorkerOptions {
     pub exit_when_idle: Option<Duration>,
     /// Sleep before each configuration (a test hook for fault tests: `CSM_WORKER_DEBUG_DELAY_MS`).
     pub debug_delay: Duration,
+    /// A poisoned configuration `(seed, index)`: the process aborts when asked to solve it (a
+    /// test hook for fault tests, `CSM_WORKER_DEBUG_POISON=SEED:INDEX`, standing in for a
+    /// solver that crashes on one configuration).
+    pub debug_poison: Option<(u64, u64)>,
+    /// Where to record how long each granted lease request took (load tests); `None`: not
+    /// recorded.
+    pub lease_latencies: Option<Arc<std::sync::Mutex<Vec<Duration>>>>,
 }
 
 impl WorkerOptions {
@@ -120,8 +128,16 @@ impl WorkerOptions {
             poll: Duration::from_millis(500),
             exit_when_idle: None,
             debug_delay: std::env::var("CSM_WORKER_DEBUG_DELAY_MS").ok().and_then(|v| v.parse().ok()).map(Duration::from_millis).unwrap_or_default(),
+            debug_poison: std::env::var("CSM_WORKER_DEBUG_POISON").ok().and_then(|v| parse_poison(&v)),
+            lease_latencies: None,
         }
     }
+}
+
+/// `SEED:INDEX` of `CSM_WORKER_DEBUG_POISON`.
+fn parse_poison(v: &str) -> Option<(u64, u64)> {
+    let (seed, index) = v.split_once(':')?;
+    Some((seed.trim().parse().ok()?, index.trim().parse().ok()?))
 }
 
 /// This machine's name (`$HOSTNAME`, `/etc/hostname`, or `localhost`).
@@ -202,8 +218,12 @@ fn worker_loop(thread: usize, options: &WorkerOptions, client: &Client, stop: &A
     let mut idle_since = Instant::now();
     let mut backoff = Duration::from_millis(200);
     while !stop.load(Ordering::Relaxed) {
+        let asked = Instant::now();
         match client.lease(&name) {
             Ok(Some(lease)) => {
+                if let Some(latencies) = &options.lease_latencies {
+                    latencies.lock().unwrap_or_else(|p| p.into_inner()).push(asked.elapsed());
+                }
                 backoff = Duration::from_millis(200);
                 run_batch(&lease, options, client, stop, counters);
                 idle_since = Instant::now();
@@ -280,6 +300,10 @@ fn run_batch(lease: &Lease, options: &WorkerOptions, client: &Client, stop: &Ato
                 }
                 if stop.load(Ordering::Relaxed) || lost.load(Ordering::Relaxed) {
                     return Ok(None);
+                }
+                if options.debug_poison == Some((lease.seed, index)) {
+                    tracing::error!(seed = lease.seed, index, "poisoned configuration (CSM_WORKER_DEBUG_POISON): aborting the process");
+                    std::process::abort();
                 }
                 configs.push(level.solve_configuration(&coefficients, index)?);
             }

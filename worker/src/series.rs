@@ -1,0 +1,89 @@
+//! One configuration solved at a series of multipole orders, with or without the two-body
+//! (lubrication) correction: the unit of work of every precision level, shared by the worker
+//! and by `csm reproduce`.
+//!
+//! The two-body tables are expensive (the exact pair friction at order 20 on a grid: about 30
+//! s for hard spheres, about a minute for core-shell particles on 2 cores) and the same for
+//! every configuration of a particle model, so a [`Particle`] computes them once, on first
+//! use, and shares them between threads.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::Instant;
+
+use csm_configs::Config;
+use csm_physics::CoreShell;
+use csm_physics::lubrication::LubricationError;
+use csm_physics::multipole::observables::{Transport, transport};
+use csm_physics::multipole::solver::{Boundary, SolveError, solve_corrected};
+use csm_physics::single_particle::{Coefficients, SingleParticleError};
+use csm_physics::two_body::{ExactPairTable, PairCorrection};
+
+#[derive(Debug, thiserror::Error)]
+pub enum SeriesError {
+    #[error(transparent)]
+    SingleParticle(#[from] SingleParticleError),
+    #[error("two-body correction: {0}")]
+    TwoBody(#[from] LubricationError),
+    /// The exact pair table failed (kept as text: the table is built once and shared).
+    #[error("two-body table: {0}")]
+    TwoBodyTable(String),
+    #[error(transparent)]
+    Solve(#[from] SolveError),
+    #[error("the configuration is not periodic")]
+    NotPeriodic,
+}
+
+/// A particle model with its coefficients and its (lazily built) two-body tables.
+pub struct Particle {
+    pub gamma: f64,
+    pub y: f64,
+    pub coefficients: Coefficients,
+    exact: OnceLock<Result<ExactPairTable, String>>,
+    corrections: Mutex<HashMap<usize, Arc<PairCorrection>>>,
+}
+
+impl Particle {
+    /// Coefficients up to `max_order` (at least 2, for the stresslets).
+    pub fn new(gamma: f64, y: f64, max_order: usize) -> Result<Self, SeriesError> {
+        let coefficients = CoreShell::new(gamma, y)?.coefficients(max_order.max(2))?;
+        Ok(Particle { gamma, y, coefficients, exact: OnceLock::new(), corrections: Mutex::new(HashMap::new()) })
+    }
+
+    /// The two-body correction at `order` (built on first use; the exact table is shared by
+    /// all orders).
+    pub fn correction(&self, order: usize) -> Result<Arc<PairCorrection>, SeriesError> {
+        if let Some(c) = self.corrections.lock().unwrap_or_else(|e| e.into_inner()).get(&order) {
+            return Ok(c.clone());
+        }
+        let exact = self.exact.get_or_init(|| ExactPairTable::new(&self.coefficients).map_err(|e| e.to_string()));
+        let exact = exact.as_ref().map_err(|e| SeriesError::TwoBodyTable(e.clone()))?;
+        let c = Arc::new(exact.at_order(&self.coefficients, order)?);
+        self.corrections.lock().unwrap_or_else(|e| e.into_inner()).insert(order, c.clone());
+        Ok(c)
+    }
+}
+
+/// The transport coefficients of one configuration at one order, and what it cost.
+#[derive(Clone, Copy, Debug)]
+pub struct OrderResult {
+    pub order: usize,
+    pub transport: Transport,
+    pub residual: f64,
+    pub seconds: f64,
+}
+
+/// Solves `config` (periodic) at each of `orders`, with the two-body correction if asked.
+pub fn solve_orders(config: &Config, particle: &Particle, orders: &[usize], two_body: bool, tolerance: f64) -> Result<Vec<OrderResult>, SeriesError> {
+    let phi = config.volume_fraction().ok_or(SeriesError::NotPeriodic)?;
+    let boundary = Boundary::Periodic { box_length: config.box_length, tolerance };
+    orders
+        .iter()
+        .map(|&order| {
+            let correction = if two_body { Some(particle.correction(order)?) } else { None };
+            let t0 = Instant::now();
+            let sol = solve_corrected(&config.positions, &boundary, &particle.coefficients, order, correction.as_deref())?;
+            Ok(OrderResult { order, transport: transport(&sol, &particle.coefficients, Some(phi)), residual: sol.residual, seconds: t0.elapsed().as_secs_f64() })
+        })
+        .collect()
+}
