@@ -280,7 +280,7 @@ fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
         y: 10.0,
         phi: args.phi,
         target: None,
-        plan: Some(vec![LevelSpec { n: args.n, order: args.order, configs: args.configs, two_body: false }]),
+        plan: Some(vec![LevelSpec { n: args.n, order: args.order, configs: args.configs, two_body: false, reference_order: None }]),
         seed: Some(args.seed),
         batch_size: Some(args.batch_size),
     };
@@ -428,7 +428,7 @@ fn poison(args: &ChaosArgs, lab: &Lab, violations: &mut Vec<String>) -> Result<P
         y: 10.0,
         phi: args.phi,
         target: None,
-        plan: Some(vec![LevelSpec { n: args.n, order: args.order, configs, two_body: false }]),
+        plan: Some(vec![LevelSpec { n: args.n, order: args.order, configs, two_body: false, reference_order: None }]),
         seed: Some(seed),
         batch_size: Some(batch_size),
     };

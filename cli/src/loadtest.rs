@@ -165,7 +165,7 @@ fn load(args: &LoadtestArgs, warnings: &AtomicU64) -> Result<LoadReport> {
             y: 10.0,
             phi: args.phi,
             target: None,
-            plan: Some(vec![LevelSpec { n: args.n, order: args.order, configs, two_body: false }]),
+            plan: Some(vec![LevelSpec { n: args.n, order: args.order, configs, two_body: false, reference_order: None }]),
             seed: Some(1_000 + j as u64),
             batch_size: Some(1),
         };

@@ -8,6 +8,8 @@
 //!   the deviation is within it, and the CPU seconds spent on the point. Rows are appended as
 //!   each point finishes, and points already in the file are skipped, so an interrupted run
 //!   resumes where it stopped;
+//! * `OUT/configurations.csv`: every configuration's raw values at every order (seed and
+//!   index reproduce it);
 //! * `OUT/figures/<quantity>_y<y>.svg`: each coefficient against phi for the gammas of one y,
 //!   ours (filled, with error bars) and the published values (crosses).
 
@@ -182,7 +184,7 @@ pub struct PointResult {
 
 /// Runs the scheme at one point for `particle` (whose two-body tables are built on first use
 /// and then reused).
-pub fn run_point(particle: &Particle, phi: f64, scheme: &SchemeArgs) -> Result<PointResult> {
+pub fn run_point(particle: &Particle, phi: f64, scheme: &SchemeArgs, per_config: Option<&mut dyn Write>) -> Result<PointResult> {
     let _span = tracing::info_span!("point", gamma = particle.gamma, y = particle.y, phi).entered();
     let cpu0 = ProcessTime::now();
     let t0 = Instant::now();
@@ -194,6 +196,7 @@ pub fn run_point(particle: &Particle, phi: f64, scheme: &SchemeArgs) -> Result<P
         }
     }
     let series_orders: Vec<usize> = (scheme.order + 1..=scheme.high_order).collect();
+    let mut sink = per_config;
     let per_config: Vec<Result<Vec<csm_worker::series::OrderResult>>> = (0..scheme.configs)
         .into_par_iter()
         .map(|k| {
@@ -208,8 +211,14 @@ pub fn run_point(particle: &Particle, phi: f64, scheme: &SchemeArgs) -> Result<P
     let mut base: [Stats; 4] = Default::default();
     let mut series: Vec<[Stats; 4]> = vec![Default::default(); series_orders.len()];
     let mut max_residual = 0.0f64;
-    for r in per_config {
+    for (index, r) in per_config.into_iter().enumerate() {
         let r = r?;
+        if let Some(w) = sink.as_mut() {
+            for o in &r {
+                let t = o.transport;
+                writeln!(w, "{},{},{phi},{index},{},{},{},{},{},{},{:.3e},{:.3}", particle.gamma, particle.y, o.order, !scheme.no_two_body, t.dt, t.dr, t.k, t.eta.map_or(String::new(), |e| e.to_string()), o.residual, o.seconds)?;
+            }
+        }
         let vals = |o: &csm_worker::series::OrderResult| [o.transport.dt, o.transport.dr, o.transport.k, o.transport.eta.unwrap_or(f64::NAN)];
         let b = vals(&r[0]);
         for q in 0..4 {
@@ -288,6 +297,13 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
         writeln!(file, "{HEADER}")?;
     }
     let todo: Vec<Point> = points.iter().copied().filter(|p| !done.contains(p)).collect();
+    // Every configuration's values, for inspection and re-analysis (appended like the table).
+    let configs_path = args.out.join("configurations.csv");
+    let configs_fresh = !configs_path.exists();
+    let mut configs_file = std::fs::OpenOptions::new().create(true).append(true).open(&configs_path).with_context(|| format!("opening {}", configs_path.display()))?;
+    if configs_fresh {
+        writeln!(configs_file, "gamma,y,phi,configuration,order,two_body,Dt,Dr,K,eta,residual,seconds")?;
+    }
     eprintln!("csm reproduce: {} state points ({} already done), {}", points.len(), points.len() - todo.len(), args.scheme.describe());
     // Hard spheres are one particle model whatever y: computed once, reported for every y.
     let mut hs_cache: HashMap<i64, PointResult> = HashMap::new();
@@ -305,7 +321,8 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
                 let (g, y) = if p.is_hard_sphere() { (1.0, f64::INFINITY) } else { (p.gamma(), p.y()) };
                 particles.insert(key, Particle::new(g, y, 20)?);
             }
-            let r = run_point(&particles[&key], p.phi(), &args.scheme)?;
+            let r = run_point(&particles[&key], p.phi(), &args.scheme, Some(&mut configs_file))?;
+            configs_file.flush()?;
             if p.is_hard_sphere() {
                 hs_cache.insert(p.phi_milli, PointResult { estimates: r.estimates, cpu_seconds: 0.0, wall_seconds: 0.0, max_residual: r.max_residual });
             }

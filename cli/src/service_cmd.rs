@@ -138,12 +138,24 @@ pub fn run_work(args: WorkArgs) -> Result<()> {
     Ok(())
 }
 
-/// A level `N:L:M` (particles, order, configurations).
+/// A level `N:L:M[:tb][:rR]` (particles, order, configurations; `tb`: two-body corrections;
+/// `rR`: an order-difference level against order R).
 fn level(s: &str) -> Result<LevelSpec, String> {
     let parts: Vec<&str> = s.split(':').collect();
-    let [n, l, m] = parts[..] else { return Err(format!("expected N:L:M (particles:order:configurations), got {s:?}")) };
+    let usage = || format!("expected N:L:M[:tb][:rR] (particles:order:configurations, two-body, reference order), got {s:?}");
+    if !(3..=5).contains(&parts.len()) {
+        return Err(usage());
+    }
     let p = |v: &str, what: &str| v.parse::<u32>().map_err(|_| format!("{what} must be a non-negative integer, got {v:?}"));
-    Ok(LevelSpec { n: p(n, "N")?, order: p(l, "L")?, configs: p(m, "M")?, two_body: false })
+    let mut level = LevelSpec { n: p(parts[0], "N")?, order: p(parts[1], "L")?, configs: p(parts[2], "M")?, two_body: false, reference_order: None };
+    for extra in &parts[3..] {
+        match *extra {
+            "tb" if !level.two_body => level.two_body = true,
+            r if r.starts_with('r') && level.reference_order.is_none() => level.reference_order = Some(p(&r[1..], "R")?),
+            _ => return Err(usage()),
+        }
+    }
+    Ok(level)
 }
 
 #[derive(Args, Debug, Clone)]
@@ -160,7 +172,9 @@ pub struct JobArgs {
     /// Accuracy target: relative standard error (the server chooses the plan; default 0.01).
     #[arg(long, value_parser = parse::positive, conflicts_with = "level")]
     target: Option<f64>,
-    /// An explicit level N:L:M instead of a target (repeat for several).
+    /// An explicit level N:L:M[:tb][:rR] instead of a target (repeat for several): tb adds the
+    /// two-body correction, rR makes it an order-difference level against order R (e.g.
+    /// `--level 64:3:32:tb --level 64:5:4:tb:r3`).
     #[arg(long, value_parser = level)]
     level: Vec<LevelSpec>,
     /// Seed of the configuration streams (default 1).
@@ -283,15 +297,19 @@ fn follow(client: &Client, id: i64, stop: &AtomicBool, timeout: Option<Duration>
 }
 
 fn est(e: &Estimate) -> String {
-    match e.stderr {
+    let mut out = match e.stderr {
         Some(s) => format!("{:.6} ± {:.6}", e.value, s),
         None => format!("{:.6}", e.value),
+    };
+    if let Some(sys) = e.systematic {
+        out += &format!(" (systematic ± {sys:.6})");
     }
+    out
 }
 
 fn summ(s: &Option<Summary>) -> String {
     match s {
-        Some(s) => est(&Estimate { value: s.mean, stderr: s.stderr }),
+        Some(s) => est(&Estimate { value: s.mean, stderr: s.stderr, systematic: None }),
         None => "-".to_string(),
     }
 }
@@ -304,9 +322,14 @@ fn print_job(job: &JobView, json: bool) -> Result<()> {
     }
     let s = &job.spec;
     println!("job {}: {} (gamma = {}, y = {}, phi = {}, seed {})", job.id, job.status.as_str(), s.gamma, s.y, s.phi, s.seed);
-    println!("  {:>4} {:>2} {:>8}  {:>22} {:>22} {:>22} {:>22}", "N", "L", "configs", "Dt/D0t", "Dr/D0r", "K", "eta_inf/eta0");
+    // Order-difference levels show `L-R`: their columns are X(L) - X(R); `+2b`: two-body.
+    println!("  {:>4} {:>6} {:>8}  {:>22} {:>22} {:>22} {:>22}", "N", "L", "configs", "Dt/D0t", "Dr/D0r", "K", "eta_inf/eta0");
     for (l, p) in job.result.levels.iter().zip(&job.progress.levels) {
-        println!("  {:>4} {:>2} {:>8}  {:>22} {:>22} {:>22} {:>22}", l.n, l.order, format!("{}/{}", p.done, p.total), summ(&l.dt), summ(&l.dr), summ(&l.k), summ(&l.eta));
+        let order = match l.reference_order {
+            Some(r) => format!("{}-{r}", l.order),
+            None => l.order.to_string(),
+        } + if l.two_body { "+2b" } else { "" };
+        println!("  {:>4} {:>6} {:>8}  {:>22} {:>22} {:>22} {:>22}", l.n, order, format!("{}/{}", p.done, p.total), summ(&l.dt), summ(&l.dr), summ(&l.k), summ(&l.eta));
     }
     if let (Some(c), Some(x)) = (&job.result.coefficients, &job.result.extrapolation) {
         println!("coefficients ({}):", x.note);

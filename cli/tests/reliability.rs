@@ -103,7 +103,7 @@ fn until<T>(what: &str, timeout: Duration, mut f: impl FnMut() -> Option<T>) -> 
 }
 
 fn request(configs: u32) -> JobRequest {
-    JobRequest { gamma: 0.9, y: 10.0, phi: 0.2, target: None, plan: Some(vec![LevelSpec { n: 8, order: 2, configs, two_body: false }]), seed: Some(21), batch_size: Some(2) }
+    JobRequest { gamma: 0.9, y: 10.0, phi: 0.2, target: None, plan: Some(vec![LevelSpec { n: 8, order: 2, configs, two_body: false, reference_order: None }]), seed: Some(21), batch_size: Some(2) }
 }
 
 #[test]

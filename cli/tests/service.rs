@@ -86,7 +86,17 @@ fn check_against_direct(job: &JobView) {
     assert_eq!(job.status, JobStatus::Succeeded, "{:?}", job.error);
     let s = &job.spec;
     for (level, result) in s.plan.iter().zip(&job.result.levels) {
-        let lj = LevelJob { gamma: s.gamma, y: s.y, phi: s.phi, seed: s.seed, n: level.n as usize, order: level.order as usize, ewald_tolerance: s.ewald_tolerance };
+        let lj = LevelJob {
+            gamma: s.gamma,
+            y: s.y,
+            phi: s.phi,
+            seed: s.seed,
+            n: level.n as usize,
+            order: level.order as usize,
+            ewald_tolerance: s.ewald_tolerance,
+            two_body: level.two_body,
+            reference_order: level.reference_order.map(|r| r as usize),
+        };
         let c = lj.coefficients().unwrap();
         let direct: Vec<_> = (0..level.configs as u64).map(|k| lj.solve_configuration(&c, k).unwrap()).collect();
         let d = Partial::of(&direct);
@@ -100,13 +110,16 @@ fn check_against_direct(job: &JobView) {
         }
     }
     let coefficients = job.result.coefficients.as_ref().expect("coefficients of a finished job");
-    assert_eq!(coefficients.dt.value, job.result.levels[job.result.extrapolation.as_ref().unwrap().from_level].dt.unwrap().mean);
-    assert!(!job.result.extrapolation.as_ref().unwrap().extrapolated);
+    // One plain level: Dr as averaged, Dt raised by the finite-size term, no claim on L.
+    let from = &job.result.levels[job.result.extrapolation.as_ref().unwrap().from_level];
+    assert_eq!(coefficients.dr.value, from.dr.unwrap().mean);
+    assert!(coefficients.dt.value > from.dt.unwrap().mean);
+    assert!(coefficients.dr.systematic.is_none());
     assert!(!job.result.provenance.worker_hosts.is_empty());
 }
 
 fn request(configs: u32, seed: u64) -> JobRequest {
-    JobRequest { gamma: 0.9, y: 10.0, phi: 0.2, target: None, plan: Some(vec![LevelSpec { n: 8, order: 2, configs, two_body: false }]), seed: Some(seed), batch_size: Some(2) }
+    JobRequest { gamma: 0.9, y: 10.0, phi: 0.2, target: None, plan: Some(vec![LevelSpec { n: 8, order: 2, configs, two_body: false, reference_order: None }]), seed: Some(seed), batch_size: Some(2) }
 }
 
 #[test]

@@ -368,6 +368,8 @@ async fn lease(State(s): State<AppState>, body: Result<ApiJson<LeaseRequest>, Ap
         first_index: l.first_index,
         count: l.count,
         ewald_tolerance: l.spec.ewald_tolerance,
+        two_body: level.two_body,
+        reference_order: level.reference_order,
     };
     Ok(axum::Json(lease).into_response())
 }

@@ -47,14 +47,21 @@ pub fn document() -> String {
     let y = json!({ "oneOf": [{ "type": "number", "minimum": 0 }, { "const": "inf" }] });
     let welford = obj(&["count", "mean", "m2"], json!({ "count": { "type": "integer", "minimum": 0 }, "mean": num(), "m2": num() }), true);
     let summary = obj(&["count", "mean", "std_dev", "stderr"], json!({ "count": { "type": "integer" }, "mean": num(), "std_dev": opt(num()), "stderr": opt(num()) }), false);
-    let estimate = obj(&["value", "stderr"], json!({ "value": num(), "stderr": opt(num()) }), false);
+    let estimate = obj(
+        &["value", "stderr"],
+        json!({ "value": num(), "stderr": opt(num()),
+                "systematic": { "type": "number", "description": "estimated systematic error of the extrapolation (L truncation, finite-size term); absent when not extrapolated in L" } }),
+        false,
+    );
     let level_spec = obj(
         &["n", "order", "configs"],
         json!({
             "n": { "type": "integer", "minimum": 2, "maximum": crate::plan::MAX_N },
             "order": { "type": "integer", "minimum": 1, "maximum": crate::plan::MAX_ORDER },
             "configs": { "type": "integer", "minimum": 1, "maximum": crate::plan::MAX_CONFIGS },
-            "two_body": { "type": "boolean", "default": false, "description": "two-body corrections: not available yet, true is refused with 422" }
+            "two_body": { "type": "boolean", "default": false, "description": "two-body (lubrication) corrections of the rigid-body friction (Dt, Dr, K)" },
+            "reference_order": { "type": "integer", "minimum": 1, "maximum": crate::plan::MAX_ORDER - 1,
+                "description": "order-difference level: averages of X(order) - X(reference_order) per configuration; needs a base level with the same n and two_body, order = reference_order, at least as many configs" }
         }),
         true,
     );
@@ -82,7 +89,7 @@ pub fn document() -> String {
     let progress = obj(&["done", "total", "levels"], json!({ "done": { "type": "integer" }, "total": { "type": "integer" }, "levels": { "type": "array", "items": r("LevelProgress") } }), false);
     let level_result = obj(
         &["n", "order", "two_body", "configs", "dt", "dr", "k", "eta", "residual_max", "solve_seconds"],
-        json!({ "n": { "type": "integer" }, "order": { "type": "integer" }, "two_body": { "type": "boolean" }, "configs": { "type": "integer" },
+        json!({ "n": { "type": "integer" }, "order": { "type": "integer" }, "two_body": { "type": "boolean" }, "reference_order": { "type": "integer" }, "configs": { "type": "integer" },
                 "dt": opt(r("Summary")), "dr": opt(r("Summary")), "k": opt(r("Summary")), "eta": opt(r("Summary")), "residual_max": opt(num()), "solve_seconds": num() }),
         false,
     );
@@ -128,7 +135,8 @@ pub fn document() -> String {
         &["batch_id", "token", "lease_seconds", "deadline", "attempt", "job_id", "gamma", "y", "phi", "seed", "n", "order", "first_index", "count", "ewald_tolerance"],
         json!({ "batch_id": { "type": "integer" }, "token": { "type": "string" }, "lease_seconds": { "type": "integer" }, "deadline": { "type": "string", "format": "date-time" },
                 "attempt": { "type": "integer" }, "job_id": { "type": "integer" }, "gamma": num(), "y": y, "phi": num(), "seed": { "type": "integer" }, "n": { "type": "integer" },
-                "order": { "type": "integer" }, "first_index": { "type": "integer" }, "count": { "type": "integer" }, "ewald_tolerance": num() }),
+                "order": { "type": "integer" }, "first_index": { "type": "integer" }, "count": { "type": "integer" }, "ewald_tolerance": num(),
+                "two_body": { "type": "boolean" }, "reference_order": { "type": "integer" } }),
         false,
     );
     let token_body = obj(&["token"], json!({ "token": { "type": "string" } }), true);

@@ -25,9 +25,12 @@ pub const DEFAULT_SEED: u64 = 1;
 /// Ewald tolerance of every periodic solve.
 pub const EWALD_TOLERANCE: f64 = 1e-10;
 
-/// The particle count and orders of the plan chosen for an accuracy target.
+/// The particle count and orders of the plan chosen for an accuracy target: the base level
+/// at `TARGET_BASE_ORDER`, and order-difference levels up to `TARGET_HIGH_ORDER` on a subset
+/// (the precision scheme of `csm_physics::precision`), all with two-body corrections.
 pub const TARGET_N: u32 = 64;
-pub const TARGET_ORDERS: [u32; 2] = [2, 3];
+pub const TARGET_BASE_ORDER: u32 = 3;
+pub const TARGET_HIGH_ORDER: u32 = 5;
 /// Relative standard deviation over configurations assumed for the noisiest coefficient at
 /// N = 64, L = 3: K (measured 5.5 % at gamma = 0.9, y = 10, phi = 0.25, 12 configurations; Dt
 /// 0.45 %, Dr 0.3 %, eta 0.2 %), rounded up about twofold because K's relative spread grows
@@ -35,13 +38,24 @@ pub const TARGET_ORDERS: [u32; 2] = [2, 3];
 pub const TARGET_RELATIVE_SPREAD: f64 = 0.1;
 /// Fewest configurations per level of a target plan.
 pub const TARGET_MIN_CONFIGS: u32 = 16;
+/// Fewest configurations, and the fraction of the base level's, of an order-difference level:
+/// the per-configuration differences vary little (hard spheres at phi = 0.25: the L = 3 to 5
+/// difference of Dt has a spread of 4 % of its mean, K 10 %), so a few suffice.
+pub const TARGET_MIN_SERIES_CONFIGS: u32 = 4;
+pub const TARGET_SERIES_FRACTION: u32 = 8;
 
-/// The plan for an accuracy target `t`: N = 64 at L = 2 and L = 3 on the same configurations,
-/// `M = max(16, ceil((0.1 / t)^2))` configurations each, so that the standard error of the
-/// noisiest coefficient, `0.1 / sqrt(M)` relative, is at most `t` (`t = 0.01`: 100).
+/// The plan for an accuracy target `t`: N = 64, L = 3 with two-body corrections on
+/// `M = max(16, ceil((0.1 / t)^2))` configurations (so that the standard error of the
+/// noisiest coefficient, `0.1 / sqrt(M)` relative, is at most `t`; `t = 0.01`: 100), and the
+/// differences to L = 4 and L = 5 on the first `max(4, ceil(M / 8))` of them.
 pub fn plan_for_target(target: f64) -> Vec<LevelSpec> {
     let m = ((TARGET_RELATIVE_SPREAD / target).powi(2)).ceil().max(TARGET_MIN_CONFIGS as f64) as u32;
-    TARGET_ORDERS.iter().map(|&order| LevelSpec { n: TARGET_N, order, configs: m, two_body: false }).collect()
+    let m_series = m.div_ceil(TARGET_SERIES_FRACTION).max(TARGET_MIN_SERIES_CONFIGS).min(m);
+    let mut plan = vec![LevelSpec { n: TARGET_N, order: TARGET_BASE_ORDER, configs: m, two_body: true, reference_order: None }];
+    for order in TARGET_BASE_ORDER + 1..=TARGET_HIGH_ORDER {
+        plan.push(LevelSpec { n: TARGET_N, order, configs: m_series, two_body: true, reference_order: Some(TARGET_BASE_ORDER) });
+    }
+    plan
 }
 
 /// Estimated seconds of one configuration on 2 cores (fit to N = 27..256, L = 2..3).
@@ -52,7 +66,8 @@ pub fn estimated_seconds(n: u32, order: u32) -> f64 {
 
 /// Configurations per batch: about 3 s of work, at least 8 batches per level, 1..=32.
 pub fn default_batch_size(level: &LevelSpec) -> u32 {
-    let by_cost = (3.0 / estimated_seconds(level.n, level.order)).floor().clamp(1.0, 32.0) as u32;
+    let seconds = estimated_seconds(level.n, level.order) + level.reference_order.map_or(0.0, |r| estimated_seconds(level.n, r));
+    let by_cost = (3.0 / seconds).floor().clamp(1.0, 32.0) as u32;
     by_cost.min(level.configs.div_ceil(8)).max(1)
 }
 
@@ -108,13 +123,25 @@ pub fn normalize(req: &JobRequest) -> Result<JobSpec, ApiError> {
         if !(1..=MAX_CONFIGS).contains(&level.configs) {
             return Err(ApiError::invalid(f("configs"), format!("the number of configurations must lie in 1..={MAX_CONFIGS}, got {}", level.configs)));
         }
-        if level.two_body {
-            return Err(ApiError::NotAvailable {
-                field: f("two_body"),
-                message: "two-body (lubrication) corrections are not available yet: submit with two_body = false".to_string(),
-            });
+        if let Some(r) = level.reference_order {
+            if !(1..level.order).contains(&r) {
+                return Err(ApiError::invalid(f("reference_order"), format!("reference_order must lie in 1..{} (below the level's order), got {r}", level.order)));
+            }
+            let base = plan.iter().find(|o| o.reference_order.is_none() && o.n == level.n && o.order == r && o.two_body == level.two_body);
+            match base {
+                None => {
+                    return Err(ApiError::invalid(
+                        f("reference_order"),
+                        format!("an order-difference level needs its base level in the plan: N = {}, order = {r}, two_body = {}, no reference_order", level.n, level.two_body),
+                    ));
+                }
+                Some(b) if b.configs < level.configs => {
+                    return Err(ApiError::invalid(f("configs"), format!("an order-difference level runs on the first configurations of its base level: at most {}, got {}", b.configs, level.configs)));
+                }
+                Some(_) => {}
+            }
         }
-        if plan[..i].iter().any(|o| o.n == level.n && o.order == level.order && o.two_body == level.two_body) {
+        if plan[..i].iter().any(|o| o.n == level.n && o.order == level.order && o.two_body == level.two_body && o.reference_order == level.reference_order) {
             return Err(ApiError::invalid(f("n"), format!("level (N = {}, L = {}) appears twice in the plan", level.n, level.order)));
         }
         total_configs += level.configs as u64;
@@ -145,9 +172,11 @@ mod tests {
     #[test]
     fn target_plan_and_batches() {
         let p = plan_for_target(0.01);
-        assert_eq!(p.len(), 2);
-        assert_eq!(p[1], LevelSpec { n: 64, order: 3, configs: 100, two_body: false });
+        assert_eq!(p.len(), 3);
+        assert_eq!(p[0], LevelSpec { n: 64, order: 3, configs: 100, two_body: true, reference_order: None });
+        assert_eq!(p[2], LevelSpec { n: 64, order: 5, configs: 13, two_body: true, reference_order: Some(3) });
         assert_eq!(plan_for_target(0.2)[0].configs, TARGET_MIN_CONFIGS);
+        assert_eq!(plan_for_target(0.2)[1].configs, TARGET_MIN_SERIES_CONFIGS);
         let s = normalize(&req(r#"{"gamma":0.9,"y":10,"phi":0.2,"target":0.01}"#)).unwrap();
         assert_eq!(s.seed, DEFAULT_SEED);
         assert!(s.batch_size >= 1 && s.batch_size <= 8, "{}", s.batch_size);
@@ -165,7 +194,10 @@ mod tests {
             (r#"{"gamma":0.5,"y":1,"phi":0.1,"plan":[{"n":300,"order":8,"configs":2}]}"#, "plan[0].n"),
             (r#"{"gamma":0.5,"y":1,"phi":0.1,"plan":[{"n":8,"order":0,"configs":2}]}"#, "plan[0].order"),
             (r#"{"gamma":0.5,"y":1,"phi":0.1,"plan":[{"n":8,"order":2,"configs":0}]}"#, "plan[0].configs"),
-            (r#"{"gamma":0.5,"y":1,"phi":0.1,"plan":[{"n":8,"order":2,"configs":2,"two_body":true}]}"#, "plan[0].two_body"),
+            (r#"{"gamma":0.5,"y":1,"phi":0.1,"plan":[{"n":8,"order":2,"configs":2,"reference_order":2}]}"#, "plan[0].reference_order"),
+            (r#"{"gamma":0.5,"y":1,"phi":0.1,"plan":[{"n":8,"order":3,"configs":2,"reference_order":2}]}"#, "plan[0].reference_order"),
+            (r#"{"gamma":0.5,"y":1,"phi":0.1,"plan":[{"n":8,"order":2,"configs":2},{"n":8,"order":3,"configs":3,"reference_order":2}]}"#, "plan[1].configs"),
+            (r#"{"gamma":0.5,"y":1,"phi":0.1,"plan":[{"n":8,"order":2,"configs":2,"two_body":true},{"n":8,"order":3,"configs":2,"reference_order":2}]}"#, "plan[1].reference_order"),
             (r#"{"gamma":0.5,"y":1,"phi":0.1,"plan":[]}"#, "plan"),
         ] {
             let err = normalize(&req(json)).unwrap_err();

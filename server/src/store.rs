@@ -326,7 +326,11 @@ impl Store {
         }
         let (order, stats, residual_max, solve_seconds): (i64, String, Option<f64>, f64) =
             sqlx::query_as("SELECT ord, stats, residual_max, solve_seconds FROM levels WHERE job_id = ?1 AND level = ?2").bind(job_id).bind(level).fetch_one(&mut *tx).await?;
-        let partial = check_post(post, first_index as u64, count as usize, order as u32)?;
+        // An order-difference level has stresslets only if its reference order has them too.
+        let (spec,): (String,) = sqlx::query_as("SELECT spec FROM jobs WHERE id = ?1").bind(job_id).fetch_one(&mut *tx).await?;
+        let reference = parse_spec(&spec)?.plan.get(level as usize).and_then(|l| l.reference_order);
+        let stresslet_order = reference.map_or(order as u32, |r| r.min(order as u32));
+        let partial = check_post(post, first_index as u64, count as usize, stresslet_order)?;
         for c in &post.configs {
             sqlx::query(
                 "INSERT INTO config_results (job_id, level, idx, batch_id, dt, dr, k, eta, nu, residual, condition_estimate, seconds)
@@ -419,7 +423,7 @@ impl Store {
         tx.commit().await?;
         let mut progress = Progress { done: 0, total: 0, levels: Vec::new() };
         let mut results = Vec::new();
-        for (n, order, two_body, configs, done, stats, residual_max, solve_seconds) in levels {
+        for (index, (n, order, two_body, configs, done, stats, residual_max, solve_seconds)) in levels.into_iter().enumerate() {
             let stats = parse_stats(&stats)?;
             progress.done += done as u64;
             progress.total += configs as u64;
@@ -429,6 +433,7 @@ impl Store {
                 n: n as u32,
                 order: order as u32,
                 two_body,
+                reference_order: spec.plan.get(index).and_then(|l| l.reference_order),
                 configs: done as u64,
                 dt: some(&stats.dt),
                 dr: some(&stats.dr),
@@ -550,6 +555,7 @@ fn close(a: f64, b: f64, rel: f64) -> bool {
 /// Checks a result post against its batch: every configuration once, in order, finite
 /// values, `eta` present exactly when the order has stresslets, and partial sums that match
 /// the values. Returns the partial sums recomputed here (the ones merged).
+/// `order` decides whether stresslets (eta, nu) must be there: from order 2 on.
 fn check_post(post: &ResultPost, first_index: u64, count: usize, order: u32) -> Result<Partial, ApiError> {
     if post.configs.len() != count {
         return Err(ApiError::invalid("configs", format!("the batch has {count} configurations, the post {}", post.configs.len())));

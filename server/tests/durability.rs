@@ -12,7 +12,7 @@ fn spec(seed: u64) -> JobSpec {
         phi: 0.2,
         seed,
         target: None,
-        plan: vec![LevelSpec { n: 8, order: 2, configs: 4, two_body: false }],
+        plan: vec![LevelSpec { n: 8, order: 2, configs: 4, two_body: false, reference_order: None }],
         batch_size: 2,
         ewald_tolerance: 1e-10,
     }

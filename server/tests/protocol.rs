@@ -100,7 +100,7 @@ async fn bad_input_is_a_4xx_naming_the_field() {
         (r#"{"gamma":0.5,"y":1,"phi":0.1,"plan":[{"n":8,"order":2,"configs":2.5}]}"#.into(), 400, Some("plan[0].configs")),
         (r#"{"gamma":0.5,"y":1,"phi":0.1,"plan":[{"n":1000000,"order":2,"configs":2}]}"#.into(), 422, Some("plan[0].n")),
         (r#"{"gamma":0.5,"y":1,"phi":0.1,"plan":[{"n":8,"order":99,"configs":2}]}"#.into(), 422, Some("plan[0].order")),
-        (r#"{"gamma":0.5,"y":1,"phi":0.1,"plan":[{"n":8,"order":2,"configs":2,"two_body":true}]}"#.into(), 422, Some("plan[0].two_body")),
+        (r#"{"gamma":0.5,"y":1,"phi":0.1,"plan":[{"n":8,"order":3,"configs":2,"reference_order":2}]}"#.into(), 422, Some("plan[0].reference_order")),
         (r#"{"gamma":0.5,"y":1,"phi":0.9,"target":0.01}"#.into(), 422, Some("phi")),
         (r#"{"gamma":0.5,"y":1,"phi":0.1,"target":0.01} trailing"#.into(), 400, None),
         (r#"{"gamma":0.5,"y":1e999,"phi":0.1,"target":0.01}"#.into(), 400, None),
@@ -113,9 +113,6 @@ async fn bad_input_is_a_4xx_naming_the_field() {
             assert_eq!(v["field"], f, "{body}: {v}");
         }
     }
-    let (s, v) = app.post("/v1/jobs", json!({ "gamma": 0.5, "y": 1, "phi": 0.1, "plan": [{ "n": 8, "order": 2, "configs": 2, "two_body": true }] })).await;
-    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY);
-    assert_eq!(v["code"], "not_available");
     // Nothing was stored.
     let (_, list) = app.get("/v1/jobs").await;
     assert_eq!(list["total"], 0);
@@ -162,7 +159,14 @@ async fn submit_dedups_and_lists() {
     // A target job gets the documented plan.
     let (_, t) = app.post("/v1/jobs", json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "target": 0.01 })).await;
     let (_, tv) = app.get(&format!("/v1/jobs/{}", t["id"])).await;
-    assert_eq!(tv["spec"]["plan"], json!([{ "n": 64, "order": 2, "configs": 100, "two_body": false }, { "n": 64, "order": 3, "configs": 100, "two_body": false }]));
+    assert_eq!(
+        tv["spec"]["plan"],
+        json!([
+            { "n": 64, "order": 3, "configs": 100, "two_body": true },
+            { "n": 64, "order": 4, "configs": 13, "two_body": true, "reference_order": 3 },
+            { "n": 64, "order": 5, "configs": 13, "two_body": true, "reference_order": 3 }
+        ])
+    );
 }
 
 #[tokio::test]
@@ -229,8 +233,12 @@ async fn results_are_merged_once_and_stale_posts_refused() {
     assert!(rel(level["dt"]["mean"].as_f64().unwrap(), direct.dt.mean) < 1e-14);
     assert!(rel(level["k"]["stderr"].as_f64().unwrap(), direct.k.stderr().unwrap()) < 1e-12);
     assert_eq!(level["configs"], 5);
-    assert_eq!(view["result"]["extrapolation"]["extrapolated"], false);
-    assert_eq!(view["result"]["coefficients"]["dt"]["value"], level["dt"]["mean"]);
+    // One plain level: Dr as merged; Dt and K with the finite-size term; no L extrapolation,
+    // so no systematic error is claimed.
+    assert_eq!(view["result"]["extrapolation"]["extrapolated"], true);
+    assert_eq!(view["result"]["coefficients"]["dr"]["value"], level["dr"]["mean"]);
+    assert!(view["result"]["coefficients"]["dt"]["value"].as_f64().unwrap() > level["dt"]["mean"].as_f64().unwrap());
+    assert!(view["result"]["coefficients"]["dr"].get("systematic").is_none());
     assert_eq!(view["result"]["provenance"]["worker_hosts"], json!(["host-a"]));
     assert_eq!(app.store.config_results(id, 0).await.unwrap(), all);
     // Posting to a finished batch with its stale token: still refused; a late duplicate: fine.

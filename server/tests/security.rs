@@ -125,7 +125,7 @@ async fn the_store_is_wal_normal_and_owner_only() {
         phi: 0.2,
         seed: 1,
         target: None,
-        plan: vec![csm_shared::service::LevelSpec { n: 8, order: 2, configs: 2, two_body: false }],
+        plan: vec![csm_shared::service::LevelSpec { n: 8, order: 2, configs: 2, two_body: false, reference_order: None }],
         batch_size: 1,
         ewald_tolerance: 1e-10,
     };

@@ -52,11 +52,14 @@ fn value() -> impl Strategy<Value = String> {
 }
 
 fn level() -> impl Strategy<Value = String> {
-    let field = prop_oneof![Just("n"), Just("order"), Just("configs"), Just("two_body"), Just("bogus")];
+    let field = prop_oneof![Just("n"), Just("order"), Just("configs"), Just("two_body"), Just("reference_order"), Just("bogus")];
     let pairs = proptest::collection::vec((field, prop_oneof![3 => (1u32..600).prop_map(|v| v.to_string()), 1 => value(), 1 => Just("false".to_string())]), 0..5);
     prop_oneof![
         // Well-formed levels (mostly accepted) ...
         (2u32..80, 1u32..10, 1u32..50).prop_map(|(n, l, m)| format!(r#"{{"n":{n},"order":{l},"configs":{m}}}"#)),
+        // Order-difference levels with two-body corrections (accepted when their base is there).
+        (2u32..80, 1u32..10, 1u32..50, 1u32..10, any::<bool>())
+            .prop_map(|(n, l, m, r, tb)| format!(r#"{{"n":{n},"order":{l},"configs":{m},"reference_order":{r},"two_body":{tb}}}"#)),
         // ... and arbitrary objects of level fields.
         pairs.prop_map(|ps| format!("{{{}}}", ps.iter().map(|(k, v)| format!("\"{k}\":{v}")).collect::<Vec<_>>().join(","))),
         value(),
@@ -137,8 +140,20 @@ fn assert_valid(spec: &JobSpec, text: &str) -> Result<(), TestCaseError> {
     for (i, l) in spec.plan.iter().enumerate() {
         prop_assert!((2..=MAX_N).contains(&l.n) && (1..=MAX_ORDER).contains(&l.order), "{text}");
         prop_assert!(l.n as u64 * 3 * l.order as u64 * (l.order as u64 + 2) <= MAX_DIMENSION, "{text}");
-        prop_assert!((1..=MAX_CONFIGS).contains(&l.configs) && !l.two_body, "{text}");
-        prop_assert!(spec.plan[..i].iter().all(|o| (o.n, o.order) != (l.n, l.order)), "duplicate level: {text}");
+        prop_assert!((1..=MAX_CONFIGS).contains(&l.configs), "{text}");
+        prop_assert!(
+            spec.plan[..i].iter().all(|o| (o.n, o.order, o.two_body, o.reference_order) != (l.n, l.order, l.two_body, l.reference_order)),
+            "duplicate level: {text}"
+        );
+        // An order-difference level has its base: same N and two-body flag, the reference
+        // order, at least as many configurations.
+        if let Some(r) = l.reference_order {
+            prop_assert!(r >= 1 && r < l.order, "{text}");
+            prop_assert!(
+                spec.plan.iter().any(|o| o.reference_order.is_none() && o.n == l.n && o.order == r && o.two_body == l.two_body && o.configs >= l.configs),
+                "order-difference level without its base: {text}"
+            );
+        }
         total += l.configs as u64;
     }
     prop_assert!(total <= MAX_CONFIGS as u64, "{text}");

@@ -55,9 +55,15 @@ pub struct LevelSpec {
     pub n: u32,
     pub order: u32,
     pub configs: u32,
-    /// Two-body (lubrication) corrections. Not available yet: `true` is refused.
+    /// Two-body (lubrication) corrections of the rigid-body friction (Dt, Dr, K).
     #[serde(default)]
     pub two_body: bool,
+    /// When set, this level is an order-difference level: each configuration is solved at
+    /// `reference_order` and at `order`, and the level's averages are of the differences
+    /// `X(order) - X(reference_order)` (the order series of the precision scheme; the level
+    /// with `order = reference_order`, the same `n` and `two_body` is its base).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_order: Option<u32>,
 }
 
 /// `POST /v1/jobs`: a parameter set and either an accuracy `target` or an explicit `plan`.
@@ -165,6 +171,10 @@ pub struct Estimate {
     pub value: f64,
     /// Standard error of the mean (`null` from a single configuration).
     pub stderr: Option<f64>,
+    /// Estimated systematic error of the extrapolation (truncation in L beyond the highest
+    /// order, uncertainty of the finite-size term); `null` when not extrapolated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub systematic: Option<f64>,
 }
 
 /// Statistics of one observable over the configurations of a level.
@@ -190,6 +200,9 @@ pub struct LevelResult {
     pub n: u32,
     pub order: u32,
     pub two_body: bool,
+    /// Set for an order-difference level: its averages are of `X(order) - X(reference_order)`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_order: Option<u32>,
     /// Configurations merged so far.
     pub configs: u64,
     pub dt: Option<Summary>,
@@ -215,10 +228,10 @@ pub struct Coefficients {
 /// How the coefficients were obtained from the levels.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct Extrapolation {
-    /// False until the L and N extrapolation exists: the coefficients are then the raw
-    /// averages of one level (`from_level`), not extrapolated values.
+    /// True when the coefficients were extrapolated (in L from the order-difference levels,
+    /// and in N by the finite-size term); false: the raw averages of `from_level`.
     pub extrapolated: bool,
-    /// `"none"` for now.
+    /// The scheme (`csm_physics::precision::METHOD`) or `"none"`.
     pub method: String,
     /// Index into `levels` of the level the coefficients come from.
     pub from_level: usize,
@@ -299,6 +312,11 @@ pub struct Lease {
     pub first_index: u64,
     pub count: u32,
     pub ewald_tolerance: f64,
+    /// The level's two-body flag and reference order (see [`LevelSpec`]).
+    #[serde(default)]
+    pub two_body: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_order: Option<u32>,
 }
 
 /// `POST /v1/batches/{id}/heartbeat` and `/release`.

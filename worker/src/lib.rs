@@ -33,6 +33,8 @@ pub enum SolveFailure {
     Config { index: u64, source: csm_configs::ConfigError },
     #[error("configuration {index}: {source}")]
     Solve { index: u64, source: csm_physics::multipole::solver::SolveError },
+    #[error("configuration {index}: {source}")]
+    Series { index: u64, source: series::SeriesError },
     #[error("configuration {index}: the solve gave a non-finite {what}")]
     NonFinite { index: u64, what: &'static str },
 }
@@ -47,11 +49,62 @@ pub struct LevelJob {
     pub n: usize,
     pub order: usize,
     pub ewald_tolerance: f64,
+    /// Two-body (lubrication) corrections of the rigid-body friction.
+    pub two_body: bool,
+    /// Order-difference level: observables are `X(order) - X(reference_order)`.
+    pub reference_order: Option<usize>,
 }
 
 impl LevelJob {
     pub fn of(lease: &Lease) -> LevelJob {
-        LevelJob { gamma: lease.gamma, y: lease.y, phi: lease.phi, seed: lease.seed, n: lease.n as usize, order: lease.order as usize, ewald_tolerance: lease.ewald_tolerance }
+        LevelJob {
+            gamma: lease.gamma,
+            y: lease.y,
+            phi: lease.phi,
+            seed: lease.seed,
+            n: lease.n as usize,
+            order: lease.order as usize,
+            ewald_tolerance: lease.ewald_tolerance,
+            two_body: lease.two_body,
+            reference_order: lease.reference_order.map(|r| r as usize),
+        }
+    }
+
+    /// Whether this level goes through [`series::solve_orders`] (two-body tables, several
+    /// orders) rather than the plain single solve.
+    fn uses_series(&self) -> bool {
+        self.two_body || self.reference_order.is_some()
+    }
+
+    /// Solves configuration `index` of a two-body or order-difference level.
+    fn solve_series(&self, index: u64) -> Result<ConfigObservables, SolveFailure> {
+        let _span = tracing::info_span!("solve", index, n = self.n, order = self.order, two_body = self.two_body, reference_order = self.reference_order).entered();
+        let start = Instant::now();
+        let generated = csm_configs::generate(self.seed, index, self.n, self.phi).map_err(|source| SolveFailure::Config { index, source })?;
+        let particle = series::shared_particle(self.gamma, self.y, self.order).map_err(|source| SolveFailure::Series { index, source })?;
+        let mut orders = vec![self.order];
+        if let Some(r) = self.reference_order {
+            orders.insert(0, r);
+        }
+        let results = series::solve_orders(&generated.config, &particle, &orders, self.two_body, self.ewald_tolerance).map_err(|source| SolveFailure::Series { index, source })?;
+        let top = results.last().expect("at least one order").transport;
+        let top_nu = results.last().expect("at least one order").nu;
+        let (dt, dr, k, eta, nu) = match self.reference_order {
+            None => (top.dt, top.dr, top.k, top.eta, top_nu),
+            Some(_) => {
+                let (r, r_nu) = (results[0].transport, results[0].nu);
+                (top.dt - r.dt, top.dr - r.dr, top.k - r.k, top.eta.zip(r.eta).map(|(a, b)| a - b), top_nu.zip(r_nu).map(|(a, b)| a - b))
+            }
+        };
+        let residual = results.iter().map(|o| o.residual).fold(0.0, f64::max);
+        for (what, v) in [("Dt", Some(dt)), ("Dr", Some(dr)), ("K", Some(k)), ("eta", eta), ("residual", Some(residual))] {
+            if v.is_some_and(|v| !v.is_finite()) {
+                return Err(SolveFailure::NonFinite { index, what });
+            }
+        }
+        let condition = results.iter().map(|o| o.condition_estimate).fold(0.0, f64::max);
+        let condition_estimate = if condition.is_finite() { condition } else { f64::MAX };
+        Ok(ConfigObservables { index, dt, dr, k, eta, nu, residual, condition_estimate, seconds: start.elapsed().as_secs_f64() })
     }
 
     /// The single-particle coefficients the solves need (to order `max(L, 2)`).
@@ -61,6 +114,9 @@ impl LevelJob {
 
     /// Regenerates configuration `index` and solves it.
     pub fn solve_configuration(&self, coefficients: &Coefficients, index: u64) -> Result<ConfigObservables, SolveFailure> {
+        if self.uses_series() {
+            return self.solve_series(index);
+        }
         let _span = tracing::info_span!("solve", index, n = self.n, order = self.order).entered();
         let start = Instant::now();
         let generated = csm_configs::generate(self.seed, index, self.n, self.phi).map_err(|source| SolveFailure::Config { index, source })?;

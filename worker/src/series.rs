@@ -64,12 +64,33 @@ impl Particle {
     }
 }
 
+/// The process-wide particle of `(gamma, y)` with coefficients to at least `max_order`: the
+/// worker solves batch after batch of the same job, and the two-body tables must outlive a
+/// batch. Kept for the life of the process (a few particle models at most).
+pub fn shared_particle(gamma: f64, y: f64, max_order: usize) -> Result<Arc<Particle>, SeriesError> {
+    static CACHE: OnceLock<Mutex<HashMap<(u64, u64, usize), Arc<Particle>>>> = OnceLock::new();
+    let key = (gamma.to_bits(), y.to_bits(), max_order.max(2));
+    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+    // Held while the coefficients are computed (milliseconds), so that concurrent batches
+    // share one particle and hence one two-body table, which is built once per process.
+    let mut map = cache.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(p) = map.get(&key) {
+        return Ok(p.clone());
+    }
+    let p = Arc::new(Particle::new(gamma, y, max_order)?);
+    map.insert(key, p.clone());
+    Ok(p)
+}
+
 /// The transport coefficients of one configuration at one order, and what it cost.
 #[derive(Clone, Copy, Debug)]
 pub struct OrderResult {
     pub order: usize,
     pub transport: Transport,
+    /// The stresslet viscosity per particle (`None` at order 1).
+    pub nu: Option<f64>,
     pub residual: f64,
+    pub condition_estimate: f64,
     pub seconds: f64,
 }
 
@@ -83,7 +104,7 @@ pub fn solve_orders(config: &Config, particle: &Particle, orders: &[usize], two_
             let correction = if two_body { Some(particle.correction(order)?) } else { None };
             let t0 = Instant::now();
             let sol = solve_corrected(&config.positions, &boundary, &particle.coefficients, order, correction.as_deref())?;
-            Ok(OrderResult { order, transport: transport(&sol, &particle.coefficients, Some(phi)), residual: sol.residual, seconds: t0.elapsed().as_secs_f64() })
+            Ok(OrderResult { order, transport: transport(&sol, &particle.coefficients, Some(phi)), nu: sol.viscosity_per_particle, residual: sol.residual, condition_estimate: sol.condition_estimate, seconds: t0.elapsed().as_secs_f64() })
         })
         .collect()
 }
