@@ -2,6 +2,7 @@
 //! parses arguments and maps errors to exit codes: clap's usage errors (an argument out of
 //! range, unparsable, missing) exit 2, every other error prints `error: ...` and exits 1.
 
+mod accuracy_cost;
 mod bench;
 mod chaos;
 mod configs_cmd;
@@ -40,6 +41,8 @@ enum Command {
     FiniteSize(study::FiniteSizeArgs),
     /// Reproduce (a subset of) the published tables locally: CSV of our values beside the published ones, SVG figures.
     Reproduce(reproduce::ReproduceArgs),
+    /// Accuracy against cost of each level of theory (order, two-body, N) at a few state points: CSV and log-log SVG.
+    AccuracyCost(accuracy_cost::AccuracyCostArgs),
     /// Job-store maintenance: `csm db backup DEST`.
     Db(service_cmd::DbArgs),
     /// Benchmarks: print timings (never asserted).
@@ -74,6 +77,7 @@ fn main() {
         Command::Virial(args) => solve::run_virial(args),
         Command::FiniteSize(args) => study::run(args),
         Command::Reproduce(args) => reproduce::run(args),
+        Command::AccuracyCost(args) => accuracy_cost::run(args),
         Command::Db(args) => service_cmd::run_db(args),
         Command::Bench(args) => bench::run(args),
         Command::Run(args) => service_cmd::run_run(args),

@@ -1,0 +1,183 @@
+//! `csm accuracy-cost`: what accuracy each level of theory buys and at what cost, for a few
+//! representative state points. For every level (order L = 1..L_max with and without the
+//! two-body correction at N particles; N variants at the base order), on the same seeded
+//! configurations, it records the CPU seconds per configuration and the deviation of the
+//! level's estimate (finite-size term included for Dt and K) from the best estimate (the
+//! highest order with two-body corrections plus the geometric tail, as `csm reproduce`) and
+//! from the published value where one exists. Writes `OUT/accuracy_cost.csv` and one log-log
+//! SVG per state point and coefficient (`OUT/accuracy_cost_<point>_<quantity>.svg`). These are
+//! the numbers the service's planner uses to model no more than a scene needs.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use cpu_time::ProcessTime;
+use csm_physics::extrapolation::Stats;
+use csm_physics::extrapolation::{carnahan_starling_s0, finite_size_correction};
+use csm_physics::precision::extrapolate_in_order;
+use csm_worker::series::{Particle, solve_orders};
+
+use crate::figures::{Axes, Series, chart};
+use crate::reproduce::{Point, QUANTITIES, published};
+
+#[derive(Args, Debug)]
+pub struct AccuracyCostArgs {
+    /// State points as gamma:y:phi (y may be inf), comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "1:inf:0.25,0.9:10:0.25,0:100:0.15")]
+    points: Vec<String>,
+    /// Particles per cell of the order ladder.
+    #[arg(long, default_value_t = 64)]
+    n: usize,
+    /// Other particle counts, solved at --base-order with two-body corrections.
+    #[arg(long, value_delimiter = ',', default_value = "27,125")]
+    other_n: Vec<usize>,
+    /// Highest order of the ladder.
+    #[arg(long, default_value_t = 5)]
+    max_order: usize,
+    /// Order of the N variants.
+    #[arg(long, default_value_t = 3)]
+    base_order: usize,
+    /// Configurations per level (the same ones for every level of one N).
+    #[arg(long, default_value_t = 8)]
+    configs: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long, default_value = "csm-accuracy-cost")]
+    out: PathBuf,
+}
+
+fn parse_point(s: &str) -> Result<(f64, f64, f64)> {
+    let f: Vec<&str> = s.split(':').collect();
+    let [g, y, p] = f[..] else { bail!("a point is gamma:y:phi, got {s:?}") };
+    let num = |v: &str| -> Result<f64> { if v == "inf" { Ok(f64::INFINITY) } else { v.parse().with_context(|| format!("{v:?} in point {s:?}")) } };
+    Ok((num(g)?, num(y)?, num(p)?))
+}
+
+/// One level's per-configuration values and CPU seconds.
+struct Level {
+    label: String,
+    family: &'static str,
+    n: usize,
+    order: usize,
+    two_body: bool,
+    values: Vec<[f64; 4]>,
+    cpu: Vec<f64>,
+}
+
+fn solve_level(particle: &Particle, phi: f64, n: usize, order: usize, two_body: bool, args: &AccuracyCostArgs) -> Result<Level> {
+    if two_body {
+        particle.correction(order)?; // table cost is per job, not per configuration
+    }
+    let mut values = Vec::new();
+    let mut cpu = Vec::new();
+    for k in 0..args.configs {
+        let g = csm_configs::generate(args.seed, k as u64, n, phi)?;
+        let t0 = ProcessTime::now();
+        let r = solve_orders(&g.config, particle, &[order], two_body, csm_physics::multipole::periodic::DEFAULT_TOLERANCE)?;
+        cpu.push(t0.elapsed().as_secs_f64());
+        let t = r[0].transport;
+        values.push([t.dt, t.dr, t.k, t.eta.unwrap_or(f64::NAN)]);
+    }
+    let family = if n != args.n { "N variants" } else if two_body { "two-body" } else { "no two-body" };
+    let label = format!("N={n} L={order}{}", if two_body { " +2b" } else { "" });
+    Ok(Level { label, family, n, order, two_body, values, cpu })
+}
+
+pub fn run(args: AccuracyCostArgs) -> Result<()> {
+    if args.configs < 2 || args.max_order < 2 || args.max_order > 8 || !(1..=args.max_order).contains(&args.base_order) {
+        bail!("need --configs >= 2, 2 <= --max-order <= 8 and 1 <= --base-order <= --max-order");
+    }
+    let table = published()?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let csv_path = args.out.join("accuracy_cost.csv");
+    let mut csv = std::fs::File::create(&csv_path).with_context(|| format!("creating {}", csv_path.display()))?;
+    writeln!(csv, "gamma,y,phi,quantity,level,N,L,two_body,configs,cpu_seconds_per_config,table_cpu_seconds,value,stderr,best,error_vs_best,published,error_vs_published")?;
+    for spec in &args.points {
+        let (gamma, y, phi) = parse_point(spec)?;
+        eprintln!("accuracy-cost: gamma {gamma}, y {y}, phi {phi}");
+        let particle = Particle::new(gamma, y, 20)?;
+        let t_table = ProcessTime::now();
+        particle.correction(args.base_order)?;
+        let table_cpu = t_table.elapsed().as_secs_f64();
+        let mut levels = Vec::new();
+        for order in 1..=args.max_order {
+            for two_body in [false, true] {
+                let l = solve_level(&particle, phi, args.n, order, two_body, &args)?;
+                eprintln!("  {}: {:.2} CPU s per configuration", l.label, l.cpu.iter().sum::<f64>() / l.cpu.len() as f64);
+                levels.push(l);
+            }
+        }
+        for &n in &args.other_n {
+            let l = solve_level(&particle, phi, n, args.base_order, true, &args)?;
+            eprintln!("  {}: {:.2} CPU s per configuration", l.label, l.cpu.iter().sum::<f64>() / l.cpu.len() as f64);
+            levels.push(l);
+        }
+        let a10 = particle.coefficients.orders[0].normalized().a_l0;
+        let s0 = carnahan_starling_s0(phi);
+        // Best estimate: the two-body ladder at N from base_order up, tail included.
+        let ladder: BTreeMap<usize, &Level> = levels.iter().filter(|l| l.n == args.n && l.two_body).map(|l| (l.order, l)).collect();
+        let mut best = [f64::NAN; 4];
+        for q in 0..4 {
+            let base = Stats::from_values(&ladder[&args.base_order].values.iter().map(|v| v[q]).collect::<Vec<_>>());
+            let series: Vec<(usize, Stats)> = (args.base_order + 1..=args.max_order)
+                .map(|o| (o, Stats::from_values(&ladder[&o].values.iter().zip(&ladder[&args.base_order].values).map(|(a, b)| a[q] - b[q]).collect::<Vec<_>>())))
+                .collect();
+            best[q] = extrapolate_in_order(&base, &series).map_or(f64::NAN, |e| e.value);
+        }
+        let eta_best = best[3];
+        let fs = |n: usize| finite_size_correction(phi, n, eta_best, a10);
+        best[0] += fs(args.n);
+        best[2] += fs(args.n) * s0;
+        let key = Point::new(if y.is_infinite() { 10.0 } else { y }, gamma, phi);
+        let mut chart_series: BTreeMap<usize, BTreeMap<&'static str, Vec<(f64, f64, f64)>>> = BTreeMap::new();
+        for l in &levels {
+            let cpu = l.cpu.iter().sum::<f64>() / l.cpu.len() as f64;
+            for (q, name) in QUANTITIES.iter().enumerate() {
+                let s = Stats::from_values(&l.values.iter().map(|v| v[q]).collect::<Vec<_>>());
+                if !s.mean.is_finite() {
+                    continue;
+                }
+                let shift = match q {
+                    0 => fs(l.n),
+                    2 => fs(l.n) * s0,
+                    _ => 0.0,
+                };
+                let value = s.mean + shift;
+                let se = s.standard_error().unwrap_or(f64::NAN);
+                let pubv = table.get(&(key, name.to_string())).copied();
+                let err_best = ((value - best[q]) / best[q]).abs();
+                writeln!(
+                    csv,
+                    "{gamma},{y},{phi},{name},{},{},{},{},{},{cpu:.4},{table_cpu:.1},{value:.6},{se:.6},{:.6},{err_best:.5},{},{}",
+                    l.label,
+                    l.n,
+                    l.order,
+                    l.two_body,
+                    l.values.len(),
+                    best[q],
+                    pubv.map_or(String::new(), |p| p.to_string()),
+                    pubv.map_or(String::new(), |p| format!("{:.5}", ((value - p) / p).abs()))
+                )?;
+                chart_series.entry(q).or_default().entry(l.family).or_default().push((cpu, err_best.max(1e-5), 0.0));
+            }
+        }
+        for (q, families) in chart_series {
+            let series: Vec<Series> = families.into_iter().enumerate().map(|(c, (name, pts))| Series { name: name.to_string(), points: pts, filled: true, colour: c }).collect();
+            let file = args.out.join(format!("accuracy_cost_g{gamma}_y{y}_phi{phi}_{}.svg", QUANTITIES[q]));
+            chart(
+                &file,
+                &format!("{}: |error| vs best estimate, gamma {gamma}, y {y}, phi {phi}", QUANTITIES[q]),
+                "CPU seconds per configuration",
+                "relative error (floor 1e-5)",
+                Axes::LogLog,
+                &series,
+            )?;
+        }
+        csv.flush()?;
+    }
+    println!("wrote {}", csv_path.display());
+    Ok(())
+}
