@@ -18,6 +18,17 @@
 //!   (`1/xi`, `ln xi`, `xi ln xi`), which are added back analytically at every separation, so
 //!   that what is interpolated is smooth and bounded at contact.
 //!
+//! The stresslet part (order >= 2): the 22 x 22 grand resistance of the pair (rigid motions
+//! and strains of both particles, [`crate::multipole::solver::pair_grand_resistance`]) at
+//! order 20 minus the same at order L, tabulated in the pair's z frame and turned to each
+//! pair's axis by [`frame_rotation`]; [`add_to_grand`] adds it to the many-body grand
+//! resistance, from which the solver takes the strain problem. Order 20 is used as it is
+//! (not extrapolated): the strain response is a Schur complement that cancels the large
+//! near-contact squeezing terms between the blocks, which must therefore be smooth in s and
+//! mutually consistent. For hard spheres this leaves the near-contact stresslet at order 20
+//! (the JO functions of the G, H, M families are not implemented); the measured effect is in
+//! the tests and the closing notes.
+//!
 //! The remainder is interpolated (cubic Lagrange) on a grid uniform in `ln xi + xi/0.5`
 //! (`xi = s - 2`) from gap [`MIN_GAP`] to the largest cutoff: the near field varies on the
 //! scale of the gap (for core-shell particles down to `1/kappa`), the far part on the scale
@@ -33,7 +44,9 @@ use std::f64::consts::PI;
 use rayon::prelude::*;
 
 use crate::lubrication::{self, LubricationError, ResistanceFunctions};
-use crate::multipole::solver::SolveError;
+use crate::multipole::pair::aitken;
+use crate::multipole::solver::{SolveError, pair_grand_resistance, q_tensors};
+use faer::Mat;
 use crate::single_particle::{Coefficients, Method};
 
 /// Order of the "exact" core-shell pair solve (Aitken over `EXACT_ORDER - 2..=EXACT_ORDER`).
@@ -65,6 +78,9 @@ pub struct PairCorrection {
     log_gap: Vec<f64>,
     /// The remainder (exact - order L - near-contact forms for hard spheres) at each point.
     remainder: Vec<[f64; 10]>,
+    /// The stresslet correction: order-20 grand resistance minus order L (22 x 22 row-major,
+    /// z frame) at each point; `None` at order 1 (no strain unknowns).
+    grand_remainder: Option<Vec<Vec<f64>>>,
     /// Largest relative Aitken step of the "exact" core-shell functions over the grid (0 for
     /// hard spheres, whose exact functions come from the near-field theory near contact).
     pub exact_extrapolation_step: f64,
@@ -77,6 +93,8 @@ pub struct ExactPairTable {
     hard_sphere: bool,
     log_gap: Vec<f64>,
     exact: Vec<[f64; 10]>,
+    /// The order-20 pair grand resistance (22 x 22, row-major) at each point.
+    grand: Vec<Vec<f64>>,
     step: f64,
 }
 
@@ -109,10 +127,32 @@ fn grid() -> Vec<f64> {
     (0..GRID_POINTS).map(|i| lo + (hi - lo) * i as f64 / (GRID_POINTS - 1) as f64).collect()
 }
 
+/// The ten functions from a 12x12 pair friction (physical units, the solver's ordering), as
+/// [`lubrication::multipole_resistance`] reads them off its inverted mobility.
+fn functions_from_friction(r: &Mat<f64>) -> ResistanceFunctions {
+    let (a, b, c) = (6.0 * PI, 4.0 * PI, 8.0 * PI);
+    ResistanceFunctions {
+        xa11: r[(2, 2)] / a,
+        ya11: 0.5 * (r[(0, 0)] + r[(1, 1)]) / a,
+        yb11: 0.5 * (r[(3, 1)] - r[(4, 0)]) / b,
+        xc11: r[(5, 5)] / c,
+        yc11: 0.5 * (r[(3, 3)] + r[(4, 4)]) / c,
+        xa12: r[(2, 8)] / a,
+        ya12: 0.5 * (r[(0, 6)] + r[(1, 7)]) / a,
+        yb12: 0.5 * (r[(3, 7)] - r[(4, 6)]) / b,
+        xc12: r[(5, 11)] / c,
+        yc12: 0.5 * (r[(3, 9)] + r[(4, 10)]) / c,
+    }
+}
+
+/// Side of the pair grand resistance `(U1, Omega1, U2, Omega2, E1, E2)`.
+const GRAND: usize = 22;
+
 impl ExactPairTable {
     /// Tabulates the exact pair functions of `coefficients`' particle (its coefficients are
-    /// re-evaluated to order [`EXACT_ORDER`] where needed). Hard spheres: about 10 s; core-shell
-    /// particles: about 64 order-20 pair-solve triples, 0.5–1 min on 2 cores.
+    /// re-evaluated to order [`EXACT_ORDER`] where needed), and the pair grand resistance at
+    /// order 20 for the stresslet correction. About 96 pair-solve triples (orders 18..20):
+    /// 0.5–1 min on 2 cores.
     pub fn new(coefficients: &Coefficients) -> Result<Self, LubricationError> {
         let _span = tracing::info_span!("two_body_table", gamma = coefficients.particle.gamma(), y = coefficients.particle.y()).entered();
         let hard_sphere = coefficients.method == Method::HardSphereLimit;
@@ -125,47 +165,82 @@ impl ExactPairTable {
         };
         let log_gap = grid();
         let series = if hard_sphere { Some(lubrication::series_coefficients(lubrication::SERIES_TERMS)?) } else { None };
-        let rows: Vec<Result<([f64; 10], f64), LubricationError>> = log_gap
+        type Row = ([f64; 10], Vec<f64>, f64);
+        let rows: Vec<Result<Row, LubricationError>> = log_gap
             .par_iter()
             .map(|&t| {
                 let s = 2.0 + gap_of(t);
-                match &series {
-                    Some(c) if s < lubrication::JOIN_SEPARATION => Ok((lubrication::jeffrey_onishi_with(c, s)?.to_array(), 0.0)),
-                    Some(_) => Ok((lubrication::resistance(coefficients, s)?.to_array(), 0.0)),
-                    None => {
-                        let (f, step) = lubrication::multipole_resistance_extrapolated(coefficients, s, EXACT_ORDER)?;
-                        Ok((f.to_array(), step))
-                    }
-                }
+                let g: Vec<Mat<f64>> = (EXACT_ORDER - 2..=EXACT_ORDER).map(|o| pair_grand_resistance(coefficients, s, o)).collect::<Result<_, _>>()?;
+                // The ten functions: Aitken over the three orders, function by function (as
+                // `multipole_resistance_extrapolated`); hard spheres near contact from the
+                // exact near-field theory (the series cannot reach the 1/xi divergence).
+                let f: Vec<[f64; 10]> = g.iter().map(|m| functions_from_friction(&Mat::<f64>::from_fn(12, 12, |i, j| m[(i, j)])).to_array()).collect();
+                let mut step = 0.0f64;
+                let extrapolated: [f64; 10] = std::array::from_fn(|k| {
+                    let v = aitken(f[0][k], f[1][k], f[2][k]);
+                    step = step.max((v - f[2][k]).abs() / v.abs().max(f64::MIN_POSITIVE));
+                    v
+                });
+                let functions = match &series {
+                    Some(c) if s < lubrication::JOIN_SEPARATION => lubrication::jeffrey_onishi_with(c, s)?.to_array(),
+                    _ => extrapolated,
+                };
+                // The grand resistance for the stresslet correction: the order-20 pair as it
+                // is. An elementwise extrapolation would switch on and off between grid
+                // points (Aitken's guard), and the strain problem's Schur complement, which
+                // cancels the large near-contact squeezing terms between its blocks, needs the
+                // blocks smooth and mutually consistent.
+                let grand: Vec<f64> = (0..GRAND * GRAND).map(|k| g[2][(k / GRAND, k % GRAND)]).collect();
+                let step = if hard_sphere { 0.0 } else { step };
+                Ok((functions, grand, step))
             })
             .collect();
         let mut exact = Vec::with_capacity(rows.len());
+        let mut grand = Vec::with_capacity(rows.len());
         let mut step = 0.0f64;
         for r in rows {
-            let (f, st) = r?;
+            let (f, g, st) = r?;
             exact.push(f);
+            grand.push(g);
             step = step.max(st);
         }
-        Ok(ExactPairTable { hard_sphere, log_gap, exact, step })
+        Ok(ExactPairTable { hard_sphere, log_gap, exact, grand, step })
     }
 
     /// The correction at multipole order `order` (cheap: order-`L` pair solves on the grid).
     pub fn at_order(&self, coefficients: &Coefficients, order: usize) -> Result<PairCorrection, LubricationError> {
         let _span = tracing::info_span!("two_body_order", order).entered();
         let rc = cutoff(order);
-        let remainder: Vec<Result<[f64; 10], LubricationError>> = self
+        let rows: Vec<Result<([f64; 10], Option<Vec<f64>>), LubricationError>> = self
             .log_gap
             .par_iter()
             .zip(self.exact.par_iter())
-            .map(|(&t, exact)| {
+            .zip(self.grand.par_iter())
+            .map(|((&t, exact), grand)| {
                 let s = 2.0 + gap_of(t);
-                let approx = lubrication::multipole_resistance(coefficients, s, order)?.to_array();
+                let (approx, grand_remainder) = if order >= 2 {
+                    let g = pair_grand_resistance(coefficients, s, order)?;
+                    let uu = Mat::<f64>::from_fn(12, 12, |i, j| g[(i, j)]);
+                    let rem: Vec<f64> = (0..GRAND * GRAND).map(|k| grand[k] - g[(k / GRAND, k % GRAND)]).collect();
+                    (functions_from_friction(&uu).to_array(), Some(rem))
+                } else {
+                    (lubrication::multipole_resistance(coefficients, s, order)?.to_array(), None)
+                };
                 let singular = if self.hard_sphere { lubrication::near_contact(s)?.to_array() } else { [0.0; 10] };
-                Ok(std::array::from_fn(|k| exact[k] - approx[k] - singular[k]))
+                Ok((std::array::from_fn(|k| exact[k] - approx[k] - singular[k]), grand_remainder))
             })
             .collect();
-        let remainder = remainder.into_iter().collect::<Result<Vec<_>, _>>()?;
-        Ok(PairCorrection { order, cutoff: rc, hard_sphere: self.hard_sphere, log_gap: self.log_gap.clone(), remainder, exact_extrapolation_step: self.step })
+        let mut remainder = Vec::with_capacity(rows.len());
+        let mut grand_remainder = Vec::with_capacity(rows.len());
+        for r in rows {
+            let (f, g) = r?;
+            remainder.push(f);
+            if let Some(g) = g {
+                grand_remainder.push(g);
+            }
+        }
+        let grand_remainder = (grand_remainder.len() == remainder.len()).then_some(grand_remainder);
+        Ok(PairCorrection { order, cutoff: rc, hard_sphere: self.hard_sphere, log_gap: self.log_gap.clone(), remainder, grand_remainder, exact_extrapolation_step: self.step })
     }
 }
 
@@ -198,34 +273,8 @@ impl PairCorrection {
         if s >= self.cutoff {
             return Ok(None);
         }
-        let xi = s - 2.0;
-        let h = self.log_gap[1] - self.log_gap[0];
-        if xi < MIN_GAP {
-            // Linear in xi from the first two points: the remainder is smooth in xi at contact
-            // (hard spheres: its leading terms are O(xi)), not in ln xi.
-            let (x0, x1) = (gap_of(self.log_gap[0]), gap_of(self.log_gap[1]));
-            let w = (xi.max(0.0) - x0) / (x1 - x0);
-            let mut out: [f64; 10] = std::array::from_fn(|k| self.remainder[0][k] + w * (self.remainder[1][k] - self.remainder[0][k]));
-            if self.hard_sphere {
-                let nc = lubrication::near_contact(s)?.to_array();
-                for k in 0..10 {
-                    out[k] += nc[k];
-                }
-            }
-            return Ok(Some(ResistanceFunctions::from_array(out)));
-        }
-        let t = grid_variable(xi);
-        let n = self.log_gap.len();
-        // Four-point Lagrange stencil around t, shifted inward at the ends.
-        let i = (((t - self.log_gap[0]) / h).floor() as usize).clamp(1, n - 3) - 1;
-        let u = (t - self.log_gap[i]) / h; // in [0, 3]
-        let w = [
-            -(u - 1.0) * (u - 2.0) * (u - 3.0) / 6.0,
-            u * (u - 2.0) * (u - 3.0) / 2.0,
-            -u * (u - 1.0) * (u - 3.0) / 2.0,
-            u * (u - 1.0) * (u - 2.0) / 6.0,
-        ];
-        let mut out: [f64; 10] = std::array::from_fn(|k| (0..4).map(|q| w[q] * self.remainder[i + q][k]).sum());
+        let (i, w) = self.stencil(s - 2.0);
+        let mut out: [f64; 10] = std::array::from_fn(|k| w.iter().enumerate().map(|(q, wq)| wq * self.remainder[i + q][k]).sum());
         if self.hard_sphere {
             let nc = lubrication::near_contact(s)?.to_array();
             for k in 0..10 {
@@ -233,6 +282,55 @@ impl PairCorrection {
             }
         }
         Ok(Some(ResistanceFunctions::from_array(out)))
+    }
+
+    /// Interpolation stencil at gap `xi`: first grid index and weights. Four-point Lagrange in
+    /// the grid variable; below [`MIN_GAP`] linear in `xi` from the first two points (the
+    /// remainder is smooth in `xi` at contact; hard spheres: its leading terms are O(xi)).
+    fn stencil(&self, xi: f64) -> (usize, Vec<f64>) {
+        if xi < MIN_GAP {
+            let (x0, x1) = (gap_of(self.log_gap[0]), gap_of(self.log_gap[1]));
+            let w = (xi.max(0.0) - x0) / (x1 - x0);
+            return (0, vec![1.0 - w, w]);
+        }
+        let t = grid_variable(xi);
+        let h = self.log_gap[1] - self.log_gap[0];
+        let n = self.log_gap.len();
+        // Four-point stencil around t, shifted inward at the ends.
+        let i = (((t - self.log_gap[0]) / h).floor() as usize).clamp(1, n - 3) - 1;
+        let u = (t - self.log_gap[i]) / h; // in [0, 3]
+        (
+            i,
+            vec![
+                -(u - 1.0) * (u - 2.0) * (u - 3.0) / 6.0,
+                u * (u - 2.0) * (u - 3.0) / 2.0,
+                -u * (u - 1.0) * (u - 3.0) / 2.0,
+                u * (u - 1.0) * (u - 2.0) / 6.0,
+            ],
+        )
+    }
+
+    /// Whether this correction also carries the stresslet (grand resistance) part.
+    pub fn has_stresslet(&self) -> bool {
+        self.grand_remainder.is_some()
+    }
+
+    /// The 22 x 22 correction of the pair grand resistance (solver units, ordered `(U1,
+    /// Omega1, U2, Omega2, E1, E2)`) for particle 2 at `d` from particle 1, rotated from the
+    /// tabulated z frame; `None` beyond the cutoff or without a stresslet table.
+    pub fn grand_matrix(&self, d: [f64; 3]) -> Result<Option<Mat<f64>>, LubricationError> {
+        let Some(table) = &self.grand_remainder else { return Ok(None) };
+        let s = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        if !s.is_finite() || s < 2.0 - crate::multipole::solver::OVERLAP_TOLERANCE {
+            return Err(LubricationError::InvalidSeparation(s));
+        }
+        if s >= self.cutoff {
+            return Ok(None);
+        }
+        let (i, w) = self.stencil(s - 2.0);
+        let z = Mat::<f64>::from_fn(GRAND, GRAND, |r, c| w.iter().enumerate().map(|(q, wq)| wq * table[i + q][r * GRAND + c]).sum());
+        let t = frame_rotation(d.map(|v| v / s));
+        Ok(Some(&t * &z * t.transpose()))
     }
 
     /// The 12x12 correction of the pair friction (physical units, the layout of
@@ -273,6 +371,111 @@ pub fn add_to_friction(correction: &PairCorrection, positions: &[[f64; 3]], imag
                         for r in 0..6 {
                             for c in 0..6 {
                                 friction[(6 * pa + r, 6 * pb + c)] += weight * m[6 * a + r][6 * b + c];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(count)
+}
+
+/// The 22 x 22 rotation taking the z-frame pair quantities to the frame where the pair axis
+/// is `d` (unit): `R` on each of the four Cartesian 3-vectors (U, Omega of both particles;
+/// proper rotation, so the pseudovectors turn alike) and the real l = 2 representation
+/// `D_{k'k} = <Q_k', R Q_k R^T> / <Q_k', Q_k'>` on each particle's five strain slots.
+pub fn frame_rotation(d: [f64; 3]) -> Mat<f64> {
+    let a = if d[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+    let ad = a[0] * d[0] + a[1] * d[1] + a[2] * d[2];
+    let mut u = [a[0] - ad * d[0], a[1] - ad * d[1], a[2] - ad * d[2]];
+    let nu = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+    u = u.map(|v| v / nu);
+    let v = [d[1] * u[2] - d[2] * u[1], d[2] * u[0] - d[0] * u[2], d[0] * u[1] - d[1] * u[0]];
+    // Columns u, v, d: R e_x = u, R e_y = v, R e_z = d.
+    let r = [[u[0], v[0], d[0]], [u[1], v[1], d[1]], [u[2], v[2], d[2]]];
+    let q = q_tensors();
+    let rotate = |m: &[f64; 9]| -> [f64; 9] {
+        let mut out = [0.0; 9];
+        for i in 0..3 {
+            for j in 0..3 {
+                let mut acc = 0.0;
+                for k in 0..3 {
+                    for l in 0..3 {
+                        acc += r[i][k] * m[3 * k + l] * r[j][l];
+                    }
+                }
+                out[3 * i + j] = acc;
+            }
+        }
+        out
+    };
+    let dot = |a: &[f64; 9], b: &[f64; 9]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let mut dmat = [[0.0; 5]; 5];
+    for k in 0..5 {
+        let rq = rotate(&q[k]);
+        for kp in 0..5 {
+            dmat[kp][k] = dot(&q[kp], &rq) / dot(&q[kp], &q[kp]);
+        }
+    }
+    let mut t = Mat::<f64>::zeros(GRAND, GRAND);
+    for b in 0..4 {
+        for i in 0..3 {
+            for j in 0..3 {
+                t[(3 * b + i, 3 * b + j)] = r[i][j];
+            }
+        }
+    }
+    for p in 0..2 {
+        for i in 0..5 {
+            for j in 0..5 {
+                t[(12 + 5 * p + i, 12 + 5 * p + j)] = dmat[i][j];
+            }
+        }
+    }
+    t
+}
+
+/// Adds the stresslet (grand resistance) corrections of all pairs closer than the cutoff to
+/// the blocks of a grand resistance (`uu` 6N x 6N, `ue` 6N x 5N, `ee` 5N x 5N; see
+/// [`crate::multipole::solver::GrandResistance`]), images as in [`add_to_friction`].
+pub fn add_to_grand(
+    correction: &PairCorrection,
+    positions: &[[f64; 3]],
+    images: &[[f64; 3]],
+    uu: &mut Mat<f64>,
+    ue: &mut Mat<f64>,
+    ee: &mut Mat<f64>,
+) -> Result<usize, SolveError> {
+    let np = positions.len();
+    let rc2 = correction.cutoff().powi(2);
+    let mut count = 0;
+    for i in 0..np {
+        for j in i..np {
+            for shift in images {
+                let d = [0, 1, 2].map(|k| positions[j][k] + shift[k] - positions[i][k]);
+                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                if r2 >= rc2 || (i == j && r2 == 0.0) {
+                    continue;
+                }
+                let m = correction.grand_matrix(d).map_err(|_| SolveError::TouchingHardSpheres { i, j, distance: r2.sqrt() })?;
+                let Some(m) = m else { continue };
+                count += 1;
+                let weight = if i == j { 0.5 } else { 1.0 };
+                let (u_of, e_of) = (|a: usize| 6 * a, |a: usize| 12 + 5 * a);
+                for (a, pa) in [(0, i), (1, j)] {
+                    for (b, pb) in [(0, i), (1, j)] {
+                        for r in 0..6 {
+                            for c in 0..6 {
+                                uu[(6 * pa + r, 6 * pb + c)] += weight * m[(u_of(a) + r, u_of(b) + c)];
+                            }
+                            for c in 0..5 {
+                                ue[(6 * pa + r, 5 * pb + c)] += weight * m[(u_of(a) + r, e_of(b) + c)];
+                            }
+                        }
+                        for r in 0..5 {
+                            for c in 0..5 {
+                                ee[(5 * pa + r, 5 * pb + c)] += weight * m[(e_of(a) + r, e_of(b) + c)];
                             }
                         }
                     }

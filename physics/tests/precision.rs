@@ -12,10 +12,11 @@ use csm_physics::multipole::solver::{Boundary, solve_corrected};
 use csm_physics::precision::{extrapolate_in_order, with_finite_size};
 use csm_physics::two_body::ExactPairTable;
 
-/// Dt, Dr and K of hard spheres at phi = 0.25 (N = 64, seed 1, 48 configurations at L = 3,
-/// 6 of them also at L = 4 and 5, all with the two-body correction) agree with the published
-/// 0.546, 0.796, 0.192 within the published accuracy (0.5 %, 0.5 %, 1 %) plus one standard
-/// error: the acceptance rule of the precision issue. Measured: +0.32 %, -0.36 %, +0.34 %.
+/// Dt, Dr, K and eta_inf of hard spheres at phi = 0.25 (N = 64, seed 1, 48 configurations at
+/// L = 3, 6 of them also at L = 4 and 5, all with the two-body correction of the friction and
+/// of the strain problem) agree with the published 0.546, 0.796, 0.192, 2.17 within the
+/// published accuracy (0.5 %, 0.5 %, 1 %, 0.5 %) plus one standard error: the acceptance rule
+/// of the precision issue. Without the stresslet correction eta came out 1.1 % low.
 #[test]
 fn hard_spheres_at_phi_025_match_the_published_table() {
     let (phi, n, base_configs, series_configs) = (0.25, 64, 48, 6);
@@ -44,7 +45,7 @@ fn hard_spheres_at_phi_025_match_the_published_table() {
     }
     let est: Vec<_> = (0..4).map(|q| extrapolate_in_order(&base[q], &[(4, series[0][q]), (5, series[1][q])]).unwrap()).collect();
     let e = with_finite_size(est[0], est[1], est[2], Some(est[3]), phi, n, 1.0, 1.0 + 2.5 * phi);
-    for (name, got, published, accuracy) in [("Dt", e.dt, 0.546, 0.005), ("Dr", e.dr, 0.796, 0.005), ("K", e.k, 0.192, 0.01)] {
+    for (name, got, published, accuracy) in [("Dt", e.dt, 0.546, 0.005), ("Dr", e.dr, 0.796, 0.005), ("K", e.k, 0.192, 0.01), ("eta", e.eta.unwrap(), 2.17, 0.005)] {
         let dev = got.value - published;
         println!("{name}: {:.4} ± {:.4} (systematic {:.4}) vs published {published}: {:+.2} %", got.value, got.standard_error, got.systematic, 100.0 * dev / published);
         assert!(dev.abs() <= accuracy * published + got.standard_error, "{name}: {} vs {published}", got.value);

@@ -183,3 +183,82 @@ fn periodic_pairs_are_corrected_through_the_nearest_image() {
     println!("squeezing mobility: periodic {per:.6e}, unbounded {unb:.6e}");
     assert!(((per - unb) / unb).abs() < 1e-3, "periodic {per} vs unbounded {unb}");
 }
+
+/// The grand resistance reproduces the solver's own strain solve: the viscosity per particle
+/// `tr(S^T (ee - ue^T uu^-1 ue) S) / (250 N)` equals `nu` of the full solve, and a pair's grand
+/// resistance along any axis is the z-axis one turned by `frame_rotation` (checks the l = 2
+/// rotation of the strain slots and the ordering).
+#[test]
+fn grand_resistance_is_consistent_and_rotates() {
+    use csm_physics::multipole::solver::{pair_grand_resistance, solve_with};
+    let cs = CoreShell::new(0.9, 10.0).unwrap().coefficients(4).unwrap();
+    let positions = [[0.0, 0.0, 0.0], [2.3, 0.4, -0.2], [-0.5, 2.2, 0.9], [1.0, -1.9, 1.7]];
+    let sol = solve_with(&positions, &Boundary::Unbounded, &cs, 3, None, true).unwrap();
+    let g = sol.grand.as_ref().unwrap();
+    let n = positions.len();
+    let sum = Mat::<f64>::from_fn(5 * n, 5, |r, k| if r % 5 == k { 1.0 } else { 0.0 });
+    let llt = g.uu.llt(faer::Side::Lower).unwrap();
+    let ue_s: Mat<f64> = &g.ue * &sum;
+    let schur: Mat<f64> = sum.transpose() * (&g.ee * &sum) - ue_s.transpose() * faer::linalg::solvers::Solve::solve(&llt, &ue_s);
+    let nu: f64 = (0..5).map(|k| schur[(k, k)]).sum::<f64>() / (250.0 * n as f64);
+    println!("nu from the grand resistance {nu:.14}, from the strain solve {:.14}", sol.viscosity_per_particle.unwrap());
+    assert!((nu - sol.viscosity_per_particle.unwrap()).abs() < 1e-12);
+
+    let s = 2.37;
+    let z = pair_grand_resistance(&cs, s, 3).unwrap();
+    for d in [[1.0, 0.0, 0.0], [0.3, -0.5, 0.81], [-0.2, 0.9, -0.1], [0.0, 0.0, -1.0]] {
+        let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as f64;
+        let unit = d.map(|v: f64| v / norm.sqrt());
+        let direct = solve_with(&[[0.0; 3], unit.map(|v| v * s)], &Boundary::Unbounded, &cs, 3, None, true).unwrap().grand.unwrap();
+        let t = csm_physics::two_body::frame_rotation(unit);
+        let rotated: Mat<f64> = &t * &z * t.transpose();
+        let mut worst = 0.0f64;
+        for i in 0..22 {
+            for j in 0..22 {
+                let want = match (i < 12, j < 12) {
+                    (true, true) => direct.uu[(i, j)],
+                    (true, false) => direct.ue[(i, j - 12)],
+                    (false, true) => direct.ue[(j, i - 12)],
+                    (false, false) => direct.ee[(i - 12, j - 12)],
+                };
+                worst = worst.max((rotated[(i, j)] - want).abs());
+            }
+        }
+        let scale = (0..22).map(|i| z[(i, i)].abs()).fold(0.0, f64::max);
+        println!("d = {unit:?}: largest difference {:.1e} of {scale:.1}", worst);
+        assert!(worst < 1e-10 * scale, "rotation off by {worst}");
+    }
+}
+
+/// The stresslet correction: a pair solved at order 2 with the correction has the viscosity
+/// per particle of the order-20 pair (what the table was built from), between
+/// grid points too, for hard spheres and core-shell particles; without it the order-2 pair
+/// is visibly off near contact.
+#[test]
+fn corrected_pair_viscosity_matches_the_high_order_pair() {
+    use csm_physics::multipole::solver::{pair_grand_resistance, solve_with};
+    let nu_of = |g: &Mat<f64>| -> f64 {
+        let uu = Mat::<f64>::from_fn(12, 12, |i, j| g[(i, j)]);
+        let ue = Mat::<f64>::from_fn(12, 10, |i, j| g[(i, 12 + j)]);
+        let ee = Mat::<f64>::from_fn(10, 10, |i, j| g[(12 + i, 12 + j)]);
+        let sum = Mat::<f64>::from_fn(10, 5, |r, k| if r % 5 == k { 1.0 } else { 0.0 });
+        let ue_s: Mat<f64> = &ue * &sum;
+        let llt = uu.llt(faer::Side::Lower).unwrap();
+        let schur: Mat<f64> = sum.transpose() * (&ee * &sum) - ue_s.transpose() * faer::linalg::solvers::Solve::solve(&llt, &ue_s);
+        (0..5).map(|k| schur[(k, k)]).sum::<f64>() / 500.0
+    };
+    for (name, (c, table)) in [("hard spheres", hard_sphere_table()), ("gamma 0, y 50", core_shell_table())] {
+        let corr = table.at_order(c, 2).unwrap();
+        assert!(corr.has_stresslet());
+        for s in [2.0005, 2.02, 2.21, 2.9] {
+            let want = nu_of(&pair_grand_resistance(c, s, 20).unwrap());
+            let got = solve_with(&[[0.0; 3], [0.0, 0.0, s]], &Boundary::Unbounded, c, 2, Some(&corr), false).unwrap().viscosity_per_particle.unwrap();
+            let plain = solve_with(&[[0.0; 3], [0.0, 0.0, s]], &Boundary::Unbounded, c, 2, None, false).unwrap().viscosity_per_particle.unwrap();
+            println!("{name} s = {s}: nu corrected {got:.8}, order-20 {want:.8}, plain order 2 {plain:.8}");
+            assert!((got - want).abs() < 1e-5 * want.abs(), "{name} s = {s}: {got} vs {want}");
+            if s < 2.1 {
+                assert!((plain - want).abs() > 20.0 * (got - want).abs().max(1e-9), "{name} s = {s}: the correction should matter");
+            }
+        }
+    }
+}

@@ -256,6 +256,8 @@ pub struct Solution {
     pub seconds_projection: f64,
     /// Pairs (image pairs included) that received the two-body correction (0 without one).
     pub corrected_pairs: usize,
+    /// The grand resistance, when asked for ([`solve_with`]).
+    pub grand: Option<GrandResistance>,
 }
 
 impl Solution {
@@ -269,7 +271,7 @@ impl Solution {
 const CARTESIAN_SLOTS: [i32; 3] = [1, -1, 0];
 
 /// The traceless symmetric tensors `Q_k` with `r^2 Y^R_{2k} = r . Q_k . r`, slots -2..=2.
-fn q_tensors() -> [[f64; 9]; 5] {
+pub(crate) fn q_tensors() -> [[f64; 9]; 5] {
     use std::f64::consts::PI;
     let a = (15.0 / (4.0 * PI)).sqrt();
     let b = (15.0 / (16.0 * PI)).sqrt();
@@ -352,17 +354,61 @@ pub fn solve(positions: &[[f64; 3]], boundary: &Boundary, coefficients: &Coeffic
     solve_corrected(positions, boundary, coefficients, order, None)
 }
 
-/// [`solve`] with the two-body (lubrication) correction of [`crate::two_body`] added to the
-/// rigid-body friction before it is inverted, for every pair closer than the correction's
-/// cutoff: the mobility (so `Dt`, `Dr`, `K`) is corrected. The strain problem (stresslets,
-/// `nu`) stays at order `L` uncorrected: the correction covers the force-velocity block only,
-/// and pairing a corrected `zeta_FU` with an uncorrected `zeta_FE` would be inconsistent.
+/// [`solve`] with the two-body (lubrication) correction of [`crate::two_body`] for every pair
+/// closer than the correction's cutoff. The rigid-body friction gets the exact pair friction
+/// minus the order-L pair (Jeffrey–Onishi near contact for hard spheres) before it is
+/// inverted: the mobility, so `Dt`, `Dr`, `K`. The strain problem (stresslets, `nu`) is solved
+/// from the grand resistance with all three blocks (`uu`, `ue`, `ee`) corrected by the order-20
+/// pair minus the order-L pair, one consistent set, because the strain response is a Schur
+/// complement in which the large near-contact terms of the blocks cancel (a corrected `uu`
+/// next to an uncorrected `ue` would not cancel). At order 1 there is no strain problem.
 pub fn solve_corrected(
     positions: &[[f64; 3]],
     boundary: &Boundary,
     coefficients: &Coefficients,
     order: usize,
     correction: Option<&PairCorrection>,
+) -> Result<Solution, SolveError> {
+    solve_with(positions, boundary, coefficients, order, correction, false)
+}
+
+/// The grand resistance of the rigid-motion and strain unknowns (solver units: the friction
+/// is physical, forces and torques on the fluid per unit velocity; strain slot `k` is the
+/// unit incident field `c_{2k2} = 1`, whose stresslet response is `-m_{2k2}`): `uu` is
+/// `6N x 6N`, `ue` is `6N x 5N` (column `5p + k`: strain `k` on particle `p` alone), `ee`
+/// `5N x 5N`. The viscosity per particle is `tr(S^T (ee - ue^T uu^-1 ue) S) / (250 N)` with `S`
+/// the sum over particles.
+#[derive(Clone, Debug)]
+pub struct GrandResistance {
+    pub uu: Mat<f64>,
+    pub ue: Mat<f64>,
+    pub ee: Mat<f64>,
+}
+
+/// The grand resistance of two particles, the second at `+s e_z` from the first, at `order`
+/// (unbounded fluid), ordered `(U1, Omega1, U2, Omega2, E1, E2)` (22 x 22).
+pub fn pair_grand_resistance(coefficients: &Coefficients, s: f64, order: usize) -> Result<Mat<f64>, SolveError> {
+    let sol = solve_with(&[[0.0; 3], [0.0, 0.0, s]], &Boundary::Unbounded, coefficients, order.max(2), None, true)?;
+    let g = sol.grand.expect("requested");
+    Ok(Mat::from_fn(22, 22, |i, j| match (i < 12, j < 12) {
+        (true, true) => g.uu[(i, j)],
+        (true, false) => g.ue[(i, j - 12)],
+        (false, true) => g.ue[(j, i - 12)],
+        (false, false) => g.ee[(i - 12, j - 12)],
+    }))
+}
+
+/// [`solve_corrected`], optionally keeping the grand resistance (`keep_grand`, order >= 2) in
+/// [`Solution::grand`]. When the correction carries a stresslet table
+/// ([`PairCorrection::has_stresslet`]), the viscosity and stresslets come from the corrected
+/// grand resistance instead of the order-L strain solve.
+pub fn solve_with(
+    positions: &[[f64; 3]],
+    boundary: &Boundary,
+    coefficients: &Coefficients,
+    order: usize,
+    correction: Option<&PairCorrection>,
+    keep_grand: bool,
 ) -> Result<Solution, SolveError> {
     let _span = info_span!("solve", n = positions.len(), order, two_body = correction.is_some()).entered();
     if order == 0 || order > MAX_ORDER {
@@ -512,6 +558,25 @@ pub fn solve_corrected(
     solve_lower_triangular_in_place(l_tail2, ye.as_mut(), par);
     let friction: Mat<f64> = y.transpose() * &y; // force/torque on the fluid per unit velocity
     let coupling: Mat<f64> = y.transpose() * ye.subrows(nt2 - nt1, nt1);
+    let stresslet_correction = correction.filter(|c| c.has_stresslet() && order >= 2);
+    let grand = if (keep_grand || stresslet_correction.is_some()) && order >= 2 {
+        // Strain k on particle p alone: column 5p + k.
+        let mut e_full = Mat::<f64>::zeros(nt2, 5 * np);
+        for p in 0..np {
+            for k in 0..5 {
+                block.iter_mut().for_each(|v| *v = 0.0);
+                block[index(2, k as i32 - 2, 2)] = 1.0;
+                apply_sqrt(&mut block, &sqrt, order);
+                scatter(&block, p, &mut e_full, 5 * p + k, tail2);
+            }
+        }
+        solve_lower_triangular_in_place(l_tail2, e_full.as_mut(), par);
+        let ue: Mat<f64> = y.transpose() * e_full.subrows(nt2 - nt1, nt1);
+        let ee: Mat<f64> = e_full.transpose() * &e_full;
+        Some(GrandResistance { uu: friction.clone(), ue, ee })
+    } else {
+        None
+    };
 
     // Mobility = friction^-1 (SPD): Cholesky of the 6N x 6N friction.
     let fr_llt = friction.llt(faer::Side::Lower).map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
@@ -586,7 +651,35 @@ pub fn solve_corrected(
         }
     }
     // sum_k S:E_k = sum_k m_{2k2}; E_k:E_k = 15/(2 pi); isolated hard sphere: m = -50.
-    let viscosity_per_particle = (order >= 2).then(|| -total / (5.0 * np as f64 * 50.0));
+    let mut viscosity_per_particle = (order >= 2).then(|| -total / (5.0 * np as f64 * 50.0));
+    if let (Some(c), Some(g)) = (stresslet_correction, &grand) {
+        // The strain problem from the grand resistance with the pair corrections of all three
+        // blocks: force- and torque-free particles, m = -(ee - ue^T uu^-1 ue) S.
+        let images = match *boundary {
+            Boundary::Unbounded => vec![[0.0; 3]],
+            Boundary::Periodic { box_length, .. } => crate::two_body::periodic_images(box_length, c.cutoff()),
+        };
+        let (mut uu, mut ue, mut ee) = (g.uu.clone(), g.ue.clone(), g.ee.clone());
+        crate::two_body::add_to_grand(c, positions, &images, &mut uu, &mut ue, &mut ee)?;
+        let llt = uu.llt(faer::Side::Lower).map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
+        let sum = Mat::<f64>::from_fn(5 * np, 5, |r_, k| if r_ % 5 == k { 1.0 } else { 0.0 });
+        let ue_s: Mat<f64> = &ue * &sum;
+        let schur_s: Mat<f64> = &ee * &sum - ue.transpose() * faer::linalg::solvers::Solve::solve(&llt, &ue_s);
+        let mut trace = 0.0;
+        for (k, per_strain) in stresslets.iter_mut().enumerate() {
+            for (p, s_out) in per_strain.iter_mut().enumerate() {
+                *s_out = [0.0; 9];
+                for (kp, qt) in qs.iter().enumerate() {
+                    let mk = -schur_s[(5 * p + kp, k)];
+                    for c9 in 0..9 {
+                        s_out[c9] += (4.0 * std::f64::consts::PI / 15.0) * mk * qt[c9] / (20.0 * std::f64::consts::PI / 3.0);
+                    }
+                }
+                trace += schur_s[(5 * p + k, k)];
+            }
+        }
+        viscosity_per_particle = Some(trace / (250.0 * np as f64));
+    }
     let strains = qs.map(|q| q.map(|v| 2.0 * v));
     let seconds_projection = t2.elapsed().as_secs_f64();
 
@@ -610,6 +703,7 @@ pub fn solve_corrected(
         seconds_factor,
         seconds_projection,
         corrected_pairs,
+        grand: if keep_grand { grand } else { None },
     })
 }
 
