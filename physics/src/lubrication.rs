@@ -162,9 +162,18 @@ pub fn multipole_resistance(coefficients: &Coefficients, s: f64, order: usize) -
     let scale = |i: usize, j: usize| if i % 6 >= 3 && j % 6 >= 3 { 8.0 * PI } else { 6.0 * PI };
     let phys = Mat::<f64>::from_fn(12, 12, |i, j| sol.mobility_at(i, j) / scale(i, j));
     let llt = phys.llt(faer::Side::Lower).map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
-    let r = llt.inverse();
+    let f = functions_from_friction(&llt.inverse());
+    if f.to_array().iter().any(|v| !v.is_finite()) {
+        return Err(SolveError::NonFinite("pair resistance").into());
+    }
+    Ok(f)
+}
+
+/// The ten functions read off a 12x12 pair friction in physical units (the solver's ordering,
+/// sphere 2 at `+s e_z`), each the mean of the two matrix elements that carry it.
+pub fn functions_from_friction(r: &Mat<f64>) -> ResistanceFunctions {
     let (a, b, c) = (6.0 * PI, 4.0 * PI, 8.0 * PI);
-    let f = ResistanceFunctions {
+    ResistanceFunctions {
         xa11: r[(2, 2)] / a,
         ya11: 0.5 * (r[(0, 0)] + r[(1, 1)]) / a,
         // B_11 = 4 pi Y^B_11 eps.e_z: element (T_y, U_x) is -4 pi Y, (T_x, U_y) is +4 pi Y.
@@ -176,11 +185,7 @@ pub fn multipole_resistance(coefficients: &Coefficients, s: f64, order: usize) -
         yb12: 0.5 * (r[(3, 7)] - r[(4, 6)]) / b,
         xc12: r[(5, 11)] / c,
         yc12: 0.5 * (r[(3, 9)] + r[(4, 10)]) / c,
-    };
-    if f.to_array().iter().any(|v| !v.is_finite()) {
-        return Err(SolveError::NonFinite("pair resistance").into());
     }
-    Ok(f)
 }
 
 /// [`multipole_resistance`] extrapolated in the order over `order - 2, order - 1, order`

@@ -127,24 +127,6 @@ fn grid() -> Vec<f64> {
     (0..GRID_POINTS).map(|i| lo + (hi - lo) * i as f64 / (GRID_POINTS - 1) as f64).collect()
 }
 
-/// The ten functions from a 12x12 pair friction (physical units, the solver's ordering), as
-/// [`lubrication::multipole_resistance`] reads them off its inverted mobility.
-fn functions_from_friction(r: &Mat<f64>) -> ResistanceFunctions {
-    let (a, b, c) = (6.0 * PI, 4.0 * PI, 8.0 * PI);
-    ResistanceFunctions {
-        xa11: r[(2, 2)] / a,
-        ya11: 0.5 * (r[(0, 0)] + r[(1, 1)]) / a,
-        yb11: 0.5 * (r[(3, 1)] - r[(4, 0)]) / b,
-        xc11: r[(5, 5)] / c,
-        yc11: 0.5 * (r[(3, 3)] + r[(4, 4)]) / c,
-        xa12: r[(2, 8)] / a,
-        ya12: 0.5 * (r[(0, 6)] + r[(1, 7)]) / a,
-        yb12: 0.5 * (r[(3, 7)] - r[(4, 6)]) / b,
-        xc12: r[(5, 11)] / c,
-        yc12: 0.5 * (r[(3, 9)] + r[(4, 10)]) / c,
-    }
-}
-
 /// Side of the pair grand resistance `(U1, Omega1, U2, Omega2, E1, E2)`.
 const GRAND: usize = 22;
 
@@ -174,7 +156,7 @@ impl ExactPairTable {
                 // The ten functions: Aitken over the three orders, function by function (as
                 // `multipole_resistance_extrapolated`); hard spheres near contact from the
                 // exact near-field theory (the series cannot reach the 1/xi divergence).
-                let f: Vec<[f64; 10]> = g.iter().map(|m| functions_from_friction(&Mat::<f64>::from_fn(12, 12, |i, j| m[(i, j)])).to_array()).collect();
+                let f: Vec<[f64; 10]> = g.iter().map(|m| lubrication::functions_from_friction(&Mat::<f64>::from_fn(12, 12, |i, j| m[(i, j)])).to_array()).collect();
                 let mut step = 0.0f64;
                 let extrapolated: [f64; 10] = std::array::from_fn(|k| {
                     let v = aitken(f[0][k], f[1][k], f[2][k]);
@@ -222,7 +204,7 @@ impl ExactPairTable {
                     let g = pair_grand_resistance(coefficients, s, order)?;
                     let uu = Mat::<f64>::from_fn(12, 12, |i, j| g[(i, j)]);
                     let rem: Vec<f64> = (0..GRAND * GRAND).map(|k| grand[k] - g[(k / GRAND, k % GRAND)]).collect();
-                    (functions_from_friction(&uu).to_array(), Some(rem))
+                    (lubrication::functions_from_friction(&uu).to_array(), Some(rem))
                 } else {
                     (lubrication::multipole_resistance(coefficients, s, order)?.to_array(), None)
                 };
@@ -351,8 +333,37 @@ impl PairCorrection {
 /// unbounded fluid); a particle's own images are corrected too (halved: each such pair is seen
 /// from both ends). Returns the number of corrected pairs.
 pub fn add_to_friction(correction: &PairCorrection, positions: &[[f64; 3]], images: &[[f64; 3]], friction: &mut faer::Mat<f64>) -> Result<usize, SolveError> {
+    for_each_close_pair(correction.cutoff(), positions, images, |i, j, d, weight| {
+        let Some(m) = correction.pair_matrix(d).map_err(|_| touching(i, j, d))? else { return Ok(false) };
+        for (a, pa) in [(0, i), (1, j)] {
+            for (b, pb) in [(0, i), (1, j)] {
+                for r in 0..6 {
+                    for c in 0..6 {
+                        friction[(6 * pa + r, 6 * pb + c)] += weight * m[6 * a + r][6 * b + c];
+                    }
+                }
+            }
+        }
+        Ok(true)
+    })
+}
+
+fn touching(i: usize, j: usize, d: [f64; 3]) -> SolveError {
+    SolveError::TouchingHardSpheres { i, j, distance: (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() }
+}
+
+/// Calls `f(i, j, d, weight)` for every pair `i <= j` and lattice translation in `images` with
+/// the partner at `d = r_j + shift - r_i` closer than `cutoff` (a particle and its own image
+/// included, with weight 1/2: each such pair is met from both ends); `f` says whether it
+/// corrected the pair. Returns the number corrected.
+fn for_each_close_pair(
+    cutoff: f64,
+    positions: &[[f64; 3]],
+    images: &[[f64; 3]],
+    mut f: impl FnMut(usize, usize, [f64; 3], f64) -> Result<bool, SolveError>,
+) -> Result<usize, SolveError> {
     let np = positions.len();
-    let rc2 = correction.cutoff().powi(2);
+    let rc2 = cutoff * cutoff;
     let mut count = 0;
     for i in 0..np {
         for j in i..np {
@@ -362,18 +373,8 @@ pub fn add_to_friction(correction: &PairCorrection, positions: &[[f64; 3]], imag
                 if r2 >= rc2 || (i == j && r2 == 0.0) {
                     continue;
                 }
-                let m = correction.pair_matrix(d).map_err(|_| SolveError::TouchingHardSpheres { i, j, distance: r2.sqrt() })?;
-                let Some(m) = m else { continue };
-                count += 1;
-                let weight = if i == j { 0.5 } else { 1.0 };
-                for (a, pa) in [(0, i), (1, j)] {
-                    for (b, pb) in [(0, i), (1, j)] {
-                        for r in 0..6 {
-                            for c in 0..6 {
-                                friction[(6 * pa + r, 6 * pb + c)] += weight * m[6 * a + r][6 * b + c];
-                            }
-                        }
-                    }
+                if f(i, j, d, if i == j { 0.5 } else { 1.0 })? {
+                    count += 1;
                 }
             }
         }
@@ -447,43 +448,28 @@ pub fn add_to_grand(
     ue: &mut Mat<f64>,
     ee: &mut Mat<f64>,
 ) -> Result<usize, SolveError> {
-    let np = positions.len();
-    let rc2 = correction.cutoff().powi(2);
-    let mut count = 0;
-    for i in 0..np {
-        for j in i..np {
-            for shift in images {
-                let d = [0, 1, 2].map(|k| positions[j][k] + shift[k] - positions[i][k]);
-                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                if r2 >= rc2 || (i == j && r2 == 0.0) {
-                    continue;
+    for_each_close_pair(correction.cutoff(), positions, images, |i, j, d, weight| {
+        let Some(m) = correction.grand_matrix(d).map_err(|_| touching(i, j, d))? else { return Ok(false) };
+        let (u_of, e_of) = (|a: usize| 6 * a, |a: usize| 12 + 5 * a);
+        for (a, pa) in [(0, i), (1, j)] {
+            for (b, pb) in [(0, i), (1, j)] {
+                for r in 0..6 {
+                    for c in 0..6 {
+                        uu[(6 * pa + r, 6 * pb + c)] += weight * m[(u_of(a) + r, u_of(b) + c)];
+                    }
+                    for c in 0..5 {
+                        ue[(6 * pa + r, 5 * pb + c)] += weight * m[(u_of(a) + r, e_of(b) + c)];
+                    }
                 }
-                let m = correction.grand_matrix(d).map_err(|_| SolveError::TouchingHardSpheres { i, j, distance: r2.sqrt() })?;
-                let Some(m) = m else { continue };
-                count += 1;
-                let weight = if i == j { 0.5 } else { 1.0 };
-                let (u_of, e_of) = (|a: usize| 6 * a, |a: usize| 12 + 5 * a);
-                for (a, pa) in [(0, i), (1, j)] {
-                    for (b, pb) in [(0, i), (1, j)] {
-                        for r in 0..6 {
-                            for c in 0..6 {
-                                uu[(6 * pa + r, 6 * pb + c)] += weight * m[(u_of(a) + r, u_of(b) + c)];
-                            }
-                            for c in 0..5 {
-                                ue[(6 * pa + r, 5 * pb + c)] += weight * m[(u_of(a) + r, e_of(b) + c)];
-                            }
-                        }
-                        for r in 0..5 {
-                            for c in 0..5 {
-                                ee[(5 * pa + r, 5 * pb + c)] += weight * m[(e_of(a) + r, e_of(b) + c)];
-                            }
-                        }
+                for r in 0..5 {
+                    for c in 0..5 {
+                        ee[(5 * pa + r, 5 * pb + c)] += weight * m[(e_of(a) + r, e_of(b) + c)];
                     }
                 }
             }
         }
-    }
-    Ok(count)
+        Ok(true)
+    })
 }
 
 /// The lattice translations that can bring a partner within `cutoff` of a particle in a
