@@ -7,6 +7,8 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+mod common;
+use common::until;
 use csm_shared::service::{JobRequest, JobStatus, LevelSpec};
 use csm_worker::Client;
 use serde_json::Value;
@@ -89,17 +91,6 @@ fn serve(db: &std::path::Path, listen: &str, envs: &[(&str, &str)]) -> (Proc, St
     });
     let url = rx.recv_timeout(Duration::from_secs(30)).expect("the server says where it listens");
     (Proc(child), url, lines)
-}
-
-fn until<T>(what: &str, timeout: Duration, mut f: impl FnMut() -> Option<T>) -> T {
-    let start = Instant::now();
-    loop {
-        if let Some(v) = f() {
-            return v;
-        }
-        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(50));
-    }
 }
 
 fn request(configs: u32) -> JobRequest {

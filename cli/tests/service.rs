@@ -9,6 +9,8 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+mod common;
+use common::until;
 use csm_shared::service::{BatchView, JobRequest, JobStatus, JobView, LevelSpec, Partial};
 use csm_worker::{Client, LevelJob};
 
@@ -59,17 +61,6 @@ fn work(url: &str, delay_ms: u64) -> Proc {
             .spawn()
             .expect("csm work starts"),
     )
-}
-
-fn until<T>(what: &str, timeout: Duration, mut f: impl FnMut() -> Option<T>) -> T {
-    let start = Instant::now();
-    loop {
-        if let Some(v) = f() {
-            return v;
-        }
-        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(50));
-    }
 }
 
 fn finished(client: &Client, id: i64) -> JobView {
