@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use csm_physics::CoreShell;
 
@@ -48,6 +48,20 @@ enum BenchKind {
         #[arg(long)]
         periodic: bool,
     },
+    /// Cost of the two-body tables: the exact table (order-40 pair solves on the grid) and the
+    /// per-order corrections, by the dense N-body pair solve and by the coaxial one, in the
+    /// same run; then the same table read back from a fresh disk cache (warm).
+    TwoBody {
+        /// Particle models `gamma:y` (comma-separated).
+        #[arg(long, value_delimiter = ',', default_value = "1:inf,0.9:20,0:50")]
+        models: Vec<String>,
+        /// Orders of the per-order corrections.
+        #[arg(long, value_delimiter = ',', default_value = "1,2,3,4,5")]
+        orders: Vec<usize>,
+        /// Skip the dense solver (it takes about a minute per model).
+        #[arg(long)]
+        no_dense: bool,
+    },
 }
 
 pub fn run(args: BenchArgs) -> Result<()> {
@@ -75,6 +89,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             Ok(())
         }
         BenchKind::Solve { n, orders, phi, gamma, y, periodic } => bench_solve(&n, &orders, phi, gamma, y, periodic),
+        BenchKind::TwoBody { models, orders, no_dense } => bench_two_body(&models, &orders, !no_dense),
     }
 }
 
@@ -129,5 +144,79 @@ fn bench_solve(ns: &[usize], orders: &[usize], phi: f64, gamma: f64, y: f64, per
         }
     }
     println!("assemble includes ewald-set (Ewald tables and the self term); ratio = (assembly + Cholesky + projections) / bare Cholesky of the same dimension");
+    Ok(())
+}
+
+fn bench_two_body(models: &[String], orders: &[usize], dense: bool) -> Result<()> {
+    use csm_physics::multipole::solver::dense_pair_grand_resistance;
+    use csm_physics::two_body::{EXACT_ORDER, ExactPairTable, PairGrandFn, coaxial_grand, grid_separations};
+    use csm_worker::pair_cache::{self, ModelKey};
+    use rayon::prelude::*;
+    let dense_fn = |c: &csm_physics::Coefficients, s: f64, orders: &[usize]| orders.iter().map(|&o| dense_pair_grand_resistance(c, s, o)).collect();
+    let dense_fn: &PairGrandFn = &dense_fn;
+    let coaxial_fn: &PairGrandFn = &coaxial_grand;
+    // The pair solves of a table at the dense solver's highest order (what the table was
+    // built from before the coaxial solver): orders 18..=20 on every grid point.
+    let old_orders = [18, 19, 20];
+    let grid = grid_separations();
+    let table_solves = |c: &csm_physics::Coefficients, solver: &PairGrandFn| -> Result<(f64, Vec<Vec<faer::Mat<f64>>>)> {
+        let t = Instant::now();
+        let out: Vec<Vec<faer::Mat<f64>>> = grid.par_iter().map(|&s| solver(c, s, &old_orders)).collect::<Result<_, _>>()?;
+        Ok((t.elapsed().as_secs_f64(), out))
+    };
+    let corrections = |table: &ExactPairTable, c: &csm_physics::Coefficients, solver: &PairGrandFn| -> Result<f64> {
+        let t = Instant::now();
+        for &o in orders {
+            table.at_order_with(c, o, solver)?;
+        }
+        Ok(t.elapsed().as_secs_f64())
+    };
+    let dir = tempfile::tempdir()?;
+    println!("two-body tables, {} grid points, {} threads", grid.len(), rayon::current_num_threads());
+    println!("  pair solves at orders 18-20 (the table before the coaxial solver), dense and coaxial;");
+    println!("  corrections at orders {orders:?}, dense and coaxial; the table in use (order {EXACT_ORDER}, coaxial) cold and from a fresh disk cache");
+    println!("{:>16} {:>22} {:>10} {:>10} {:>8}", "model", "what", "dense [s]", "coax [s]", "ratio");
+    for m in models {
+        let (g, y) = m.split_once(':').with_context(|| format!("model {m:?}: expected gamma:y"))?;
+        let (gamma, y) = (crate::parse::unit_interval(g).map_err(anyhow::Error::msg)?, crate::parse::non_negative_or_inf(y).map_err(anyhow::Error::msg)?);
+        let c = CoreShell::new(gamma, y)?.coefficients(EXACT_ORDER)?;
+        let key = ModelKey::of(&c).to_string();
+        let row = |what: &str, dense: Option<f64>, coax: f64| match dense {
+            Some(d) => println!("{key:>16} {what:>22} {d:>10.3} {coax:>10.4} {:>8.1}", d / coax),
+            None => println!("{key:>16} {what:>22} {:>10} {coax:>10.4} {:>8}", "-", "-"),
+        };
+        let (coax_t, coax_g) = table_solves(&c, coaxial_fn)?;
+        let cold = Instant::now();
+        let table = ExactPairTable::new(&c)?;
+        let table_t = cold.elapsed().as_secs_f64();
+        let corr_coax = corrections(&table, &c, coaxial_fn)?;
+        if dense {
+            let (dense_t, dense_g) = table_solves(&c, dense_fn)?;
+            let mut worst = 0.0f64;
+            for (a, b) in coax_g.iter().flatten().zip(dense_g.iter().flatten()) {
+                for i in 0..a.nrows() {
+                    for j in 0..a.ncols() {
+                        let scale = (b[(i, i)].abs() * b[(j, j)].abs()).sqrt().max(b[(i, j)].abs());
+                        worst = worst.max((a[(i, j)] - b[(i, j)]).abs() / scale);
+                    }
+                }
+            }
+            row("pair solves 18-20", Some(dense_t), coax_t);
+            row("corrections", Some(corrections(&table, &c, dense_fn)?), corr_coax);
+            println!("{:>16} {:>22} largest difference coaxial - dense {worst:.1e} (relative to the diagonal)", "", "");
+        } else {
+            row("pair solves 18-20", None, coax_t);
+            row("corrections", None, corr_coax);
+        }
+        row(&format!("table L={EXACT_ORDER}, cold"), None, table_t + corr_coax);
+        pair_cache::store(dir.path(), &ModelKey::of(&c), &table)?;
+        let t = Instant::now();
+        let loaded = pair_cache::load(dir.path(), &ModelKey::of(&c))?.context("the table just stored")?;
+        let warm = t.elapsed().as_secs_f64();
+        let warm_corr = corrections(&loaded, &c, coaxial_fn)?;
+        row("table, warm cache", None, warm + warm_corr);
+        println!("{key:>16} {:>22} read {warm:.4} s + corrections {warm_corr:.4} s", "");
+    }
+    println!("ratio = dense / coaxial; \"table\" rows include the corrections; warm = read back from disk (checked)");
     Ok(())
 }

@@ -292,6 +292,9 @@ impl Fuzzer<'_> {
         let rng = &mut self.schema.rng;
         let valid = rng.random_bool(0.6);
         let mut invalid_reason: Option<String> = None;
+        // Kept apart from `invalid_reason`, which names only the first defect of a request: an
+        // oversized body changes how the server may answer (see the transport error below).
+        let mut oversized = false;
         // Auth: the operation's own token, now and then none or a wrong one.
         let own = match op.security.as_deref() {
             Some("clientToken") => 0,
@@ -395,6 +398,7 @@ impl Fuzzer<'_> {
                 }
                 6 if self.schema.rng.random_bool(0.1) => {
                     invalid_reason.get_or_insert("an oversized body".into());
+                    oversized = true;
                     return format!("{{\"pad\":\"{}\"}}", "x".repeat(crate_body_limit() + 10));
                 }
                 _ => {
@@ -430,7 +434,7 @@ impl Fuzzer<'_> {
             Err(ClientError::Decode { status, message, .. }) => (status, message.clone(), Some(Err(message))),
             // The server answers 413 from Content-Length alone and closes the connection
             // while an oversized body is still being sent: the sender may see a broken pipe.
-            Err(ClientError::Transport { .. }) if invalid_reason.as_deref() == Some("an oversized body") => {
+            Err(ClientError::Transport { .. }) if oversized => {
                 *self.report.statuses.entry(413).or_default() += 1;
                 return;
             }

@@ -4,6 +4,7 @@
 
 mod accuracy_cost;
 mod bench;
+mod cache_cmd;
 mod chaos;
 mod configs_cmd;
 mod figures;
@@ -21,6 +22,10 @@ use clap::{Parser, Subcommand};
 #[derive(Parser)]
 #[command(name = "csm", version, about = "Transport coefficients of core-shell particle suspensions by the force multipole method")]
 struct Cli {
+    /// Directory of the stored two-body tables (default: $CSM_CACHE_DIR, else the platform
+    /// cache directory, e.g. ~/.cache/csm).
+    #[arg(long, global = true, value_name = "DIR")]
+    cache_dir: Option<std::path::PathBuf>,
     #[command(subcommand)]
     command: Command,
 }
@@ -45,6 +50,8 @@ enum Command {
     AccuracyCost(accuracy_cost::AccuracyCostArgs),
     /// Job-store maintenance: `csm db backup DEST`.
     Db(service_cmd::DbArgs),
+    /// The stored two-body tables: `csm cache list`, `csm cache clear`, `csm cache build --gamma G --y Y`.
+    Cache(cache_cmd::CacheArgs),
     /// Benchmarks: print timings (never asserted).
     Bench(bench::BenchArgs),
     /// Server + local workers in one process on an embedded SQLite file: submit, follow, print the results.
@@ -69,7 +76,11 @@ enum Command {
 
 fn main() {
     let cli = Cli::parse();
+    if let Some(dir) = cli.cache_dir {
+        csm_worker::pair_cache::set_cache_dir(Some(dir));
+    }
     let result = match cli.command {
+        Command::Cache(args) => cache_cmd::run(args),
         Command::Single(args) => single::run(args),
         Command::Configs(args) => configs_cmd::run_configs(args),
         Command::Structure(args) => configs_cmd::run_structure(args),

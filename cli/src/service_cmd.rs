@@ -17,9 +17,12 @@ use csm_worker::{Client, WorkerOptions};
 
 use crate::parse;
 
-fn init_tracing(default: &str) {
+/// Logs to stderr at `RUST_LOG` (else `default`); colours only on a terminal and without
+/// `NO_COLOR`, so that log files stay plain text.
+pub(crate) fn init_tracing(default: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| default.into());
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    let ansi = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(ansi).try_init();
 }
 
 fn env_or(flag: Option<String>, var: &str) -> Option<String> {
@@ -272,12 +275,13 @@ fn follow(client: &Client, id: i64, stop: &AtomicBool, timeout: Option<Duration>
     loop {
         let job = client.job(id)?;
         let (done, total) = (job.progress.done, job.progress.total);
+        let preparing = if job.progress.preparing > 0 { format!(", {} batch(es) preparing two-body tables", job.progress.preparing) } else { String::new() };
         if tty {
             let width = 40;
             let filled = if total > 0 { (done as usize * width) / total as usize } else { 0 };
-            eprint!("\r[{}{}] {done}/{total} configurations  {:.0} s  ", "#".repeat(filled), ".".repeat(width - filled), start.elapsed().as_secs_f64());
+            eprint!("\r[{}{}] {done}/{total} configurations{preparing}  {:.0} s  \x1b[K", "#".repeat(filled), ".".repeat(width - filled), start.elapsed().as_secs_f64());
         } else if last_line.elapsed() >= Duration::from_secs(5) || job.status.is_terminal() {
-            eprintln!("job {id}: {} {done}/{total} configurations after {:.0} s", job.status.as_str(), start.elapsed().as_secs_f64());
+            eprintln!("job {id}: {} {done}/{total} configurations{preparing} after {:.0} s", job.status.as_str(), start.elapsed().as_secs_f64());
             last_line = Instant::now();
         }
         if job.status.is_terminal() {

@@ -33,8 +33,8 @@ pub struct SolveArgs {
     #[arg(long)]
     matrix: bool,
     /// Add the two-body (lubrication) correction to the rigid-body friction: exact pair
-    /// friction minus the pair at order L for every pair closer than r_c(L). Tabulating it
-    /// costs about 30 s for hard spheres and about a minute for core-shell particles.
+    /// friction minus the pair at order L for every pair closer than r_c(L). The exact pair
+    /// table costs about a second on first use and is then read from the cache (--cache-dir).
     #[arg(long)]
     two_body: bool,
     /// Relative tolerance of the Ewald sums (periodic files).
@@ -56,7 +56,8 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
     }
     let coefficients = particle.coefficients(order.max(2))?;
     let correction = if args.two_body {
-        let table = csm_physics::two_body::ExactPairTable::new(&coefficients).context("tabulating the two-body correction")?;
+        crate::service_cmd::init_tracing("info");
+        let (table, _) = csm_worker::pair_cache::exact_table(&coefficients).context("tabulating the two-body correction")?;
         Some(table.at_order(&coefficients, order).context("tabulating the two-body correction")?)
     } else {
         None

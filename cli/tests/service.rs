@@ -164,3 +164,37 @@ fn a_server_restart_mid_job_loses_nothing() {
     check_against_direct(&job);
     assert_eq!(job.progress.done, 10);
 }
+
+/// A worker on a two-body level builds the exact table once (logged with its seconds) and
+/// stores it; a second worker process on the same cache directory reads it instead; both
+/// results equal the direct solves.
+#[test]
+fn two_body_workers_share_the_table_cache() {
+    let dir = tempfile::tempdir().unwrap();
+    let cache = dir.path().join("cache");
+    let (_server, url) = serve(&dir.path().join("jobs.sqlite"), "127.0.0.1:0", 10);
+    let client = Client::new(&url, None);
+    let two_body = |seed| JobRequest { plan: Some(vec![LevelSpec { n: 8, order: 2, configs: 2, two_body: true, reference_order: None }]), ..request(2, seed) };
+    let run_one = |seed: u64| -> String {
+        let id = client.submit(&two_body(seed)).unwrap().id;
+        let worker = Command::new(CSM)
+            .args(["work", "--server", &url, "--threads", "1", "--cache-dir"])
+            .arg(&cache)
+            .env("RUST_LOG", "info")
+            .env("NO_COLOR", "1")
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("csm work starts");
+        let job = finished(&client, id);
+        check_against_direct(&job);
+        let pid = worker.id().to_string();
+        assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+        let out = worker.wait_with_output().unwrap();
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let first = run_one(21);
+    assert!(first.contains("building the two-body table") && first.contains("two-body table built and cached") && first.contains("seconds"), "{first}");
+    let second = run_one(22);
+    assert!(second.contains("two-body table read from the cache") && !second.contains("building the two-body table"), "{second}");
+}

@@ -43,11 +43,11 @@
 use std::f64::consts::PI;
 
 use faer::Mat;
-use faer::linalg::solvers::DenseSolveCore;
 use thiserror::Error;
 
 use crate::multipole::pair::aitken;
-use crate::multipole::solver::{MAX_ORDER, SolveError, solve_unbounded};
+use crate::multipole::coaxial_pair::CoaxialPair;
+use crate::multipole::error::{MAX_ORDER, SolveError};
 use crate::single_particle::{Coefficients, Method};
 
 /// Why resistance functions could not be computed.
@@ -59,6 +59,8 @@ pub enum LubricationError {
     NotHardSphere { gamma: f64, y: f64 },
     #[error("the Jeffrey-Onishi series needs between {MIN_TERMS} and {MAX_TERMS} terms, got {0}")]
     InvalidTerms(usize),
+    #[error("invalid two-body table: {0}")]
+    InvalidTable(String),
     #[error(transparent)]
     Solve(#[from] SolveError),
 }
@@ -149,20 +151,20 @@ fn check_separation(s: f64) -> Result<(), LubricationError> {
 // Multipole route
 // ---------------------------------------------------------------------------------------------
 
-/// The resistance functions from the multipole pair solve at order `order` (1..=20), for any
-/// particle model: the physical 12x12 mobility (the solver's tt, rr and tr blocks divided by
-/// `6 pi`, `8 pi`, `6 pi`) is inverted, and the friction normalized by `6 pi`, `4 pi`, `8 pi`.
-/// Scaling first matters: the solver's mixed units do not commute with the inversion. Each
-/// function is the mean of the two matrix elements that carry it (they agree to round-off).
+/// The resistance functions from the multipole pair solve at order `order` (1..=60, the
+/// coaxial solver of [`crate::multipole::coaxial_pair`]), for any particle model: its 12x12
+/// friction in physical units, normalized by `6 pi`, `4 pi`, `8 pi`. Each function is the
+/// mean of the two matrix elements that carry it (they agree to round-off).
 pub fn multipole_resistance(coefficients: &Coefficients, s: f64, order: usize) -> Result<ResistanceFunctions, LubricationError> {
     if !s.is_finite() || s < 2.0 {
         return Err(LubricationError::InvalidSeparation(s));
     }
-    let sol = solve_unbounded(&[[0.0, 0.0, 0.0], [0.0, 0.0, s]], coefficients, order)?;
-    let scale = |i: usize, j: usize| if i % 6 >= 3 && j % 6 >= 3 { 8.0 * PI } else { 6.0 * PI };
-    let phys = Mat::<f64>::from_fn(12, 12, |i, j| sol.mobility_at(i, j) / scale(i, j));
-    let llt = phys.llt(faer::Side::Lower).map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
-    let f = functions_from_friction(&llt.inverse());
+    functions_of(&CoaxialPair::solve(coefficients, s, order)?, order)
+}
+
+/// The resistance functions of an already solved coaxial pair at `order`.
+fn functions_of(pair: &CoaxialPair, order: usize) -> Result<ResistanceFunctions, LubricationError> {
+    let f = functions_from_friction(&pair.friction(order)?);
     if f.to_array().iter().any(|v| !v.is_finite()) {
         return Err(SolveError::NonFinite("pair resistance").into());
     }
@@ -196,9 +198,13 @@ pub fn multipole_resistance_extrapolated(coefficients: &Coefficients, s: f64, or
     if order < 3 {
         return Ok((multipole_resistance(coefficients, s, order)?, f64::INFINITY));
     }
-    let f0 = multipole_resistance(coefficients, s, order - 2)?.to_array();
-    let f1 = multipole_resistance(coefficients, s, order - 1)?.to_array();
-    let f2 = multipole_resistance(coefficients, s, order)?.to_array();
+    if !s.is_finite() || s < 2.0 {
+        return Err(LubricationError::InvalidSeparation(s));
+    }
+    let pair = CoaxialPair::solve(coefficients, s, order)?;
+    let f0 = functions_of(&pair, order - 2)?.to_array();
+    let f1 = functions_of(&pair, order - 1)?.to_array();
+    let f2 = functions_of(&pair, order)?.to_array();
     let mut out = [0.0; 10];
     let mut step = 0.0f64;
     for k in 0..10 {

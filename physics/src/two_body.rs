@@ -19,15 +19,14 @@
 //!   that what is interpolated is smooth and bounded at contact.
 //!
 //! The stresslet part (order >= 2): the 22 x 22 grand resistance of the pair (rigid motions
-//! and strains of both particles, [`crate::multipole::solver::pair_grand_resistance`]) at
-//! order 20 minus the same at order L, tabulated in the pair's z frame and turned to each
-//! pair's axis by [`frame_rotation`]; [`add_to_grand`] adds it to the many-body grand
-//! resistance, from which the solver takes the strain problem. Order 20 is used as it is
+//! and strains of both particles, [`crate::multipole::coaxial_pair::pair_grand_resistance`]) at
+//! order [`EXACT_ORDER`] minus the same at order L, tabulated in the pair's z frame and turned
+//! to each pair's axis by [`frame_rotation`]; [`add_to_grand`] adds it to the many-body grand
+//! resistance, from which the solver takes the strain problem. It is used as it is
 //! (not extrapolated): the strain response is a Schur complement that cancels the large
 //! near-contact squeezing terms between the blocks, which must therefore be smooth in s and
-//! mutually consistent. For hard spheres this leaves the near-contact stresslet at order 20
-//! (the JO functions of the G, H, M families are not implemented); the measured effect is in
-//! the tests and the closing notes.
+//! mutually consistent. For hard spheres this leaves the near-contact stresslet at order
+//! [`EXACT_ORDER`] (the JO functions of the G, H, M families are not implemented).
 //!
 //! The remainder is interpolated (cubic Lagrange) on a grid uniform in `ln xi + xi/0.5`
 //! (`xi = s - 2`) from gap [`MIN_GAP`] to the largest cutoff: the near field varies on the
@@ -43,14 +42,22 @@ use std::f64::consts::PI;
 
 use rayon::prelude::*;
 
-use crate::lubrication::{self, LubricationError, ResistanceFunctions};
-use crate::multipole::pair::aitken;
-use crate::multipole::solver::{SolveError, pair_grand_resistance, q_tensors};
 use faer::Mat;
+
+use crate::lubrication::{self, LubricationError, ResistanceFunctions};
+use crate::multipole::basis::q_tensors;
+use crate::multipole::coaxial_pair::{CoaxialPair, GRAND};
+use crate::multipole::error::{OVERLAP_TOLERANCE, SolveError};
+use crate::multipole::pair::aitken;
 use crate::single_particle::{Coefficients, Method};
 
-/// Order of the "exact" core-shell pair solve (Aitken over `EXACT_ORDER - 2..=EXACT_ORDER`).
-pub const EXACT_ORDER: usize = crate::multipole::solver::MAX_ORDER;
+/// Order of the "exact" core-shell pair solve (Aitken over `EXACT_ORDER - 2..=EXACT_ORDER`)
+/// and of the pair grand resistance. 40 rather than 20: near contact at large y the Aitken
+/// limit over 18..=20 is off the limit (Aitken over 58..=60) by up to 1.5e-3 (gamma 0, y 100)
+/// and 1e-3 (gamma 0.9, y 100), over 38..=40 by at most 7e-7; the pair viscosity at order 20
+/// by 1.2e-4, at order 40 by 2.4e-7 (test `exact_order_convergence_near_contact`, ignored:
+/// a measurement). With the coaxial solver order 40 costs about what order 20 did.
+pub const EXACT_ORDER: usize = 40;
 /// Smallest tabulated gap `xi = s - 2`.
 pub const MIN_GAP: f64 = 1e-5;
 /// Grid points of the table (`MIN_GAP` to the cutoff of order 1).
@@ -78,7 +85,7 @@ pub struct PairCorrection {
     log_gap: Vec<f64>,
     /// The remainder (exact - order L - near-contact forms for hard spheres) at each point.
     remainder: Vec<[f64; 10]>,
-    /// The stresslet correction: order-20 grand resistance minus order L (22 x 22 row-major,
+    /// The stresslet correction: exact-order grand resistance minus order L (22 x 22 row-major,
     /// z frame) at each point; `None` at order 1 (no strain unknowns).
     grand_remainder: Option<Vec<Vec<f64>>>,
     /// Largest relative Aitken step of the "exact" core-shell functions over the grid (0 for
@@ -87,16 +94,23 @@ pub struct PairCorrection {
 }
 
 /// The "exact" pair functions on a grid, for every order at once: computing them is the
-/// expensive part (three order-20 pair solves per point), so one table serves all orders.
+/// expensive part (a pair solve at order [`EXACT_ORDER`] per point), so one table serves all
+/// orders.
 #[derive(Clone, Debug)]
 pub struct ExactPairTable {
     hard_sphere: bool,
     log_gap: Vec<f64>,
     exact: Vec<[f64; 10]>,
-    /// The order-20 pair grand resistance (22 x 22, row-major) at each point.
+    /// The order-[`EXACT_ORDER`] pair grand resistance (22 x 22, row-major) at each point.
     grand: Vec<Vec<f64>>,
     step: f64,
 }
+
+/// Version of what an [`ExactPairTable`] holds and how (grid, orders, the meaning of the
+/// values): a stored table of another version must be rebuilt, never read. Raise it with any
+/// change of [`EXACT_ORDER`], [`GRID_POINTS`], [`MIN_GAP`], [`GAP_SCALE`], the cutoffs or
+/// the exact functions.
+pub const TABLE_FORMAT: u32 = 1;
 
 /// Gap at which the grid variable turns from logarithmic to linear.
 pub const GAP_SCALE: f64 = 0.5;
@@ -122,27 +136,46 @@ fn gap_of(t: f64) -> f64 {
     u.exp()
 }
 
+/// The centre distances of the table's grid points.
+pub fn grid_separations() -> Vec<f64> {
+    grid().into_iter().map(|t| 2.0 + gap_of(t)).collect()
+}
+
 fn grid() -> Vec<f64> {
     let (lo, hi) = (grid_variable(MIN_GAP), grid_variable(cutoff(1) - 2.0));
     (0..GRID_POINTS).map(|i| lo + (hi - lo) * i as f64 / (GRID_POINTS - 1) as f64).collect()
 }
 
-/// Side of the pair grand resistance `(U1, Omega1, U2, Omega2, E1, E2)`.
-const GRAND: usize = 22;
+/// A pair solver for the tables: the 22 x 22 pair grand resistances (particle 2 at `+s e_z`,
+/// orders >= 2) at each of `orders`. [`coaxial_grand`] is the one in use; the dense N-body
+/// solve can be passed instead to check or time the coaxial one against it.
+pub type PairGrandFn = dyn Fn(&Coefficients, f64, &[usize]) -> Result<Vec<Mat<f64>>, SolveError> + Sync;
+
+/// [`PairGrandFn`] by the coaxial pair solver: one factorization for all the orders.
+pub fn coaxial_grand(coefficients: &Coefficients, s: f64, orders: &[usize]) -> Result<Vec<Mat<f64>>, SolveError> {
+    let top = orders.iter().copied().max().unwrap_or(2).max(2);
+    let pair = CoaxialPair::solve(coefficients, s, top)?;
+    orders.iter().map(|&o| pair.grand_resistance(o)).collect()
+}
 
 impl ExactPairTable {
     /// Tabulates the exact pair functions of `coefficients`' particle (its coefficients are
     /// re-evaluated to order [`EXACT_ORDER`] where needed), and the pair grand resistance at
-    /// order 20 for the stresslet correction. About 96 pair-solve triples (orders 18..20):
-    /// 0.5–1 min on 2 cores.
+    /// order [`EXACT_ORDER`] for the stresslet correction: one coaxial pair solve per grid
+    /// point (all orders from one factorization), 0.4–0.6 s on 2 cores.
     pub fn new(coefficients: &Coefficients) -> Result<Self, LubricationError> {
+        Self::with_solver(coefficients, &coaxial_grand)
+    }
+
+    /// [`ExactPairTable::new`] with the pair grand resistances from `pair_solver`.
+    pub fn with_solver(coefficients: &Coefficients, pair_solver: &PairGrandFn) -> Result<Self, LubricationError> {
         let _span = tracing::info_span!("two_body_table", gamma = coefficients.particle.gamma(), y = coefficients.particle.y()).entered();
         let hard_sphere = coefficients.method == Method::HardSphereLimit;
         let own;
         let coefficients = if coefficients.orders.len() >= EXACT_ORDER {
             coefficients
         } else {
-            own = coefficients.particle.coefficients(EXACT_ORDER).map_err(crate::multipole::solver::SolveError::from)?;
+            own = coefficients.particle.coefficients(EXACT_ORDER).map_err(SolveError::from)?;
             &own
         };
         let log_gap = grid();
@@ -152,7 +185,7 @@ impl ExactPairTable {
             .par_iter()
             .map(|&t| {
                 let s = 2.0 + gap_of(t);
-                let g: Vec<Mat<f64>> = (EXACT_ORDER - 2..=EXACT_ORDER).map(|o| pair_grand_resistance(coefficients, s, o)).collect::<Result<_, _>>()?;
+                let g = pair_solver(coefficients, s, &[EXACT_ORDER - 2, EXACT_ORDER - 1, EXACT_ORDER])?;
                 // The ten functions: Aitken over the three orders, function by function (as
                 // `multipole_resistance_extrapolated`); hard spheres near contact from the
                 // exact near-field theory (the series cannot reach the 1/xi divergence).
@@ -167,7 +200,7 @@ impl ExactPairTable {
                     Some(c) if s < lubrication::JOIN_SEPARATION => lubrication::jeffrey_onishi_with(c, s)?.to_array(),
                     _ => extrapolated,
                 };
-                // The grand resistance for the stresslet correction: the order-20 pair as it
+                // The grand resistance for the stresslet correction: the exact-order pair as it
                 // is. An elementwise extrapolation would switch on and off between grid
                 // points (Aitken's guard), and the strain problem's Schur complement, which
                 // cancels the large near-contact squeezing terms between its blocks, needs the
@@ -189,11 +222,46 @@ impl ExactPairTable {
         Ok(ExactPairTable { hard_sphere, log_gap, exact, grand, step })
     }
 
+    /// Whether the table is of hard spheres (exact functions from the near-field theory).
+    pub fn is_hard_sphere(&self) -> bool {
+        self.hard_sphere
+    }
+
+    /// The tabulated values, for a store outside this crate: the exact functions and the
+    /// order-[`EXACT_ORDER`] grand resistance (row-major 22 x 22) at each of the
+    /// [`GRID_POINTS`] points of [`grid_separations`], and the largest relative Aitken step.
+    pub fn values(&self) -> (&[[f64; 10]], &[Vec<f64>], f64) {
+        (&self.exact, &self.grand, self.step)
+    }
+
+    /// A table from values returned by [`ExactPairTable::values`] (the grid is this build's,
+    /// so values must come from a build with the same [`TABLE_FORMAT`]): refused unless every
+    /// length is right and every value finite.
+    pub fn from_values(hard_sphere: bool, exact: Vec<[f64; 10]>, grand: Vec<Vec<f64>>, step: f64) -> Result<Self, LubricationError> {
+        let bad = |what: &str| Err(LubricationError::InvalidTable(what.to_string()));
+        if exact.len() != GRID_POINTS || grand.len() != GRID_POINTS {
+            return bad("wrong number of grid points");
+        }
+        if grand.iter().any(|g| g.len() != GRAND * GRAND) {
+            return bad("a grand resistance of the wrong size");
+        }
+        if !step.is_finite() || exact.iter().flatten().chain(grand.iter().flatten()).any(|v| !v.is_finite()) {
+            return bad("a non-finite value");
+        }
+        Ok(ExactPairTable { hard_sphere, log_gap: grid(), exact, grand, step })
+    }
+
     /// The correction at multipole order `order` (cheap: order-`L` pair solves on the grid).
     pub fn at_order(&self, coefficients: &Coefficients, order: usize) -> Result<PairCorrection, LubricationError> {
+        self.at_order_with(coefficients, order, &coaxial_grand)
+    }
+
+    /// [`ExactPairTable::at_order`] with the order-`L` pairs from `pair_solver` (order >= 2).
+    pub fn at_order_with(&self, coefficients: &Coefficients, order: usize, pair_solver: &PairGrandFn) -> Result<PairCorrection, LubricationError> {
         let _span = tracing::info_span!("two_body_order", order).entered();
         let rc = cutoff(order);
-        let rows: Vec<Result<([f64; 10], Option<Vec<f64>>), LubricationError>> = self
+        type Row = ([f64; 10], Option<Vec<f64>>);
+        let rows: Vec<Result<Row, LubricationError>> = self
             .log_gap
             .par_iter()
             .zip(self.exact.par_iter())
@@ -201,7 +269,7 @@ impl ExactPairTable {
             .map(|((&t, exact), grand)| {
                 let s = 2.0 + gap_of(t);
                 let (approx, grand_remainder) = if order >= 2 {
-                    let g = pair_grand_resistance(coefficients, s, order)?;
+                    let g = pair_solver(coefficients, s, &[order])?.remove(0);
                     let uu = Mat::<f64>::from_fn(12, 12, |i, j| g[(i, j)]);
                     let rem: Vec<f64> = (0..GRAND * GRAND).map(|k| grand[k] - g[(k / GRAND, k % GRAND)]).collect();
                     (lubrication::functions_from_friction(&uu).to_array(), Some(rem))
@@ -248,7 +316,7 @@ impl PairCorrection {
     pub fn functions(&self, s: f64) -> Result<Option<ResistanceFunctions>, LubricationError> {
         // Core-shell particles may touch (the friction stays finite; the remainder is held
         // below MIN_GAP anyway); touching hard spheres have an infinite friction.
-        let touching = s > 2.0 - crate::multipole::solver::OVERLAP_TOLERANCE && s <= 2.0;
+        let touching = s > 2.0 - OVERLAP_TOLERANCE && s <= 2.0;
         if !s.is_finite() || (s <= 2.0 && (self.hard_sphere || !touching)) {
             return Err(LubricationError::InvalidSeparation(s));
         }
@@ -303,7 +371,7 @@ impl PairCorrection {
     pub fn grand_matrix(&self, d: [f64; 3]) -> Result<Option<Mat<f64>>, LubricationError> {
         let Some(table) = &self.grand_remainder else { return Ok(None) };
         let s = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-        if !s.is_finite() || s < 2.0 - crate::multipole::solver::OVERLAP_TOLERANCE {
+        if !s.is_finite() || s < 2.0 - OVERLAP_TOLERANCE {
             return Err(LubricationError::InvalidSeparation(s));
         }
         if s >= self.cutoff {

@@ -6,7 +6,7 @@
 use csm_physics::CoreShell;
 use csm_physics::lubrication::{NAMES, ResistanceFunctions, multipole_resistance_extrapolated, resistance};
 use csm_physics::multipole::solver::{Boundary, SolveError, solve_corrected};
-use csm_physics::two_body::{CUTOFF_SIZE, ExactPairTable, PairCorrection, cutoff};
+use csm_physics::two_body::{CUTOFF_SIZE, EXACT_ORDER, ExactPairTable, PairCorrection, cutoff};
 use faer::Mat;
 use faer::linalg::solvers::DenseSolveCore;
 use std::f64::consts::PI;
@@ -25,7 +25,7 @@ const TABLE: [(f64, [f64; 10], f64); 3] = [
 fn hard_sphere_table() -> &'static (csm_physics::Coefficients, ExactPairTable) {
     static TABLE: OnceLock<(csm_physics::Coefficients, ExactPairTable)> = OnceLock::new();
     TABLE.get_or_init(|| {
-        let hs = CoreShell::new(1.0, f64::INFINITY).unwrap().coefficients(20).unwrap();
+        let hs = CoreShell::new(1.0, f64::INFINITY).unwrap().coefficients(EXACT_ORDER).unwrap();
         let table = ExactPairTable::new(&hs).unwrap();
         (hs, table)
     })
@@ -36,7 +36,7 @@ fn hard_sphere_table() -> &'static (csm_physics::Coefficients, ExactPairTable) {
 fn core_shell_table() -> &'static (csm_physics::Coefficients, ExactPairTable) {
     static TABLE: OnceLock<(csm_physics::Coefficients, ExactPairTable)> = OnceLock::new();
     TABLE.get_or_init(|| {
-        let cs = CoreShell::new(0.0, 50.0).unwrap().coefficients(20).unwrap();
+        let cs = CoreShell::new(0.0, 50.0).unwrap().coefficients(EXACT_ORDER).unwrap();
         let table = ExactPairTable::new(&cs).unwrap();
         (cs, table)
     })
@@ -107,7 +107,7 @@ fn corrected_hard_sphere_pairs_are_exact_near_contact() {
     assert!(worst(&plain, &TABLE[0].1).0 > 0.9, "without the correction the order-3 pair misses the lubrication singularity");
 }
 
-/// Core-shell pairs: with the correction, the order-2 pair equals the order-20 Aitken pair
+/// Core-shell pairs: with the correction, the order-2 pair equals the order-`EXACT_ORDER` Aitken pair
 /// (what the correction was built from) between the grid points, and its error without the
 /// correction is much larger.
 #[test]
@@ -119,7 +119,7 @@ fn corrected_core_shell_pairs_match_the_high_order_solve() {
         for s in [2.0, 2.003, 2.07, 2.6, 3.3] {
             let got = corrected_pair(cs, s, 2, Some(&corr));
             let plain = corrected_pair(cs, s, 2, None);
-            let exact = multipole_resistance_extrapolated(cs, s, 20).unwrap().0.to_array();
+            let exact = multipole_resistance_extrapolated(cs, s, EXACT_ORDER).unwrap().0.to_array();
             let (dev, name) = worst(&got, &exact);
             let (dev_plain, _) = worst(&plain, &exact);
             println!("gamma {gamma} y {y} s = {s}: corrected {dev:.1e} ({name}), plain {dev_plain:.1e}");
@@ -190,7 +190,8 @@ fn periodic_pairs_are_corrected_through_the_nearest_image() {
 /// rotation of the strain slots and the ordering).
 #[test]
 fn grand_resistance_is_consistent_and_rotates() {
-    use csm_physics::multipole::solver::{pair_grand_resistance, solve_with};
+    use csm_physics::multipole::coaxial_pair::pair_grand_resistance;
+    use csm_physics::multipole::solver::solve_with;
     let cs = CoreShell::new(0.9, 10.0).unwrap().coefficients(4).unwrap();
     let positions = [[0.0, 0.0, 0.0], [2.3, 0.4, -0.2], [-0.5, 2.2, 0.9], [1.0, -1.9, 1.7]];
     let sol = solve_with(&positions, &Boundary::Unbounded, &cs, 3, None, true).unwrap();
@@ -236,7 +237,8 @@ fn grand_resistance_is_consistent_and_rotates() {
 /// is visibly off near contact.
 #[test]
 fn corrected_pair_viscosity_matches_the_high_order_pair() {
-    use csm_physics::multipole::solver::{pair_grand_resistance, solve_with};
+    use csm_physics::multipole::coaxial_pair::pair_grand_resistance;
+    use csm_physics::multipole::solver::solve_with;
     let nu_of = |g: &Mat<f64>| -> f64 {
         let uu = Mat::<f64>::from_fn(12, 12, |i, j| g[(i, j)]);
         let ue = Mat::<f64>::from_fn(12, 10, |i, j| g[(i, 12 + j)]);
@@ -251,10 +253,10 @@ fn corrected_pair_viscosity_matches_the_high_order_pair() {
         let corr = table.at_order(c, 2).unwrap();
         assert!(corr.has_stresslet());
         for s in [2.0005, 2.02, 2.21, 2.9] {
-            let want = nu_of(&pair_grand_resistance(c, s, 20).unwrap());
+            let want = nu_of(&pair_grand_resistance(c, s, EXACT_ORDER).unwrap());
             let got = solve_with(&[[0.0; 3], [0.0, 0.0, s]], &Boundary::Unbounded, c, 2, Some(&corr), false).unwrap().viscosity_per_particle.unwrap();
             let plain = solve_with(&[[0.0; 3], [0.0, 0.0, s]], &Boundary::Unbounded, c, 2, None, false).unwrap().viscosity_per_particle.unwrap();
-            println!("{name} s = {s}: nu corrected {got:.8}, order-20 {want:.8}, plain order 2 {plain:.8}");
+            println!("{name} s = {s}: nu corrected {got:.8}, order-{EXACT_ORDER} {want:.8}, plain order 2 {plain:.8}");
             assert!((got - want).abs() < 1e-5 * want.abs(), "{name} s = {s}: {got} vs {want}");
             if s < 2.1 {
                 assert!((plain - want).abs() > 20.0 * (got - want).abs().max(1e-9), "{name} s = {s}: the correction should matter");

@@ -15,7 +15,7 @@ use axum::middleware::{self, Next};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
 use csm_shared::service::{
-    FailPost, HeartbeatResponse, JobRequest, JobStatus, Lease, LeaseRequest, ResultPost, SingleParticleAnswer, SubmitResponse, TokenBody,
+    FailPost, HeartbeatBody, HeartbeatResponse, JobRequest, JobStatus, Lease, LeaseRequest, ResultPost, SingleParticleAnswer, SubmitResponse, TokenBody,
 };
 use serde::de::DeserializeOwned;
 use subtle::ConstantTimeEq;
@@ -374,10 +374,10 @@ async fn lease(State(s): State<AppState>, body: Result<ApiJson<LeaseRequest>, Ap
     Ok(axum::Json(lease).into_response())
 }
 
-async fn heartbeat(State(s): State<AppState>, path: Result<Path<String>, PathRejection>, body: Result<ApiJson<TokenBody>, ApiError>) -> Result<Response, ApiError> {
+async fn heartbeat(State(s): State<AppState>, path: Result<Path<String>, PathRejection>, body: Result<ApiJson<HeartbeatBody>, ApiError>) -> Result<Response, ApiError> {
     let id = parse_id(path, "batch")?;
     let ApiJson(b) = body?;
-    let deadline = s.store.heartbeat(id, &b.token, now_ms(), s.lease_ms()).await?;
+    let deadline = s.store.heartbeat(id, &b.token, now_ms(), s.lease_ms(), b.phase.map(|p| p.as_str())).await?;
     Ok(axum::Json(HeartbeatResponse { deadline: rfc3339(deadline), lease_seconds: s.config.lease.as_secs() }).into_response())
 }
 

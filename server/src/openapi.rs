@@ -86,7 +86,12 @@ pub fn document() -> String {
     );
     let status = json!({ "type": "string", "enum": ["queued", "running", "succeeded", "failed", "canceled"] });
     let level_progress = obj(&["n", "order", "done", "total"], json!({ "n": { "type": "integer" }, "order": { "type": "integer" }, "done": { "type": "integer" }, "total": { "type": "integer" } }), false);
-    let progress = obj(&["done", "total", "levels"], json!({ "done": { "type": "integer" }, "total": { "type": "integer" }, "levels": { "type": "array", "items": r("LevelProgress") } }), false);
+    let progress = obj(
+        &["done", "total", "levels", "preparing"],
+        json!({ "done": { "type": "integer" }, "total": { "type": "integer" }, "levels": { "type": "array", "items": r("LevelProgress") },
+                "preparing": { "type": "integer", "description": "leased batches whose worker is still building or reading the two-body tables" } }),
+        false,
+    );
     let level_result = obj(
         &["n", "order", "two_body", "configs", "dt", "dr", "k", "eta", "residual_max", "solve_seconds"],
         json!({ "n": { "type": "integer" }, "order": { "type": "integer" }, "two_body": { "type": "boolean" }, "reference_order": { "type": "integer" }, "configs": { "type": "integer" },
@@ -140,6 +145,11 @@ pub fn document() -> String {
         false,
     );
     let token_body = obj(&["token"], json!({ "token": { "type": "string" } }), true);
+    let heartbeat_body = obj(
+        &["token"],
+        json!({ "token": { "type": "string" }, "phase": { "type": "string", "enum": ["preparing", "solving"], "description": "what the worker is doing: preparing (two-body tables) or solving" } }),
+        true,
+    );
     let heartbeat = obj(&["deadline", "lease_seconds"], json!({ "deadline": { "type": "string", "format": "date-time" }, "lease_seconds": { "type": "integer" } }), false);
     let config_obs = obj(
         &["index", "dt", "dr", "k", "eta", "nu", "residual", "condition_estimate", "seconds"],
@@ -176,7 +186,7 @@ pub fn document() -> String {
                 "JobRequest": job_request, "LevelSpec": level_spec, "JobSpec": job_spec, "SubmitResponse": submit_response, "JobView": job_view, "JobList": job_list,
                 "Progress": progress, "LevelProgress": level_progress, "JobResult": job_result, "LevelResult": level_result, "Summary": summary, "Estimate": estimate,
                 "Coefficients": coefficients, "Extrapolation": extrapolation, "Provenance": provenance, "BatchView": batch_view, "LeaseRequest": lease_request, "Lease": lease,
-                "TokenBody": token_body, "HeartbeatResponse": heartbeat, "ConfigObservables": config_obs, "Welford": welford, "Partial": partial, "ResultPost": result_post,
+                "TokenBody": token_body, "HeartbeatBody": heartbeat_body, "HeartbeatResponse": heartbeat, "ConfigObservables": config_obs, "Welford": welford, "Partial": partial, "ResultPost": result_post,
                 "ResultAck": result_ack, "FailPost": fail_post, "ApiError": api_error, "SingleParticleAnswer": single
             }
         },
@@ -203,7 +213,7 @@ pub fn document() -> String {
                 "responses": ok("200", "isolated-particle properties", r("SingleParticleAnswer"), &["400", "401", "422"]) } },
             "/v1/batches/lease": { "post": { "operationId": "leaseBatch", "security": worker_auth, "requestBody": body("LeaseRequest"),
                 "responses": {} } },
-            "/v1/batches/{id}/heartbeat": { "post": { "operationId": "heartbeat", "security": worker_auth, "parameters": [id_param()], "requestBody": body("TokenBody"),
+            "/v1/batches/{id}/heartbeat": { "post": { "operationId": "heartbeat", "security": worker_auth, "parameters": [id_param()], "requestBody": body("HeartbeatBody"),
                 "responses": ok("200", "lease extended", r("HeartbeatResponse"), &["400", "401", "404", "409", "413"]) } },
             "/v1/batches/{id}/result": { "post": { "operationId": "postResult", "security": worker_auth, "parameters": [id_param()], "requestBody": body("ResultPost"),
                 "responses": ok("200", "merged, or a harmless repeat (duplicate = true)", r("ResultAck"), &["400", "401", "404", "409", "413", "422"]) } },

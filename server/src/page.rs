@@ -31,7 +31,7 @@ async function load(){
       const p=j.progress,pc=p.total?100*p.done/p.total:0,c=j.result.coefficients;
       const note=j.result.extrapolation?'<div class="small">'+esc(j.result.extrapolation.note)+'</div>':(j.error?'<div class="small">'+esc(j.error)+'</div>':'');
       rows+='<tr><td>'+j.id+'</td><td class="status-'+j.status+'">'+j.status+'</td><td>'+j.spec.gamma+'</td><td>'+esc(j.spec.y)+'</td><td>'+j.spec.phi+'</td>'+
-        '<td><span class="bar"><div class="fill" style="width:'+pc.toFixed(1)+'%"></div></span> '+p.done+'/'+p.total+note+'</td>'+
+        '<td><span class="bar"><div class="fill" style="width:'+pc.toFixed(1)+'%"></div></span> '+p.done+'/'+p.total+(p.preparing?' <span class="small">(preparing two-body tables)</span>':'')+note+'</td>'+
         '<td>'+(c?fmt(c.dt):'')+'</td><td>'+(c?fmt(c.dr):'')+'</td><td>'+(c?fmt(c.k):'')+'</td><td>'+(c?fmt(c.eta):'')+'</td></tr>';
     }
     document.getElementById('jobs').innerHTML=rows;

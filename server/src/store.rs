@@ -174,7 +174,7 @@ impl Store {
         let token = new_token();
         let deadline = now + lease_ms;
         let row: Option<(i64, i64, i64, i64, i64, i64)> = sqlx::query_as(
-            "UPDATE batches SET status = 'leased', token = ?1, deadline = ?2, worker = ?3, leased_at = ?4, attempts = attempts + 1
+            "UPDATE batches SET status = 'leased', token = ?1, deadline = ?2, worker = ?3, leased_at = ?4, attempts = attempts + 1, phase = NULL
              WHERE id = (SELECT b.id FROM batches b JOIN jobs j ON j.id = b.job_id
                          WHERE b.status = 'pending' AND j.status IN ('queued', 'running')
                          ORDER BY b.job_id, b.id LIMIT 1)
@@ -221,12 +221,14 @@ impl Store {
         }
     }
 
-    /// Extends a current lease to `now + lease_ms`.
-    pub async fn heartbeat(&self, batch_id: i64, token: &str, now: i64, lease_ms: i64) -> Result<i64, ApiError> {
-        let row: Option<(i64,)> = sqlx::query_as("UPDATE batches SET deadline = ?3 WHERE id = ?1 AND token = ?2 AND status = 'leased' RETURNING deadline")
-            .bind(batch_id)
-            .bind(token)
-            .bind(now + lease_ms)
+    /// Extends a current lease to `now + lease_ms`, recording the worker's phase if it names one.
+    pub async fn heartbeat(&self, batch_id: i64, token: &str, now: i64, lease_ms: i64, phase: Option<&str>) -> Result<i64, ApiError> {
+        let row: Option<(i64,)> =
+            sqlx::query_as("UPDATE batches SET deadline = ?3, phase = COALESCE(?4, phase) WHERE id = ?1 AND token = ?2 AND status = 'leased' RETURNING deadline")
+                .bind(batch_id)
+                .bind(token)
+                .bind(now + lease_ms)
+                .bind(phase)
             .fetch_optional(&self.pool)
             .await?;
         match row {
@@ -420,8 +422,12 @@ impl Store {
                 .await?;
         let hosts: Vec<(String,)> =
             sqlx::query_as("SELECT DISTINCT host FROM batches WHERE job_id = ?1 AND host IS NOT NULL ORDER BY host").bind(job_id).fetch_all(&mut *tx).await?;
+        let (preparing,): (i64,) = sqlx::query_as("SELECT COUNT(*) FROM batches WHERE job_id = ?1 AND status = 'leased' AND phase = 'preparing'")
+            .bind(job_id)
+            .fetch_one(&mut *tx)
+            .await?;
         tx.commit().await?;
-        let mut progress = Progress { done: 0, total: 0, levels: Vec::new() };
+        let mut progress = Progress { done: 0, total: 0, levels: Vec::new(), preparing: preparing as u64 };
         let mut results = Vec::new();
         for (index, (n, order, two_body, configs, done, stats, residual_max, solve_seconds)) in levels.into_iter().enumerate() {
             let stats = parse_stats(&stats)?;

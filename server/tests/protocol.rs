@@ -184,6 +184,17 @@ async fn results_are_merged_once_and_stale_posts_refused() {
     assert_eq!((s, v["code"].clone()), (StatusCode::CONFLICT, json!("stale_lease")));
     let (s, _) = app.post("/v1/batches/999/heartbeat", json!({ "token": "nope" })).await;
     assert_eq!(s, StatusCode::NOT_FOUND);
+    // The worker's phase shows in the job's progress until it says it is solving; a phase
+    // outside the two named is refused, naming the field.
+    let hb = format!("/v1/batches/{}/heartbeat", first.batch_id);
+    assert_eq!(app.get(&format!("/v1/jobs/{id}")).await.1["progress"]["preparing"], json!(0));
+    assert_eq!(app.post(&hb, json!({ "token": first.token, "phase": "preparing" })).await.0, StatusCode::OK);
+    assert_eq!(app.post(&hb, json!({ "token": first.token })).await.0, StatusCode::OK);
+    assert_eq!(app.get(&format!("/v1/jobs/{id}")).await.1["progress"]["preparing"], json!(1), "a plain heartbeat keeps the phase");
+    assert_eq!(app.post(&hb, json!({ "token": first.token, "phase": "solving" })).await.0, StatusCode::OK);
+    assert_eq!(app.get(&format!("/v1/jobs/{id}")).await.1["progress"]["preparing"], json!(0));
+    let (s, v) = app.post(&hb, json!({ "token": first.token, "phase": "napping" })).await;
+    assert_eq!((s, v["field"].clone()), (StatusCode::BAD_REQUEST, json!("phase")), "{v}");
     // Inconsistent partial sums and wrong indices are refused (and merge nothing).
     let mut bad = fake_post(&first, 0.0);
     bad.partial.dt.mean += 1e-3;

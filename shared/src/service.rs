@@ -136,6 +136,10 @@ pub struct Progress {
     pub done: u64,
     pub total: u64,
     pub levels: Vec<LevelProgress>,
+    /// Leased batches whose worker is still preparing (building or reading the two-body
+    /// tables): work under way that `done` does not show yet.
+    #[serde(default)]
+    pub preparing: u64,
 }
 
 /// `GET /v1/jobs/{id}`.
@@ -319,11 +323,40 @@ pub struct Lease {
     pub reference_order: Option<u32>,
 }
 
-/// `POST /v1/batches/{id}/heartbeat` and `/release`.
+/// `POST /v1/batches/{id}/release`.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TokenBody {
     pub token: String,
+}
+
+/// What a worker is doing with a leased batch.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum BatchPhase {
+    /// Building or reading the two-body tables before the first solve.
+    Preparing,
+    /// Solving configurations.
+    Solving,
+}
+
+impl BatchPhase {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            BatchPhase::Preparing => "preparing",
+            BatchPhase::Solving => "solving",
+        }
+    }
+}
+
+/// `POST /v1/batches/{id}/heartbeat`: the lease token, and optionally the worker's phase
+/// (kept until the next heartbeat that names one).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HeartbeatBody {
+    pub token: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phase: Option<BatchPhase>,
 }
 
 /// Answer of a heartbeat: the new deadline.

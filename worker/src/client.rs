@@ -4,7 +4,7 @@
 use std::time::Duration;
 
 use csm_shared::service::{
-    ApiErrorBody, FailPost, HeartbeatResponse, JobList, JobRequest, JobView, Lease, LeaseRequest, ResultAck, ResultPost, SubmitResponse, TokenBody,
+    ApiErrorBody, BatchPhase, FailPost, HeartbeatBody, HeartbeatResponse, JobList, JobRequest, JobView, Lease, LeaseRequest, ResultAck, ResultPost, SubmitResponse, TokenBody,
 };
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -106,8 +106,9 @@ impl Client {
         serde_json::from_str(&text).map(Some).map_err(|e| ClientError::Decode { url: format!("{}/v1/batches/lease", self.base), status, message: e.to_string() })
     }
 
-    pub fn heartbeat(&self, batch_id: i64, token: &str) -> Result<HeartbeatResponse, ClientError> {
-        self.call("POST", &format!("/v1/batches/{batch_id}/heartbeat"), Some(&TokenBody { token: token.to_string() }))
+    /// Keeps a lease; `phase` (when given) tells the server what the worker is doing.
+    pub fn heartbeat(&self, batch_id: i64, token: &str, phase: Option<BatchPhase>) -> Result<HeartbeatResponse, ClientError> {
+        self.call("POST", &format!("/v1/batches/{batch_id}/heartbeat"), Some(&HeartbeatBody { token: token.to_string(), phase }))
     }
 
     pub fn post_result(&self, batch_id: i64, post: &ResultPost) -> Result<ResultAck, ClientError> {

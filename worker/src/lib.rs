@@ -9,6 +9,7 @@
 
 pub mod client;
 pub mod observables;
+pub mod pair_cache;
 pub mod series;
 
 use std::sync::Arc;
@@ -19,7 +20,7 @@ use std::time::{Duration, Instant};
 use csm_physics::CoreShell;
 use csm_physics::multipole::solver::{Boundary, solve};
 use csm_physics::single_particle::Coefficients;
-use csm_shared::service::{ConfigObservables, Lease, Partial, ResultPost};
+use csm_shared::service::{BatchPhase, ConfigObservables, Lease, Partial, ResultPost};
 
 pub use client::{Client, ClientError};
 pub use observables::{Observables, observables};
@@ -35,6 +36,8 @@ pub enum SolveFailure {
     Solve { index: u64, source: csm_physics::multipole::solver::SolveError },
     #[error("configuration {index}: {source}")]
     Series { index: u64, source: series::SeriesError },
+    #[error("preparing the two-body tables: {0}")]
+    Preparation(series::SeriesError),
     #[error("configuration {index}: the solve gave a non-finite {what}")]
     NonFinite { index: u64, what: &'static str },
 }
@@ -105,6 +108,15 @@ impl LevelJob {
         let condition = results.iter().map(|o| o.condition_estimate).fold(0.0, f64::max);
         let condition_estimate = if condition.is_finite() { condition } else { f64::MAX };
         Ok(ConfigObservables { index, dt, dr, k, eta, nu, residual, condition_estimate, seconds: start.elapsed().as_secs_f64() })
+    }
+
+    /// Fetches or builds the two-body tables of this level (its order and reference order).
+    pub fn prepare(&self) -> Result<(), SolveFailure> {
+        let particle = series::shared_particle(self.gamma, self.y, self.order).map_err(SolveFailure::Preparation)?;
+        for order in std::iter::once(self.order).chain(self.reference_order) {
+            particle.correction(order).map_err(SolveFailure::Preparation)?;
+        }
+        Ok(())
     }
 
     /// The single-particle coefficients the solves need (to order `max(L, 2)`).
@@ -309,7 +321,7 @@ fn heartbeat_loop(client: &Client, lease: &Lease, done: mpsc::Receiver<()>, lost
             Err(mpsc::RecvTimeoutError::Timeout) => {}
             _ => return,
         }
-        match client.heartbeat(lease.batch_id, &lease.token) {
+        match client.heartbeat(lease.batch_id, &lease.token, None) {
             Ok(_) => {}
             Err(e) if matches!(e.status(), Some(404) | Some(409)) => {
                 tracing::warn!(error = %e, "lease lost");
@@ -349,6 +361,12 @@ fn run_batch(lease: &Lease, options: &WorkerOptions, client: &Client, stop: &Ato
         let level = LevelJob::of(lease);
         let outcome: Result<Option<Vec<ConfigObservables>>, SolveFailure> = (|| {
             let coefficients = level.coefficients()?;
+            if level.two_body && !pair_cache::in_memory(&coefficients) {
+                // Tell the server (so job progress shows it) before the tables are fetched or built.
+                let _ = client.heartbeat(lease.batch_id, &lease.token, Some(BatchPhase::Preparing));
+                level.prepare()?;
+                let _ = client.heartbeat(lease.batch_id, &lease.token, Some(BatchPhase::Solving));
+            }
             let mut configs = Vec::with_capacity(lease.count as usize);
             for index in lease.first_index..lease.first_index + lease.count as u64 {
                 if !options.debug_delay.is_zero() {

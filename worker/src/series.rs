@@ -2,13 +2,13 @@
 //! (lubrication) correction: the unit of work of every precision level, shared by the worker
 //! and by `csm reproduce`.
 //!
-//! The two-body tables are expensive (the exact pair friction at order 20 on a grid: about 30
-//! s for hard spheres, about a minute for core-shell particles on 2 cores) and the same for
-//! every configuration of a particle model, so a [`Particle`] computes them once, on first
-//! use, and shares them between threads.
+//! The exact two-body table of a particle model is the same for every configuration and
+//! every order, so it comes from [`crate::pair_cache`] (once per process, and from the disk
+//! cache across processes); a [`Particle`] keeps the cheap per-order corrections built from it.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
+
 use std::time::Instant;
 
 use csm_configs::Config;
@@ -17,7 +17,7 @@ use csm_physics::lubrication::LubricationError;
 use csm_physics::multipole::observables::{Transport, transport};
 use csm_physics::multipole::solver::{Boundary, SolveError, solve_corrected};
 use csm_physics::single_particle::{Coefficients, SingleParticleError};
-use csm_physics::two_body::{ExactPairTable, PairCorrection};
+use csm_physics::two_body::PairCorrection;
 
 #[derive(Debug, thiserror::Error)]
 pub enum SeriesError {
@@ -25,21 +25,20 @@ pub enum SeriesError {
     SingleParticle(#[from] SingleParticleError),
     #[error("two-body correction: {0}")]
     TwoBody(#[from] LubricationError),
-    /// The exact pair table failed (kept as text: the table is built once and shared).
     #[error("two-body table: {0}")]
-    TwoBodyTable(String),
+    TwoBodyTable(#[from] crate::pair_cache::CacheError),
     #[error(transparent)]
     Solve(#[from] SolveError),
     #[error("the configuration is not periodic")]
     NotPeriodic,
 }
 
-/// A particle model with its coefficients and its (lazily built) two-body tables.
+/// A particle model with its coefficients and its (lazily built) per-order two-body
+/// corrections.
 pub struct Particle {
     pub gamma: f64,
     pub y: f64,
     pub coefficients: Coefficients,
-    exact: OnceLock<Result<ExactPairTable, String>>,
     corrections: Mutex<HashMap<usize, Arc<PairCorrection>>>,
 }
 
@@ -47,25 +46,26 @@ impl Particle {
     /// Coefficients up to `max_order` (at least 2, for the stresslets).
     pub fn new(gamma: f64, y: f64, max_order: usize) -> Result<Self, SeriesError> {
         let coefficients = CoreShell::new(gamma, y)?.coefficients(max_order.max(2))?;
-        Ok(Particle { gamma, y, coefficients, exact: OnceLock::new(), corrections: Mutex::new(HashMap::new()) })
+        Ok(Particle { gamma, y, coefficients, corrections: Mutex::new(HashMap::new()) })
     }
 
-    /// The two-body correction at `order` (built on first use; the exact table is shared by
-    /// all orders).
+    /// The two-body correction at `order` (built on first use from the process-wide exact
+    /// table of this particle model, which serves every order).
     pub fn correction(&self, order: usize) -> Result<Arc<PairCorrection>, SeriesError> {
         if let Some(c) = self.corrections.lock().unwrap_or_else(|e| e.into_inner()).get(&order) {
             return Ok(c.clone());
         }
-        let exact = self.exact.get_or_init(|| ExactPairTable::new(&self.coefficients).map_err(|e| e.to_string()));
-        let exact = exact.as_ref().map_err(|e| SeriesError::TwoBodyTable(e.clone()))?;
+        let (exact, _) = crate::pair_cache::exact_table(&self.coefficients)?;
+        let start = Instant::now();
         let c = Arc::new(exact.at_order(&self.coefficients, order)?);
+        tracing::debug!(order, seconds = start.elapsed().as_secs_f64(), "two-body correction tabulated");
         self.corrections.lock().unwrap_or_else(|e| e.into_inner()).insert(order, c.clone());
         Ok(c)
     }
 }
 
 /// The process-wide particle of `(gamma, y)` with coefficients to at least `max_order`: the
-/// worker solves batch after batch of the same job, and the two-body tables must outlive a
+/// worker solves batch after batch of the same job, and the per-order corrections outlive a
 /// batch. Kept for the life of the process (a few particle models at most).
 pub fn shared_particle(gamma: f64, y: f64, max_order: usize) -> Result<Arc<Particle>, SeriesError> {
     static CACHE: OnceLock<Mutex<HashMap<(u64, u64, usize), Arc<Particle>>>> = OnceLock::new();

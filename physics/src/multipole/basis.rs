@@ -69,6 +69,24 @@ pub fn real_map(slot: i32, m: i32) -> Complex64 {
     }
 }
 
+/// The real-basis slots of the Cartesian directions at l = 1 (x, y, z).
+pub const CARTESIAN_SLOTS: [i32; 3] = [1, -1, 0];
+
+/// The traceless symmetric tensors `Q_k` with `r^2 Y^R_{2k} = r . Q_k . r`, slots -2..=2.
+pub fn q_tensors() -> [[f64; 9]; 5] {
+    use std::f64::consts::PI;
+    let a = (15.0 / (4.0 * PI)).sqrt();
+    let b = (15.0 / (16.0 * PI)).sqrt();
+    let c = (5.0 / (16.0 * PI)).sqrt();
+    [
+        [0.0, a / 2.0, 0.0, a / 2.0, 0.0, 0.0, 0.0, 0.0, 0.0],   // -2: a xy
+        [0.0, 0.0, 0.0, 0.0, 0.0, a / 2.0, 0.0, a / 2.0, 0.0],   // -1: a yz
+        [-c, 0.0, 0.0, 0.0, -c, 0.0, 0.0, 0.0, 2.0 * c],         //  0: c (3z^2 - r^2)
+        [0.0, 0.0, a / 2.0, 0.0, 0.0, 0.0, a / 2.0, 0.0, 0.0],   //  1: a xz
+        [b, 0.0, 0.0, 0.0, -b, 0.0, 0.0, 0.0, 0.0],              //  2: b (x^2 - y^2)
+    ]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -42,7 +42,14 @@ fn a_coef(l: usize, m: i32) -> f64 {
 
 /// `S^z_{l rho; l' sigma'}(m; d)`; zero outside the six non-zero blocks.
 pub fn element(l: usize, rho: usize, lp: usize, sigma: usize, m: i32, d: f64) -> Complex64 {
-    let t = scalar(l, lp, m, d);
+    let t_prev = if l >= 1 && rho == 2 && sigma == 0 { scalar(l - 1, lp, m, d) } else { 0.0 };
+    element_from_scalars(l, rho, lp, sigma, m, d, scalar(l, lp, m, d), t_prev)
+}
+
+/// [`element`] from the scalar coefficients `t = T_{l;l'}(m; d)` and `t_prev = T_{l-1;l'}(m; d)`
+/// (the latter only read for `(rho, sigma) = (2, 0)`), for callers that tabulate them.
+#[allow(clippy::too_many_arguments)]
+pub fn element_from_scalars(l: usize, rho: usize, lp: usize, sigma: usize, m: i32, d: f64, t: f64, t_prev: f64) -> Complex64 {
     let (lf, lpf, mf) = (l as f64, lp as f64, m as f64);
     let re = |v: f64| Complex64::new(v, 0.0);
     let im = |v: f64| Complex64::new(0.0, v);
@@ -54,7 +61,6 @@ pub fn element(l: usize, rho: usize, lp: usize, sigma: usize, m: i32, d: f64) ->
         (1, 0) => im(-mf * d * t / (lf * (lf + 1.0))),
         (2, 0) => {
             let kappa = 1.0 / (2.0 * (2.0 * lpf - 1.0));
-            let t_prev = if l >= 1 { scalar(l - 1, lp, m, d) } else { 0.0 };
             let a_prev = if l >= 1 { a_coef(l - 1, m) } else { 0.0 };
             re(kappa / lf
                 * ((2.0 - lpf) * lf * d * d * t

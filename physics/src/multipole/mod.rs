@@ -14,10 +14,13 @@
 
 pub mod basis;
 pub mod coaxial;
+pub mod coaxial_pair;
+pub mod error;
 pub mod pair;
 pub mod periodic;
 pub mod displacement;
 pub mod harmonics;
 pub mod observables;
+pub(crate) mod scaling;
 pub mod solver;
 pub mod wigner;

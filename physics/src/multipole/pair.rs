@@ -6,7 +6,8 @@
 //! `c` in `1/(8 pi eta0 b^3)`; `s = r/b`. The sign of `y^b` is fixed by the far field
 //! `y12b = -1/(2 s^2)` (a force `F x` on sphere 1 turns sphere 2, at `+s z`, about `-y`).
 
-use super::solver::{SolveError, solve_unbounded};
+use super::coaxial_pair::CoaxialPair;
+use super::error::SolveError;
 use crate::single_particle::Coefficients;
 
 /// The ten pair mobility functions at one separation.
@@ -38,8 +39,13 @@ impl PairFunctions {
 
 /// The pair functions at centre distance `s` (units of b) and multipole order `order`.
 pub fn pair_functions(coefficients: &Coefficients, s: f64, order: usize) -> Result<PairFunctions, SolveError> {
-    let sol = solve_unbounded(&[[0.0, 0.0, 0.0], [0.0, 0.0, s]], coefficients, order)?;
-    let m = |r: usize, c: usize| sol.mobility_at(r, c);
+    functions_of(&CoaxialPair::solve(coefficients, s, order)?, order)
+}
+
+/// The pair functions of an already solved coaxial pair at `order`.
+fn functions_of(pair: &CoaxialPair, order: usize) -> Result<PairFunctions, SolveError> {
+    let mobility = pair.mobility(order)?;
+    let m = |r: usize, c: usize| mobility[r][c];
     // Component k of particle p sits at 6p + k: 0..2 translation x, y, z; 3..5 rotation.
     Ok(PairFunctions {
         x11a: m(2, 2),
@@ -70,9 +76,10 @@ pub fn aitken(f0: f64, f1: f64, f2: f64) -> f64 {
 /// element by element), and the size of the extrapolation step as an error estimate.
 pub fn pair_functions_extrapolated(coefficients: &Coefficients, s: f64, order: usize) -> Result<(PairFunctions, f64), SolveError> {
     let lo = order.saturating_sub(2).max(1);
-    let f0 = pair_functions(coefficients, s, lo)?.to_array();
-    let f1 = pair_functions(coefficients, s, lo + 1)?.to_array();
-    let f2 = pair_functions(coefficients, s, order)?.to_array();
+    let pair = CoaxialPair::solve(coefficients, s, order)?;
+    let f0 = functions_of(&pair, lo)?.to_array();
+    let f1 = functions_of(&pair, lo + 1)?.to_array();
+    let f2 = functions_of(&pair, order)?.to_array();
     let mut out = [0.0; 10];
     let mut step = 0.0f64;
     for k in 0..10 {

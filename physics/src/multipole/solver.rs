@@ -23,101 +23,15 @@ use faer::linalg::cholesky::llt::factor::{LltRegularization, cholesky_in_place, 
 use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
 use faer::{Mat, MatMut, MatRef, Par};
 use rayon::prelude::*;
-use thiserror::Error;
 use tracing::info_span;
 
-use super::basis::{block_size, index};
+use super::basis::{CARTESIAN_SLOTS, block_size, index, q_tensors};
 use super::displacement::{green_from_displacement, green_real, to_real_basis};
 use super::periodic::{Ewald, ReciprocalTable};
-use crate::single_particle::{Coefficients, SingleParticleError};
+use super::scaling::{SqrtBlock, apply_sqrt, sqrt_blocks};
+use crate::single_particle::Coefficients;
+pub use super::error::{MAX_MATRIX_GIB, MAX_ORDER, OVERLAP_TOLERANCE, SolveError};
 use crate::two_body::PairCorrection;
-
-/// Why a configuration could not be solved.
-#[derive(Debug, Error)]
-pub enum SolveError {
-    #[error("multipole order must be between 1 and {max}, got {got}")]
-    InvalidOrder { got: usize, max: usize },
-    #[error("the configuration has no particles")]
-    Empty,
-    #[error("particles {i} and {j} overlap (centre distance {distance} < 2b)")]
-    Overlap { i: usize, j: usize, distance: f64 },
-    #[error("particle {0} has a non-finite position")]
-    NonFinitePosition(usize),
-    #[error("the single-particle coefficients do not reach order {0}")]
-    MissingOrders(usize),
-    #[error(transparent)]
-    SingleParticle(#[from] SingleParticleError),
-    #[error(
-        "the multipole matrix is not positive definite (Cholesky failed at pivot {pivot}); the configuration is too close to contact for this order"
-    )]
-    NotPositiveDefinite { pivot: usize },
-    #[error(
-        "the multipole matrix would have dimension {dimension} ({gib:.1} GiB), above the {limit_gib} GiB this solver allows: use fewer particles or a lower order"
-    )]
-    TooLarge { dimension: usize, gib: f64, limit_gib: f64 },
-    #[error("the periodic cube edge must be a finite number >= 2 (units of b), got {0}")]
-    BadBox(f64),
-    #[error("the Ewald tolerance must lie in [1e-16, 1e-2], got {0}")]
-    BadTolerance(f64),
-    #[error(
-        "particles {i} and {j} are hard spheres at contact (centre distance {distance}): their two-body (lubrication) friction is infinite"
-    )]
-    TouchingHardSpheres { i: usize, j: usize, distance: f64 },
-    #[error("the two-body correction was tabulated for order {table}, the solve is at order {order}")]
-    CorrectionOrder { table: usize, order: usize },
-    #[error("the solve produced a non-finite {0}")]
-    NonFinite(&'static str),
-}
-
-/// Largest dense multipole matrix allocated, in GiB (the machines this runs on have 24 GiB;
-/// refusing up front beats an allocation abort).
-pub const MAX_MATRIX_GIB: f64 = 16.0;
-
-/// Highest order accepted by the unbounded solver.
-pub const MAX_ORDER: usize = 20; // the real-basis slots are tabulated up to |m| = 20
-
-/// Overlap tolerance: centre distances down to `2 - OVERLAP_TOLERANCE` count as touching (the
-/// same number the configuration files are checked with, so every valid file solves).
-pub const OVERLAP_TOLERANCE: f64 = 1e-9;
-
-/// The symmetric square root of one order's Z0 block, in the same layout as `Z0Block`.
-#[derive(Clone, Copy, Debug)]
-struct SqrtBlock {
-    s00: f64,
-    s02: f64,
-    s22: f64,
-    s11: f64,
-}
-
-fn sqrt_blocks(coefficients: &Coefficients, order: usize) -> Result<Vec<SqrtBlock>, SolveError> {
-    if coefficients.orders.len() < order {
-        return Err(SolveError::MissingOrders(order));
-    }
-    Ok(coefficients.orders[..order]
-        .iter()
-        .map(|c| {
-            let z = c.z0_block();
-            // sqrt of a 2x2 SPD matrix A: (A + sqrt(det) I) / sqrt(tr A + 2 sqrt(det)).
-            let det = (z.z00 * z.z22 - z.z02 * z.z02).max(0.0).sqrt();
-            let t = (z.z00 + z.z22 + 2.0 * det).sqrt();
-            SqrtBlock { s00: (z.z00 + det) / t, s02: z.z02 / t, s22: (z.z22 + det) / t, s11: z.z11.sqrt() }
-        })
-        .collect())
-}
-
-/// Applies `Z^(1/2)` to one particle's block of a vector (in place).
-fn apply_sqrt(v: &mut [f64], s: &[SqrtBlock], order: usize) {
-    for l in 1..=order {
-        let b = s[l - 1];
-        for m in -(l as i32)..=(l as i32) {
-            let (i0, i1, i2) = (index(l, m, 0), index(l, m, 1), index(l, m, 2));
-            let (a, c) = (v[i0], v[i2]);
-            v[i0] = b.s00 * a + b.s02 * c;
-            v[i2] = b.s02 * a + b.s22 * c;
-            v[i1] *= b.s11;
-        }
-    }
-}
 
 /// Where the particles live: unbounded fluid, or a periodic cube (Hasimoto frame).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -267,24 +181,6 @@ impl Solution {
     }
 }
 
-/// The real-basis slots of the Cartesian directions at l = 1 (x, y, z).
-const CARTESIAN_SLOTS: [i32; 3] = [1, -1, 0];
-
-/// The traceless symmetric tensors `Q_k` with `r^2 Y^R_{2k} = r . Q_k . r`, slots -2..=2.
-pub(crate) fn q_tensors() -> [[f64; 9]; 5] {
-    use std::f64::consts::PI;
-    let a = (15.0 / (4.0 * PI)).sqrt();
-    let b = (15.0 / (16.0 * PI)).sqrt();
-    let c = (5.0 / (16.0 * PI)).sqrt();
-    [
-        [0.0, a / 2.0, 0.0, a / 2.0, 0.0, 0.0, 0.0, 0.0, 0.0],   // -2: a xy
-        [0.0, 0.0, 0.0, 0.0, 0.0, a / 2.0, 0.0, a / 2.0, 0.0],   // -1: a yz
-        [-c, 0.0, 0.0, 0.0, -c, 0.0, 0.0, 0.0, 2.0 * c],         //  0: c (3z^2 - r^2)
-        [0.0, 0.0, a / 2.0, 0.0, 0.0, 0.0, a / 2.0, 0.0, 0.0],   //  1: a xz
-        [b, 0.0, 0.0, 0.0, -b, 0.0, 0.0, 0.0, 0.0],              //  2: b (x^2 - y^2)
-    ]
-}
-
 /// Global ordering of the unknowns: orders descending (`l = L` first, `l = 1` last), then
 /// particle, then `(m, rho)`. With the rigid-motion unknowns (l = 1) last and the strain ones
 /// (l = 2) just before, their right-hand sides live in the trailing rows, so `L^-1` applied to
@@ -386,8 +282,10 @@ pub struct GrandResistance {
 }
 
 /// The grand resistance of two particles, the second at `+s e_z` from the first, at `order`
-/// (unbounded fluid), ordered `(U1, Omega1, U2, Omega2, E1, E2)` (22 x 22).
-pub fn pair_grand_resistance(coefficients: &Coefficients, s: f64, order: usize) -> Result<Mat<f64>, SolveError> {
+/// (unbounded fluid), ordered `(U1, Omega1, U2, Omega2, E1, E2)` (22 x 22), by the dense
+/// N-body solve: the reference that [`super::coaxial_pair`] (the fast route, used everywhere
+/// else) is tested and benchmarked against.
+pub fn dense_pair_grand_resistance(coefficients: &Coefficients, s: f64, order: usize) -> Result<Mat<f64>, SolveError> {
     let sol = solve_with(&[[0.0; 3], [0.0, 0.0, s]], &Boundary::Unbounded, coefficients, order.max(2), None, true)?;
     let g = sol.grand.expect("requested");
     Ok(Mat::from_fn(22, 22, |i, j| match (i < 12, j < 12) {
