@@ -217,6 +217,6 @@ fn bench_two_body(models: &[String], orders: &[usize], dense: bool) -> Result<()
         row("table, warm cache", None, warm + warm_corr);
         println!("{key:>16} {:>22} read {warm:.4} s + corrections {warm_corr:.4} s", "");
     }
-    println!("ratio = dense / coaxial; \"table\" rows include the corrections; warm = read back from disk (checked)");
+    println!("ratio = dense / coaxial; the order-1 correction is coaxial in both rows (it needs no strain problem); \"table\" rows include the corrections; warm = read back from disk (checked)");
     Ok(())
 }

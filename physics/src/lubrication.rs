@@ -156,10 +156,15 @@ fn check_separation(s: f64) -> Result<(), LubricationError> {
 /// friction in physical units, normalized by `6 pi`, `4 pi`, `8 pi`. Each function is the
 /// mean of the two matrix elements that carry it (they agree to round-off).
 pub fn multipole_resistance(coefficients: &Coefficients, s: f64, order: usize) -> Result<ResistanceFunctions, LubricationError> {
+    functions_of(&solve_pair(coefficients, s, order)?, order)
+}
+
+/// The coaxial pair at `s >= 2` (touching allowed: core-shell friction stays finite there).
+fn solve_pair(coefficients: &Coefficients, s: f64, order: usize) -> Result<CoaxialPair, LubricationError> {
     if !s.is_finite() || s < 2.0 {
         return Err(LubricationError::InvalidSeparation(s));
     }
-    functions_of(&CoaxialPair::solve(coefficients, s, order)?, order)
+    Ok(CoaxialPair::solve(coefficients, s, order)?)
 }
 
 /// The resistance functions of an already solved coaxial pair at `order`.
@@ -198,10 +203,7 @@ pub fn multipole_resistance_extrapolated(coefficients: &Coefficients, s: f64, or
     if order < 3 {
         return Ok((multipole_resistance(coefficients, s, order)?, f64::INFINITY));
     }
-    if !s.is_finite() || s < 2.0 {
-        return Err(LubricationError::InvalidSeparation(s));
-    }
-    let pair = CoaxialPair::solve(coefficients, s, order)?;
+    let pair = solve_pair(coefficients, s, order)?;
     let f0 = functions_of(&pair, order - 2)?.to_array();
     let f1 = functions_of(&pair, order - 1)?.to_array();
     let f2 = functions_of(&pair, order)?.to_array();

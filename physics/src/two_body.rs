@@ -222,11 +222,6 @@ impl ExactPairTable {
         Ok(ExactPairTable { hard_sphere, log_gap, exact, grand, step })
     }
 
-    /// Whether the table is of hard spheres (exact functions from the near-field theory).
-    pub fn is_hard_sphere(&self) -> bool {
-        self.hard_sphere
-    }
-
     /// The tabulated values, for a store outside this crate: the exact functions and the
     /// order-[`EXACT_ORDER`] grand resistance (row-major 22 x 22) at each of the
     /// [`GRID_POINTS`] points of [`grid_separations`], and the largest relative Aitken step.

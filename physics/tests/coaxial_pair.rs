@@ -4,6 +4,7 @@
 //! particles; the same errors for bad input.
 
 use csm_physics::CoreShell;
+use csm_physics::multipole::basis::mobility_unit;
 use csm_physics::multipole::coaxial_pair::{CoaxialPair, MAX_PAIR_ORDER};
 use csm_physics::multipole::solver::{SolveError, dense_pair_grand_resistance, solve_unbounded};
 use csm_physics::two_body::grid_separations;
@@ -30,8 +31,7 @@ fn rows(m: &faer::Mat<f64>) -> Vec<Vec<f64>> {
 /// The rigid-body friction of the dense solve (the inverse of its mobility, physical units).
 fn dense_friction(c: &csm_physics::Coefficients, s: f64, order: usize) -> Vec<Vec<f64>> {
     let sol = solve_unbounded(&[[0.0; 3], [0.0, 0.0, s]], c, order).unwrap();
-    let scale = |i: usize, j: usize| if i % 6 >= 3 && j % 6 >= 3 { 8.0 * std::f64::consts::PI } else { 6.0 * std::f64::consts::PI };
-    let phys = faer::Mat::<f64>::from_fn(12, 12, |i, j| sol.mobility_at(i, j) / scale(i, j));
+    let phys = faer::Mat::<f64>::from_fn(12, 12, |i, j| sol.mobility_at(i, j) / mobility_unit(i, j));
     let inv: faer::Mat<f64> = faer::linalg::solvers::DenseSolveCore::inverse(&phys.llt(faer::Side::Lower).unwrap());
     rows(&inv)
 }

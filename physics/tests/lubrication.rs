@@ -5,7 +5,6 @@
 use csm_physics::CoreShell;
 use csm_physics::lubrication::*;
 use csm_physics::multipole::solver::{SolveError, solve_unbounded};
-use std::f64::consts::PI;
 
 /// validation-data.md 1.2, columns in the order of `NAMES`, as printed (the printed digits set
 /// each entry's rounding tolerance).
@@ -204,7 +203,7 @@ fn multipole_resistance_is_the_inverse_of_the_mobility() {
         let sol = solve_unbounded(&[[0.0, 0.0, 0.0], p2], &hs, 8).unwrap();
         let f = multipole_resistance(&hs, s, 8).unwrap();
         let r = f.friction_matrix(d).unwrap();
-        let scale = |i: usize, j: usize| if i % 6 >= 3 && j % 6 >= 3 { 8.0 * PI } else { 6.0 * PI };
+        let scale = csm_physics::multipole::basis::mobility_unit;
         let mut worst = 0.0f64;
         for i in 0..12 {
             for j in 0..12 {

@@ -46,8 +46,7 @@ fn core_shell_table() -> &'static (csm_physics::Coefficients, ExactPairTable) {
 /// (the inverse of the 12x12 mobility in physical units, normalized as `ResistanceFunctions`).
 fn corrected_pair(coefficients: &csm_physics::Coefficients, s: f64, order: usize, correction: Option<&PairCorrection>) -> ResistanceFunctions {
     let sol = solve_corrected(&[[0.0; 3], [0.0, 0.0, s]], &Boundary::Unbounded, coefficients, order, correction).unwrap();
-    let scale = |i: usize, j: usize| if i % 6 >= 3 && j % 6 >= 3 { 8.0 * PI } else { 6.0 * PI };
-    let phys = Mat::<f64>::from_fn(12, 12, |i, j| sol.mobility_at(i, j) / scale(i, j));
+    let phys = Mat::<f64>::from_fn(12, 12, |i, j| sol.mobility_at(i, j) / csm_physics::multipole::basis::mobility_unit(i, j));
     let r = phys.llt(faer::Side::Lower).unwrap().inverse();
     let (a, b, c) = (6.0 * PI, 4.0 * PI, 8.0 * PI);
     ResistanceFunctions {

@@ -8,7 +8,6 @@
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
-
 use std::time::Instant;
 
 use csm_configs::Config;

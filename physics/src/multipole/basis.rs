@@ -69,6 +69,13 @@ pub fn real_map(slot: i32, m: i32) -> Complex64 {
     }
 }
 
+/// The factor from a physical mobility element to the solvers' units (module docs of
+/// [`super::solver`]): `8 pi` for rotation-rotation (`1/(8 pi eta0 b^3)`), else `6 pi`, for
+/// rows and columns ordered per particle `(U, Omega)` against `(F, T)`.
+pub fn mobility_unit(row: usize, col: usize) -> f64 {
+    if row % 6 >= 3 && col % 6 >= 3 { 8.0 * std::f64::consts::PI } else { 6.0 * std::f64::consts::PI }
+}
+
 /// The real-basis slots of the Cartesian directions at l = 1 (x, y, z).
 pub const CARTESIAN_SLOTS: [i32; 3] = [1, -1, 0];
 

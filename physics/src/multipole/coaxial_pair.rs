@@ -16,8 +16,8 @@
 //! resistance at order `L` is the sum over those rows, `Y_L^T Y_L` with `Y = L^-1 Z0^(1/2) C`:
 //! one factorization yields every order `1..=L_max`.
 //!
-//! Same conventions and units as [`super::solver`] (`pair_grand_resistance` there is the
-//! dense reference that the tests compare against): particle 1 at the origin, particle 2 at
+//! Same conventions and units as [`super::solver`] (`dense_pair_grand_resistance` there is
+//! the dense reference that the tests compare against): particle 1 at the origin, particle 2 at
 //! `+s e_z`; the grand resistance is ordered `(U1, Omega1, U2, Omega2, E1, E2)`, 22 x 22, the
 //! friction physical (force and torque on the fluid per unit velocity), strain slot `k` the
 //! unit incident field `c_{2k2} = 1`.
@@ -27,7 +27,7 @@ use faer::linalg::cholesky::llt::factor::{LltError, LltRegularization, cholesky_
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{Mat, Par};
 
-use super::basis::{CARTESIAN_SLOTS, bar, pairing, real_map};
+use super::basis::{CARTESIAN_SLOTS, bar, mobility_unit, pairing, real_map};
 use super::coaxial;
 use super::error::{OVERLAP_TOLERANCE, SolveError};
 use super::scaling::{SqrtBlock, sqrt_blocks};
@@ -44,7 +44,6 @@ pub const GRAND: usize = 22;
 /// unknowns: its strain rows and columns are zero).
 #[derive(Clone, Debug)]
 pub struct CoaxialPair {
-    s: f64,
     /// Row-major 22 x 22 per order, `grand[L - 1]`.
     grand: Vec<Vec<f64>>,
 }
@@ -93,15 +92,7 @@ impl CoaxialPair {
         if grand.iter().flatten().any(|v| !v.is_finite()) {
             return Err(SolveError::NonFinite("pair grand resistance"));
         }
-        Ok(CoaxialPair { s, grand })
-    }
-
-    pub fn separation(&self) -> f64 {
-        self.s
-    }
-
-    pub fn max_order(&self) -> usize {
-        self.grand.len()
+        Ok(CoaxialPair { grand })
     }
 
     fn check(&self, order: usize) -> Result<&[f64], SolveError> {
@@ -136,8 +127,7 @@ impl CoaxialPair {
         let mut out = [[0.0; 12]; 12];
         for (r, row) in out.iter_mut().enumerate() {
             for (c, v) in row.iter_mut().enumerate() {
-                let scale = if r % 6 >= 3 && c % 6 >= 3 { 8.0 } else { 6.0 } * std::f64::consts::PI;
-                *v = inv[(r, c)] * scale;
+                *v = inv[(r, c)] * mobility_unit(r, c);
             }
         }
         if out.iter().flatten().any(|v| !v.is_finite()) {
@@ -155,7 +145,7 @@ fn solve_block(sqrt: &[SqrtBlock], s: f64, max_order: usize, mu: usize, grand: &
     }
     let slots: &[i32] = if mu == 0 { &[0] } else { &[mu as i32, -(mu as i32)] };
     let mut unknowns = Vec::new();
-    // First row of each order's section (index l - lmin), and the end.
+    // One past the last row of each order's section (index l - lmin).
     let mut section_end = Vec::new();
     for l in lmin..=max_order {
         for p in 0..2 {
@@ -190,8 +180,8 @@ fn solve_block(sqrt: &[SqrtBlock], s: f64, max_order: usize, mu: usize, grand: &
             }
             let u = real_map(t.slot, m).conj() * real_map(c.slot, m);
             let sbar = bar(c.rho);
-            let (tl, tprev) = (scalar(t.l, c.l, m), if t.l >= 1 { scalar(t.l - 1, c.l, m) } else { 0.0 });
-            let g = coaxial::element_from_scalars(t.l, t.rho, c.l, sbar, m, s, tl, tprev) / pairing(c.l, sbar);
+            // t.l >= 1, and the table starts at l = 0 for the (2, 0) element's T_{l-1}.
+            let g = coaxial::element_from_scalars(t.l, t.rho, c.l, sbar, m, s, scalar(t.l, c.l, m), scalar(t.l - 1, c.l, m)) / pairing(c.l, sbar);
             acc += (u * g).re;
         }
         acc

@@ -25,7 +25,7 @@ use faer::{Mat, MatMut, MatRef, Par};
 use rayon::prelude::*;
 use tracing::info_span;
 
-use super::basis::{CARTESIAN_SLOTS, block_size, index, q_tensors};
+use super::basis::{CARTESIAN_SLOTS, block_size, index, mobility_unit, q_tensors};
 use super::displacement::{green_from_displacement, green_real, to_real_basis};
 use super::periodic::{Ewald, ReciprocalTable};
 use super::scaling::{SqrtBlock, apply_sqrt, sqrt_blocks};
@@ -496,9 +496,7 @@ pub fn solve_with(
     let mut mobility = vec![0.0; nr * nr];
     for r_ in 0..nr {
         for c in 0..nr {
-            // tt: 6pi, rr: 8pi, tr/rt: 6pi (units of the module docs).
-            let s = if r_ % 6 >= 3 && c % 6 >= 3 { 8.0 * std::f64::consts::PI } else { 6.0 * std::f64::consts::PI };
-            mobility[r_ * nr + c] = mobility_raw[(r_, c)] * s;
+            mobility[r_ * nr + c] = mobility_raw[(r_, c)] * mobility_unit(r_, c);
         }
     }
 
