@@ -26,7 +26,11 @@ use crate::reproduce::{Point, QUANTITIES, published};
 #[derive(Args, Debug)]
 pub struct AccuracyCostArgs {
     /// State points as gamma:y:phi (y may be inf), comma separated.
-    #[arg(long, value_delimiter = ',', default_value = "1:inf:0.25,0.9:10:0.25,0:100:0.15")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "1:inf:0.25,0.9:10:0.25,0:100:0.15"
+    )]
     points: Vec<String>,
     /// Particles per cell of the order ladder.
     #[arg(long, default_value_t = 64)]
@@ -51,8 +55,16 @@ pub struct AccuracyCostArgs {
 
 fn parse_point(s: &str) -> Result<(f64, f64, f64)> {
     let f: Vec<&str> = s.split(':').collect();
-    let [g, y, p] = f[..] else { bail!("a point is gamma:y:phi, got {s:?}") };
-    let num = |v: &str| -> Result<f64> { if v == "inf" { Ok(f64::INFINITY) } else { v.parse().with_context(|| format!("{v:?} in point {s:?}")) } };
+    let [g, y, p] = f[..] else {
+        bail!("a point is gamma:y:phi, got {s:?}")
+    };
+    let num = |v: &str| -> Result<f64> {
+        if v == "inf" {
+            Ok(f64::INFINITY)
+        } else {
+            v.parse().with_context(|| format!("{v:?} in point {s:?}"))
+        }
+    };
     Ok((num(g)?, num(y)?, num(p)?))
 }
 
@@ -67,7 +79,14 @@ struct Level {
     cpu: Vec<f64>,
 }
 
-fn solve_level(particle: &Particle, phi: f64, n: usize, order: usize, two_body: bool, args: &AccuracyCostArgs) -> Result<Level> {
+fn solve_level(
+    particle: &Particle,
+    phi: f64,
+    n: usize,
+    order: usize,
+    two_body: bool,
+    args: &AccuracyCostArgs,
+) -> Result<Level> {
     if two_body {
         particle.correction(order)?; // table cost is per job, not per configuration
     }
@@ -76,25 +95,54 @@ fn solve_level(particle: &Particle, phi: f64, n: usize, order: usize, two_body: 
     for k in 0..args.configs {
         let g = csm_configs::generate(args.seed, k as u64, n, phi)?;
         let t0 = ProcessTime::now();
-        let r = solve_orders(&g.config, particle, &[order], two_body, csm_physics::multipole::periodic::DEFAULT_TOLERANCE)?;
+        let r = solve_orders(
+            &g.config,
+            particle,
+            &[order],
+            two_body,
+            csm_physics::multipole::periodic::DEFAULT_TOLERANCE,
+        )?;
         cpu.push(t0.elapsed().as_secs_f64());
         let t = r[0].transport;
         values.push([t.dt, t.dr, t.k, t.eta.unwrap_or(f64::NAN)]);
     }
-    let family = if n != args.n { "N variants" } else if two_body { "two-body" } else { "no two-body" };
+    let family = if n != args.n {
+        "N variants"
+    } else if two_body {
+        "two-body"
+    } else {
+        "no two-body"
+    };
     let label = format!("N={n} L={order}{}", if two_body { " +2b" } else { "" });
-    Ok(Level { label, family, n, order, two_body, values, cpu })
+    Ok(Level {
+        label,
+        family,
+        n,
+        order,
+        two_body,
+        values,
+        cpu,
+    })
 }
 
 pub fn run(args: AccuracyCostArgs) -> Result<()> {
-    if args.configs < 2 || args.max_order < 2 || args.max_order > 8 || !(1..=args.max_order).contains(&args.base_order) {
+    if args.configs < 2
+        || args.max_order < 2
+        || args.max_order > 8
+        || !(1..=args.max_order).contains(&args.base_order)
+    {
         bail!("need --configs >= 2, 2 <= --max-order <= 8 and 1 <= --base-order <= --max-order");
     }
     let table = published()?;
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
     let csv_path = args.out.join("accuracy_cost.csv");
-    let mut csv = std::fs::File::create(&csv_path).with_context(|| format!("creating {}", csv_path.display()))?;
-    writeln!(csv, "gamma,y,phi,quantity,level,N,L,two_body,configs,cpu_seconds_per_config,table_cpu_seconds,value,stderr,best,error_vs_best,published,error_vs_published")?;
+    let mut csv = std::fs::File::create(&csv_path)
+        .with_context(|| format!("creating {}", csv_path.display()))?;
+    writeln!(
+        csv,
+        "gamma,y,phi,quantity,level,N,L,two_body,configs,cpu_seconds_per_config,table_cpu_seconds,value,stderr,best,error_vs_best,published,error_vs_published"
+    )?;
     for spec in &args.points {
         let (gamma, y, phi) = parse_point(spec)?;
         eprintln!("accuracy-cost: gamma {gamma}, y {y}, phi {phi}");
@@ -106,24 +154,54 @@ pub fn run(args: AccuracyCostArgs) -> Result<()> {
         for order in 1..=args.max_order {
             for two_body in [false, true] {
                 let l = solve_level(&particle, phi, args.n, order, two_body, &args)?;
-                eprintln!("  {}: {:.2} CPU s per configuration", l.label, l.cpu.iter().sum::<f64>() / l.cpu.len() as f64);
+                eprintln!(
+                    "  {}: {:.2} CPU s per configuration",
+                    l.label,
+                    l.cpu.iter().sum::<f64>() / l.cpu.len() as f64
+                );
                 levels.push(l);
             }
         }
         for &n in &args.other_n {
             let l = solve_level(&particle, phi, n, args.base_order, true, &args)?;
-            eprintln!("  {}: {:.2} CPU s per configuration", l.label, l.cpu.iter().sum::<f64>() / l.cpu.len() as f64);
+            eprintln!(
+                "  {}: {:.2} CPU s per configuration",
+                l.label,
+                l.cpu.iter().sum::<f64>() / l.cpu.len() as f64
+            );
             levels.push(l);
         }
         let a10 = particle.coefficients.orders[0].normalized().a_l0;
         let s0 = carnahan_starling_s0(phi);
         // Best estimate: the two-body ladder at N from base_order up, tail included.
-        let ladder: BTreeMap<usize, &Level> = levels.iter().filter(|l| l.n == args.n && l.two_body).map(|l| (l.order, l)).collect();
+        let ladder: BTreeMap<usize, &Level> = levels
+            .iter()
+            .filter(|l| l.n == args.n && l.two_body)
+            .map(|l| (l.order, l))
+            .collect();
         let mut best = [f64::NAN; 4];
         for q in 0..4 {
-            let base = Stats::from_values(&ladder[&args.base_order].values.iter().map(|v| v[q]).collect::<Vec<_>>());
+            let base = Stats::from_values(
+                &ladder[&args.base_order]
+                    .values
+                    .iter()
+                    .map(|v| v[q])
+                    .collect::<Vec<_>>(),
+            );
             let series: Vec<(usize, Stats)> = (args.base_order + 1..=args.max_order)
-                .map(|o| (o, Stats::from_values(&ladder[&o].values.iter().zip(&ladder[&args.base_order].values).map(|(a, b)| a[q] - b[q]).collect::<Vec<_>>())))
+                .map(|o| {
+                    (
+                        o,
+                        Stats::from_values(
+                            &ladder[&o]
+                                .values
+                                .iter()
+                                .zip(&ladder[&args.base_order].values)
+                                .map(|(a, b)| a[q] - b[q])
+                                .collect::<Vec<_>>(),
+                        ),
+                    )
+                })
                 .collect();
             best[q] = extrapolate_in_order(&base, &series).map_or(f64::NAN, |e| e.value);
         }
@@ -132,7 +210,8 @@ pub fn run(args: AccuracyCostArgs) -> Result<()> {
         best[0] += fs(args.n);
         best[2] += fs(args.n) * s0;
         let key = Point::new(if y.is_infinite() { 10.0 } else { y }, gamma, phi);
-        let mut chart_series: BTreeMap<usize, BTreeMap<&'static str, Vec<(f64, f64, f64)>>> = BTreeMap::new();
+        let mut chart_series: BTreeMap<usize, BTreeMap<&'static str, Vec<(f64, f64, f64)>>> =
+            BTreeMap::new();
         for l in &levels {
             let cpu = l.cpu.iter().sum::<f64>() / l.cpu.len() as f64;
             for (q, name) in QUANTITIES.iter().enumerate() {
@@ -161,15 +240,35 @@ pub fn run(args: AccuracyCostArgs) -> Result<()> {
                     pubv.map_or(String::new(), |p| p.to_string()),
                     pubv.map_or(String::new(), |p| format!("{:.5}", ((value - p) / p).abs()))
                 )?;
-                chart_series.entry(q).or_default().entry(l.family).or_default().push((cpu, err_best.max(1e-5), 0.0));
+                chart_series
+                    .entry(q)
+                    .or_default()
+                    .entry(l.family)
+                    .or_default()
+                    .push((cpu, err_best.max(1e-5), 0.0));
             }
         }
         for (q, families) in chart_series {
-            let series: Vec<Series> = families.into_iter().enumerate().map(|(c, (name, pts))| Series { name: name.to_string(), points: pts, filled: true, colour: c }).collect();
-            let file = args.out.join(format!("accuracy_cost_g{gamma}_y{y}_phi{phi}_{}.svg", QUANTITIES[q]));
+            let series: Vec<Series> = families
+                .into_iter()
+                .enumerate()
+                .map(|(c, (name, pts))| Series {
+                    name: name.to_string(),
+                    points: pts,
+                    filled: true,
+                    colour: c,
+                })
+                .collect();
+            let file = args.out.join(format!(
+                "accuracy_cost_g{gamma}_y{y}_phi{phi}_{}.svg",
+                QUANTITIES[q]
+            ));
             chart(
                 &file,
-                &format!("{}: |error| vs best estimate, gamma {gamma}, y {y}, phi {phi}", QUANTITIES[q]),
+                &format!(
+                    "{}: |error| vs best estimate, gamma {gamma}, y {y}, phi {phi}",
+                    QUANTITIES[q]
+                ),
                 "CPU seconds per configuration",
                 "relative error (floor 1e-5)",
                 Axes::LogLog,

@@ -66,13 +66,30 @@ enum BenchKind {
 
 pub fn run(args: BenchArgs) -> Result<()> {
     match args.what {
-        BenchKind::Single { gamma, y, lmax, repeat } => {
+        BenchKind::Single {
+            gamma,
+            y,
+            lmax,
+            repeat,
+        } => {
             let cases: Vec<(f64, f64)> = match (gamma, y) {
                 (Some(g), Some(y)) => vec![(g, y)],
-                _ => vec![(0.5, 10.0), (0.9, 100.0), (0.0, 1e6), (0.97, 0.5), (0.6, 1e-3), (0.0, 1e-6), (0.3, 1e-25), (0.9, 1e12)],
+                _ => vec![
+                    (0.5, 10.0),
+                    (0.9, 100.0),
+                    (0.0, 1e6),
+                    (0.97, 0.5),
+                    (0.6, 1e-3),
+                    (0.0, 1e-6),
+                    (0.3, 1e-25),
+                    (0.9, 1e12),
+                ],
             };
             println!("single-particle coefficients, l = 1..{lmax}, {repeat} repetitions per case");
-            println!("{:>8} {:>10} {:>14} {:>14}  method", "gamma", "y", "median [us]", "fastest [us]");
+            println!(
+                "{:>8} {:>10} {:>14} {:>14}  method",
+                "gamma", "y", "median [us]", "fastest [us]"
+            );
             for (g, y) in cases {
                 let particle = CoreShell::new(g, y)?;
                 let mut times = Vec::with_capacity(repeat);
@@ -84,12 +101,27 @@ pub fn run(args: BenchArgs) -> Result<()> {
                     method = c.method.to_string();
                 }
                 times.sort_by(f64::total_cmp);
-                println!("{g:>8} {y:>10.3e} {:>14.1} {:>14.1}  {method}", times[times.len() / 2], times[0]);
+                println!(
+                    "{g:>8} {y:>10.3e} {:>14.1} {:>14.1}  {method}",
+                    times[times.len() / 2],
+                    times[0]
+                );
             }
             Ok(())
         }
-        BenchKind::Solve { n, orders, phi, gamma, y, periodic } => bench_solve(&n, &orders, phi, gamma, y, periodic),
-        BenchKind::TwoBody { models, orders, no_dense } => bench_two_body(&models, &orders, !no_dense),
+        BenchKind::Solve {
+            n,
+            orders,
+            phi,
+            gamma,
+            y,
+            periodic,
+        } => bench_solve(&n, &orders, phi, gamma, y, periodic),
+        BenchKind::TwoBody {
+            models,
+            orders,
+            no_dense,
+        } => bench_two_body(&models, &orders, !no_dense),
     }
 }
 
@@ -108,26 +140,81 @@ fn reset_peak_rss() {
 
 fn bare_cholesky_seconds(dim: usize) -> f64 {
     use faer::dyn_stack::{MemBuffer, MemStack};
-    use faer::linalg::cholesky::llt::factor::{LltRegularization, cholesky_in_place, cholesky_in_place_scratch};
+    use faer::linalg::cholesky::llt::factor::{
+        LltRegularization, cholesky_in_place, cholesky_in_place_scratch,
+    };
     // A diagonally dominant symmetric matrix: positive definite, same size and layout as M.
-    let mut a = faer::Mat::<f64>::from_fn(dim, dim, |i, j| if i == j { dim as f64 } else { (((i * 7 + j * 13) % 17) as f64 - 8.0) / 17.0 });
+    let mut a = faer::Mat::<f64>::from_fn(dim, dim, |i, j| {
+        if i == j {
+            dim as f64
+        } else {
+            (((i * 7 + j * 13) % 17) as f64 - 8.0) / 17.0
+        }
+    });
     let par = faer::Par::rayon(0);
-    let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(dim, par, Default::default()));
+    let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(
+        dim,
+        par,
+        Default::default(),
+    ));
     let t = Instant::now();
-    let _ = cholesky_in_place(a.as_mut(), LltRegularization::default(), par, MemStack::new(&mut mem), Default::default());
+    let _ = cholesky_in_place(
+        a.as_mut(),
+        LltRegularization::default(),
+        par,
+        MemStack::new(&mut mem),
+        Default::default(),
+    );
     t.elapsed().as_secs_f64()
 }
 
-fn bench_solve(ns: &[usize], orders: &[usize], phi: f64, gamma: f64, y: f64, periodic: bool) -> Result<()> {
+fn bench_solve(
+    ns: &[usize],
+    orders: &[usize],
+    phi: f64,
+    gamma: f64,
+    y: f64,
+    periodic: bool,
+) -> Result<()> {
     use csm_physics::multipole::basis::block_size;
     use csm_physics::multipole::solver::{Boundary, solve};
-    let coefficients = CoreShell::new(gamma, y)?.coefficients(orders.iter().copied().max().unwrap_or(1).max(2))?;
-    let kind = if periodic { "periodic (Ewald, tolerance 1e-10)" } else { "unbounded" };
-    println!("{kind} multipole solve, gamma = {gamma}, y = {y}, configurations from phi = {phi} (seed 1), {} threads", rayon::current_num_threads());
-    println!("{:>5} {:>2} {:>7} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>7} {:>9} {:>9} {:>14}", "N", "L", "dim", "assemble", "ewald-set", "cholesky", "project", "total [s]", "bare [s]", "ratio", "peak MiB", "residual", "Dt/D0t(self)");
+    let coefficients =
+        CoreShell::new(gamma, y)?.coefficients(orders.iter().copied().max().unwrap_or(1).max(2))?;
+    let kind = if periodic {
+        "periodic (Ewald, tolerance 1e-10)"
+    } else {
+        "unbounded"
+    };
+    println!(
+        "{kind} multipole solve, gamma = {gamma}, y = {y}, configurations from phi = {phi} (seed 1), {} threads",
+        rayon::current_num_threads()
+    );
+    println!(
+        "{:>5} {:>2} {:>7} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>7} {:>9} {:>9} {:>14}",
+        "N",
+        "L",
+        "dim",
+        "assemble",
+        "ewald-set",
+        "cholesky",
+        "project",
+        "total [s]",
+        "bare [s]",
+        "ratio",
+        "peak MiB",
+        "residual",
+        "Dt/D0t(self)"
+    );
     for &n in ns {
         let generated = csm_configs::generate(1, 0, n, phi)?;
-        let boundary = if periodic { Boundary::Periodic { box_length: generated.config.box_length, tolerance: 1e-10 } } else { Boundary::Unbounded };
+        let boundary = if periodic {
+            Boundary::Periodic {
+                box_length: generated.config.box_length,
+                tolerance: 1e-10,
+            }
+        } else {
+            Boundary::Unbounded
+        };
         let positions = generated.config.positions;
         for &order in orders {
             let dim = n * block_size(order);
@@ -136,35 +223,58 @@ fn bench_solve(ns: &[usize], orders: &[usize], phi: f64, gamma: f64, y: f64, per
             let peak = peak_rss_mib().unwrap_or(f64::NAN);
             let total = sol.seconds_assembly + sol.seconds_factor + sol.seconds_projection;
             let bare = bare_cholesky_seconds(dim);
-            let self_t = csm_physics::multipole::observables::transport(&sol, &coefficients, None).dt;
+            let self_t =
+                csm_physics::multipole::observables::transport(&sol, &coefficients, None).dt;
             println!(
                 "{n:>5} {order:>2} {dim:>7} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {total:>10.4} {bare:>10.4} {:>7.2} {peak:>9.0} {:>9.1e} {self_t:>14.8}",
-                sol.seconds_assembly, sol.seconds_ewald_setup, sol.seconds_factor, sol.seconds_projection, total / bare, sol.residual
+                sol.seconds_assembly,
+                sol.seconds_ewald_setup,
+                sol.seconds_factor,
+                sol.seconds_projection,
+                total / bare,
+                sol.residual
             );
         }
     }
-    println!("assemble includes ewald-set (Ewald tables and the self term); ratio = (assembly + Cholesky + projections) / bare Cholesky of the same dimension");
+    println!(
+        "assemble includes ewald-set (Ewald tables and the self term); ratio = (assembly + Cholesky + projections) / bare Cholesky of the same dimension"
+    );
     Ok(())
 }
 
 fn bench_two_body(models: &[String], orders: &[usize], dense: bool) -> Result<()> {
     use csm_physics::multipole::solver::dense_pair_grand_resistance;
-    use csm_physics::two_body::{EXACT_ORDER, ExactPairTable, PairGrandFn, coaxial_grand, grid_separations};
+    use csm_physics::two_body::{
+        EXACT_ORDER, ExactPairTable, PairGrandFn, coaxial_grand, grid_separations,
+    };
     use csm_worker::pair_cache::{self, ModelKey};
     use rayon::prelude::*;
-    let dense_fn = |c: &csm_physics::Coefficients, s: f64, orders: &[usize]| orders.iter().map(|&o| dense_pair_grand_resistance(c, s, o)).collect();
+    let dense_fn = |c: &csm_physics::Coefficients, s: f64, orders: &[usize]| {
+        orders
+            .iter()
+            .map(|&o| dense_pair_grand_resistance(c, s, o))
+            .collect()
+    };
     let dense_fn: &PairGrandFn = &dense_fn;
     let coaxial_fn: &PairGrandFn = &coaxial_grand;
     // The pair solves of a table at the dense solver's highest order (what the table was
     // built from before the coaxial solver): orders 18..=20 on every grid point.
     let old_orders = [18, 19, 20];
     let grid = grid_separations();
-    let table_solves = |c: &csm_physics::Coefficients, solver: &PairGrandFn| -> Result<(f64, Vec<Vec<faer::Mat<f64>>>)> {
+    let table_solves = |c: &csm_physics::Coefficients,
+                        solver: &PairGrandFn|
+     -> Result<(f64, Vec<Vec<faer::Mat<f64>>>)> {
         let t = Instant::now();
-        let out: Vec<Vec<faer::Mat<f64>>> = grid.par_iter().map(|&s| solver(c, s, &old_orders)).collect::<Result<_, _>>()?;
+        let out: Vec<Vec<faer::Mat<f64>>> = grid
+            .par_iter()
+            .map(|&s| solver(c, s, &old_orders))
+            .collect::<Result<_, _>>()?;
         Ok((t.elapsed().as_secs_f64(), out))
     };
-    let corrections = |table: &ExactPairTable, c: &csm_physics::Coefficients, solver: &PairGrandFn| -> Result<f64> {
+    let corrections = |table: &ExactPairTable,
+                       c: &csm_physics::Coefficients,
+                       solver: &PairGrandFn|
+     -> Result<f64> {
         let t = Instant::now();
         for &o in orders {
             table.at_order_with(c, o, solver)?;
@@ -172,17 +282,36 @@ fn bench_two_body(models: &[String], orders: &[usize], dense: bool) -> Result<()
         Ok(t.elapsed().as_secs_f64())
     };
     let dir = tempfile::tempdir()?;
-    println!("two-body tables, {} grid points, {} threads", grid.len(), rayon::current_num_threads());
-    println!("  pair solves at orders 18-20 (the table before the coaxial solver), dense and coaxial;");
-    println!("  corrections at orders {orders:?}, dense and coaxial; the table in use (order {EXACT_ORDER}, coaxial) cold and from a fresh disk cache");
-    println!("{:>16} {:>22} {:>10} {:>10} {:>8}", "model", "what", "dense [s]", "coax [s]", "ratio");
+    println!(
+        "two-body tables, {} grid points, {} threads",
+        grid.len(),
+        rayon::current_num_threads()
+    );
+    println!(
+        "  pair solves at orders 18-20 (the table before the coaxial solver), dense and coaxial;"
+    );
+    println!(
+        "  corrections at orders {orders:?}, dense and coaxial; the table in use (order {EXACT_ORDER}, coaxial) cold and from a fresh disk cache"
+    );
+    println!(
+        "{:>16} {:>22} {:>10} {:>10} {:>8}",
+        "model", "what", "dense [s]", "coax [s]", "ratio"
+    );
     for m in models {
-        let (g, y) = m.split_once(':').with_context(|| format!("model {m:?}: expected gamma:y"))?;
-        let (gamma, y) = (crate::parse::unit_interval(g).map_err(anyhow::Error::msg)?, crate::parse::non_negative_or_inf(y).map_err(anyhow::Error::msg)?);
+        let (g, y) = m
+            .split_once(':')
+            .with_context(|| format!("model {m:?}: expected gamma:y"))?;
+        let (gamma, y) = (
+            crate::parse::unit_interval(g).map_err(anyhow::Error::msg)?,
+            crate::parse::non_negative_or_inf(y).map_err(anyhow::Error::msg)?,
+        );
         let c = CoreShell::new(gamma, y)?.coefficients(EXACT_ORDER)?;
         let key = ModelKey::of(&c).to_string();
         let row = |what: &str, dense: Option<f64>, coax: f64| match dense {
-            Some(d) => println!("{key:>16} {what:>22} {d:>10.3} {coax:>10.4} {:>8.1}", d / coax),
+            Some(d) => println!(
+                "{key:>16} {what:>22} {d:>10.3} {coax:>10.4} {:>8.1}",
+                d / coax
+            ),
             None => println!("{key:>16} {what:>22} {:>10} {coax:>10.4} {:>8}", "-", "-"),
         };
         let (coax_t, coax_g) = table_solves(&c, coaxial_fn)?;
@@ -196,27 +325,46 @@ fn bench_two_body(models: &[String], orders: &[usize], dense: bool) -> Result<()
             for (a, b) in coax_g.iter().flatten().zip(dense_g.iter().flatten()) {
                 for i in 0..a.nrows() {
                     for j in 0..a.ncols() {
-                        let scale = (b[(i, i)].abs() * b[(j, j)].abs()).sqrt().max(b[(i, j)].abs());
+                        let scale = (b[(i, i)].abs() * b[(j, j)].abs())
+                            .sqrt()
+                            .max(b[(i, j)].abs());
                         worst = worst.max((a[(i, j)] - b[(i, j)]).abs() / scale);
                     }
                 }
             }
             row("pair solves 18-20", Some(dense_t), coax_t);
-            row("corrections", Some(corrections(&table, &c, dense_fn)?), corr_coax);
-            println!("{:>16} {:>22} largest difference coaxial - dense {worst:.1e} (relative to the diagonal)", "", "");
+            row(
+                "corrections",
+                Some(corrections(&table, &c, dense_fn)?),
+                corr_coax,
+            );
+            println!(
+                "{:>16} {:>22} largest difference coaxial - dense {worst:.1e} (relative to the diagonal)",
+                "", ""
+            );
         } else {
             row("pair solves 18-20", None, coax_t);
             row("corrections", None, corr_coax);
         }
-        row(&format!("table L={EXACT_ORDER}, cold"), None, table_t + corr_coax);
+        row(
+            &format!("table L={EXACT_ORDER}, cold"),
+            None,
+            table_t + corr_coax,
+        );
         pair_cache::store(dir.path(), &ModelKey::of(&c), &table)?;
         let t = Instant::now();
-        let loaded = pair_cache::load(dir.path(), &ModelKey::of(&c))?.context("the table just stored")?;
+        let loaded =
+            pair_cache::load(dir.path(), &ModelKey::of(&c))?.context("the table just stored")?;
         let warm = t.elapsed().as_secs_f64();
         let warm_corr = corrections(&loaded, &c, coaxial_fn)?;
         row("table, warm cache", None, warm + warm_corr);
-        println!("{key:>16} {:>22} read {warm:.4} s + corrections {warm_corr:.4} s", "");
+        println!(
+            "{key:>16} {:>22} read {warm:.4} s + corrections {warm_corr:.4} s",
+            ""
+        );
     }
-    println!("ratio = dense / coaxial; the order-1 correction is coaxial in both rows (it needs no strain problem); \"table\" rows include the corrections; warm = read back from disk (checked)");
+    println!(
+        "ratio = dense / coaxial; the order-1 correction is coaxial in both rows (it needs no strain problem); \"table\" rows include the corrections; warm = read back from disk (checked)"
+    );
     Ok(())
 }

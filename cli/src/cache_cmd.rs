@@ -37,23 +37,34 @@ pub fn run(args: CacheArgs) -> Result<()> {
     let dir = dir()?;
     match args.what {
         CacheKind::List => {
-            let entries = pair_cache::list(&dir).with_context(|| format!("reading {}", dir.display()))?;
+            let entries =
+                pair_cache::list(&dir).with_context(|| format!("reading {}", dir.display()))?;
             println!("two-body tables in {}: {}", dir.display(), entries.len());
             for e in entries {
-                let name = e.path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                let name = e
+                    .path
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
                 match e.model {
                     Ok(k) => println!("  {name}  {:.0} KiB  {k}", e.bytes as f64 / 1024.0),
-                    Err(err) => println!("  {name}  {:.0} KiB  NOT USABLE ({err}; rebuilt on next use)", e.bytes as f64 / 1024.0),
+                    Err(err) => println!(
+                        "  {name}  {:.0} KiB  NOT USABLE ({err}; rebuilt on next use)",
+                        e.bytes as f64 / 1024.0
+                    ),
                 }
             }
         }
         CacheKind::Clear => {
-            let n = pair_cache::clear(&dir).with_context(|| format!("clearing {}", dir.display()))?;
+            let n =
+                pair_cache::clear(&dir).with_context(|| format!("clearing {}", dir.display()))?;
             println!("removed {n} file(s) from {}", dir.display());
         }
         CacheKind::Build { gamma, y } => {
             if gamma == 0.0 && y == 0.0 {
-                bail!("gamma = 0 and y = 0 is a hydrodynamically invisible particle: it has no two-body table");
+                bail!(
+                    "gamma = 0 and y = 0 is a hydrodynamically invisible particle: it has no two-body table"
+                );
             }
             let coefficients = CoreShell::new(gamma, y)?.coefficients(2)?;
             let start = std::time::Instant::now();
@@ -63,7 +74,11 @@ pub fn run(args: CacheArgs) -> Result<()> {
                 Origin::Built => "built",
                 Origin::Disk | Origin::Memory => "already cached (valid)",
             };
-            println!("{key}: {what} in {:.2} s: {}", start.elapsed().as_secs_f64(), dir.join(key.file_name()).display());
+            println!(
+                "{key}: {what} in {:.2} s: {}",
+                start.elapsed().as_secs_f64(),
+                dir.join(key.file_name()).display()
+            );
         }
     }
     Ok(())

@@ -17,7 +17,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use csm_shared::service::{BatchView, ConfigObservables, JobRequest, JobStatus, JobView, LevelSpec, Partial};
+use csm_shared::service::{
+    BatchView, ConfigObservables, JobRequest, JobStatus, JobView, LevelSpec, Partial,
+};
 use csm_worker::Client;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -150,13 +152,22 @@ impl Lab {
 
     fn log(&self, name: &str) -> Result<std::fs::File> {
         let path = self.dir.join(name);
-        std::fs::OpenOptions::new().create(true).append(true).open(&path).with_context(|| format!("opening {}", path.display()))
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .with_context(|| format!("opening {}", path.display()))
     }
 
     /// `csm serve` on the lab's port; returns once `/healthz` answers.
     fn serve(&self, db: &Path) -> Result<Proc> {
         let child = Command::new(&self.exe)
-            .args(["serve", "--listen", &format!("127.0.0.1:{}", self.port), "--db"])
+            .args([
+                "serve",
+                "--listen",
+                &format!("127.0.0.1:{}", self.port),
+                "--db",
+            ])
             .arg(db)
             .args(["--lease-seconds", &self.lease_seconds.to_string()])
             .env("RUST_LOG", "warn")
@@ -169,7 +180,11 @@ impl Lab {
         let start = Instant::now();
         while client.raw("GET", "/healthz", None).is_err() {
             if server.exited() || start.elapsed() > Duration::from_secs(30) {
-                bail!("the server did not come up on port {} (see {})", self.port, self.dir.join("server.log").display());
+                bail!(
+                    "the server did not come up on port {} (see {})",
+                    self.port,
+                    self.dir.join("server.log").display()
+                );
             }
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -192,7 +207,9 @@ impl Lab {
 }
 
 fn free_port() -> Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
 }
 
 fn batches(client: &Client, id: i64) -> Result<Vec<BatchView>> {
@@ -202,7 +219,9 @@ fn batches(client: &Client, id: i64) -> Result<Vec<BatchView>> {
 
 /// The per-configuration rows of level 0, read from the store file (its server stopped).
 fn rows(db: &Path, id: i64) -> Result<Vec<ConfigObservables>> {
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
     rt.block_on(async {
         let store = csm_server::Store::open(db).await?;
         let rows = store.config_results(id, 0).await?;
@@ -212,11 +231,20 @@ fn rows(db: &Path, id: i64) -> Result<Vec<ConfigObservables>> {
 }
 
 fn rel(a: f64, b: f64) -> f64 {
-    if a == b { 0.0 } else { (a - b).abs() / a.abs().max(b.abs()).max(1e-300) }
+    if a == b {
+        0.0
+    } else {
+        (a - b).abs() / a.abs().max(b.abs()).max(1e-300)
+    }
 }
 
 /// Polls until the job is terminal (a server that is down is waited for).
-fn wait_terminal(client: &Client, id: i64, timeout: Duration, mut tick: impl FnMut() -> Result<()>) -> Result<JobView> {
+fn wait_terminal(
+    client: &Client,
+    id: i64,
+    timeout: Duration,
+    mut tick: impl FnMut() -> Result<()>,
+) -> Result<JobView> {
     let start = Instant::now();
     loop {
         if let Ok(job) = client.job(id)
@@ -233,7 +261,12 @@ fn wait_terminal(client: &Client, id: i64, timeout: Duration, mut tick: impl FnM
 }
 
 pub fn run(args: ChaosArgs) -> Result<()> {
-    let _ = tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into())).with_writer(std::io::stderr).try_init();
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),
+        )
+        .with_writer(std::io::stderr)
+        .try_init();
     let tmp;
     let dir = match &args.dir {
         Some(d) => {
@@ -249,51 +282,89 @@ pub fn run(args: ChaosArgs) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!("chaos: {} configurations in {} batches, {} workers", report.configs, report.batches, args.workers);
-        println!("  fault-free run {:.1} s; chaos run {:.1} s", report.reference_seconds, report.chaos_seconds);
+        println!(
+            "chaos: {} configurations in {} batches, {} workers",
+            report.configs, report.batches, args.workers
+        );
+        println!(
+            "  fault-free run {:.1} s; chaos run {:.1} s",
+            report.reference_seconds, report.chaos_seconds
+        );
         println!(
             "  faults: {} worker kills, {} server kills (SIGKILL); {} re-leases, {} expiries counted",
             report.worker_kills, report.server_kills, report.re_leases, report.expiries
         );
-        println!("  largest relative difference to the fault-free run: {:.3e}", report.max_relative_difference);
+        println!(
+            "  largest relative difference to the fault-free run: {:.3e}",
+            report.max_relative_difference
+        );
         if let Some(p) = &report.poison {
             println!(
                 "  poisoned batch {}: {} after {} attempts ({} failures, {} worker crashes); job {}; {}/{} other batches done",
-                p.batch_id, p.status, p.attempts, p.failures, p.worker_crashes, p.job_status, p.other_batches_done, p.other_batches
+                p.batch_id,
+                p.status,
+                p.attempts,
+                p.failures,
+                p.worker_crashes,
+                p.job_status,
+                p.other_batches_done,
+                p.other_batches
             );
         }
     }
     if !report.violations.is_empty() {
-        bail!("the chaos run found {} problem(s):\n  {}", report.violations.len(), report.violations.join("\n  "));
+        bail!(
+            "the chaos run found {} problem(s):\n  {}",
+            report.violations.len(),
+            report.violations.join("\n  ")
+        );
     }
     if !args.json {
-        println!("  every configuration counted exactly once; results identical to the fault-free run");
+        println!(
+            "  every configuration counted exactly once; results identical to the fault-free run"
+        );
     }
     Ok(())
 }
 
 fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
     let exe = std::env::current_exe().context("locating this executable")?;
-    let lab = Lab { exe, dir: dir.to_path_buf(), port: free_port()?, lease_seconds: args.lease_seconds };
+    let lab = Lab {
+        exe,
+        dir: dir.to_path_buf(),
+        port: free_port()?,
+        lease_seconds: args.lease_seconds,
+    };
     let request = JobRequest {
         gamma: 0.9,
         y: 10.0,
         phi: args.phi,
         target: None,
-        plan: Some(vec![LevelSpec { n: args.n, order: args.order, configs: args.configs, two_body: false, reference_order: None }]),
+        plan: Some(vec![LevelSpec {
+            n: args.n,
+            order: args.order,
+            configs: args.configs,
+            two_body: false,
+            reference_order: None,
+        }]),
         seed: Some(args.seed),
         batch_size: Some(args.batch_size),
     };
     let timeout = Duration::from_secs(args.timeout);
     let client = Client::new(&lab.url(), None);
-    let mut report = ChaosReport { configs: args.configs, ..ChaosReport::default() };
+    let mut report = ChaosReport {
+        configs: args.configs,
+        ..ChaosReport::default()
+    };
 
     // 1. The fault-free run.
     let reference_db = dir.join("reference.sqlite");
     let start = Instant::now();
     let (reference, reference_id) = {
         let _server = lab.serve(&reference_db)?;
-        let _workers: Vec<Proc> = (0..args.workers).map(|_| lab.work(0, None)).collect::<Result<_>>()?;
+        let _workers: Vec<Proc> = (0..args.workers)
+            .map(|_| lab.work(0, None))
+            .collect::<Result<_>>()?;
         let id = client.submit(&request)?.id;
         (wait_terminal(&client, id, timeout, || Ok(()))?, id)
     };
@@ -309,9 +380,14 @@ fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
     let start = Instant::now();
     let (job, id, batch_list) = {
         let mut server = lab.serve(&chaos_db)?;
-        let mut workers: Vec<Proc> = (0..args.workers).map(|_| lab.work(args.delay_ms, None)).collect::<Result<_>>()?;
+        let mut workers: Vec<Proc> = (0..args.workers)
+            .map(|_| lab.work(args.delay_ms, None))
+            .collect::<Result<_>>()?;
         let id = client.submit(&request)?.id;
-        let mut next_fault = Instant::now() + Duration::from_millis(rng.random_range(args.fault_every_ms / 2..=args.fault_every_ms * 3 / 2));
+        let mut next_fault = Instant::now()
+            + Duration::from_millis(
+                rng.random_range(args.fault_every_ms / 2..=args.fault_every_ms * 3 / 2),
+            );
         let (mut worker_kills, mut server_kills) = (0u32, 0u32);
         let job = wait_terminal(&client, id, timeout, || {
             if worker_kills + server_kills >= args.faults || Instant::now() < next_fault {
@@ -327,16 +403,29 @@ fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
                 // Down for up to a quarter of a lease: the workers' heartbeats resume before
                 // their leases run out (a longer outage expires every lease at once, which the
                 // restart test of cli/tests/service.rs covers).
-                std::thread::sleep(Duration::from_millis(rng.random_range(0..=args.lease_seconds * 250)));
+                std::thread::sleep(Duration::from_millis(
+                    rng.random_range(0..=args.lease_seconds * 250),
+                ));
                 server = lab.serve(&chaos_db)?;
             } else {
                 // Spare the worker holding a batch that has already lost two leases: a third
                 // strike is, by design, the poisoned-batch rule (a batch whose worker dies three
                 // times fails its job; tested on its own below), not a fault to survive.
-                let Ok(list) = batches(&client, id) else { return Ok(()) };
-                let at_risk: Vec<String> = list.iter().filter(|b| b.status == "leased" && b.failures >= 2).filter_map(|b| b.worker.clone()).collect();
-                let candidates: Vec<usize> =
-                    (0..workers.len()).filter(|&k| !at_risk.iter().any(|w| w.contains(&format!(":{}/", workers[k].0.id())))).collect();
+                let Ok(list) = batches(&client, id) else {
+                    return Ok(());
+                };
+                let at_risk: Vec<String> = list
+                    .iter()
+                    .filter(|b| b.status == "leased" && b.failures >= 2)
+                    .filter_map(|b| b.worker.clone())
+                    .collect();
+                let candidates: Vec<usize> = (0..workers.len())
+                    .filter(|&k| {
+                        !at_risk
+                            .iter()
+                            .any(|w| w.contains(&format!(":{}/", workers[k].0.id())))
+                    })
+                    .collect();
                 if candidates.is_empty() {
                     return Ok(());
                 }
@@ -345,7 +434,10 @@ fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
                 worker_kills += 1;
                 workers[k] = lab.work(args.delay_ms, None)?;
             }
-            next_fault = Instant::now() + Duration::from_millis(rng.random_range(args.fault_every_ms / 2..=args.fault_every_ms * 3 / 2));
+            next_fault = Instant::now()
+                + Duration::from_millis(
+                    rng.random_range(args.fault_every_ms / 2..=args.fault_every_ms * 3 / 2),
+                );
             Ok(())
         })?;
         report.worker_kills = worker_kills;
@@ -357,10 +449,21 @@ fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
     };
     report.chaos_seconds = start.elapsed().as_secs_f64();
     report.batches = batch_list.len();
-    report.re_leases = batch_list.iter().map(|b| b.attempts as u64).sum::<u64>().saturating_sub(batch_list.len() as u64);
+    report.re_leases = batch_list
+        .iter()
+        .map(|b| b.attempts as u64)
+        .sum::<u64>()
+        .saturating_sub(batch_list.len() as u64);
     report.expiries = batch_list.iter().map(|b| b.failures as u64).sum();
     let chaos_rows = rows(&chaos_db, id)?;
-    compare(&reference, &reference_rows, &job, &chaos_rows, &batch_list, &mut report);
+    compare(
+        &reference,
+        &reference_rows,
+        &job,
+        &chaos_rows,
+        &batch_list,
+        &mut report,
+    );
 
     // 3. A poisoned batch.
     if !args.no_poison {
@@ -370,45 +473,84 @@ fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
 }
 
 /// The chaos run against the fault-free one: same values, each configuration merged once.
-fn compare(reference: &JobView, reference_rows: &[ConfigObservables], job: &JobView, rows: &[ConfigObservables], batch_list: &[BatchView], report: &mut ChaosReport) {
+fn compare(
+    reference: &JobView,
+    reference_rows: &[ConfigObservables],
+    job: &JobView,
+    rows: &[ConfigObservables],
+    batch_list: &[BatchView],
+    report: &mut ChaosReport,
+) {
     let v = &mut report.violations;
     let mut worst = 0.0f64;
     if job.status != JobStatus::Succeeded {
-        v.push(format!("the chaos job is {} ({:?})", job.status.as_str(), job.error));
+        v.push(format!(
+            "the chaos job is {} ({:?})",
+            job.status.as_str(),
+            job.error
+        ));
         return;
     }
     let m = job.spec.plan[0].configs as usize;
     if rows.len() != m || rows.iter().enumerate().any(|(i, c)| c.index != i as u64) {
-        v.push(format!("stored configurations are not exactly 0..{m} ({} rows)", rows.len()));
+        v.push(format!(
+            "stored configurations are not exactly 0..{m} ({} rows)",
+            rows.len()
+        ));
     }
     if reference_rows.len() != rows.len() {
-        v.push(format!("{} configurations in the chaos run, {} in the fault-free run", rows.len(), reference_rows.len()));
+        v.push(format!(
+            "{} configurations in the chaos run, {} in the fault-free run",
+            rows.len(),
+            reference_rows.len()
+        ));
     }
     for (a, b) in reference_rows.iter().zip(rows) {
-        for (name, x, y) in [("dt", a.dt, b.dt), ("dr", a.dr, b.dr), ("k", a.k, b.k), ("eta", a.eta.unwrap_or(0.0), b.eta.unwrap_or(0.0))] {
+        for (name, x, y) in [
+            ("dt", a.dt, b.dt),
+            ("dr", a.dr, b.dr),
+            ("k", a.k, b.k),
+            ("eta", a.eta.unwrap_or(0.0), b.eta.unwrap_or(0.0)),
+        ] {
             let d = rel(x, y);
             worst = worst.max(d);
             if d > 1e-12 {
-                v.push(format!("configuration {}: {name} {y} vs {x} fault-free", b.index));
+                v.push(format!(
+                    "configuration {}: {name} {y} vs {x} fault-free",
+                    b.index
+                ));
             }
         }
     }
     let (lr, lc) = (&reference.result.levels[0], &job.result.levels[0]);
     let direct = Partial::of(rows);
-    for (name, r, c, d) in [("dt", lr.dt, lc.dt, direct.dt), ("dr", lr.dr, lc.dr, direct.dr), ("k", lr.k, lc.k, direct.k), ("eta", lr.eta, lc.eta, direct.eta.unwrap_or_default())] {
+    for (name, r, c, d) in [
+        ("dt", lr.dt, lc.dt, direct.dt),
+        ("dr", lr.dr, lc.dr, direct.dr),
+        ("k", lr.k, lc.k, direct.k),
+        ("eta", lr.eta, lc.eta, direct.eta.unwrap_or_default()),
+    ] {
         let (Some(r), Some(c)) = (r, c) else {
             v.push(format!("{name}: missing summary"));
             continue;
         };
         // Counted once: the merged count and mean are those of the stored rows.
         if c.count != m as u64 || d.count != m as u64 || rel(c.mean, d.mean) > 1e-12 {
-            v.push(format!("{name}: merged count {} / mean {} but {} stored rows with mean {}", c.count, c.mean, d.count, d.mean));
+            v.push(format!(
+                "{name}: merged count {} / mean {} but {} stored rows with mean {}",
+                c.count, c.mean, d.count, d.mean
+            ));
         }
-        for (what, x, y) in [("mean", r.mean, c.mean), ("stderr", r.stderr.unwrap_or(0.0), c.stderr.unwrap_or(0.0))] {
+        for (what, x, y) in [
+            ("mean", r.mean, c.mean),
+            ("stderr", r.stderr.unwrap_or(0.0), c.stderr.unwrap_or(0.0)),
+        ] {
             let d = rel(x, y);
             worst = worst.max(d);
             if d > 1e-12 {
-                v.push(format!("{name} {what}: {y} vs {x} fault-free (relative {d:.2e})"));
+                v.push(format!(
+                    "{name} {what}: {y} vs {x} fault-free (relative {d:.2e})"
+                ));
             }
         }
     }
@@ -428,7 +570,13 @@ fn poison(args: &ChaosArgs, lab: &Lab, violations: &mut Vec<String>) -> Result<P
         y: 10.0,
         phi: args.phi,
         target: None,
-        plan: Some(vec![LevelSpec { n: args.n, order: args.order, configs, two_body: false, reference_order: None }]),
+        plan: Some(vec![LevelSpec {
+            n: args.n,
+            order: args.order,
+            configs,
+            two_body: false,
+            reference_order: None,
+        }]),
         seed: Some(seed),
         batch_size: Some(batch_size),
     };
@@ -436,7 +584,9 @@ fn poison(args: &ChaosArgs, lab: &Lab, violations: &mut Vec<String>) -> Result<P
     let client = Client::new(&lab.url(), None);
     let _server = lab.serve(&db)?;
     let workers = args.workers.clamp(2, 4);
-    let mut pool: Vec<Proc> = (0..workers).map(|_| lab.work(0, Some((seed, poisoned)))).collect::<Result<_>>()?;
+    let mut pool: Vec<Proc> = (0..workers)
+        .map(|_| lab.work(0, Some((seed, poisoned))))
+        .collect::<Result<_>>()?;
     let start = Instant::now();
     let id = client.submit(&request)?.id;
     let mut crashes = 0u32;
@@ -451,7 +601,10 @@ fn poison(args: &ChaosArgs, lab: &Lab, violations: &mut Vec<String>) -> Result<P
         }
         if others_done.is_none()
             && let Ok(list) = batches(&client, id)
-            && list.iter().filter(|b| b.first_index != poisoned_first).all(|b| b.status == "done")
+            && list
+                .iter()
+                .filter(|b| b.first_index != poisoned_first)
+                .all(|b| b.status == "done")
         {
             others_done = Some(start.elapsed().as_secs_f64());
         }
@@ -460,7 +613,9 @@ fn poison(args: &ChaosArgs, lab: &Lab, violations: &mut Vec<String>) -> Result<P
     let failed_after = start.elapsed().as_secs_f64();
     let list = batches(&client, id)?;
     drop(pool);
-    let Some(bad) = list.iter().find(|b| b.first_index == poisoned_first) else { bail!("the poisoned batch is missing") };
+    let Some(bad) = list.iter().find(|b| b.first_index == poisoned_first) else {
+        bail!("the poisoned batch is missing")
+    };
     let others: Vec<&BatchView> = list.iter().filter(|b| b.id != bad.id).collect();
     let r = PoisonReport {
         batch_id: bad.id,
@@ -476,19 +631,39 @@ fn poison(args: &ChaosArgs, lab: &Lab, violations: &mut Vec<String>) -> Result<P
         failed_after_seconds: failed_after,
     };
     if (r.status.as_str(), r.attempts, r.failures) != ("failed", 3, 3) {
-        violations.push(format!("the poisoned batch ended {} after {} attempts and {} failures (want failed, 3, 3)", r.status, r.attempts, r.failures));
+        violations.push(format!(
+            "the poisoned batch ended {} after {} attempts and {} failures (want failed, 3, 3)",
+            r.status, r.attempts, r.failures
+        ));
     }
-    if job.status != JobStatus::Failed || !job.error.as_deref().is_some_and(|e| e.contains(&format!("batch {}", bad.id))) {
-        violations.push(format!("the poisoned job is {} with error {:?}", r.job_status, r.job_error));
+    if job.status != JobStatus::Failed
+        || !job
+            .error
+            .as_deref()
+            .is_some_and(|e| e.contains(&format!("batch {}", bad.id)))
+    {
+        violations.push(format!(
+            "the poisoned job is {} with error {:?}",
+            r.job_status, r.job_error
+        ));
     }
     if r.other_batches_done != r.other_batches {
-        violations.push(format!("only {} of the {} other batches were done: they stalled behind the poisoned one", r.other_batches_done, r.other_batches));
+        violations.push(format!(
+            "only {} of the {} other batches were done: they stalled behind the poisoned one",
+            r.other_batches_done, r.other_batches
+        ));
     }
     if job.progress.done != (configs - batch_size) as u64 {
-        violations.push(format!("{} configurations merged, {} expected (all but the poisoned batch)", job.progress.done, configs - batch_size));
+        violations.push(format!(
+            "{} configurations merged, {} expected (all but the poisoned batch)",
+            job.progress.done,
+            configs - batch_size
+        ));
     }
     if crashes < 3 {
-        violations.push(format!("only {crashes} worker crashes were seen for 3 attempts"));
+        violations.push(format!(
+            "only {crashes} worker crashes were seen for 3 attempts"
+        ));
     }
     Ok(r)
 }

@@ -5,9 +5,9 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use csm_configs::structure::{extrapolate_s0, PairCorrelation, StructureFactor};
+use csm_configs::structure::{PairCorrelation, StructureFactor, extrapolate_s0};
 use csm_configs::theory::{contact_carnahan_starling, s0_carnahan_starling, z_carnahan_starling};
-use csm_configs::{check_request, generate, read_config, write_config, Config};
+use csm_configs::{Config, check_request, generate, read_config, write_config};
 
 /// Arguments of `csm configs`.
 #[derive(Args)]
@@ -58,8 +58,12 @@ pub fn run_configs(args: ConfigsArgs) -> anyhow::Result<()> {
     for w in &warnings {
         eprintln!("warning: {w}");
     }
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating output directory {}", args.out.display()))?;
-    let last = args.first.checked_add(args.count).context("--first + --count overflows")?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating output directory {}", args.out.display()))?;
+    let last = args
+        .first
+        .checked_add(args.count)
+        .context("--first + --count overflows")?;
     let start = Instant::now();
     let (mut acceptance, mut compression) = (0.0, 0u64);
     let mut report = None;
@@ -76,13 +80,28 @@ pub fn run_configs(args: ConfigsArgs) -> anyhow::Result<()> {
         let c = args.count as f64;
         println!(
             "wrote {} configurations (N = {}, phi = {}, seed = {}, indices {}..{}) to {}",
-            args.count, args.n, args.phi, args.seed, args.first, last, args.out.display()
+            args.count,
+            args.n,
+            args.phi,
+            args.seed,
+            args.first,
+            last,
+            args.out.display()
         );
         println!(
             "sweeps per configuration: compression {:.0} (mean), tuning {}, equilibration {} (= 30 x tau {:.1} sweeps)",
-            compression as f64 / c, r.tuning_sweeps, r.equilibration_sweeps, r.tau_sweeps
+            compression as f64 / c,
+            r.tuning_sweeps,
+            r.equilibration_sweeps,
+            r.tau_sweeps
         );
-        println!("step {:.4} b, acceptance {:.3} (mean); {:.3} s total, {:.3} s per configuration", r.step, acceptance / c, secs, secs / c);
+        println!(
+            "step {:.4} b, acceptance {:.3} (mean); {:.3} s total, {:.3} s per configuration",
+            r.step,
+            acceptance / c,
+            secs,
+            secs / c
+        );
     } else {
         println!("--count 0: nothing written");
     }
@@ -91,20 +110,37 @@ pub fn run_configs(args: ConfigsArgs) -> anyhow::Result<()> {
 
 /// Reads configuration files and prints g(r), its contact value and S(k).
 pub fn run_structure(args: StructureArgs) -> anyhow::Result<()> {
-    let configs: Vec<Config> = args.files.iter().map(|p| read_config(p)).collect::<Result<_, _>>()?;
+    let configs: Vec<Config> = args
+        .files
+        .iter()
+        .map(|p| read_config(p))
+        .collect::<Result<_, _>>()?;
     let l = configs[0].box_length;
-    if let Some((p, c)) = args.files.iter().zip(&configs).find(|(_, c)| c.box_length != l) {
+    if let Some((p, c)) = args
+        .files
+        .iter()
+        .zip(&configs)
+        .find(|(_, c)| c.box_length != l)
+    {
         anyhow::bail!(
             "{}: box edge {} differs from {} in {}; structure needs one box size",
-            p.display(), c.box_length, l, args.files[0].display()
+            p.display(),
+            c.box_length,
+            l,
+            args.files[0].display()
         );
     }
     if !(l > 0.0) {
-        anyhow::bail!("{}: unbounded fluid (L = 0); g(r) and S(k) need a periodic box", args.files[0].display());
+        anyhow::bail!(
+            "{}: unbounded fluid (L = 0); g(r) and S(k) need a periodic box",
+            args.files[0].display()
+        );
     }
     let r_max = args.r_max.unwrap_or(0.5 * l);
     let mut g = PairCorrelation::new(r_max, args.bin)?;
-    let k_max = args.k_max.unwrap_or_else(|| 10.0f64.min(2.0 * std::f64::consts::PI * 32.0 / l));
+    let k_max = args
+        .k_max
+        .unwrap_or_else(|| 10.0f64.min(2.0 * std::f64::consts::PI * 32.0 / l));
     let mut s = StructureFactor::new(l, k_max)?;
     for c in &configs {
         g.add(c)?;
@@ -128,23 +164,41 @@ pub fn run_structure(args: StructureArgs) -> anyhow::Result<()> {
         return emit(&(serde_json::to_string_pretty(&out)? + "\n"));
     }
     let mut out = String::new();
-    out.push_str(&format!("# {} files, N = {n}, L = {l}, phi = {phi:.6}\n", args.files.len()));
+    out.push_str(&format!(
+        "# {} files, N = {n}, L = {l}, phi = {phi:.6}\n",
+        args.files.len()
+    ));
     if let Some(c) = contact {
         out.push_str(&format!(
             "# contact g(2+) = {:.4} +- {:.4} (Carnahan-Starling {:.4}); Z = {:.4} (CS {:.4})\n",
-            c.g_contact, c.std_err, contact_carnahan_starling(phi), g.virial_pressure(&c), z_carnahan_starling(phi)
+            c.g_contact,
+            c.std_err,
+            contact_carnahan_starling(phi),
+            g.virial_pressure(&c),
+            z_carnahan_starling(phi)
         ));
     }
     if let Some((v, e)) = s0 {
-        out.push_str(&format!("# S(k->0) = {v:.4} +- {e:.4} (fit S0 + a k^2 for k <= 1/b; Carnahan-Starling {:.4})\n", s0_carnahan_starling(phi)));
+        out.push_str(&format!(
+            "# S(k->0) = {v:.4} +- {e:.4} (fit S0 + a k^2 for k <= 1/b; Carnahan-Starling {:.4})\n",
+            s0_carnahan_starling(phi)
+        ));
     }
     out.push_str("# g(r)\n# r_mid g pairs\n");
     for b in &bins {
-        out.push_str(&format!("{:.4} {:.5} {}\n", 0.5 * (b.r_lo + b.r_hi), b.g, b.pairs));
+        out.push_str(&format!(
+            "{:.4} {:.5} {}\n",
+            0.5 * (b.r_lo + b.r_hi),
+            b.g,
+            b.pairs
+        ));
     }
     out.push_str("\n# S(k), shells of lattice wavevectors\n# k S std_err vectors\n");
     for x in &shells {
-        out.push_str(&format!("{:.5} {:.5} {:.5} {}\n", x.k, x.s, x.std_err, x.vectors));
+        out.push_str(&format!(
+            "{:.5} {:.5} {:.5} {}\n",
+            x.k, x.s, x.std_err, x.vectors
+        ));
     }
     emit(&out)
 }

@@ -53,19 +53,43 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
 }
 
 /// Draws `series` into an SVG file.
-pub fn chart(path: &Path, title: &str, x_label: &str, y_label: &str, axes: Axes, series: &[Series]) -> Result<()> {
+pub fn chart(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    axes: Axes,
+    series: &[Series],
+) -> Result<()> {
     let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
     let log = matches!(axes, Axes::LogLog);
-    let xs = range(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)), log);
-    let ys = range(series.iter().flat_map(|s| s.points.iter().flat_map(|p| [p.1 - p.2, p.1 + p.2])), log);
+    let xs = range(
+        series.iter().flat_map(|s| s.points.iter().map(|p| p.0)),
+        log,
+    );
+    let ys = range(
+        series
+            .iter()
+            .flat_map(|s| s.points.iter().flat_map(|p| [p.1 - p.2, p.1 + p.2])),
+        log,
+    );
     let root = SVGBackend::new(path, (760, 540)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let mut builder = ChartBuilder::on(&root);
-    builder.caption(title, ("sans-serif", 18)).margin(12).x_label_area_size(42).y_label_area_size(64);
+    builder
+        .caption(title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(64);
     macro_rules! draw {
         ($chart:expr) => {{
             let mut chart = $chart;
-            chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw().map_err(|e| err(&e))?;
+            chart
+                .configure_mesh()
+                .x_desc(x_label)
+                .y_desc(y_label)
+                .draw()
+                .map_err(|e| err(&e))?;
             for s in series {
                 let colour = PALETTE[s.colour % PALETTE.len()];
                 let pts: Vec<(f64, f64)> = s.points.iter().map(|p| (p.0, p.1)).collect();
@@ -74,26 +98,51 @@ pub fn chart(path: &Path, title: &str, x_label: &str, y_label: &str, axes: Axes,
                         .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)))
                         .map_err(|e| err(&e))?
                         .label(s.name.clone())
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2)));
-                    chart.draw_series(pts.iter().map(|&(x, y)| Circle::new((x, y), 4, colour.filled()))).map_err(|e| err(&e))?;
+                        .legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+                        });
                     chart
-                        .draw_series(s.points.iter().filter(|p| p.2 > 0.0).map(|&(x, y, e)| PathElement::new(vec![(x, y - e), (x, y + e)], colour.stroke_width(1))))
+                        .draw_series(
+                            pts.iter()
+                                .map(|&(x, y)| Circle::new((x, y), 4, colour.filled())),
+                        )
+                        .map_err(|e| err(&e))?;
+                    chart
+                        .draw_series(s.points.iter().filter(|p| p.2 > 0.0).map(|&(x, y, e)| {
+                            PathElement::new(vec![(x, y - e), (x, y + e)], colour.stroke_width(1))
+                        }))
                         .map_err(|e| err(&e))?;
                 } else {
                     chart
-                        .draw_series(pts.iter().map(|&(x, y)| Cross::new((x, y), 5, colour.stroke_width(1))))
+                        .draw_series(
+                            pts.iter()
+                                .map(|&(x, y)| Cross::new((x, y), 5, colour.stroke_width(1))),
+                        )
                         .map_err(|e| err(&e))?
                         .label(s.name.clone())
                         .legend(move |(x, y)| Cross::new((x + 9, y), 5, colour.stroke_width(1)));
                 }
             }
-            chart.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK).draw().map_err(|e| err(&e))?;
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| err(&e))?;
         }};
     }
     if log {
-        draw!(builder.build_cartesian_2d((xs.0..xs.1).log_scale(), (ys.0..ys.1).log_scale()).map_err(|e| err(&e))?);
+        draw!(
+            builder
+                .build_cartesian_2d((xs.0..xs.1).log_scale(), (ys.0..ys.1).log_scale())
+                .map_err(|e| err(&e))?
+        );
     } else {
-        draw!(builder.build_cartesian_2d(xs.0..xs.1, ys.0..ys.1).map_err(|e| err(&e))?);
+        draw!(
+            builder
+                .build_cartesian_2d(xs.0..xs.1, ys.0..ys.1)
+                .map_err(|e| err(&e))?
+        );
     }
     root.present().map_err(|e| err(&e))?;
     Ok(())

@@ -75,13 +75,19 @@ fn operations(doc: &Value) -> Vec<Op> {
     let mut ops = Vec::new();
     for (path, item) in doc["paths"].as_object().into_iter().flatten() {
         for (method, op) in item.as_object().into_iter().flatten() {
-            let security = op["security"].as_array().and_then(|s| s.first()).and_then(|s| s.as_object()).and_then(|s| s.keys().next().cloned());
+            let security = op["security"]
+                .as_array()
+                .and_then(|s| s.first())
+                .and_then(|s| s.as_object())
+                .and_then(|s| s.keys().next().cloned());
             ops.push(Op {
                 id: op["operationId"].as_str().unwrap_or(path).to_string(),
                 method: method.to_uppercase(),
                 path: path.clone(),
                 params: op["parameters"].as_array().cloned().unwrap_or_default(),
-                body: op["requestBody"]["content"]["application/json"]["schema"].as_object().map(|_| op["requestBody"]["content"]["application/json"]["schema"].clone()),
+                body: op["requestBody"]["content"]["application/json"]["schema"]
+                    .as_object()
+                    .map(|_| op["requestBody"]["content"]["application/json"]["schema"].clone()),
                 responses: op["responses"].as_object().cloned().unwrap_or_default(),
                 security,
             });
@@ -98,22 +104,39 @@ struct Gen<'a> {
 
 impl Gen<'_> {
     fn resolve<'s>(&'s self, schema: &'s Value) -> &'s Value {
-        match schema["$ref"].as_str().and_then(|r| r.strip_prefix("#/components/schemas/")) {
+        match schema["$ref"]
+            .as_str()
+            .and_then(|r| r.strip_prefix("#/components/schemas/"))
+        {
             Some(name) => &self.doc["components"]["schemas"][name],
             None => schema,
         }
     }
 
     fn string(&mut self, min: usize, max: usize) -> String {
-        let len = if self.rng.random_bool(0.5) { self.rng.random_range(min..=min.max(max.min(12))) } else { self.rng.random_range(min..=max.min(300)) };
+        let len = if self.rng.random_bool(0.5) {
+            self.rng.random_range(min..=min.max(max.min(12)))
+        } else {
+            self.rng.random_range(min..=max.min(300))
+        };
         const ODD: [char; 8] = ['\'', '"', '\\', '%', '\u{0}', 'é', '😀', ';'];
-        (0..len).map(|_| if self.rng.random_bool(0.1) { ODD[self.rng.random_range(0..ODD.len())] } else { self.rng.random_range('a'..='z') }).collect()
+        (0..len)
+            .map(|_| {
+                if self.rng.random_bool(0.1) {
+                    ODD[self.rng.random_range(0..ODD.len())]
+                } else {
+                    self.rng.random_range('a'..='z')
+                }
+            })
+            .collect()
     }
 
     fn integer(&mut self, s: &Value) -> Value {
         let min = s["minimum"].as_i64().unwrap_or(-1000);
         let max_u = s["maximum"].as_u64();
-        let max = s["maximum"].as_i64().unwrap_or(if max_u.is_some() { i64::MAX } else { 1000 });
+        let max = s["maximum"]
+            .as_i64()
+            .unwrap_or(if max_u.is_some() { i64::MAX } else { 1000 });
         match self.rng.random_range(0..6) {
             0 => json!(min),
             1 => max_u.map_or(json!(max), |m| json!(m)),
@@ -132,7 +155,11 @@ impl Gen<'_> {
             1 => max,
             _ => self.rng.random_range(min..=max),
         };
-        let v = if exclusive == Some(v) { (v + max) / 2.0 } else { v };
+        let v = if exclusive == Some(v) {
+            (v + max) / 2.0
+        } else {
+            v
+        };
         json!(v)
     }
 
@@ -161,12 +188,25 @@ impl Gen<'_> {
             }
             "array" => {
                 let min = s["minItems"].as_u64().unwrap_or(0) as usize;
-                let max = (s["maxItems"].as_u64().unwrap_or(4) as usize).min(if depth > 2 { min.max(1) } else { 6 });
-                let n = if self.rng.random_bool(0.6) { min.max(1).min(max) } else { self.rng.random_range(min..=max.max(min)) };
+                let max = (s["maxItems"].as_u64().unwrap_or(4) as usize).min(if depth > 2 {
+                    min.max(1)
+                } else {
+                    6
+                });
+                let n = if self.rng.random_bool(0.6) {
+                    min.max(1).min(max)
+                } else {
+                    self.rng.random_range(min..=max.max(min))
+                };
                 Value::Array((0..n).map(|_| self.valid(&s["items"], depth + 1)).collect())
             }
             _ => {
-                let required: Vec<&str> = s["required"].as_array().into_iter().flatten().filter_map(|v| v.as_str()).collect();
+                let required: Vec<&str> = s["required"]
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                    .filter_map(|v| v.as_str())
+                    .collect();
                 let mut out = Map::new();
                 for (k, sub) in s["properties"].as_object().into_iter().flatten() {
                     if required.contains(&k.as_str()) || self.rng.random_bool(0.5) {
@@ -181,18 +221,32 @@ impl Gen<'_> {
     /// A value of the wrong type for `schema`.
     fn wrong_type(&mut self, schema: &Value) -> Value {
         let s = self.resolve(schema);
-        let t = s["type"].as_str().unwrap_or(if s.get("oneOf").is_some() { "number" } else { "object" }).to_string();
-        let choices: Vec<Value> = [json!("text"), json!(1.5), json!(true), json!([1, 2]), json!({ "a": 1 }), json!(-7)]
-            .into_iter()
-            .filter(|v| match t.as_str() {
-                "integer" => !v.is_i64(),
-                "number" => !v.is_number(),
-                "string" => !v.is_string(),
-                "boolean" => !v.is_boolean(),
-                "array" => !v.is_array(),
-                _ => !v.is_object(),
+        let t = s["type"]
+            .as_str()
+            .unwrap_or(if s.get("oneOf").is_some() {
+                "number"
+            } else {
+                "object"
             })
-            .collect();
+            .to_string();
+        let choices: Vec<Value> = [
+            json!("text"),
+            json!(1.5),
+            json!(true),
+            json!([1, 2]),
+            json!({ "a": 1 }),
+            json!(-7),
+        ]
+        .into_iter()
+        .filter(|v| match t.as_str() {
+            "integer" => !v.is_i64(),
+            "number" => !v.is_number(),
+            "string" => !v.is_string(),
+            "boolean" => !v.is_boolean(),
+            "array" => !v.is_array(),
+            _ => !v.is_object(),
+        })
+        .collect();
         choices[self.rng.random_range(0..choices.len())].clone()
     }
 
@@ -201,13 +255,25 @@ impl Gen<'_> {
         let s = self.resolve(schema);
         let mut options = Vec::new();
         if let Some(m) = s["minimum"].as_f64() {
-            options.push(if s["type"] == "integer" { json!(m as i64 - 1) } else { json!(m - 1e-9 - m.abs() * 1e-9) });
+            options.push(if s["type"] == "integer" {
+                json!(m as i64 - 1)
+            } else {
+                json!(m - 1e-9 - m.abs() * 1e-9)
+            });
         }
         if let Some(m) = s["exclusiveMinimum"].as_f64() {
             options.push(json!(m));
         }
         if let Some(m) = s["maximum"].as_f64() {
-            options.push(if s["maximum"].is_u64() && s["maximum"].as_u64() == Some(u64::MAX) { Value::from(u64::MAX) } else if s["type"] == "integer" { json!(m as i64 + 1) } else { json!(m * (1.0 + 1e-9) + 1e-9) });
+            options.push(
+                if s["maximum"].is_u64() && s["maximum"].as_u64() == Some(u64::MAX) {
+                    Value::from(u64::MAX)
+                } else if s["type"] == "integer" {
+                    json!(m as i64 + 1)
+                } else {
+                    json!(m * (1.0 + 1e-9) + 1e-9)
+                },
+            );
         }
         if let Some(m) = s["maxLength"].as_u64() {
             options.push(json!("x".repeat(m as usize + 1)));
@@ -224,15 +290,26 @@ impl Gen<'_> {
 /// Whether `value` matches `schema` (types, required and closed properties, items, enums);
 /// the first mismatch found.
 fn check(doc: &Value, schema: &Value, value: &Value, at: &str) -> Result<(), String> {
-    let s = match schema["$ref"].as_str().and_then(|r| r.strip_prefix("#/components/schemas/")) {
+    let s = match schema["$ref"]
+        .as_str()
+        .and_then(|r| r.strip_prefix("#/components/schemas/"))
+    {
         Some(name) => &doc["components"]["schemas"][name],
         None => schema,
     };
     if let Some(c) = s.get("const") {
-        return if c == value { Ok(()) } else { Err(format!("{at}: {value} is not {c}")) };
+        return if c == value {
+            Ok(())
+        } else {
+            Err(format!("{at}: {value} is not {c}"))
+        };
     }
     if let Some(alts) = s["oneOf"].as_array() {
-        return if alts.iter().any(|a| check(doc, a, value, at).is_ok()) { Ok(()) } else { Err(format!("{at}: {value} matches no alternative")) };
+        return if alts.iter().any(|a| check(doc, a, value, at).is_ok()) {
+            Ok(())
+        } else {
+            Err(format!("{at}: {value} matches no alternative"))
+        };
     }
     if let Some(e) = s["enum"].as_array()
         && !e.contains(value)
@@ -253,8 +330,15 @@ fn check(doc: &Value, schema: &Value, value: &Value, at: &str) -> Result<(), Str
             value.is_array()
         }
         Some(_) => {
-            let Some(obj) = value.as_object() else { return Err(format!("{at}: {value} is not an object")) };
-            for r in s["required"].as_array().into_iter().flatten().filter_map(|r| r.as_str()) {
+            let Some(obj) = value.as_object() else {
+                return Err(format!("{at}: {value} is not an object"));
+            };
+            for r in s["required"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter_map(|r| r.as_str())
+            {
                 if !obj.contains_key(r) {
                     return Err(format!("{at}: required {r} missing"));
                 }
@@ -262,14 +346,20 @@ fn check(doc: &Value, schema: &Value, value: &Value, at: &str) -> Result<(), Str
             for (k, v) in obj {
                 match s["properties"].get(k) {
                     Some(sub) => check(doc, sub, v, &format!("{at}.{k}"))?,
-                    None if s["additionalProperties"] == false => return Err(format!("{at}: undocumented property {k}")),
+                    None if s["additionalProperties"] == false => {
+                        return Err(format!("{at}: undocumented property {k}"));
+                    }
                     None => {}
                 }
             }
             true
         }
     };
-    if ok { Ok(()) } else { Err(format!("{at}: {value} is not of type {}", s["type"])) }
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("{at}: {value} is not of type {}", s["type"]))
+    }
 }
 
 struct Fuzzer<'a> {
@@ -301,15 +391,32 @@ impl Fuzzer<'_> {
             Some("workerToken") => 1,
             _ => 2,
         };
-        let who = if op.security.is_some() && !valid && rng.random_bool(0.15) { if rng.random_bool(0.5) { 2 } else { 3 } } else { own };
+        let who = if op.security.is_some() && !valid && rng.random_bool(0.15) {
+            if rng.random_bool(0.5) { 2 } else { 3 }
+        } else {
+            own
+        };
         let bad_token = who != own;
         // The path.
         let mut path = op.path.clone();
         if path.contains("{id}") {
-            let known: Vec<i64> = if path.starts_with("/v1/batches") { self.leases.iter().map(|l| l.batch_id).collect() } else { self.jobs.clone() };
+            let known: Vec<i64> = if path.starts_with("/v1/batches") {
+                self.leases.iter().map(|l| l.batch_id).collect()
+            } else {
+                self.jobs.clone()
+            };
             let id = if !valid && rng.random_bool(0.3) {
                 invalid_reason = Some("a malformed id".into());
-                ["abc", "0", "-1", "99999999999999999999", "1.5", "%20", "1%27%20OR%201=1"][rng.random_range(0..7)].to_string()
+                [
+                    "abc",
+                    "0",
+                    "-1",
+                    "99999999999999999999",
+                    "1.5",
+                    "%20",
+                    "1%27%20OR%201=1",
+                ][rng.random_range(0..7)]
+                .to_string()
             } else if !known.is_empty() && rng.random_bool(0.8) {
                 known[rng.random_range(0..known.len())].to_string()
             } else {
@@ -330,10 +437,20 @@ impl Fuzzer<'_> {
                 query.push(format!("{name}={}", encode(&text)));
             }
         }
-        if !valid && !op.params.iter().all(|p| p["in"] != "query") && self.schema.rng.random_bool(0.3) {
+        if !valid
+            && !op.params.iter().all(|p| p["in"] != "query")
+            && self.schema.rng.random_bool(0.3)
+        {
             match self.schema.rng.random_range(0..2) {
                 0 => query.push("colour=red".into()),
-                _ => query.push(format!("{}=not-a-number", op.params.iter().find(|p| p["in"] == "query" && p["schema"]["type"] != "string").and_then(|p| p["name"].as_str()).unwrap_or("limit"))),
+                _ => query.push(format!(
+                    "{}=not-a-number",
+                    op.params
+                        .iter()
+                        .find(|p| p["in"] == "query" && p["schema"]["type"] != "string")
+                        .and_then(|p| p["name"].as_str())
+                        .unwrap_or("limit")
+                )),
             }
             invalid_reason.get_or_insert("an unknown or mistyped query parameter".into());
         }
@@ -342,16 +459,29 @@ impl Fuzzer<'_> {
         }
         // The body.
         let body = op.body.as_ref().map(|schema| {
-            if valid && op.id == "postResult" && !self.leases.is_empty() && self.schema.rng.random_bool(0.5) {
+            if valid
+                && op.id == "postResult"
+                && !self.leases.is_empty()
+                && self.schema.rng.random_bool(0.5)
+            {
                 // A consistent result for a real lease (the server merges it).
                 let l = self.leases[self.schema.rng.random_range(0..self.leases.len())].clone();
-                return serde_json::to_string(&consistent_post(&l, &mut self.schema.rng)).expect("serializes");
+                return serde_json::to_string(&consistent_post(&l, &mut self.schema.rng))
+                    .expect("serializes");
             }
-            if valid && matches!(op.id.as_str(), "heartbeat" | "releaseBatch" | "failBatch") && !self.leases.is_empty() && self.schema.rng.random_bool(0.5) {
+            if valid
+                && matches!(op.id.as_str(), "heartbeat" | "releaseBatch" | "failBatch")
+                && !self.leases.is_empty()
+                && self.schema.rng.random_bool(0.5)
+            {
                 let l = &self.leases[self.schema.rng.random_range(0..self.leases.len())];
                 let mut v = self.schema.valid(schema, 0);
                 v["token"] = json!(l.token);
-                path = format!("/v1/batches/{}/{}", l.batch_id, op.path.rsplit('/').next().unwrap_or(""));
+                path = format!(
+                    "/v1/batches/{}/{}",
+                    l.batch_id,
+                    op.path.rsplit('/').next().unwrap_or("")
+                );
                 return v.to_string();
             }
             let mut v = self.schema.valid(schema, 0);
@@ -359,8 +489,16 @@ impl Fuzzer<'_> {
                 return v.to_string();
             }
             let resolved = self.schema.resolve(schema).clone();
-            let props: Vec<String> = resolved["properties"].as_object().map(|m| m.keys().cloned().collect()).unwrap_or_default();
-            let required: Vec<String> = resolved["required"].as_array().into_iter().flatten().filter_map(|v| v.as_str().map(str::to_string)).collect();
+            let props: Vec<String> = resolved["properties"]
+                .as_object()
+                .map(|m| m.keys().cloned().collect())
+                .unwrap_or_default();
+            let required: Vec<String> = resolved["required"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter_map(|v| v.as_str().map(str::to_string))
+                .collect();
             match self.schema.rng.random_range(0..8) {
                 0 if !required.is_empty() => {
                     let r = &required[self.schema.rng.random_range(0..required.len())];
@@ -394,7 +532,8 @@ impl Fuzzer<'_> {
                 }
                 5 => {
                     invalid_reason.get_or_insert("a non-object body".into());
-                    return ["[]", "null", "42", "\"x\"", ""][self.schema.rng.random_range(0..5)].to_string();
+                    return ["[]", "null", "42", "\"x\"", ""][self.schema.rng.random_range(0..5)]
+                        .to_string();
                 }
                 6 if self.schema.rng.random_bool(0.1) => {
                     invalid_reason.get_or_insert("an oversized body".into());
@@ -404,10 +543,16 @@ impl Fuzzer<'_> {
                 _ => {
                     // Numbers outside f64, a duplicated field.
                     let text = v.to_string();
-                    invalid_reason.get_or_insert("an unrepresentable number or duplicate field".into());
-                    let present: Vec<String> = v.as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
+                    invalid_reason
+                        .get_or_insert("an unrepresentable number or duplicate field".into());
+                    let present: Vec<String> = v
+                        .as_object()
+                        .map(|o| o.keys().cloned().collect())
+                        .unwrap_or_default();
                     return match (present.first(), self.schema.rng.random_bool(0.5)) {
-                        (Some(k), true) => format!("{{\"{k}\":1e999,{}", text.trim_start_matches('{')),
+                        (Some(k), true) => {
+                            format!("{{\"{k}\":1e999,{}", text.trim_start_matches('{'))
+                        }
                         (Some(k), false) => format!("{{\"{k}\":1,{}", text.trim_start_matches('{')),
                         _ => text + " trailing",
                     };
@@ -427,11 +572,21 @@ impl Fuzzer<'_> {
         *self.report.operations.entry(op.id.clone()).or_default() += 1;
         self.report.requests += 1;
         let client = &self.clients[who];
-        let answer = client.raw(&op.method, &path, if op.method == "POST" { Some(body.clone().unwrap_or_default()) } else { None });
+        let answer = client.raw(
+            &op.method,
+            &path,
+            if op.method == "POST" {
+                Some(body.clone().unwrap_or_default())
+            } else {
+                None
+            },
+        );
         let (status, text, error_body) = match answer {
             Ok((s, t)) => (s, t, None),
             Err(ClientError::Api { status, body }) => (status, String::new(), Some(Ok(body))),
-            Err(ClientError::Decode { status, message, .. }) => (status, message.clone(), Some(Err(message))),
+            Err(ClientError::Decode {
+                status, message, ..
+            }) => (status, message.clone(), Some(Err(message))),
             // The server answers 413 from Content-Length alone and closes the connection
             // while an oversized body is still being sent: the sender may see a broken pipe.
             Err(ClientError::Transport { .. }) if oversized => {
@@ -444,12 +599,22 @@ impl Fuzzer<'_> {
             }
         };
         *self.report.statuses.entry(status).or_default() += 1;
-        let label = format!("{} {} ({})", op.method, path.chars().take(120).collect::<String>(), invalid_reason.as_deref().unwrap_or(if bad_token { "bad token" } else { "valid" }));
+        let label = format!(
+            "{} {} ({})",
+            op.method,
+            path.chars().take(120).collect::<String>(),
+            invalid_reason
+                .as_deref()
+                .unwrap_or(if bad_token { "bad token" } else { "valid" })
+        );
         if status >= 500 {
             self.finding(format!("{label}: {status} {text}"));
         }
         if !op.responses.contains_key(&status.to_string()) {
-            self.finding(format!("{label}: status {status} is not documented for {}", op.id));
+            self.finding(format!(
+                "{label}: status {status} is not documented for {}",
+                op.id
+            ));
         }
         if bad_token && status != 401 {
             self.finding(format!("{label}: a wrong or missing token got {status}"));
@@ -459,19 +624,28 @@ impl Fuzzer<'_> {
         }
         if (200..300).contains(&status) {
             if expect_4xx {
-                self.finding(format!("{label}: an invalid request was accepted ({status})"));
+                self.finding(format!(
+                    "{label}: an invalid request was accepted ({status})"
+                ));
             }
-            let schema = &op.responses[&status.to_string()]["content"]["application/json"]["schema"];
+            let schema =
+                &op.responses[&status.to_string()]["content"]["application/json"]["schema"];
             if schema.is_object() {
                 match serde_json::from_str::<Value>(&text) {
                     Ok(v) => {
                         if let Err(e) = check(self.doc, schema, &v, "$") {
-                            self.finding(format!("{label}: the answer does not match its schema: {e}"));
+                            self.finding(format!(
+                                "{label}: the answer does not match its schema: {e}"
+                            ));
                         }
                         match op.id.as_str() {
                             "submitJob" => self.jobs.extend(v["id"].as_i64()),
-                            "leaseBatch" => self.leases.extend(serde_json::from_value::<Lease>(v).ok()),
-                            "postResult" if v["accepted"] == true => self.report.results_merged += 1,
+                            "leaseBatch" => {
+                                self.leases.extend(serde_json::from_value::<Lease>(v).ok())
+                            }
+                            "postResult" if v["accepted"] == true => {
+                                self.report.results_merged += 1
+                            }
                             _ => {}
                         }
                     }
@@ -487,7 +661,15 @@ fn crate_body_limit() -> usize {
 }
 
 fn encode(s: &str) -> String {
-    s.bytes().map(|b| if b.is_ascii_alphanumeric() || b"-._~,".contains(&b) { (b as char).to_string() } else { format!("%{b:02X}") }).collect()
+    s.bytes()
+        .map(|b| {
+            if b.is_ascii_alphanumeric() || b"-._~,".contains(&b) {
+                (b as char).to_string()
+            } else {
+                format!("%{b:02X}")
+            }
+        })
+        .collect()
 }
 
 /// A result post the server must accept for a current lease (random but consistent values).
@@ -508,7 +690,12 @@ fn consistent_post(l: &Lease, rng: &mut StdRng) -> ResultPost {
             }
         })
         .collect();
-    ResultPost { token: l.token.clone(), host: "fuzz".into(), partial: Partial::of(&configs), configs }
+    ResultPost {
+        token: l.token.clone(),
+        host: "fuzz".into(),
+        partial: Partial::of(&configs),
+        configs,
+    }
 }
 
 /// Every stored job must be a spec that normalizes to itself.
@@ -528,14 +715,23 @@ fn check_stored(client: &Client, report: &mut FuzzReport) -> Result<()> {
                 y: s.y,
                 phi: s.phi,
                 target: s.target,
-                plan: if s.target.is_some() { None } else { Some(s.plan.clone()) },
+                plan: if s.target.is_some() {
+                    None
+                } else {
+                    Some(s.plan.clone())
+                },
                 seed: Some(s.seed),
                 batch_size: Some(s.batch_size),
             };
             match csm_server::plan::normalize(&request) {
                 Ok(again) if &again == s => {}
-                Ok(again) => report.findings.push(format!("stored job {} does not normalize to itself: {again:?} vs {s:?}", j.id)),
-                Err(e) => report.findings.push(format!("stored job {} is invalid: {e}", j.id)),
+                Ok(again) => report.findings.push(format!(
+                    "stored job {} does not normalize to itself: {again:?} vs {s:?}",
+                    j.id
+                )),
+                Err(e) => report
+                    .findings
+                    .push(format!("stored job {} is invalid: {e}", j.id)),
             }
         }
         match list.next {
@@ -546,53 +742,106 @@ fn check_stored(client: &Client, report: &mut FuzzReport) -> Result<()> {
 }
 
 pub fn run(args: FuzzArgs) -> Result<()> {
-    let _ = tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "off".into())).with_writer(std::io::stderr).try_init();
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "off".into()),
+        )
+        .with_writer(std::io::stderr)
+        .try_init();
     let report = fuzz(&args)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!("fuzz: {} requests ({} valid, {} invalid) in {:.1} s over {} operations", report.requests, report.valid_requests, report.invalid_requests, report.seconds, report.operations.len());
+        println!(
+            "fuzz: {} requests ({} valid, {} invalid) in {:.1} s over {} operations",
+            report.requests,
+            report.valid_requests,
+            report.invalid_requests,
+            report.seconds,
+            report.operations.len()
+        );
         println!("  statuses: {:?}", report.statuses);
-        println!("  {} jobs stored (all valid unless listed below), {} results merged", report.jobs_stored, report.results_merged);
+        println!(
+            "  {} jobs stored (all valid unless listed below), {} results merged",
+            report.jobs_stored, report.results_merged
+        );
     }
     if !report.findings.is_empty() {
-        bail!("the fuzzer found {} problem(s):\n  {}", report.findings.len(), report.findings.join("\n  "));
+        bail!(
+            "the fuzzer found {} problem(s):\n  {}",
+            report.findings.len(),
+            report.findings.join("\n  ")
+        );
     }
     if !args.json {
-        println!("  no 5xx, every status documented, every invalid request refused, no invalid job stored");
+        println!(
+            "  no 5xx, every status documented, every invalid request refused, no invalid job stored"
+        );
     }
     Ok(())
 }
 
 fn fuzz(args: &FuzzArgs) -> Result<FuzzReport> {
-    let env = |flag: &Option<String>, var: &str| flag.clone().or_else(|| std::env::var(var).ok()).filter(|s| !s.is_empty());
-    let (mut client_token, mut worker_token) = (env(&args.client_token, "CSM_CLIENT_TOKEN"), env(&args.worker_token, "CSM_WORKER_TOKEN"));
+    let env = |flag: &Option<String>, var: &str| {
+        flag.clone()
+            .or_else(|| std::env::var(var).ok())
+            .filter(|s| !s.is_empty())
+    };
+    let (mut client_token, mut worker_token) = (
+        env(&args.client_token, "CSM_CLIENT_TOKEN"),
+        env(&args.worker_token, "CSM_WORKER_TOKEN"),
+    );
     let mut own = None;
     let url = match &args.server {
         Some(u) => u.clone(),
         None => {
             let dir = tempfile::tempdir()?;
-            let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
-            let mut config = csm_server::ServerConfig::new("127.0.0.1:0".parse().expect("literal address"), dir.path().join("fuzz.sqlite"));
+            let rt = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(2)
+                .enable_all()
+                .build()?;
+            let mut config = csm_server::ServerConfig::new(
+                "127.0.0.1:0".parse().expect("literal address"),
+                dir.path().join("fuzz.sqlite"),
+            );
             client_token = Some(format!("client-{:x}", rand::random::<u64>()));
             worker_token = Some(format!("worker-{:x}", rand::random::<u64>()));
             config.client_token = client_token.clone();
             config.worker_token = worker_token.clone();
-            let running = rt.block_on(csm_server::start(config)).context("starting the server")?;
+            let running = rt
+                .block_on(csm_server::start(config))
+                .context("starting the server")?;
             let url = format!("http://{}", running.addr);
             own = Some((rt, running, dir));
             url
         }
     };
     let anon = Client::new(&url, None);
-    let (_, text) = anon.raw("GET", "/v1/openapi.json", None).context("reading the OpenAPI document")?;
+    let (_, text) = anon
+        .raw("GET", "/v1/openapi.json", None)
+        .context("reading the OpenAPI document")?;
     let doc: Value = serde_json::from_str(&text).context("parsing the OpenAPI document")?;
     let ops = operations(&doc);
     if ops.is_empty() {
         bail!("the document lists no operations");
     }
-    let clients = [Client::new(&url, client_token.clone()), Client::new(&url, worker_token.clone()), Client::new(&url, None), Client::new(&url, Some("wrong-token".into()))];
-    let mut f = Fuzzer { doc: &doc, schema: Gen { doc: &doc, rng: StdRng::seed_from_u64(args.seed) }, clients, jobs: Vec::new(), leases: Vec::new(), report: FuzzReport::default() };
+    let clients = [
+        Client::new(&url, client_token.clone()),
+        Client::new(&url, worker_token.clone()),
+        Client::new(&url, None),
+        Client::new(&url, Some("wrong-token".into())),
+    ];
+    let mut f = Fuzzer {
+        doc: &doc,
+        schema: Gen {
+            doc: &doc,
+            rng: StdRng::seed_from_u64(args.seed),
+        },
+        clients,
+        jobs: Vec::new(),
+        leases: Vec::new(),
+        report: FuzzReport::default(),
+    };
     let start = Instant::now();
     for i in 0..args.requests as usize {
         f.one(&ops[i % ops.len()]);
@@ -601,9 +850,12 @@ fn fuzz(args: &FuzzArgs) -> Result<FuzzReport> {
     let mut report = f.report;
     check_stored(&Client::new(&url, client_token.clone()), &mut report)?;
     if let Ok((_, page)) = Client::new(&url, client_token).raw("GET", "/metrics", None)
-        && let Some(n) = crate::loadtest::metric(&page, "csm_http_server_errors_total").filter(|n| *n > 0.0)
+        && let Some(n) =
+            crate::loadtest::metric(&page, "csm_http_server_errors_total").filter(|n| *n > 0.0)
     {
-        report.findings.push(format!("the server counted {n} 5xx answers"));
+        report
+            .findings
+            .push(format!("the server counted {n} 5xx answers"));
     }
     if let Some((rt, running, _dir)) = own {
         let _ = rt.block_on(running.shutdown());

@@ -85,8 +85,14 @@ pub struct LoadReport {
 struct WarnCounter(Arc<AtomicU64>);
 
 impl<S: tracing::Subscriber> tracing_subscriber::Layer<S> for WarnCounter {
-    fn on_event(&self, event: &tracing::Event<'_>, _ctx: tracing_subscriber::layer::Context<'_, S>) {
-        if *event.metadata().level() <= tracing::Level::WARN && event.metadata().target().starts_with("csm_worker") {
+    fn on_event(
+        &self,
+        event: &tracing::Event<'_>,
+        _ctx: tracing_subscriber::layer::Context<'_, S>,
+    ) {
+        if *event.metadata().level() <= tracing::Level::WARN
+            && event.metadata().target().starts_with("csm_worker")
+        {
             self.0.fetch_add(1, Ordering::Relaxed);
         }
     }
@@ -94,16 +100,25 @@ impl<S: tracing::Subscriber> tracing_subscriber::Layer<S> for WarnCounter {
 
 fn init_tracing(warnings: Arc<AtomicU64>) {
     use tracing_subscriber::prelude::*;
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into());
+    let filter =
+        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into());
     let _ = tracing_subscriber::registry()
-        .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_filter(filter))
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(std::io::stderr)
+                .with_filter(filter),
+        )
         .with(WarnCounter(warnings).with_filter(tracing_subscriber::filter::LevelFilter::WARN))
         .try_init();
 }
 
 /// The value of a counter in a Prometheus text page.
 pub fn metric(page: &str, name: &str) -> Option<f64> {
-    page.lines().find_map(|l| l.strip_prefix(name).and_then(|rest| rest.strip_prefix(' ')).and_then(|v| v.trim().parse().ok()))
+    page.lines().find_map(|l| {
+        l.strip_prefix(name)
+            .and_then(|rest| rest.strip_prefix(' '))
+            .and_then(|v| v.trim().parse().ok())
+    })
 }
 
 fn quantile(sorted: &[Duration], q: f64) -> f64 {
@@ -126,20 +141,40 @@ pub fn run(args: LoadtestArgs) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!("load test: {} workers, {} batches (N = {}, L = {}) over {} jobs", report.workers, report.batches, report.n, report.order, report.jobs);
-        println!("  {:.1} s, {:.0} batches/s", report.seconds, report.batches_per_second);
+        println!(
+            "load test: {} workers, {} batches (N = {}, L = {}) over {} jobs",
+            report.workers, report.batches, report.n, report.order, report.jobs
+        );
+        println!(
+            "  {:.1} s, {:.0} batches/s",
+            report.seconds, report.batches_per_second
+        );
         println!(
             "  lease latency: median {:.2} ms, p99 {:.2} ms, max {:.2} ms ({} leases)",
-            report.lease_latency_median_ms, report.lease_latency_p99_ms, report.lease_latency_max_ms, report.leases_granted
+            report.lease_latency_median_ms,
+            report.lease_latency_p99_ms,
+            report.lease_latency_max_ms,
+            report.leases_granted
         );
         println!(
             "  results merged {}, duplicates {}, refused {}, leases expired {}; configurations stored {}",
-            report.results_accepted, report.results_duplicate, report.results_rejected, report.leases_expired, report.configurations_stored
+            report.results_accepted,
+            report.results_duplicate,
+            report.results_rejected,
+            report.leases_expired,
+            report.configurations_stored
         );
-        println!("  5xx answers {}, worker warnings {}, batches lost {}, failed {}", report.server_errors, report.worker_warnings, report.worker_lost, report.worker_failed);
+        println!(
+            "  5xx answers {}, worker warnings {}, batches lost {}, failed {}",
+            report.server_errors, report.worker_warnings, report.worker_lost, report.worker_failed
+        );
     }
     if !report.violations.is_empty() {
-        bail!("the load test found {} problem(s):\n  {}", report.violations.len(), report.violations.join("\n  "));
+        bail!(
+            "the load test found {} problem(s):\n  {}",
+            report.violations.len(),
+            report.violations.join("\n  ")
+        );
     }
     if !args.json {
         println!("  no result lost or counted twice; no error reached a worker");
@@ -149,9 +184,18 @@ pub fn run(args: LoadtestArgs) -> Result<()> {
 
 fn load(args: &LoadtestArgs, warnings: &AtomicU64) -> Result<LoadReport> {
     let dir = tempfile::tempdir().context("creating a temporary folder for the store")?;
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().context("starting the async runtime")?;
-    let config = csm_server::ServerConfig::new("127.0.0.1:0".parse().expect("literal address"), dir.path().join("load.sqlite"));
-    let running = rt.block_on(csm_server::start(config)).context("starting the server")?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    let config = csm_server::ServerConfig::new(
+        "127.0.0.1:0".parse().expect("literal address"),
+        dir.path().join("load.sqlite"),
+    );
+    let running = rt
+        .block_on(csm_server::start(config))
+        .context("starting the server")?;
     let url = format!("http://{}", running.addr);
     let client = Client::new(&url, None);
 
@@ -165,15 +209,25 @@ fn load(args: &LoadtestArgs, warnings: &AtomicU64) -> Result<LoadReport> {
             y: 10.0,
             phi: args.phi,
             target: None,
-            plan: Some(vec![LevelSpec { n: args.n, order: args.order, configs, two_body: false, reference_order: None }]),
+            plan: Some(vec![LevelSpec {
+                n: args.n,
+                order: args.order,
+                configs,
+                two_body: false,
+                reference_order: None,
+            }]),
             seed: Some(1_000 + j as u64),
             batch_size: Some(1),
         };
-        let r = client.submit(&request).with_context(|| format!("submitting job {j}"))?;
+        let r = client
+            .submit(&request)
+            .with_context(|| format!("submitting job {j}"))?;
         ids.push((r.id, configs));
     }
 
-    let latencies = Arc::new(Mutex::new(Vec::with_capacity(args.batches as usize + args.workers as usize)));
+    let latencies = Arc::new(Mutex::new(Vec::with_capacity(
+        args.batches as usize + args.workers as usize,
+    )));
     let stop = Arc::new(AtomicBool::new(false));
     let started = Instant::now();
     let handles: Vec<_> = (0..args.workers)
@@ -183,7 +237,10 @@ fn load(args: &LoadtestArgs, warnings: &AtomicU64) -> Result<LoadReport> {
             options.poll = Duration::from_millis(50);
             options.lease_latencies = Some(Arc::clone(&latencies));
             let stop = Arc::clone(&stop);
-            std::thread::Builder::new().name(format!("load-{i}")).spawn(move || csm_worker::run(&options, stop)).context("starting a worker thread")
+            std::thread::Builder::new()
+                .name(format!("load-{i}"))
+                .spawn(move || csm_worker::run(&options, stop))
+                .context("starting a worker thread")
         })
         .collect::<Result<_>>()?;
 
@@ -217,29 +274,53 @@ fn load(args: &LoadtestArgs, warnings: &AtomicU64) -> Result<LoadReport> {
     // Every job succeeded and every configuration was merged exactly once.
     let mut stored = 0u64;
     for &(id, configs) in &ids {
-        let job = client.job(id).with_context(|| format!("reading job {id}"))?;
+        let job = client
+            .job(id)
+            .with_context(|| format!("reading job {id}"))?;
         if job.status != JobStatus::Succeeded {
-            violations.push(format!("job {id} is {} ({:?})", job.status.as_str(), job.error));
+            violations.push(format!(
+                "job {id} is {} ({:?})",
+                job.status.as_str(),
+                job.error
+            ));
         }
         let level = &job.result.levels[0];
         if level.configs != configs as u64 || level.dt.map(|d| d.count) != Some(configs as u64) {
-            violations.push(format!("job {id}: {} configurations merged (count {:?}), {configs} planned", level.configs, level.dt.map(|d| d.count)));
+            violations.push(format!(
+                "job {id}: {} configurations merged (count {:?}), {configs} planned",
+                level.configs,
+                level.dt.map(|d| d.count)
+            ));
         }
         let rows = rt.block_on(running.store.config_results(id, 0))?;
         stored += rows.len() as u64;
-        if rows.len() != configs as usize || rows.iter().enumerate().any(|(i, c)| c.index != i as u64) {
-            violations.push(format!("job {id}: stored configuration indices are not exactly 0..{configs} ({} rows)", rows.len()));
+        if rows.len() != configs as usize
+            || rows.iter().enumerate().any(|(i, c)| c.index != i as u64)
+        {
+            violations.push(format!(
+                "job {id}: stored configuration indices are not exactly 0..{configs} ({} rows)",
+                rows.len()
+            ));
         }
         let direct = Partial::of(&rows);
-        for (name, merged, want) in [("dt", level.dt, direct.dt), ("dr", level.dr, direct.dr), ("k", level.k, direct.k)] {
+        for (name, merged, want) in [
+            ("dt", level.dt, direct.dt),
+            ("dr", level.dr, direct.dr),
+            ("k", level.k, direct.k),
+        ] {
             match merged {
                 Some(m) if m.count == want.count && rel(m.mean, want.mean) <= 1e-12 => {}
-                other => violations.push(format!("job {id}: merged {name} {other:?} differs from the stored rows {want:?}")),
+                other => violations.push(format!(
+                    "job {id}: merged {name} {other:?} differs from the stored rows {want:?}"
+                )),
             }
         }
     }
 
-    let page = client.raw("GET", "/metrics", None).map(|(_, t)| t).unwrap_or_default();
+    let page = client
+        .raw("GET", "/metrics", None)
+        .map(|(_, t)| t)
+        .unwrap_or_default();
     let counter = |name: &str| metric(&page, name).unwrap_or(f64::NAN) as u64;
     let report_counters = (
         counter("csm_results_accepted_total"),
@@ -252,20 +333,28 @@ fn load(args: &LoadtestArgs, warnings: &AtomicU64) -> Result<LoadReport> {
     let (accepted, duplicate, rejected, expired, server_errors) = report_counters;
     let total = args.batches as u64;
     if accepted != total {
-        violations.push(format!("the server merged {accepted} results, {total} batches were submitted"));
+        violations.push(format!(
+            "the server merged {accepted} results, {total} batches were submitted"
+        ));
     }
     if duplicate + rejected > 0 {
-        violations.push(format!("{duplicate} duplicate and {rejected} refused result posts"));
+        violations.push(format!(
+            "{duplicate} duplicate and {rejected} refused result posts"
+        ));
     }
     if server_errors > 0 {
         violations.push(format!("{server_errors} responses were 5xx"));
     }
     let worker_warnings = warnings.load(Ordering::Relaxed);
     if worker_warnings > 0 {
-        violations.push(format!("the workers logged {worker_warnings} warnings or errors"));
+        violations.push(format!(
+            "the workers logged {worker_warnings} warnings or errors"
+        ));
     }
     if lost + failed > 0 {
-        violations.push(format!("{lost} batches lost or released and {failed} failed by the workers"));
+        violations.push(format!(
+            "{lost} batches lost or released and {failed} failed by the workers"
+        ));
     }
     if stored != total {
         violations.push(format!("{stored} configurations stored, {total} planned"));

@@ -20,7 +20,11 @@ mod study;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "csm", version, about = "Transport coefficients of core-shell particle suspensions by the force multipole method")]
+#[command(
+    name = "csm",
+    version,
+    about = "Transport coefficients of core-shell particle suspensions by the force multipole method"
+)]
 struct Cli {
     /// Directory of the stored two-body tables (default: $CSM_CACHE_DIR, else the platform
     /// cache directory, e.g. ~/.cache/csm).

@@ -49,7 +49,11 @@ pub struct Point {
 impl Point {
     pub fn new(y: f64, gamma: f64, phi: f64) -> Self {
         let k = |v: f64| (v * 1000.0).round() as i64;
-        Point { y_milli: k(y), gamma_milli: k(gamma), phi_milli: k(phi) }
+        Point {
+            y_milli: k(y),
+            gamma_milli: k(gamma),
+            phi_milli: k(phi),
+        }
     }
     pub fn y(&self) -> f64 {
         self.y_milli as f64 / 1000.0
@@ -79,10 +83,24 @@ pub fn published() -> Result<BTreeMap<(Point, String), f64>> {
         }
         let f: Vec<&str> = line.split(',').collect();
         if f.len() != 5 {
-            bail!("published table line {}: expected 5 fields, got {}", i + 1, f.len());
+            bail!(
+                "published table line {}: expected 5 fields, got {}",
+                i + 1,
+                f.len()
+            );
         }
-        let num = |s: &str| s.trim().parse::<f64>().with_context(|| format!("published table line {}: {s:?}", i + 1));
-        out.insert((Point::new(num(f[1])?, num(f[2])?, num(f[3])?), f[0].to_string()), num(f[4])?);
+        let num = |s: &str| {
+            s.trim()
+                .parse::<f64>()
+                .with_context(|| format!("published table line {}: {s:?}", i + 1))
+        };
+        out.insert(
+            (
+                Point::new(num(f[1])?, num(f[2])?, num(f[3])?),
+                f[0].to_string(),
+            ),
+            num(f[4])?,
+        );
     }
     Ok(out)
 }
@@ -151,11 +169,22 @@ impl SchemeArgs {
         if !(2..=512).contains(&self.n) {
             bail!("--n must lie in 2..=512, got {}", self.n);
         }
-        if self.configs < 2 || self.series_configs > self.configs || (self.high_order > self.order && self.series_configs < 2) {
-            bail!("need --configs >= 2 and 2 <= --series-configs <= --configs (got {} and {})", self.configs, self.series_configs);
+        if self.configs < 2
+            || self.series_configs > self.configs
+            || (self.high_order > self.order && self.series_configs < 2)
+        {
+            bail!(
+                "need --configs >= 2 and 2 <= --series-configs <= --configs (got {} and {})",
+                self.configs,
+                self.series_configs
+            );
         }
         if !(1..=8).contains(&self.order) || self.high_order < self.order || self.high_order > 8 {
-            bail!("need 1 <= --order <= --high-order <= 8 (got {} and {})", self.order, self.high_order);
+            bail!(
+                "need 1 <= --order <= --high-order <= 8 (got {} and {})",
+                self.order,
+                self.high_order
+            );
         }
         Ok(())
     }
@@ -184,7 +213,12 @@ pub struct PointResult {
 
 /// Runs the scheme at one point for `particle` (whose two-body tables are built on first use
 /// and then reused).
-pub fn run_point(particle: &Particle, phi: f64, scheme: &SchemeArgs, per_config: Option<&mut dyn Write>) -> Result<PointResult> {
+pub fn run_point(
+    particle: &Particle,
+    phi: f64,
+    scheme: &SchemeArgs,
+    per_config: Option<&mut dyn Write>,
+) -> Result<PointResult> {
     let _span = tracing::info_span!("point", gamma = particle.gamma, y = particle.y, phi).entered();
     let cpu0 = ProcessTime::now();
     let t0 = Instant::now();
@@ -200,12 +234,20 @@ pub fn run_point(particle: &Particle, phi: f64, scheme: &SchemeArgs, per_config:
     let per_config: Vec<Result<Vec<csm_worker::series::OrderResult>>> = (0..scheme.configs)
         .into_par_iter()
         .map(|k| {
-            let generated = csm_configs::generate(scheme.seed, k as u64, scheme.n, phi).with_context(|| format!("configuration {k}"))?;
+            let generated = csm_configs::generate(scheme.seed, k as u64, scheme.n, phi)
+                .with_context(|| format!("configuration {k}"))?;
             let mut orders = vec![scheme.order];
             if k < scheme.series_configs {
                 orders.extend(&series_orders);
             }
-            Ok(solve_orders(&generated.config, particle, &orders, two_body, scheme.tolerance).with_context(|| format!("solving configuration {k}"))?)
+            Ok(solve_orders(
+                &generated.config,
+                particle,
+                &orders,
+                two_body,
+                scheme.tolerance,
+            )
+            .with_context(|| format!("solving configuration {k}"))?)
         })
         .collect();
     let mut base: [Stats; 4] = Default::default();
@@ -216,10 +258,30 @@ pub fn run_point(particle: &Particle, phi: f64, scheme: &SchemeArgs, per_config:
         if let Some(w) = sink.as_mut() {
             for o in &r {
                 let t = o.transport;
-                writeln!(w, "{},{},{phi},{index},{},{},{},{},{},{},{:.3e},{:.3}", particle.gamma, particle.y, o.order, !scheme.no_two_body, t.dt, t.dr, t.k, t.eta.map_or(String::new(), |e| e.to_string()), o.residual, o.seconds)?;
+                writeln!(
+                    w,
+                    "{},{},{phi},{index},{},{},{},{},{},{},{:.3e},{:.3}",
+                    particle.gamma,
+                    particle.y,
+                    o.order,
+                    !scheme.no_two_body,
+                    t.dt,
+                    t.dr,
+                    t.k,
+                    t.eta.map_or(String::new(), |e| e.to_string()),
+                    o.residual,
+                    o.seconds
+                )?;
             }
         }
-        let vals = |o: &csm_worker::series::OrderResult| [o.transport.dt, o.transport.dr, o.transport.k, o.transport.eta.unwrap_or(f64::NAN)];
+        let vals = |o: &csm_worker::series::OrderResult| {
+            [
+                o.transport.dt,
+                o.transport.dr,
+                o.transport.k,
+                o.transport.eta.unwrap_or(f64::NAN),
+            ]
+        };
         let b = vals(&r[0]);
         for q in 0..4 {
             base[q].push(b[q]);
@@ -233,34 +295,62 @@ pub fn run_point(particle: &Particle, phi: f64, scheme: &SchemeArgs, per_config:
         max_residual = r.iter().map(|o| o.residual).fold(max_residual, f64::max);
     }
     let estimate = |q: usize| -> Result<Estimate> {
-        let s: Vec<(usize, Stats)> = series_orders.iter().zip(&series).map(|(&l, st)| (l, st[q].clone())).collect();
-        extrapolate_in_order(&base[q], &s).with_context(|| format!("too few configurations to estimate {}", QUANTITIES[q]))
+        let s: Vec<(usize, Stats)> = series_orders
+            .iter()
+            .zip(&series)
+            .map(|(&l, st)| (l, st[q].clone()))
+            .collect();
+        extrapolate_in_order(&base[q], &s)
+            .with_context(|| format!("too few configurations to estimate {}", QUANTITIES[q]))
     };
     let (dt, dr, k) = (estimate(0)?, estimate(1)?, estimate(2)?);
-    let eta = if scheme.order >= 2 { Some(estimate(3)?) } else { None };
+    let eta = if scheme.order >= 2 {
+        Some(estimate(3)?)
+    } else {
+        None
+    };
     let a10 = particle.coefficients.orders[0].normalized().a_l0;
     let dilute_eta = 1.0 + phi * particle.coefficients.intrinsic_viscosity();
     let estimates = with_finite_size(dt, dr, k, eta, phi, scheme.n, a10, dilute_eta);
-    for e in [estimates.dt, estimates.dr, estimates.k].into_iter().chain(estimates.eta) {
+    for e in [estimates.dt, estimates.dr, estimates.k]
+        .into_iter()
+        .chain(estimates.eta)
+    {
         if !e.value.is_finite() {
-            bail!("a non-finite coefficient at gamma {}, y {}, phi {phi}", particle.gamma, particle.y);
+            bail!(
+                "a non-finite coefficient at gamma {}, y {}, phi {phi}",
+                particle.gamma,
+                particle.y
+            );
         }
     }
-    Ok(PointResult { estimates, cpu_seconds: cpu0.elapsed().as_secs_f64(), wall_seconds: t0.elapsed().as_secs_f64(), max_residual })
+    Ok(PointResult {
+        estimates,
+        cpu_seconds: cpu0.elapsed().as_secs_f64(),
+        wall_seconds: t0.elapsed().as_secs_f64(),
+        max_residual,
+    })
 }
 
 const HEADER: &str = "quantity,y,gamma,phi,published,ours,stderr,systematic,relative_deviation,allowance,within,cpu_seconds,wall_seconds,finite_size_term,scheme";
 
 fn selection(args: &ReproduceArgs, table: &BTreeMap<(Point, String), f64>) -> BTreeSet<Point> {
-    let wanted = |v: f64, list: &[f64]| list.is_empty() || list.iter().any(|w| (w - v).abs() < 5e-4);
+    let wanted =
+        |v: f64, list: &[f64]| list.is_empty() || list.iter().any(|w| (w - v).abs() < 5e-4);
     table
         .keys()
         .map(|(p, _)| *p)
         .filter(|p| match args.set {
             Set::All => true,
-            Set::Criteria => (p.phi() <= 0.25 + 1e-9 && (p.y_milli == 10_000 || p.y_milli == 100_000)) || p.gamma_milli == 0 || p.gamma_milli == 1000,
+            Set::Criteria => {
+                (p.phi() <= 0.25 + 1e-9 && (p.y_milli == 10_000 || p.y_milli == 100_000))
+                    || p.gamma_milli == 0
+                    || p.gamma_milli == 1000
+            }
         })
-        .filter(|p| wanted(p.gamma(), &args.gamma) && wanted(p.y(), &args.y) && wanted(p.phi(), &args.phi))
+        .filter(|p| {
+            wanted(p.gamma(), &args.gamma) && wanted(p.y(), &args.y) && wanted(p.phi(), &args.phi)
+        })
         .collect()
 }
 
@@ -270,7 +360,8 @@ fn done_points(path: &Path) -> Result<BTreeSet<Point>> {
     if !path.exists() {
         return Ok(out);
     }
-    let mut reader = csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut reader =
+        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
     for row in reader.records() {
         let row = row?;
         let num = |i: usize| row.get(i).and_then(|s| s.parse::<f64>().ok());
@@ -288,51 +379,119 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
     if points.is_empty() {
         bail!("no published entry matches the selection");
     }
-    std::fs::create_dir_all(args.out.join("figures")).with_context(|| format!("creating {}", args.out.display()))?;
+    std::fs::create_dir_all(args.out.join("figures"))
+        .with_context(|| format!("creating {}", args.out.display()))?;
     let csv_path = args.out.join("reproduce.csv");
     let done = done_points(&csv_path)?;
     let fresh = !csv_path.exists();
-    let mut file = std::fs::OpenOptions::new().create(true).append(true).open(&csv_path).with_context(|| format!("opening {}", csv_path.display()))?;
+    let mut file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&csv_path)
+        .with_context(|| format!("opening {}", csv_path.display()))?;
     if fresh {
         writeln!(file, "{HEADER}")?;
     }
-    let todo: Vec<Point> = points.iter().copied().filter(|p| !done.contains(p)).collect();
+    let todo: Vec<Point> = points
+        .iter()
+        .copied()
+        .filter(|p| !done.contains(p))
+        .collect();
     // Every configuration's values, for inspection and re-analysis (appended like the table).
     let configs_path = args.out.join("configurations.csv");
     let configs_fresh = !configs_path.exists();
-    let mut configs_file = std::fs::OpenOptions::new().create(true).append(true).open(&configs_path).with_context(|| format!("opening {}", configs_path.display()))?;
+    let mut configs_file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&configs_path)
+        .with_context(|| format!("opening {}", configs_path.display()))?;
     if configs_fresh {
-        writeln!(configs_file, "gamma,y,phi,configuration,order,two_body,Dt,Dr,K,eta,residual,seconds")?;
+        writeln!(
+            configs_file,
+            "gamma,y,phi,configuration,order,two_body,Dt,Dr,K,eta,residual,seconds"
+        )?;
     }
-    eprintln!("csm reproduce: {} state points ({} already done), {}", points.len(), points.len() - todo.len(), args.scheme.describe());
+    eprintln!(
+        "csm reproduce: {} state points ({} already done), {}",
+        points.len(),
+        points.len() - todo.len(),
+        args.scheme.describe()
+    );
     // Hard spheres are one particle model whatever y: computed once, reported for every y.
     let mut hs_cache: HashMap<i64, PointResult> = HashMap::new();
     let mut particles: HashMap<(i64, i64), Particle> = HashMap::new();
     for (i, p) in todo.iter().enumerate() {
         let result = if p.is_invisible() {
-            let one = Estimate { value: 1.0, standard_error: 0.0, systematic: 0.0 };
-            PointResult { estimates: Extrapolated { dt: one, dr: one, k: one, eta: Some(one), dt_finite_size: 0.0, k_finite_size: 0.0 }, cpu_seconds: 0.0, wall_seconds: 0.0, max_residual: 0.0 }
+            let one = Estimate {
+                value: 1.0,
+                standard_error: 0.0,
+                systematic: 0.0,
+            };
+            PointResult {
+                estimates: Extrapolated {
+                    dt: one,
+                    dr: one,
+                    k: one,
+                    eta: Some(one),
+                    dt_finite_size: 0.0,
+                    k_finite_size: 0.0,
+                },
+                cpu_seconds: 0.0,
+                wall_seconds: 0.0,
+                max_residual: 0.0,
+            }
         } else if p.is_hard_sphere() && hs_cache.contains_key(&p.phi_milli) {
             let r = &hs_cache[&p.phi_milli];
-            PointResult { estimates: r.estimates, cpu_seconds: 0.0, wall_seconds: 0.0, max_residual: r.max_residual }
+            PointResult {
+                estimates: r.estimates,
+                cpu_seconds: 0.0,
+                wall_seconds: 0.0,
+                max_residual: r.max_residual,
+            }
         } else {
-            let key = if p.is_hard_sphere() { (1000, -1) } else { (p.gamma_milli, p.y_milli) };
+            let key = if p.is_hard_sphere() {
+                (1000, -1)
+            } else {
+                (p.gamma_milli, p.y_milli)
+            };
             if !particles.contains_key(&key) {
-                let (g, y) = if p.is_hard_sphere() { (1.0, f64::INFINITY) } else { (p.gamma(), p.y()) };
+                let (g, y) = if p.is_hard_sphere() {
+                    (1.0, f64::INFINITY)
+                } else {
+                    (p.gamma(), p.y())
+                };
                 particles.insert(key, Particle::new(g, y, 20)?);
             }
-            let r = run_point(&particles[&key], p.phi(), &args.scheme, Some(&mut configs_file))?;
+            let r = run_point(
+                &particles[&key],
+                p.phi(),
+                &args.scheme,
+                Some(&mut configs_file),
+            )?;
             configs_file.flush()?;
             if p.is_hard_sphere() {
-                hs_cache.insert(p.phi_milli, PointResult { estimates: r.estimates, cpu_seconds: 0.0, wall_seconds: 0.0, max_residual: r.max_residual });
+                hs_cache.insert(
+                    p.phi_milli,
+                    PointResult {
+                        estimates: r.estimates,
+                        cpu_seconds: 0.0,
+                        wall_seconds: 0.0,
+                        max_residual: r.max_residual,
+                    },
+                );
             }
             r
         };
         let e = &result.estimates;
         let mut line = String::new();
-        for (q, est) in QUANTITIES.iter().zip([Some(e.dt), Some(e.dr), Some(e.k), e.eta]) {
+        for (q, est) in QUANTITIES
+            .iter()
+            .zip([Some(e.dt), Some(e.dr), Some(e.k), e.eta])
+        {
             let Some(est) = est else { continue };
-            let Some(&pubv) = table.get(&(*p, q.to_string())) else { continue };
+            let Some(&pubv) = table.get(&(*p, q.to_string())) else {
+                continue;
+            };
             let allowance = published_accuracy(q) * pubv.abs() + est.standard_error;
             let dev = est.value - pubv;
             let fs = match *q {
@@ -357,10 +516,24 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
                 fs,
                 args.scheme.describe()
             )?;
-            line += &format!(" {q} {:.4}±{:.4} ({:+.2}%)", est.value, est.standard_error, 100.0 * dev / pubv);
+            line += &format!(
+                " {q} {:.4}±{:.4} ({:+.2}%)",
+                est.value,
+                est.standard_error,
+                100.0 * dev / pubv
+            );
         }
         file.flush()?;
-        eprintln!("[{}/{}] gamma {} y {} phi {}:{line}  [{:.0} CPU s, {:.0} s]", i + 1, todo.len(), p.gamma(), p.y(), p.phi(), result.cpu_seconds, result.wall_seconds);
+        eprintln!(
+            "[{}/{}] gamma {} y {} phi {}:{line}  [{:.0} CPU s, {:.0} s]",
+            i + 1,
+            todo.len(),
+            p.gamma(),
+            p.y(),
+            p.phi(),
+            result.cpu_seconds,
+            result.wall_seconds
+        );
     }
     draw_figures(&csv_path, &args.out.join("figures"))?;
     summarize(&csv_path)?;
@@ -385,7 +558,11 @@ fn read_rows(path: &Path) -> Result<Vec<Row>> {
     let mut rows = Vec::new();
     for r in reader.records() {
         let r = r?;
-        let num = |i: usize| r.get(i).and_then(|s| s.parse::<f64>().ok()).unwrap_or(f64::NAN);
+        let num = |i: usize| {
+            r.get(i)
+                .and_then(|s| s.parse::<f64>().ok())
+                .unwrap_or(f64::NAN)
+        };
         rows.push(Row {
             quantity: r.get(0).unwrap_or("").to_string(),
             y: num(1),
@@ -406,17 +583,36 @@ pub fn draw_figures(csv_path: &Path, dir: &Path) -> Result<()> {
     let rows = read_rows(csv_path)?;
     let mut groups: BTreeMap<(String, i64), Vec<&Row>> = BTreeMap::new();
     for r in &rows {
-        groups.entry((r.quantity.clone(), (r.y * 1000.0).round() as i64)).or_default().push(r);
+        groups
+            .entry((r.quantity.clone(), (r.y * 1000.0).round() as i64))
+            .or_default()
+            .push(r);
     }
     for ((q, y_milli), rs) in groups {
-        let gammas: BTreeSet<i64> = rs.iter().map(|r| (r.gamma * 1000.0).round() as i64).collect();
+        let gammas: BTreeSet<i64> = rs
+            .iter()
+            .map(|r| (r.gamma * 1000.0).round() as i64)
+            .collect();
         let mut series = Vec::new();
         for (c, g) in gammas.iter().enumerate() {
-            let mut pts: Vec<&&Row> = rs.iter().filter(|r| (r.gamma * 1000.0).round() as i64 == *g).collect();
+            let mut pts: Vec<&&Row> = rs
+                .iter()
+                .filter(|r| (r.gamma * 1000.0).round() as i64 == *g)
+                .collect();
             pts.sort_by(|a, b| a.phi.total_cmp(&b.phi));
             let gv = *g as f64 / 1000.0;
-            series.push(Series { name: format!("csm, gamma {gv}"), points: pts.iter().map(|r| (r.phi, r.ours, r.stderr)).collect(), filled: true, colour: c });
-            series.push(Series { name: format!("published, gamma {gv}"), points: pts.iter().map(|r| (r.phi, r.published, 0.0)).collect(), filled: false, colour: c });
+            series.push(Series {
+                name: format!("csm, gamma {gv}"),
+                points: pts.iter().map(|r| (r.phi, r.ours, r.stderr)).collect(),
+                filled: true,
+                colour: c,
+            });
+            series.push(Series {
+                name: format!("published, gamma {gv}"),
+                points: pts.iter().map(|r| (r.phi, r.published, 0.0)).collect(),
+                filled: false,
+                colour: c,
+            });
         }
         let y = y_milli as f64 / 1000.0;
         let label = match q.as_str() {
@@ -425,7 +621,14 @@ pub fn draw_figures(csv_path: &Path, dir: &Path) -> Result<()> {
             "K" => "K = U / U_0",
             _ => "eta_inf / eta_0",
         };
-        chart(&dir.join(format!("{q}_y{y}.svg")), &format!("{label} at y = kappa b = {y}"), "volume fraction phi", label, Axes::Linear, &series)?;
+        chart(
+            &dir.join(format!("{q}_y{y}.svg")),
+            &format!("{label} at y = kappa b = {y}"),
+            "volume fraction phi",
+            label,
+            Axes::Linear,
+            &series,
+        )?;
     }
     Ok(())
 }
@@ -433,11 +636,31 @@ pub fn draw_figures(csv_path: &Path, dir: &Path) -> Result<()> {
 fn summarize(csv_path: &Path) -> Result<()> {
     let rows = read_rows(csv_path)?;
     let within = rows.iter().filter(|r| r.within).count();
-    let worst = rows.iter().map(|r| ((r.ours - r.published) / r.published).abs()).fold(0.0, f64::max);
-    let cpu: f64 = rows.iter().filter(|r| r.quantity == "Dt").map(|r| r.cpu).sum();
-    println!("{within} of {} entries within the allowance; largest relative deviation {:.2} %; {cpu:.0} CPU s", rows.len(), 100.0 * worst);
+    let worst = rows
+        .iter()
+        .map(|r| ((r.ours - r.published) / r.published).abs())
+        .fold(0.0, f64::max);
+    let cpu: f64 = rows
+        .iter()
+        .filter(|r| r.quantity == "Dt")
+        .map(|r| r.cpu)
+        .sum();
+    println!(
+        "{within} of {} entries within the allowance; largest relative deviation {:.2} %; {cpu:.0} CPU s",
+        rows.len(),
+        100.0 * worst
+    );
     for r in rows.iter().filter(|r| !r.within) {
-        println!("  outside: {} y {} gamma {} phi {}: {:.4} vs {} ({:+.2} %)", r.quantity, r.y, r.gamma, r.phi, r.ours, r.published, 100.0 * (r.ours - r.published) / r.published);
+        println!(
+            "  outside: {} y {} gamma {} phi {}: {:.4} vs {} ({:+.2} %)",
+            r.quantity,
+            r.y,
+            r.gamma,
+            r.phi,
+            r.ours,
+            r.published,
+            100.0 * (r.ours - r.published) / r.published
+        );
     }
     Ok(())
 }

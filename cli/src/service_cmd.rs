@@ -20,13 +20,20 @@ use crate::parse;
 /// Logs to stderr at `RUST_LOG` (else `default`); colours only on a terminal and without
 /// `NO_COLOR`, so that log files stay plain text.
 pub(crate) fn init_tracing(default: &str) {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| default.into());
-    let ansi = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(ansi).try_init();
+    let filter =
+        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| default.into());
+    let ansi = std::io::stderr().is_terminal()
+        && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(ansi)
+        .try_init();
 }
 
 fn env_or(flag: Option<String>, var: &str) -> Option<String> {
-    flag.or_else(|| std::env::var(var).ok()).filter(|s| !s.is_empty())
+    flag.or_else(|| std::env::var(var).ok())
+        .filter(|s| !s.is_empty())
 }
 
 fn cores() -> usize {
@@ -34,7 +41,11 @@ fn cores() -> usize {
 }
 
 fn runtime() -> Result<tokio::runtime::Runtime> {
-    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().context("starting the async runtime")
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the async runtime")
 }
 
 #[derive(Args, Debug)]
@@ -63,7 +74,8 @@ pub fn run_serve(args: ServeArgs) -> Result<()> {
     config.client_token = env_or(args.client_token, "CSM_CLIENT_TOKEN");
     config.worker_token = env_or(args.worker_token, "CSM_WORKER_TOKEN");
     config.lease = Duration::from_secs(args.lease_seconds);
-    config.upkeep_interval = Duration::from_millis((args.lease_seconds * 1000 / 4).clamp(100, 1000));
+    config.upkeep_interval =
+        Duration::from_millis((args.lease_seconds * 1000 / 4).clamp(100, 1000));
     let rt = runtime()?;
     rt.block_on(async move {
         let running = csm_server::start(config).await?;
@@ -130,9 +142,12 @@ pub struct WorkArgs {
 /// `csm work`: a worker until SIGTERM (which releases the batch in progress).
 pub fn run_work(args: WorkArgs) -> Result<()> {
     init_tracing("info");
-    let server = env_or(args.server, "CSM_SERVER").unwrap_or_else(|| "http://127.0.0.1:8080".to_string());
+    let server =
+        env_or(args.server, "CSM_SERVER").unwrap_or_else(|| "http://127.0.0.1:8080".to_string());
     let threads = args.threads.map_or_else(cores, |t| t as usize);
-    let _ = rayon::ThreadPoolBuilder::new().num_threads(threads).build_global();
+    let _ = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global();
     let stop = csm_worker::stop_on_signals()?;
     let options = WorkerOptions::new(&server, env_or(args.token, "CSM_WORKER_TOKEN"), threads);
     tracing::info!(server = %server, threads, name = %options.name, "worker started");
@@ -145,16 +160,31 @@ pub fn run_work(args: WorkArgs) -> Result<()> {
 /// `rR`: an order-difference level against order R).
 fn level(s: &str) -> Result<LevelSpec, String> {
     let parts: Vec<&str> = s.split(':').collect();
-    let usage = || format!("expected N:L:M[:tb][:rR] (particles:order:configurations, two-body, reference order), got {s:?}");
+    let usage = || {
+        format!(
+            "expected N:L:M[:tb][:rR] (particles:order:configurations, two-body, reference order), got {s:?}"
+        )
+    };
     if !(3..=5).contains(&parts.len()) {
         return Err(usage());
     }
-    let p = |v: &str, what: &str| v.parse::<u32>().map_err(|_| format!("{what} must be a non-negative integer, got {v:?}"));
-    let mut level = LevelSpec { n: p(parts[0], "N")?, order: p(parts[1], "L")?, configs: p(parts[2], "M")?, two_body: false, reference_order: None };
+    let p = |v: &str, what: &str| {
+        v.parse::<u32>()
+            .map_err(|_| format!("{what} must be a non-negative integer, got {v:?}"))
+    };
+    let mut level = LevelSpec {
+        n: p(parts[0], "N")?,
+        order: p(parts[1], "L")?,
+        configs: p(parts[2], "M")?,
+        two_body: false,
+        reference_order: None,
+    };
     for extra in &parts[3..] {
         match *extra {
             "tb" if !level.two_body => level.two_body = true,
-            r if r.starts_with('r') && level.reference_order.is_none() => level.reference_order = Some(p(&r[1..], "R")?),
+            r if r.starts_with('r') && level.reference_order.is_none() => {
+                level.reference_order = Some(p(&r[1..], "R")?)
+            }
             _ => return Err(usage()),
         }
     }
@@ -191,8 +221,20 @@ pub struct JobArgs {
 impl JobArgs {
     fn request(&self) -> JobRequest {
         let plan = (!self.level.is_empty()).then(|| self.level.clone());
-        let target = if plan.is_none() { Some(self.target.unwrap_or(0.01)) } else { None };
-        JobRequest { gamma: self.gamma, y: self.y, phi: self.phi, target, plan, seed: self.seed, batch_size: self.batch_size }
+        let target = if plan.is_none() {
+            Some(self.target.unwrap_or(0.01))
+        } else {
+            None
+        };
+        JobRequest {
+            gamma: self.gamma,
+            y: self.y,
+            phi: self.phi,
+            target,
+            plan,
+            seed: self.seed,
+            batch_size: self.batch_size,
+        }
     }
 }
 
@@ -219,11 +261,18 @@ pub fn run_run(args: RunArgs) -> Result<()> {
     init_tracing("warn");
     let started = Instant::now();
     let threads = args.threads.map_or_else(cores, |t| t as usize);
-    let _ = rayon::ThreadPoolBuilder::new().num_threads(threads).build_global();
+    let _ = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global();
     let rt = runtime()?;
-    let mut config = csm_server::ServerConfig::new("127.0.0.1:0".parse().expect("literal address"), args.db.clone());
+    let mut config = csm_server::ServerConfig::new(
+        "127.0.0.1:0".parse().expect("literal address"),
+        args.db.clone(),
+    );
     config.requeue_on_start = true;
-    let running = rt.block_on(csm_server::start(config)).with_context(|| format!("starting the embedded server on {}", args.db.display()))?;
+    let running = rt
+        .block_on(csm_server::start(config))
+        .with_context(|| format!("starting the embedded server on {}", args.db.display()))?;
     let url = format!("http://{}", running.addr);
     let stop = csm_worker::stop_on_signals()?;
     let done = Arc::new(AtomicBool::new(false));
@@ -244,7 +293,12 @@ pub fn run_run(args: RunArgs) -> Result<()> {
     let outcome = (|| -> Result<JobView> {
         let submitted = client.submit(&args.job.request())?;
         if submitted.deduplicated {
-            eprintln!("job {} already in {} ({}): reusing it", submitted.id, args.db.display(), submitted.status.as_str());
+            eprintln!(
+                "job {} already in {} ({}): reusing it",
+                submitted.id,
+                args.db.display(),
+                submitted.status.as_str()
+            );
         }
         follow(&client, submitted.id, &stop, None)
     })();
@@ -255,33 +309,65 @@ pub fn run_run(args: RunArgs) -> Result<()> {
     let job = outcome?;
     print_job(&job, args.json)?;
     if job.status == JobStatus::Succeeded {
-        std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+        std::fs::create_dir_all(&args.out)
+            .with_context(|| format!("creating {}", args.out.display()))?;
         let path = args.out.join(format!("job-{}.json", job.id));
-        std::fs::write(&path, serde_json::to_string_pretty(&job)?).with_context(|| format!("writing {}", path.display()))?;
+        std::fs::write(&path, serde_json::to_string_pretty(&job)?)
+            .with_context(|| format!("writing {}", path.display()))?;
         println!("result: {}", path.display());
         eprintln!("done in {:.1} s", started.elapsed().as_secs_f64());
         Ok(())
     } else {
-        bail!("job {} {}: {}", job.id, job.status.as_str(), job.error.as_deref().unwrap_or("no error recorded"))
+        bail!(
+            "job {} {}: {}",
+            job.id,
+            job.status.as_str(),
+            job.error.as_deref().unwrap_or("no error recorded")
+        )
     }
 }
 
 /// Polls a job until it is terminal, drawing a progress bar on a terminal (log lines
 /// otherwise). Returns early with an error when `stop` rises or `timeout` passes.
-fn follow(client: &Client, id: i64, stop: &AtomicBool, timeout: Option<Duration>) -> Result<JobView> {
+fn follow(
+    client: &Client,
+    id: i64,
+    stop: &AtomicBool,
+    timeout: Option<Duration>,
+) -> Result<JobView> {
     let tty = std::io::stderr().is_terminal();
     let start = Instant::now();
     let mut last_line = Instant::now();
     loop {
         let job = client.job(id)?;
         let (done, total) = (job.progress.done, job.progress.total);
-        let preparing = if job.progress.preparing > 0 { format!(", {} batch(es) preparing two-body tables", job.progress.preparing) } else { String::new() };
+        let preparing = if job.progress.preparing > 0 {
+            format!(
+                ", {} batch(es) preparing two-body tables",
+                job.progress.preparing
+            )
+        } else {
+            String::new()
+        };
         if tty {
             let width = 40;
-            let filled = if total > 0 { (done as usize * width) / total as usize } else { 0 };
-            eprint!("\r[{}{}] {done}/{total} configurations{preparing}  {:.0} s  \x1b[K", "#".repeat(filled), ".".repeat(width - filled), start.elapsed().as_secs_f64());
+            let filled = if total > 0 {
+                (done as usize * width) / total as usize
+            } else {
+                0
+            };
+            eprint!(
+                "\r[{}{}] {done}/{total} configurations{preparing}  {:.0} s  \x1b[K",
+                "#".repeat(filled),
+                ".".repeat(width - filled),
+                start.elapsed().as_secs_f64()
+            );
         } else if last_line.elapsed() >= Duration::from_secs(5) || job.status.is_terminal() {
-            eprintln!("job {id}: {} {done}/{total} configurations{preparing} after {:.0} s", job.status.as_str(), start.elapsed().as_secs_f64());
+            eprintln!(
+                "job {id}: {} {done}/{total} configurations{preparing} after {:.0} s",
+                job.status.as_str(),
+                start.elapsed().as_secs_f64()
+            );
             last_line = Instant::now();
         }
         if job.status.is_terminal() {
@@ -291,10 +377,16 @@ fn follow(client: &Client, id: i64, stop: &AtomicBool, timeout: Option<Duration>
             return Ok(job);
         }
         if stop.load(Ordering::Relaxed) {
-            bail!("interrupted: job {id} stays in the store and resumes when the same command is run again");
+            bail!(
+                "interrupted: job {id} stays in the store and resumes when the same command is run again"
+            );
         }
         if timeout.is_some_and(|t| start.elapsed() >= t) {
-            bail!("job {id} is still {} after {:.0} s", job.status.as_str(), start.elapsed().as_secs_f64());
+            bail!(
+                "job {id} is still {} after {:.0} s",
+                job.status.as_str(),
+                start.elapsed().as_secs_f64()
+            );
         }
         std::thread::sleep(Duration::from_millis(250));
     }
@@ -313,7 +405,11 @@ fn est(e: &Estimate) -> String {
 
 fn summ(s: &Option<Summary>) -> String {
     match s {
-        Some(s) => est(&Estimate { value: s.mean, stderr: s.stderr, systematic: None }),
+        Some(s) => est(&Estimate {
+            value: s.mean,
+            stderr: s.stderr,
+            systematic: None,
+        }),
         None => "-".to_string(),
     }
 }
@@ -325,15 +421,35 @@ fn print_job(job: &JobView, json: bool) -> Result<()> {
         return Ok(());
     }
     let s = &job.spec;
-    println!("job {}: {} (gamma = {}, y = {}, phi = {}, seed {})", job.id, job.status.as_str(), s.gamma, s.y, s.phi, s.seed);
+    println!(
+        "job {}: {} (gamma = {}, y = {}, phi = {}, seed {})",
+        job.id,
+        job.status.as_str(),
+        s.gamma,
+        s.y,
+        s.phi,
+        s.seed
+    );
     // Order-difference levels show `L-R`: their columns are X(L) - X(R); `+2b`: two-body.
-    println!("  {:>4} {:>6} {:>8}  {:>22} {:>22} {:>22} {:>22}", "N", "L", "configs", "Dt/D0t", "Dr/D0r", "K", "eta_inf/eta0");
+    println!(
+        "  {:>4} {:>6} {:>8}  {:>22} {:>22} {:>22} {:>22}",
+        "N", "L", "configs", "Dt/D0t", "Dr/D0r", "K", "eta_inf/eta0"
+    );
     for (l, p) in job.result.levels.iter().zip(&job.progress.levels) {
         let order = match l.reference_order {
             Some(r) => format!("{}-{r}", l.order),
             None => l.order.to_string(),
         } + if l.two_body { "+2b" } else { "" };
-        println!("  {:>4} {:>6} {:>8}  {:>22} {:>22} {:>22} {:>22}", l.n, order, format!("{}/{}", p.done, p.total), summ(&l.dt), summ(&l.dr), summ(&l.k), summ(&l.eta));
+        println!(
+            "  {:>4} {:>6} {:>8}  {:>22} {:>22} {:>22} {:>22}",
+            l.n,
+            order,
+            format!("{}/{}", p.done, p.total),
+            summ(&l.dt),
+            summ(&l.dr),
+            summ(&l.k),
+            summ(&l.eta)
+        );
     }
     if let (Some(c), Some(x)) = (&job.result.coefficients, &job.result.extrapolation) {
         println!("coefficients ({}):", x.note);
@@ -362,7 +478,8 @@ pub struct RemoteArgs {
 
 impl RemoteArgs {
     fn client(&self) -> Client {
-        let server = env_or(self.server.clone(), "CSM_SERVER").unwrap_or_else(|| "http://127.0.0.1:8080".to_string());
+        let server = env_or(self.server.clone(), "CSM_SERVER")
+            .unwrap_or_else(|| "http://127.0.0.1:8080".to_string());
         Client::new(&server, env_or(self.token.clone(), "CSM_CLIENT_TOKEN"))
     }
 }
@@ -385,7 +502,16 @@ pub fn run_submit(args: SubmitArgs) -> Result<()> {
         println!("{}", serde_json::to_string(&r)?);
     } else {
         println!("{}", r.id);
-        eprintln!("job {} {}{}", r.id, r.status.as_str(), if r.deduplicated { " (an identical job existed)" } else { "" });
+        eprintln!(
+            "job {} {}{}",
+            r.id,
+            r.status.as_str(),
+            if r.deduplicated {
+                " (an identical job existed)"
+            } else {
+                ""
+            }
+        );
     }
     Ok(())
 }
@@ -411,7 +537,16 @@ pub fn run_status(args: StatusArgs) -> Result<()> {
                 println!("{}", serde_json::to_string_pretty(&list)?);
             } else {
                 for j in &list.results {
-                    println!("{:>6}  {:<9}  gamma = {}, y = {}, phi = {}  {}/{}", j.id, j.status.as_str(), j.spec.gamma, j.spec.y, j.spec.phi, j.progress.done, j.progress.total);
+                    println!(
+                        "{:>6}  {:<9}  gamma = {}, y = {}, phi = {}  {}/{}",
+                        j.id,
+                        j.status.as_str(),
+                        j.spec.gamma,
+                        j.spec.y,
+                        j.spec.phi,
+                        j.progress.done,
+                        j.progress.total
+                    );
                 }
             }
             Ok(())
@@ -436,7 +571,12 @@ pub struct WaitArgs {
 pub fn run_wait(args: WaitArgs) -> Result<()> {
     let client = args.remote.client();
     let stop = csm_worker::stop_on_signals()?;
-    let job = follow(&client, args.id, &stop, args.timeout.map(Duration::from_secs))?;
+    let job = follow(
+        &client,
+        args.id,
+        &stop,
+        args.timeout.map(Duration::from_secs),
+    )?;
     print_job(&job, args.json)?;
     if job.status != JobStatus::Succeeded {
         bail!("job {} {}", job.id, job.status.as_str());

@@ -5,7 +5,9 @@ use anyhow::{Context, Result};
 use clap::Args;
 use csm_physics::units::PhysicalParticle;
 use csm_physics::{Coefficients, CoreShell, ScatteringCoefficients};
-use csm_shared::single_particle::{OrderCoefficients, PhysicalReport, SingleParticleReport, Z0Block};
+use csm_shared::single_particle::{
+    OrderCoefficients, PhysicalReport, SingleParticleReport, Z0Block,
+};
 
 use crate::parse;
 
@@ -14,9 +16,12 @@ const DEFAULT_ETA0: f64 = 0.890e-3;
 const DEFAULT_TEMPERATURE: f64 = 298.15;
 
 #[derive(Args, Debug)]
-#[command(allow_negative_numbers = true, after_help = "Dimensionless: --gamma G --y Y. In SI: --b B with --a A (or --gamma) and \
+#[command(
+    allow_negative_numbers = true,
+    after_help = "Dimensionless: --gamma G --y Y. In SI: --b B with --a A (or --gamma) and \
 --penetration-depth D (or --y); --eta0 and --temperature default to water at 25 C. \
-`--y inf` (or a zero penetration depth) is an impermeable shell.")]
+`--y inf` (or a zero penetration depth) is an impermeable shell."
+)]
 pub struct SingleArgs {
     /// Core-to-particle radius ratio a/b, in [0, 1].
     #[arg(long, value_parser = parse::unit_interval, required_unless_present = "a", conflicts_with = "a")]
@@ -50,7 +55,10 @@ pub struct SingleArgs {
 pub fn run(args: SingleArgs) -> Result<()> {
     let report = report(&args)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report).context("writing the JSON report")?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).context("writing the JSON report")?
+        );
     } else {
         print!("{}", table(&report));
     }
@@ -61,15 +69,26 @@ pub fn run(args: SingleArgs) -> Result<()> {
 fn report(args: &SingleArgs) -> Result<SingleParticleReport> {
     let physical = args.b.map(|b| {
         let a = args.a.unwrap_or_else(|| args.gamma.unwrap_or(0.0) * b);
-        let penetration_depth = args.penetration_depth.unwrap_or_else(|| b / args.y.unwrap_or(0.0));
-        PhysicalParticle { b, a, penetration_depth, eta0: args.eta0, temperature: args.temperature }
+        let penetration_depth = args
+            .penetration_depth
+            .unwrap_or_else(|| b / args.y.unwrap_or(0.0));
+        PhysicalParticle {
+            b,
+            a,
+            penetration_depth,
+            eta0: args.eta0,
+            temperature: args.temperature,
+        }
     });
     let (gamma, y) = match &physical {
         Some(p) => {
             let (g, y) = p.dimensionless()?;
             (args.gamma.unwrap_or(g), args.y.unwrap_or(y))
         }
-        None => (args.gamma.expect("clap requires --gamma"), args.y.expect("clap requires --y")),
+        None => (
+            args.gamma.expect("clap requires --gamma"),
+            args.y.expect("clap requires --y"),
+        ),
     };
     let particle = CoreShell::new(gamma, y)?;
     let coefficients = particle.coefficients(args.lmax as usize)?;
@@ -88,7 +107,13 @@ fn report(args: &SingleArgs) -> Result<SingleParticleReport> {
 }
 
 fn wire(c: &ScatteringCoefficients) -> OrderCoefficients {
-    OrderCoefficients { l: c.l, a_l0: c.a_l0, a_l1: c.a_l1, a_l2: c.a_l2, b_l2: c.b_l2 }
+    OrderCoefficients {
+        l: c.l,
+        a_l0: c.a_l0,
+        a_l1: c.a_l1,
+        a_l2: c.a_l2,
+        b_l2: c.b_l2,
+    }
 }
 
 /// The serializable counterpart of the physics result.
@@ -106,7 +131,13 @@ pub fn build_report(c: &Coefficients) -> SingleParticleReport {
             .iter()
             .map(|o| {
                 let z = o.z0_block();
-                Z0Block { l: z.l, z00: z.z00, z02: z.z02, z22: z.z22, z11: z.z11 }
+                Z0Block {
+                    l: z.l,
+                    z00: z.z00,
+                    z02: z.z02,
+                    z22: z.z22,
+                    z11: z.z11,
+                }
             })
             .collect(),
         d0t_ratio: c.d0t_ratio(),
@@ -119,10 +150,21 @@ pub fn build_report(c: &Coefficients) -> SingleParticleReport {
 fn table(r: &SingleParticleReport) -> String {
     use std::fmt::Write;
     let mut s = String::new();
-    let _ = writeln!(s, "core-shell particle: gamma = a/b = {}, y = kappa b = {}", r.gamma, r.y);
+    let _ = writeln!(
+        s,
+        "core-shell particle: gamma = a/b = {}, y = kappa b = {}",
+        r.gamma, r.y
+    );
     let _ = writeln!(s, "method: {}", r.method);
-    let _ = writeln!(s, "scattering coefficients (published normalization, b = 1; in brackets: / hard-sphere value)");
-    let _ = writeln!(s, "{:>3}  {:>24}  {:>24}  {:>24}  {:>24}", "l", "A_l0", "A_l1", "A_l2", "B_l2");
+    let _ = writeln!(
+        s,
+        "scattering coefficients (published normalization, b = 1; in brackets: / hard-sphere value)"
+    );
+    let _ = writeln!(
+        s,
+        "{:>3}  {:>24}  {:>24}  {:>24}  {:>24}",
+        "l", "A_l0", "A_l1", "A_l2", "B_l2"
+    );
     for (c, n) in r.coefficients.iter().zip(&r.normalized) {
         let cell = |v: f64, h: f64| format!("{v:.10e} [{h:.6}]");
         let _ = writeln!(
@@ -135,9 +177,21 @@ fn table(r: &SingleParticleReport) -> String {
             cell(c.b_l2, n.b_l2)
         );
     }
-    let _ = writeln!(s, "D0t / D0t(hard sphere of radius b) = {:.15}", r.d0t_ratio);
-    let _ = writeln!(s, "D0r / D0r(hard sphere of radius b) = {:.15}", r.d0r_ratio);
-    let _ = writeln!(s, "intrinsic viscosity [eta] = A_20    = {:.15}", r.intrinsic_viscosity);
+    let _ = writeln!(
+        s,
+        "D0t / D0t(hard sphere of radius b) = {:.15}",
+        r.d0t_ratio
+    );
+    let _ = writeln!(
+        s,
+        "D0r / D0r(hard sphere of radius b) = {:.15}",
+        r.d0r_ratio
+    );
+    let _ = writeln!(
+        s,
+        "intrinsic viscosity [eta] = A_20    = {:.15}",
+        r.intrinsic_viscosity
+    );
     if let Some(p) = &r.physical {
         let _ = writeln!(
             s,

@@ -45,24 +45,41 @@ pub struct SolveArgs {
 pub fn run_solve(args: SolveArgs) -> Result<()> {
     let config = csm_configs::io::read_config(&args.config)?;
     let boundary = if config.is_periodic() {
-        Boundary::Periodic { box_length: config.box_length, tolerance: args.tolerance }
+        Boundary::Periodic {
+            box_length: config.box_length,
+            tolerance: args.tolerance,
+        }
     } else {
         Boundary::Unbounded
     };
     let order = args.order as usize;
     let particle = CoreShell::new(args.gamma, args.y)?;
     if args.gamma == 0.0 && args.y == 0.0 {
-        bail!("gamma = 0 and y = 0 is a hydrodynamically invisible particle: there is no friction to solve for");
+        bail!(
+            "gamma = 0 and y = 0 is a hydrodynamically invisible particle: there is no friction to solve for"
+        );
     }
     let coefficients = particle.coefficients(order.max(2))?;
     let correction = if args.two_body {
         crate::service_cmd::init_tracing("info");
-        let (table, _) = csm_worker::pair_cache::exact_table(&coefficients).context("tabulating the two-body correction")?;
-        Some(table.at_order(&coefficients, order).context("tabulating the two-body correction")?)
+        let (table, _) = csm_worker::pair_cache::exact_table(&coefficients)
+            .context("tabulating the two-body correction")?;
+        Some(
+            table
+                .at_order(&coefficients, order)
+                .context("tabulating the two-body correction")?,
+        )
     } else {
         None
     };
-    let sol = solve_corrected(&config.positions, &boundary, &coefficients, order, correction.as_ref()).context("solving the configuration")?;
+    let sol = solve_corrected(
+        &config.positions,
+        &boundary,
+        &coefficients,
+        order,
+        correction.as_ref(),
+    )
+    .context("solving the configuration")?;
     let np = sol.n_particles;
     let nr = 6 * np;
     let phi = config.volume_fraction();
@@ -87,7 +104,11 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
         seconds_assembly: sol.seconds_assembly,
         seconds_factor: sol.seconds_factor,
         seconds_projection: sol.seconds_projection,
-        mobility: args.matrix.then(|| (0..nr).map(|r| sol.mobility[r * nr..(r + 1) * nr].to_vec()).collect()),
+        mobility: args.matrix.then(|| {
+            (0..nr)
+                .map(|r| sol.mobility[r * nr..(r + 1) * nr].to_vec())
+                .collect()
+        }),
     };
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
@@ -96,7 +117,10 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
             Some(phi) => format!("periodic cube L = {} (phi = {phi:.4})", config.box_length),
             None => "unbounded fluid".to_string(),
         };
-        println!("{}: N = {np}, {place}, gamma = {}, y = {}, L = {order}", report.config, report.gamma, report.y);
+        println!(
+            "{}: N = {np}, {place}, gamma = {}, y = {}, L = {order}",
+            report.config, report.gamma, report.y
+        );
         println!("  Dt/D0t = {:.10}", report.dt);
         println!("  Dr/D0r = {:.10}", report.dr);
         println!("  K      = {:.10}", report.k);
@@ -106,8 +130,14 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
         if let Some(nu) = report.viscosity_per_particle {
             println!("  stresslet viscosity per particle nu = {nu:.10}");
         }
-        println!("  residual {:.1e}, condition >= {:.1e}", report.residual, report.condition_estimate);
-        println!("  time: assembly {:.3} s, Cholesky {:.3} s, projections {:.3} s", report.seconds_assembly, report.seconds_factor, report.seconds_projection);
+        println!(
+            "  residual {:.1e}, condition >= {:.1e}",
+            report.residual, report.condition_estimate
+        );
+        println!(
+            "  time: assembly {:.3} s, Cholesky {:.3} s, projections {:.3} s",
+            report.seconds_assembly, report.seconds_factor, report.seconds_projection
+        );
     }
     Ok(())
 }
@@ -132,7 +162,9 @@ pub struct VirialArgs {
 
 pub fn run_virial(args: VirialArgs) -> Result<()> {
     if args.gamma == 0.0 && args.y == 0.0 {
-        bail!("gamma = 0 and y = 0 is a hydrodynamically invisible particle: all virial coefficients vanish");
+        bail!(
+            "gamma = 0 and y = 0 is a hydrodynamically invisible particle: all virial coefficients vanish"
+        );
     }
     let order = args.order as usize;
     let c = CoreShell::new(args.gamma, args.y)?.coefficients(order)?;
@@ -150,7 +182,10 @@ pub fn run_virial(args: VirialArgs) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!("gamma = {}, y = {}: lambda_t = {:.5}, lambda_r = {:.5}, lambda_K = {:.5}  ({})", report.gamma, report.y, v.lambda_t, v.lambda_r, v.lambda_k, report.extrapolation);
+        println!(
+            "gamma = {}, y = {}: lambda_t = {:.5}, lambda_r = {:.5}, lambda_K = {:.5}  ({})",
+            report.gamma, report.y, v.lambda_t, v.lambda_r, v.lambda_k, report.extrapolation
+        );
     }
     Ok(())
 }

@@ -43,7 +43,11 @@ fn fit_line(x: &[f64], y: &[f64], se: &[f64]) -> (f64, f64, f64, f64) {
     let sx: f64 = w.iter().zip(x).map(|(w, x)| w * x).sum();
     let sy: f64 = w.iter().zip(y).map(|(w, y)| w * y).sum();
     let sxx: f64 = w.iter().zip(x).map(|(w, x)| w * x * x).sum();
-    let sxy: f64 = w.iter().zip(x.iter().zip(y)).map(|(w, (x, y))| w * x * y).sum();
+    let sxy: f64 = w
+        .iter()
+        .zip(x.iter().zip(y))
+        .map(|(w, (x, y))| w * x * y)
+        .sum();
     let det = sw * sxx - sx * sx;
     let b = (sw * sxy - sx * sy) / det;
     let a = (sxx * sy - sx * sxy) / det;
@@ -52,8 +56,14 @@ fn fit_line(x: &[f64], y: &[f64], se: &[f64]) -> (f64, f64, f64, f64) {
 
 pub fn run(args: FiniteSizeArgs) -> Result<()> {
     let c = CoreShell::new(args.gamma, args.y)?.coefficients(args.order.max(2))?;
-    println!("finite-size study: gamma = {}, y = {}, phi = {}, L = {}, seed {}", args.gamma, args.y, args.phi, args.order, args.seed);
-    println!("{:>5} {:>4} {:>22} {:>22} {:>22} {:>22} {:>8}", "N", "cfg", "Dt", "K", "Dr", "eta", "s/cfg");
+    println!(
+        "finite-size study: gamma = {}, y = {}, phi = {}, L = {}, seed {}",
+        args.gamma, args.y, args.phi, args.order, args.seed
+    );
+    println!(
+        "{:>5} {:>4} {:>22} {:>22} {:>22} {:>22} {:>8}",
+        "N", "cfg", "Dt", "K", "Dr", "eta", "s/cfg"
+    );
     let mut rows = Vec::new();
     for (k, &n) in args.n.iter().enumerate() {
         let count = *args.configs.get(k).or(args.configs.last()).unwrap_or(&1);
@@ -61,7 +71,10 @@ pub fn run(args: FiniteSizeArgs) -> Result<()> {
         let t = std::time::Instant::now();
         for index in 0..count as u64 {
             let g = csm_configs::generate(args.seed, index, n, args.phi)?;
-            let boundary = Boundary::Periodic { box_length: g.config.box_length, tolerance: 1e-10 };
+            let boundary = Boundary::Periodic {
+                box_length: g.config.box_length,
+                tolerance: 1e-10,
+            };
             let sol = solve(&g.config.positions, &boundary, &c, args.order)?;
             let tr = transport(&sol, &c, Some(args.phi));
             dt.push(tr.dt);
@@ -71,7 +84,10 @@ pub fn run(args: FiniteSizeArgs) -> Result<()> {
         }
         let per = t.elapsed().as_secs_f64() / count as f64;
         let (a, b, cc, d) = (mean_se(&dt), mean_se(&kk), mean_se(&dr), mean_se(&eta));
-        println!("{n:>5} {count:>4} {:>13.6} ± {:>6.4} {:>13.6} ± {:>6.4} {:>13.6} ± {:>6.4} {:>13.6} ± {:>6.4} {per:>8.2}", a.0, a.1, b.0, b.1, cc.0, cc.1, d.0, d.1);
+        println!(
+            "{n:>5} {count:>4} {:>13.6} ± {:>6.4} {:>13.6} ± {:>6.4} {:>13.6} ± {:>6.4} {:>13.6} ± {:>6.4} {per:>8.2}",
+            a.0, a.1, b.0, b.1, cc.0, cc.1, d.0, d.1
+        );
         rows.push((n, a, b, d));
     }
     if rows.len() >= 2 {
@@ -82,10 +98,18 @@ pub fn run(args: FiniteSizeArgs) -> Result<()> {
         // the slope in N^(-1/3) is the correction at N = 1.
         let pred_dt = -finite_size_correction(args.phi, 1, eta_inf, c.orders[0].normalized().a_l0);
         for (name, idx, pred) in [("Dt", 0usize, pred_dt), ("K", 1, pred_dt * s0)] {
-            let y: Vec<f64> = rows.iter().map(|r| if idx == 0 { r.1.0 } else { r.2.0 }).collect();
-            let se: Vec<f64> = rows.iter().map(|r| if idx == 0 { r.1.1 } else { r.2.1 }).collect();
+            let y: Vec<f64> = rows
+                .iter()
+                .map(|r| if idx == 0 { r.1.0 } else { r.2.0 })
+                .collect();
+            let se: Vec<f64> = rows
+                .iter()
+                .map(|r| if idx == 0 { r.1.1 } else { r.2.1 })
+                .collect();
             let (a, sa, b, sb) = fit_line(&x, &y, &se);
-            println!("{name}: fit {name}(N) = {a:.5}(±{sa:.5}) + {b:.5}(±{sb:.5}) N^(-1/3); Ladd slope {pred:.5} (eta_inf = {eta_inf:.4}, S(0)_CS = {s0:.5}); {name}(inf) = {a:.5} ± {sa:.5}");
+            println!(
+                "{name}: fit {name}(N) = {a:.5}(±{sa:.5}) + {b:.5}(±{sb:.5}) N^(-1/3); Ladd slope {pred:.5} (eta_inf = {eta_inf:.4}, S(0)_CS = {s0:.5}); {name}(inf) = {a:.5} ± {sa:.5}"
+            );
         }
     }
     Ok(())

@@ -18,22 +18,53 @@ const CSM: &str = env!("CARGO_BIN_EXE_csm");
 /// Runs `csm ARGS --json`, requires success, returns the JSON report.
 fn report(args: &[&str]) -> Value {
     let start = Instant::now();
-    let out = Command::new(CSM).args(args).arg("--json").env("RUST_LOG", "error").output().expect("csm runs");
+    let out = Command::new(CSM)
+        .args(args)
+        .arg("--json")
+        .env("RUST_LOG", "error")
+        .output()
+        .expect("csm runs");
     let stdout = String::from_utf8_lossy(&out.stdout);
-    eprintln!("csm {} took {:.1} s\n{stdout}", args.join(" "), start.elapsed().as_secs_f64());
-    assert!(out.status.success(), "csm {args:?} failed:\n{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    eprintln!(
+        "csm {} took {:.1} s\n{stdout}",
+        args.join(" "),
+        start.elapsed().as_secs_f64()
+    );
+    assert!(
+        out.status.success(),
+        "csm {args:?} failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_str(&stdout).expect("a JSON report")
 }
 
 #[test]
 fn load_test_short() {
-    let r = report(&["loadtest", "--workers", "20", "--batches", "1000", "--jobs", "4"]);
+    let r = report(&[
+        "loadtest",
+        "--workers",
+        "20",
+        "--batches",
+        "1000",
+        "--jobs",
+        "4",
+    ]);
     assert_eq!(r["violations"], serde_json::json!([]));
     assert_eq!(r["results_accepted"], 1000);
     assert_eq!(r["configurations_stored"], 1000);
-    assert_eq!((r["server_errors"].as_u64(), r["worker_warnings"].as_u64(), r["results_duplicate"].as_u64()), (Some(0), Some(0), Some(0)));
+    assert_eq!(
+        (
+            r["server_errors"].as_u64(),
+            r["worker_warnings"].as_u64(),
+            r["results_duplicate"].as_u64()
+        ),
+        (Some(0), Some(0), Some(0))
+    );
     assert!(r["leases_granted"].as_u64().unwrap() >= 1000);
-    assert!(r["lease_latency_p99_ms"].as_f64().unwrap() >= r["lease_latency_median_ms"].as_f64().unwrap());
+    assert!(
+        r["lease_latency_p99_ms"].as_f64().unwrap()
+            >= r["lease_latency_median_ms"].as_f64().unwrap()
+    );
     assert!(r["batches_per_second"].as_f64().unwrap() > 0.0);
 }
 
@@ -41,10 +72,21 @@ fn load_test_short() {
 fn chaos_short() {
     let r = report(&["chaos", "--faults", "8", "--configs", "48"]);
     assert_eq!(r["violations"], serde_json::json!([]));
-    assert!(r["worker_kills"].as_u64().unwrap() >= 1 && r["server_kills"].as_u64().unwrap() >= 1, "{r}");
+    assert!(
+        r["worker_kills"].as_u64().unwrap() >= 1 && r["server_kills"].as_u64().unwrap() >= 1,
+        "{r}"
+    );
     assert!(r["max_relative_difference"].as_f64().unwrap() <= 1e-12);
     let p = &r["poison"];
-    assert_eq!((p["status"].as_str(), p["attempts"].as_u64(), p["job_status"].as_str()), (Some("failed"), Some(3), Some("failed")), "{p}");
+    assert_eq!(
+        (
+            p["status"].as_str(),
+            p["attempts"].as_u64(),
+            p["job_status"].as_str()
+        ),
+        (Some("failed"), Some(3), Some("failed")),
+        "{p}"
+    );
     assert_eq!(p["other_batches_done"], p["other_batches"]);
 }
 
@@ -71,9 +113,17 @@ impl Drop for Proc {
     }
 }
 
-fn serve(db: &std::path::Path, listen: &str, envs: &[(&str, &str)]) -> (Proc, String, mpsc::Receiver<String>) {
+fn serve(
+    db: &std::path::Path,
+    listen: &str,
+    envs: &[(&str, &str)],
+) -> (Proc, String, mpsc::Receiver<String>) {
     let mut cmd = Command::new(CSM);
-    cmd.args(["serve", "--listen", listen, "--lease-seconds", "2", "--db"]).arg(db).env("RUST_LOG", "warn").stdout(Stdio::null()).stderr(Stdio::piped());
+    cmd.args(["serve", "--listen", listen, "--lease-seconds", "2", "--db"])
+        .arg(db)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
     for (k, v) in envs {
         cmd.env(k, v);
     }
@@ -89,12 +139,28 @@ fn serve(db: &std::path::Path, listen: &str, envs: &[(&str, &str)]) -> (Proc, St
             let _ = lines_tx.send(line);
         }
     });
-    let url = rx.recv_timeout(Duration::from_secs(30)).expect("the server says where it listens");
+    let url = rx
+        .recv_timeout(Duration::from_secs(30))
+        .expect("the server says where it listens");
     (Proc(child), url, lines)
 }
 
 fn request(configs: u32) -> JobRequest {
-    JobRequest { gamma: 0.9, y: 10.0, phi: 0.2, target: None, plan: Some(vec![LevelSpec { n: 8, order: 2, configs, two_body: false, reference_order: None }]), seed: Some(21), batch_size: Some(2) }
+    JobRequest {
+        gamma: 0.9,
+        y: 10.0,
+        phi: 0.2,
+        target: None,
+        plan: Some(vec![LevelSpec {
+            n: 8,
+            order: 2,
+            configs,
+            two_body: false,
+            reference_order: None,
+        }]),
+        seed: Some(21),
+        batch_size: Some(2),
+    }
 }
 
 #[test]
@@ -104,12 +170,30 @@ fn serve_resumes_a_job_from_an_online_backup() {
     let (server, url, _) = serve(&db, "127.0.0.1:0", &[]);
     let client = Client::new(&url, None);
     let id = client.submit(&request(12)).unwrap().id;
-    let worker = Proc(Command::new(CSM).args(["work", "--server", &url, "--threads", "1"]).env("CSM_WORKER_DEBUG_DELAY_MS", "150").stderr(Stdio::null()).spawn().unwrap());
-    until("some progress", Duration::from_secs(60), || client.job(id).ok().filter(|j| j.progress.done >= 4));
+    let worker = Proc(
+        Command::new(CSM)
+            .args(["work", "--server", &url, "--threads", "1"])
+            .env("CSM_WORKER_DEBUG_DELAY_MS", "150")
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    until("some progress", Duration::from_secs(60), || {
+        client.job(id).ok().filter(|j| j.progress.done >= 4)
+    });
     // Online: the server and its worker keep running while the copy is taken.
     let backup = dir.path().join("backup.sqlite");
-    let out = Command::new(CSM).args(["db", "backup", "--db"]).arg(&db).arg(&backup).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(CSM)
+        .args(["db", "backup", "--db"])
+        .arg(&db)
+        .arg(&backup)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let at_backup = client.job(id).unwrap().progress.done;
     drop(worker);
     drop(server);
@@ -117,18 +201,42 @@ fn serve_resumes_a_job_from_an_online_backup() {
     let (_server, url, _) = serve(&backup, "127.0.0.1:0", &[]);
     let client = Client::new(&url, None);
     let resumed = client.job(id).unwrap();
-    assert!(resumed.progress.done >= 4 && resumed.progress.done <= at_backup, "{} at backup time, {} in the copy", at_backup, resumed.progress.done);
-    let _worker = Proc(Command::new(CSM).args(["work", "--server", &url, "--threads", "1"]).stderr(Stdio::null()).spawn().unwrap());
-    let job = until("the job to finish", Duration::from_secs(60), || client.job(id).ok().filter(|j| j.status.is_terminal()));
+    assert!(
+        resumed.progress.done >= 4 && resumed.progress.done <= at_backup,
+        "{} at backup time, {} in the copy",
+        at_backup,
+        resumed.progress.done
+    );
+    let _worker = Proc(
+        Command::new(CSM)
+            .args(["work", "--server", &url, "--threads", "1"])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let job = until("the job to finish", Duration::from_secs(60), || {
+        client.job(id).ok().filter(|j| j.status.is_terminal())
+    });
     assert_eq!(job.status, JobStatus::Succeeded, "{:?}", job.error);
-    assert_eq!((job.progress.done, job.result.levels[0].dt.unwrap().count), (12, 12));
+    assert_eq!(
+        (job.progress.done, job.result.levels[0].dt.unwrap().count),
+        (12, 12)
+    );
 }
 
 #[test]
 fn tokens_never_reach_the_logs() {
     let dir = tempfile::tempdir().unwrap();
     let (client_token, worker_token) = ("client-0123456789abcdef", "worker-fedcba9876543210");
-    let (server, url, lines) = serve(&dir.path().join("jobs.sqlite"), "127.0.0.1:0", &[("RUST_LOG", "trace"), ("CSM_CLIENT_TOKEN", client_token), ("CSM_WORKER_TOKEN", worker_token)]);
+    let (server, url, lines) = serve(
+        &dir.path().join("jobs.sqlite"),
+        "127.0.0.1:0",
+        &[
+            ("RUST_LOG", "trace"),
+            ("CSM_CLIENT_TOKEN", client_token),
+            ("CSM_WORKER_TOKEN", worker_token),
+        ],
+    );
     let client = Client::new(&url, Some(client_token.to_string()));
     let id = client.submit(&request(2)).unwrap().id;
     let mut worker = Command::new(CSM)
@@ -139,21 +247,34 @@ fn tokens_never_reach_the_logs() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let job = until("the job to finish", Duration::from_secs(60), || client.job(id).ok().filter(|j| j.status.is_terminal()));
+    let job = until("the job to finish", Duration::from_secs(60), || {
+        client.job(id).ok().filter(|j| j.status.is_terminal())
+    });
     assert_eq!(job.status, JobStatus::Succeeded);
     let _ = worker.kill();
     let mut worker_log = String::new();
-    worker.stderr.take().unwrap().read_to_string(&mut worker_log).unwrap();
+    worker
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut worker_log)
+        .unwrap();
     let _ = worker.wait();
     drop(server);
     std::thread::sleep(Duration::from_millis(200));
     let server_log: Vec<String> = lines.try_iter().collect();
     let server_log = server_log.join("\n");
-    assert!(server_log.contains("batch leased") && worker_log.contains("result posted"), "the logs are not at trace level:\n{server_log}\n{worker_log}");
+    assert!(
+        server_log.contains("batch leased") && worker_log.contains("result posted"),
+        "the logs are not at trace level:\n{server_log}\n{worker_log}"
+    );
     for (name, log) in [("server", &server_log), ("worker", &worker_log)] {
         for secret in [client_token, worker_token] {
             assert!(!log.contains(secret), "the {name} log contains a token");
         }
-        assert!(!log.to_ascii_lowercase().contains("bearer "), "the {name} log shows an authorization header");
+        assert!(
+            !log.to_ascii_lowercase().contains("bearer "),
+            "the {name} log shows an authorization header"
+        );
     }
 }

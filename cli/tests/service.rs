@@ -46,7 +46,9 @@ fn serve(db: &std::path::Path, listen: &str, lease_seconds: u32) -> (Proc, Strin
             }
         }
     });
-    let url = rx.recv_timeout(Duration::from_secs(30)).expect("the server says where it listens");
+    let url = rx
+        .recv_timeout(Duration::from_secs(30))
+        .expect("the server says where it listens");
     (Proc(child), url)
 }
 
@@ -64,11 +66,15 @@ fn work(url: &str, delay_ms: u64) -> Proc {
 }
 
 fn finished(client: &Client, id: i64) -> JobView {
-    until("the job to finish", Duration::from_secs(120), || client.job(id).ok().filter(|j| j.status.is_terminal()))
+    until("the job to finish", Duration::from_secs(120), || {
+        client.job(id).ok().filter(|j| j.status.is_terminal())
+    })
 }
 
 fn batches(client: &Client, id: i64) -> Vec<BatchView> {
-    let (_, text) = client.raw("GET", &format!("/v1/jobs/{id}/batches"), None).unwrap();
+    let (_, text) = client
+        .raw("GET", &format!("/v1/jobs/{id}/batches"), None)
+        .unwrap();
     serde_json::from_str(&text).unwrap()
 }
 
@@ -89,18 +95,39 @@ fn check_against_direct(job: &JobView) {
             reference_order: level.reference_order.map(|r| r as usize),
         };
         let c = lj.coefficients().unwrap();
-        let direct: Vec<_> = (0..level.configs as u64).map(|k| lj.solve_configuration(&c, k).unwrap()).collect();
+        let direct: Vec<_> = (0..level.configs as u64)
+            .map(|k| lj.solve_configuration(&c, k).unwrap())
+            .collect();
         let d = Partial::of(&direct);
         assert_eq!(result.configs, level.configs as u64);
         let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
-        for (name, got, want) in [("dt", result.dt, d.dt), ("dr", result.dr, d.dr), ("k", result.k, d.k), ("eta", result.eta, d.eta.unwrap())] {
+        for (name, got, want) in [
+            ("dt", result.dt, d.dt),
+            ("dr", result.dr, d.dr),
+            ("k", result.k, d.k),
+            ("eta", result.eta, d.eta.unwrap()),
+        ] {
             let got = got.unwrap();
             assert_eq!(got.count, want.count, "{name}");
-            assert!(rel(got.mean, want.mean) < 1e-12, "{name}: mean {} vs {}", got.mean, want.mean);
-            assert!(rel(got.stderr.unwrap(), want.stderr().unwrap()) < 1e-9, "{name}: stderr {:?} vs {:?}", got.stderr, want.stderr());
+            assert!(
+                rel(got.mean, want.mean) < 1e-12,
+                "{name}: mean {} vs {}",
+                got.mean,
+                want.mean
+            );
+            assert!(
+                rel(got.stderr.unwrap(), want.stderr().unwrap()) < 1e-9,
+                "{name}: stderr {:?} vs {:?}",
+                got.stderr,
+                want.stderr()
+            );
         }
     }
-    let coefficients = job.result.coefficients.as_ref().expect("coefficients of a finished job");
+    let coefficients = job
+        .result
+        .coefficients
+        .as_ref()
+        .expect("coefficients of a finished job");
     // One plain level: Dr as averaged, Dt raised by the finite-size term, no claim on L.
     let from = &job.result.levels[job.result.extrapolation.as_ref().unwrap().from_level];
     assert_eq!(coefficients.dr.value, from.dr.unwrap().mean);
@@ -110,7 +137,21 @@ fn check_against_direct(job: &JobView) {
 }
 
 fn request(configs: u32, seed: u64) -> JobRequest {
-    JobRequest { gamma: 0.9, y: 10.0, phi: 0.2, target: None, plan: Some(vec![LevelSpec { n: 8, order: 2, configs, two_body: false, reference_order: None }]), seed: Some(seed), batch_size: Some(2) }
+    JobRequest {
+        gamma: 0.9,
+        y: 10.0,
+        phi: 0.2,
+        target: None,
+        plan: Some(vec![LevelSpec {
+            n: 8,
+            order: 2,
+            configs,
+            two_body: false,
+            reference_order: None,
+        }]),
+        seed: Some(seed),
+        batch_size: Some(2),
+    }
 }
 
 #[test]
@@ -121,16 +162,26 @@ fn two_workers_finish_a_job_after_one_is_killed_mid_batch() {
     let id = client.submit(&request(6, 3)).unwrap().id;
     // A worker that leases a batch and then sits on it (heartbeating) until killed.
     let mut stuck = work(&url, 600_000);
-    let held = until("a batch leased", Duration::from_secs(30), || batches(&client, id).into_iter().find(|b| b.status == "leased"));
+    let held = until("a batch leased", Duration::from_secs(30), || {
+        batches(&client, id)
+            .into_iter()
+            .find(|b| b.status == "leased")
+    });
     stuck.0.kill().unwrap();
     let _ = stuck.0.wait();
     let start = Instant::now();
     let a = work(&url, 0);
     let b = work(&url, 0);
     let job = finished(&client, id);
-    eprintln!("job finished {:.2} s after the kill", start.elapsed().as_secs_f64());
+    eprintln!(
+        "job finished {:.2} s after the kill",
+        start.elapsed().as_secs_f64()
+    );
     check_against_direct(&job);
-    let again = batches(&client, id).into_iter().find(|x| x.id == held.id).unwrap();
+    let again = batches(&client, id)
+        .into_iter()
+        .find(|x| x.id == held.id)
+        .unwrap();
     assert_eq!(again.status, "done");
     assert!(again.attempts >= 2 && again.failures >= 1, "{again:?}");
     // Resubmitting the same job returns it.
@@ -139,9 +190,17 @@ fn two_workers_finish_a_job_after_one_is_killed_mid_batch() {
     // SIGTERM stops the idle workers cleanly.
     for w in [a, b] {
         let pid = w.0.id().to_string();
-        assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+        assert!(
+            Command::new("kill")
+                .args(["-TERM", &pid])
+                .status()
+                .unwrap()
+                .success()
+        );
         let mut w = w;
-        let status = until("the worker to exit", Duration::from_secs(20), || w.0.try_wait().unwrap());
+        let status = until("the worker to exit", Duration::from_secs(20), || {
+            w.0.try_wait().unwrap()
+        });
         assert!(status.success(), "{status:?}");
     }
 }
@@ -154,7 +213,9 @@ fn a_server_restart_mid_job_loses_nothing() {
     let client = Client::new(&url, None);
     let id = client.submit(&request(10, 11)).unwrap().id;
     let _worker = work(&url, 150);
-    until("some progress", Duration::from_secs(60), || client.job(id).ok().filter(|j| j.progress.done >= 2));
+    until("some progress", Duration::from_secs(60), || {
+        client.job(id).ok().filter(|j| j.progress.done >= 2)
+    });
     drop(server); // SIGKILL
     std::thread::sleep(Duration::from_millis(300));
     let listen = url.trim_start_matches("http://").to_string();
@@ -174,7 +235,16 @@ fn two_body_workers_share_the_table_cache() {
     let cache = dir.path().join("cache");
     let (_server, url) = serve(&dir.path().join("jobs.sqlite"), "127.0.0.1:0", 10);
     let client = Client::new(&url, None);
-    let two_body = |seed| JobRequest { plan: Some(vec![LevelSpec { n: 8, order: 2, configs: 2, two_body: true, reference_order: None }]), ..request(2, seed) };
+    let two_body = |seed| JobRequest {
+        plan: Some(vec![LevelSpec {
+            n: 8,
+            order: 2,
+            configs: 2,
+            two_body: true,
+            reference_order: None,
+        }]),
+        ..request(2, seed)
+    };
     let run_one = |seed: u64| -> String {
         let id = client.submit(&two_body(seed)).unwrap().id;
         let worker = Command::new(CSM)
@@ -189,12 +259,27 @@ fn two_body_workers_share_the_table_cache() {
         let job = finished(&client, id);
         check_against_direct(&job);
         let pid = worker.id().to_string();
-        assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+        assert!(
+            Command::new("kill")
+                .args(["-TERM", &pid])
+                .status()
+                .unwrap()
+                .success()
+        );
         let out = worker.wait_with_output().unwrap();
         String::from_utf8_lossy(&out.stderr).into_owned()
     };
     let first = run_one(21);
-    assert!(first.contains("building the two-body table") && first.contains("two-body table built and cached") && first.contains("seconds"), "{first}");
+    assert!(
+        first.contains("building the two-body table")
+            && first.contains("two-body table built and cached")
+            && first.contains("seconds"),
+        "{first}"
+    );
     let second = run_one(22);
-    assert!(second.contains("two-body table read from the cache") && !second.contains("building the two-body table"), "{second}");
+    assert!(
+        second.contains("two-body table read from the cache")
+            && !second.contains("building the two-body table"),
+        "{second}"
+    );
 }

@@ -3,7 +3,10 @@
 use std::process::Command;
 
 fn csm(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_csm")).args(args).output().expect("csm runs");
+    let out = Command::new(env!("CARGO_BIN_EXE_csm"))
+        .args(args)
+        .output()
+        .expect("csm runs");
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -13,7 +16,9 @@ fn csm(args: &[&str]) -> (i32, String, String) {
 
 #[test]
 fn json_document_has_the_promised_fields() {
-    let (code, out, err) = csm(&["single", "--gamma", "0", "--y", "5", "--lmax", "4", "--json"]);
+    let (code, out, err) = csm(&[
+        "single", "--gamma", "0", "--y", "5", "--lmax", "4", "--json",
+    ]);
     assert_eq!(code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["gamma"], 0.0);
@@ -34,7 +39,9 @@ fn json_document_has_the_promised_fields() {
 
 #[test]
 fn impermeable_and_invisible_limits_print_inf_not_nan() {
-    let (code, out, _) = csm(&["single", "--gamma", "0.3", "--y", "inf", "--lmax", "1", "--json"]);
+    let (code, out, _) = csm(&[
+        "single", "--gamma", "0.3", "--y", "inf", "--lmax", "1", "--json",
+    ]);
     assert_eq!(code, 0);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["y"], "inf");
@@ -50,8 +57,20 @@ fn impermeable_and_invisible_limits_print_inf_not_nan() {
 #[test]
 fn si_units_reproduce_stokes_einstein_for_a_hard_sphere() {
     let (code, out, err) = csm(&[
-        "single", "--b", "1e-7", "--a", "1e-7", "--penetration-depth", "1e-9", "--eta0", "1e-3",
-        "--temperature", "300", "--lmax", "2", "--json",
+        "single",
+        "--b",
+        "1e-7",
+        "--a",
+        "1e-7",
+        "--penetration-depth",
+        "1e-9",
+        "--eta0",
+        "1e-3",
+        "--temperature",
+        "300",
+        "--lmax",
+        "2",
+        "--json",
     ]);
     assert_eq!(code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
@@ -61,7 +80,16 @@ fn si_units_reproduce_stokes_einstein_for_a_hard_sphere() {
     let se = 1.380649e-23 * 300.0 / (6.0 * std::f64::consts::PI * 1e-3 * 1e-7);
     assert!((d0t / se - 1.0).abs() < 1e-14, "{d0t} vs {se}");
     // A permeable shell diffuses faster than the hard sphere of the same outer radius.
-    let (_, out, _) = csm(&["single", "--b", "1e-7", "--a", "5e-8", "--penetration-depth", "1e-8", "--json"]);
+    let (_, out, _) = csm(&[
+        "single",
+        "--b",
+        "1e-7",
+        "--a",
+        "5e-8",
+        "--penetration-depth",
+        "1e-8",
+        "--json",
+    ]);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert!(v["D0t_ratio"].as_f64().unwrap() > 1.0);
     assert!(v["physical"]["D0r_per_s"].as_f64().unwrap() > 0.0);
@@ -76,18 +104,33 @@ fn bad_input_names_the_argument_and_fails() {
         (&["single", "--gamma", "0.5", "--y", "-1"], "--y"),
         (&["single", "--gamma", "0.5", "--y", "NaN"], "--y"),
         (&["single", "--gamma", "0.5", "--y", "abc"], "--y"),
-        (&["single", "--gamma", "0.5", "--y", "1", "--lmax", "0"], "--lmax"),
-        (&["single", "--gamma", "0.5", "--y", "1", "--lmax", "x"], "--lmax"),
+        (
+            &["single", "--gamma", "0.5", "--y", "1", "--lmax", "0"],
+            "--lmax",
+        ),
+        (
+            &["single", "--gamma", "0.5", "--y", "1", "--lmax", "x"],
+            "--lmax",
+        ),
         (&["single", "--y", "1"], "--gamma"),
         (&["single", "--gamma", "0.5"], "--y"),
-        (&["single", "--b", "1e-7", "--a", "2e-7", "--y", "3"], "core radius"),
-        (&["single", "--gamma", "0.5", "--y", "1", "--eta0", "0"], "--eta0"),
+        (
+            &["single", "--b", "1e-7", "--a", "2e-7", "--y", "3"],
+            "core radius",
+        ),
+        (
+            &["single", "--gamma", "0.5", "--y", "1", "--eta0", "0"],
+            "--eta0",
+        ),
     ];
     for (args, needle) in cases {
         let (code, out, err) = csm(args);
         assert_ne!(code, 0, "{args:?} should fail");
         assert!(out.is_empty(), "{args:?} printed {out}");
-        assert!(err.contains(needle), "{args:?}: message should name {needle}: {err}");
+        assert!(
+            err.contains(needle),
+            "{args:?}: message should name {needle}: {err}"
+        );
     }
 }
 
@@ -97,7 +140,19 @@ fn solve_reads_a_configuration_and_reports_observables() {
     std::fs::create_dir_all(&dir).unwrap();
     let good = dir.join("pair.txt");
     std::fs::write(&good, "2 0\n0 0 0\n0 0 4\n").unwrap();
-    let (code, out, err) = csm(&["solve", "--config", good.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "10", "--json", "--matrix"]);
+    let (code, out, err) = csm(&[
+        "solve",
+        "--config",
+        good.to_str().unwrap(),
+        "--gamma",
+        "1",
+        "--y",
+        "inf",
+        "--order",
+        "10",
+        "--json",
+        "--matrix",
+    ]);
     assert_eq!(code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["n"], 2);
@@ -113,25 +168,119 @@ fn solve_reads_a_configuration_and_reports_observables() {
     let tiny_box = dir.join("tiny.txt");
     std::fs::write(&tiny_box, "1 1.5\n0.5 0.5 0.5\n").unwrap();
     let bad: &[(&[&str], &str)] = &[
-        (&["solve", "--config", overlap.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "2"], "overlap"),
-        (&["solve", "--config", tiny_box.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "2"], "tiny.txt"),
-        (&["solve", "--config", good.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "2", "--tolerance", "0.5"], "tolerance"),
-        (&["solve", "--config", "/nonexistent/file", "--gamma", "1", "--y", "inf", "--order", "2"], "/nonexistent/file"),
-        (&["solve", "--config", good.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "0"], "--order"),
-        (&["solve", "--config", good.to_str().unwrap(), "--gamma", "2", "--y", "inf", "--order", "2"], "--gamma"),
+        (
+            &[
+                "solve",
+                "--config",
+                overlap.to_str().unwrap(),
+                "--gamma",
+                "1",
+                "--y",
+                "inf",
+                "--order",
+                "2",
+            ],
+            "overlap",
+        ),
+        (
+            &[
+                "solve",
+                "--config",
+                tiny_box.to_str().unwrap(),
+                "--gamma",
+                "1",
+                "--y",
+                "inf",
+                "--order",
+                "2",
+            ],
+            "tiny.txt",
+        ),
+        (
+            &[
+                "solve",
+                "--config",
+                good.to_str().unwrap(),
+                "--gamma",
+                "1",
+                "--y",
+                "inf",
+                "--order",
+                "2",
+                "--tolerance",
+                "0.5",
+            ],
+            "tolerance",
+        ),
+        (
+            &[
+                "solve",
+                "--config",
+                "/nonexistent/file",
+                "--gamma",
+                "1",
+                "--y",
+                "inf",
+                "--order",
+                "2",
+            ],
+            "/nonexistent/file",
+        ),
+        (
+            &[
+                "solve",
+                "--config",
+                good.to_str().unwrap(),
+                "--gamma",
+                "1",
+                "--y",
+                "inf",
+                "--order",
+                "0",
+            ],
+            "--order",
+        ),
+        (
+            &[
+                "solve",
+                "--config",
+                good.to_str().unwrap(),
+                "--gamma",
+                "2",
+                "--y",
+                "inf",
+                "--order",
+                "2",
+            ],
+            "--gamma",
+        ),
     ];
     for (args, needle) in bad {
         let (code, out, err) = csm(args);
         assert_ne!(code, 0, "{args:?}");
         assert!(out.is_empty());
-        assert!(err.to_lowercase().contains(&needle.to_lowercase()), "{args:?}: {err}");
+        assert!(
+            err.to_lowercase().contains(&needle.to_lowercase()),
+            "{args:?}: {err}"
+        );
     }
     // A periodic file: one sphere per cell of the simple cubic array at phi = 0.125, whose
     // mobility at L = 10 is 1/4.291589 (green-operator.md 8.5; Zick & Homsy 4.292).
     let cell = (4.0 * std::f64::consts::PI / (3.0 * 0.125f64)).cbrt();
     let lattice = dir.join("lattice.txt");
     std::fs::write(&lattice, format!("1 {cell}\n0 0 0\n")).unwrap();
-    let (code, out, err) = csm(&["solve", "--config", lattice.to_str().unwrap(), "--gamma", "1", "--y", "inf", "--order", "10", "--json"]);
+    let (code, out, err) = csm(&[
+        "solve",
+        "--config",
+        lattice.to_str().unwrap(),
+        "--gamma",
+        "1",
+        "--y",
+        "inf",
+        "--order",
+        "10",
+        "--json",
+    ]);
     assert_eq!(code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     for key in ["Dt", "Dr", "K", "eta", "residual"] {

@@ -8,8 +8,8 @@
 use std::time::Instant;
 
 use csm_configs::decorrelation::measure_decorrelation;
-use csm_configs::schedule::{equilibration_sweeps, tau_model, TAU_TABLE};
 use csm_configs::generate;
+use csm_configs::schedule::{TAU_TABLE, equilibration_sweeps, tau_model};
 
 fn main() {
     let table = std::env::args().any(|a| a == "--table");
@@ -24,22 +24,38 @@ fn main() {
     }
     let per = t0.elapsed().as_secs_f64() / runs as f64;
     let r = report.unwrap();
-    println!("N = {n}, phi = {phi}: {:.1} ms per equilibrated configuration (mean of {runs})", per * 1e3);
+    println!(
+        "N = {n}, phi = {phi}: {:.1} ms per equilibrated configuration (mean of {runs})",
+        per * 1e3
+    );
     println!(
         "  sweeps: compression {}, tuning {}, equilibration {} (= 30 x tau_model {:.1}); step {:.4}, acceptance {:.3}",
-        r.compression_sweeps, r.tuning_sweeps, r.equilibration_sweeps, r.tau_sweeps, r.step, r.acceptance
+        r.compression_sweeps,
+        r.tuning_sweeps,
+        r.equilibration_sweeps,
+        r.tau_sweeps,
+        r.step,
+        r.acceptance
     );
     for &(n, phi) in &[(2000usize, 0.45), (2000, 0.55)] {
         let t0 = Instant::now();
         let g = generate(1, 0, n, phi).expect("generate");
         println!(
             "N = {n}, phi = {phi}: {:.2} s; sweeps: compression {}, equilibration {}",
-            t0.elapsed().as_secs_f64(), g.report.compression_sweeps, g.report.equilibration_sweeps
+            t0.elapsed().as_secs_f64(),
+            g.report.compression_sweeps,
+            g.report.equilibration_sweeps
         );
     }
-    let phis: Vec<f64> = if table { TAU_TABLE.iter().map(|r| r.0).filter(|&p| p > 0.0).collect() } else { vec![0.45] };
+    let phis: Vec<f64> = if table {
+        TAU_TABLE.iter().map(|r| r.0).filter(|&p| p > 0.0).collect()
+    } else {
+        vec![0.45]
+    };
     println!("decorrelation, N = 256 (integrated autocorrelation time, sweeps):");
-    println!("  phi    tau S(kmin)  tau S(kpeak)  tabulated tau  sweeps used  sweeps/tau_measured  step   acc");
+    println!(
+        "  phi    tau S(kmin)  tau S(kpeak)  tabulated tau  sweeps used  sweeps/tau_measured  step   acc"
+    );
     for phi in phis {
         let sweeps = 40_000;
         let d = measure_decorrelation(7, 256, phi, sweeps).expect("measure");
@@ -47,8 +63,14 @@ fn main() {
         let used = equilibration_sweeps(256, phi);
         println!(
             "  {phi:.2}   {:>10}  {:>12}  {:>13.1}  {:>11}  {:>19}  {:.3}  {:.3}",
-            f(d.tau_kmin), f(d.tau_kpeak), tau_model(256, phi), used,
-            d.tau_max().map_or("n/a".into(), |t| format!("{:.1}", used as f64 / t)), d.step, d.acceptance
+            f(d.tau_kmin),
+            f(d.tau_kpeak),
+            tau_model(256, phi),
+            used,
+            d.tau_max()
+                .map_or("n/a".into(), |t| format!("{:.1}", used as f64 / t)),
+            d.step,
+            d.acceptance
         );
     }
 }

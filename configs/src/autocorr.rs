@@ -21,7 +21,12 @@ pub fn integrated_autocorrelation_time(x: &[f64]) -> Option<f64> {
     }
     let mut tau = 1.0;
     for t in 1..n / 4 {
-        let ct = d[..n - t].iter().zip(&d[t..]).map(|(a, b)| a * b).sum::<f64>() / n as f64;
+        let ct = d[..n - t]
+            .iter()
+            .zip(&d[t..])
+            .map(|(a, b)| a * b)
+            .sum::<f64>()
+            / n as f64;
         tau += 2.0 * ct / c0;
         if t as f64 >= 3.0 * tau {
             return Some(tau.max(1.0));

@@ -31,7 +31,8 @@ impl Config {
 
     /// Volume fraction `4 pi N / (3 L^3)`, or `None` for an unbounded fluid.
     pub fn volume_fraction(&self) -> Option<f64> {
-        self.is_periodic().then(|| crate::geometry::volume_fraction(self.n(), self.box_length))
+        self.is_periodic()
+            .then(|| crate::geometry::volume_fraction(self.n(), self.box_length))
     }
 
     /// Checks the hard-sphere constraint `|r_ij| >= 2 - OVERLAP_TOLERANCE` for every pair
@@ -40,7 +41,10 @@ impl Config {
     pub fn check(&self, source_name: &str) -> Result<(), ConfigError> {
         let l = self.box_length;
         if self.is_periodic() && l < 2.0 - OVERLAP_TOLERANCE {
-            return Err(ConfigError::BoxTooSmall { source_name: source_name.to_string(), l });
+            return Err(ConfigError::BoxTooSmall {
+                source_name: source_name.to_string(),
+                l,
+            });
         }
         if let Some((i, j, d)) = find_overlap(&self.positions, l, OVERLAP_TOLERANCE) {
             return Err(ConfigError::Overlap {

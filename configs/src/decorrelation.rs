@@ -67,7 +67,12 @@ impl Decorrelation {
 
 /// Generates configuration `(seed, 0, n, phi)` and continues its chain for `sweeps` sweeps,
 /// recording both observables after every sweep.
-pub fn measure_decorrelation(seed: u64, n: usize, phi: f64, sweeps: usize) -> Result<Decorrelation, ConfigError> {
+pub fn measure_decorrelation(
+    seed: u64,
+    n: usize,
+    phi: f64,
+    sweeps: usize,
+) -> Result<Decorrelation, ConfigError> {
     let (mut chain, _, _) = equilibrated_chain(seed, 0, n, phi)?;
     let l = chain.box_length();
     let kp = peak_index(l);

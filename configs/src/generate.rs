@@ -63,7 +63,10 @@ pub fn check_request(n: usize, phi: f64) -> Result<Vec<String>, ConfigError> {
         return Err(ConfigError::PhiOutOfRange { phi, max: PHI_MAX });
     }
     if n < 1 || n > MAX_GENERATE_N {
-        return Err(ConfigError::CountOutOfRange { n, max: MAX_GENERATE_N });
+        return Err(ConfigError::CountOutOfRange {
+            n,
+            max: MAX_GENERATE_N,
+        });
     }
     let mut warnings = Vec::new();
     if phi > PHI_FREEZING {
@@ -80,8 +83,15 @@ pub fn check_request(n: usize, phi: f64) -> Result<Vec<String>, ConfigError> {
 pub fn generate(seed: u64, index: u64, n: usize, phi: f64) -> Result<Generated, ConfigError> {
     let (chain, report, warnings) = equilibrated_chain(seed, index, n, phi)?;
     let box_length = chain.box_length();
-    let config = Config { box_length, positions: chain.into_positions() };
-    Ok(Generated { config, report, warnings })
+    let config = Config {
+        box_length,
+        positions: chain.into_positions(),
+    };
+    Ok(Generated {
+        config,
+        report,
+        warnings,
+    })
 }
 
 /// Like [`generate`] but hands back the Markov chain itself, so that callers (tests,
@@ -96,9 +106,19 @@ pub fn equilibrated_chain(
     let target = box_edge(n, phi);
     if target < 2.0 * (1.0 + SHRINK_MARGIN) {
         // Only N = 1 above phi = pi/6: the sphere would overlap its own periodic image.
-        return Err(ConfigError::CompressionStalled { n, phi, reached: volume_fraction(n, 2.0), sweeps: 0 });
+        return Err(ConfigError::CompressionStalled {
+            n,
+            phi,
+            reached: volume_fraction(n, 2.0),
+            sweeps: 0,
+        });
     }
-    let mut chain = Chain::new(lattice_start(n, target), start_edge(n, target), 0.5, config_rng(seed, index));
+    let mut chain = Chain::new(
+        lattice_start(n, target),
+        start_edge(n, target),
+        0.5,
+        config_rng(seed, index),
+    );
 
     let compression_sweeps = compress(&mut chain, n, phi, target)?;
 
@@ -152,7 +172,11 @@ fn lattice_side(n: usize) -> usize {
 /// of spacing [`START_SPACING`].
 fn start_edge(n: usize, target: f64) -> f64 {
     let m = lattice_side(n) as f64;
-    if target / m >= START_SPACING { target } else { START_SPACING * m }
+    if target / m >= START_SPACING {
+        target
+    } else {
+        START_SPACING * m
+    }
 }
 
 /// The first n sites (lexicographic order) of the simple cubic lattice filling the start box.
@@ -162,7 +186,11 @@ fn lattice_start(n: usize, target: f64) -> Vec<[f64; 3]> {
     (0..n)
         .map(|s| {
             let (ix, iy, iz) = (s / (m * m), (s / m) % m, s % m);
-            [(ix as f64 + 0.5) * a, (iy as f64 + 0.5) * a, (iz as f64 + 0.5) * a]
+            [
+                (ix as f64 + 0.5) * a,
+                (iy as f64 + 0.5) * a,
+                (iz as f64 + 0.5) * a,
+            ]
         })
         .collect()
 }
@@ -196,13 +224,21 @@ fn compress(chain: &mut Chain, n: usize, phi: f64, target: f64) -> Result<u64, C
         let l = chain.box_length();
         let d2 = chain.min_dist2();
         // Scaling every distance by f keeps them >= 2 iff f >= 2 / d_min.
-        let mut by_gap = if d2.is_finite() { 2.0 * (1.0 + SHRINK_MARGIN) / d2.sqrt() } else { 0.0 };
+        let mut by_gap = if d2.is_finite() {
+            2.0 * (1.0 + SHRINK_MARGIN) / d2.sqrt()
+        } else {
+            0.0
+        };
         if n < SMALL_N && by_gap < 1.0 {
             // Shrinking all the way to contact jams a handful of spheres far below their
             // densest packing; closing only half the gap leaves them room to rearrange.
             by_gap = 0.5 * (1.0 + by_gap);
         }
-        let f = if by_gap > MAX_SHRINK { by_gap } else { MAX_SHRINK };
+        let f = if by_gap > MAX_SHRINK {
+            by_gap
+        } else {
+            MAX_SHRINK
+        };
         if f >= 1.0 {
             continue;
         }

@@ -78,7 +78,10 @@ mod tests {
     fn cbrt_matches_libm_closely() {
         for &v in &[1e-9, 0.3, 1.0, 8.0, 27.0, 2382.6, 1e10] {
             let y = cbrt_det(v);
-            assert!((y - f64::cbrt(v)).abs() <= 2.0 * f64::EPSILON * y, "{v}: {y}");
+            assert!(
+                (y - f64::cbrt(v)).abs() <= 2.0 * f64::EPSILON * y,
+                "{v}: {y}"
+            );
         }
         assert_eq!(cbrt_det(27.0), 3.0);
     }

@@ -52,10 +52,11 @@ pub mod schedule;
 pub mod structure;
 pub mod theory;
 
-pub use config::{find_overlap, Config, OVERLAP_TOLERANCE};
+pub use config::{Config, OVERLAP_TOLERANCE, find_overlap};
 pub use error::ConfigError;
 pub use generate::{
-    check_request, equilibrated_chain, generate, GenerationReport, Generated, MAX_GENERATE_N, PHI_FREEZING, PHI_MAX,
+    Generated, GenerationReport, MAX_GENERATE_N, PHI_FREEZING, PHI_MAX, check_request,
+    equilibrated_chain, generate,
 };
 pub use geometry::box_edge;
 pub use io::{format_config, parse_config, read_config, write_config};

@@ -32,7 +32,15 @@ impl Chain {
     /// A chain from non-overlapping positions in [0, l)^3 (not checked here).
     pub(crate) fn new(pos: Vec<[f64; 3]>, l: f64, step: f64, rng: ChaCha8Rng) -> Chain {
         let cells = Cells::build(&pos, l);
-        Chain { pos, l, half: 0.5 * l, step, cells, rng, sweeps: 0 }
+        Chain {
+            pos,
+            l,
+            half: 0.5 * l,
+            step,
+            cells,
+            rng,
+            sweeps: 0,
+        }
     }
 
     /// Sphere centres, units of b, in [0, L)^3.
@@ -78,9 +86,20 @@ impl Chain {
                     let lo = p[a] - c as f64 * side;
                     let hi = (c + 1) as f64 * side - p[a];
                     // Cell assignment rounds; a 1e-9 allowance keeps the skip conservative.
-                    let g = |x: f64| { let y = (x - 1e-9).max(0.0); y * y };
-                    idx[a] = [c, if c + 1 == m { 0 } else { c + 1 }, if c == 0 { m - 1 } else { c - 1 }];
-                    pp[a] = [p[a], if c + 1 == m { p[a] - self.l } else { p[a] }, if c == 0 { p[a] + self.l } else { p[a] }];
+                    let g = |x: f64| {
+                        let y = (x - 1e-9).max(0.0);
+                        y * y
+                    };
+                    idx[a] = [
+                        c,
+                        if c + 1 == m { 0 } else { c + 1 },
+                        if c == 0 { m - 1 } else { c - 1 },
+                    ];
+                    pp[a] = [
+                        p[a],
+                        if c + 1 == m { p[a] - self.l } else { p[a] },
+                        if c == 0 { p[a] + self.l } else { p[a] },
+                    ];
                     gap2[a] = [0.0, g(hi), g(lo)];
                 }
                 for a in 0..3 {
@@ -163,7 +182,12 @@ impl Chain {
             None => {
                 for i in 0..self.pos.len() {
                     for j in i + 1..self.pos.len() {
-                        best = best.min(dist2_periodic(&self.pos[i], &self.pos[j], self.l, self.half));
+                        best = best.min(dist2_periodic(
+                            &self.pos[i],
+                            &self.pos[j],
+                            self.l,
+                            self.half,
+                        ));
                     }
                 }
             }

@@ -72,7 +72,9 @@ impl PairCorrelation {
     pub fn add(&mut self, config: &Config) -> Result<(), ConfigError> {
         let l = config.box_length;
         if !config.is_periodic() {
-            return Err(ConfigError::Structure("g(r) needs a periodic configuration (L > 0); this one is unbounded (L = 0)".into()));
+            return Err(ConfigError::Structure(
+                "g(r) needs a periodic configuration (L > 0); this one is unbounded (L = 0)".into(),
+            ));
         }
         if self.r_max > 0.5 * l * (1.0 + 1e-12) {
             return Err(ConfigError::Structure(format!(
@@ -119,7 +121,11 @@ impl PairCorrelation {
             .map(|k| GBin {
                 r_lo: k as f64 * self.bin_width,
                 r_hi: (k + 1) as f64 * self.bin_width,
-                g: if self.ideal[k] > 0.0 { self.counts[k] as f64 / self.ideal[k] } else { 0.0 },
+                g: if self.ideal[k] > 0.0 {
+                    self.counts[k] as f64 / self.ideal[k]
+                } else {
+                    0.0
+                },
                 pairs: self.counts[k],
             })
             .collect()
@@ -132,7 +138,11 @@ impl PairCorrelation {
         for (k, (&c, &ideal)) in self.counts.iter().zip(&self.ideal).enumerate() {
             let (r1, r2) = (k as f64 * self.bin_width, (k + 1) as f64 * self.bin_width);
             if r1 >= 2.0 - 1e-12 && r2 <= 2.0 + width + 1e-12 && ideal > 0.0 {
-                rows.push((0.5 * (r1 + r2) - 2.0, c as f64 / ideal, c as f64 / (ideal * ideal)));
+                rows.push((
+                    0.5 * (r1 + r2) - 2.0,
+                    c as f64 / ideal,
+                    c as f64 / (ideal * ideal),
+                ));
             }
         }
         if rows.len() < 4 || rows.iter().all(|r| r.1 == 0.0) {
@@ -155,7 +165,10 @@ impl PairCorrelation {
             a += h * g;
             var += h * h * vg;
         }
-        Some(ContactFit { g_contact: a, std_err: var.sqrt() })
+        Some(ContactFit {
+            g_contact: a,
+            std_err: var.sqrt(),
+        })
     }
 
     /// Compressibility factor from the contact value by the finite-N virial theorem,
@@ -167,7 +180,8 @@ impl PairCorrelation {
 }
 
 fn invert3(m: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
-    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
         + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
     if det.abs() < 1e-300 {
         return None;
@@ -213,7 +227,9 @@ impl StructureFactor {
     /// Wavevectors of the cube of edge `l` with `|k| <= k_max` (units of 1/b), half of k-space.
     pub fn new(l: f64, k_max: f64) -> Result<StructureFactor, ConfigError> {
         if !(l > 0.0 && l.is_finite()) {
-            return Err(ConfigError::Structure("S(k) needs a periodic box (L > 0)".into()));
+            return Err(ConfigError::Structure(
+                "S(k) needs a periodic box (L > 0)".into(),
+            ));
         }
         let n_max = (k_max * l / (2.0 * PI)).floor();
         if !(n_max >= 1.0 && n_max <= 64.0) {
@@ -234,7 +250,14 @@ impl StructureFactor {
             }
         }
         let shells = (n_max * n_max) as usize + 1;
-        Ok(StructureFactor { l, vectors, n_max: n_max as u32, sum: vec![0.0; shells], sum_sq: vec![0.0; shells], configs: 0 })
+        Ok(StructureFactor {
+            l,
+            vectors,
+            n_max: n_max as u32,
+            sum: vec![0.0; shells],
+            sum_sq: vec![0.0; shells],
+            configs: 0,
+        })
     }
 
     /// Adds one configuration, which must have this box edge.
@@ -301,7 +324,11 @@ impl StructureFactor {
             .filter(|&s| count[s] > 0)
             .map(|s| {
                 let mean = self.sum[s] / c;
-                let var = if self.configs > 1 { (self.sum_sq[s] / c - mean * mean).max(0.0) * c / (c - 1.0) } else { 0.0 };
+                let var = if self.configs > 1 {
+                    (self.sum_sq[s] / c - mean * mean).max(0.0) * c / (c - 1.0)
+                } else {
+                    0.0
+                };
                 SkShell {
                     k: 2.0 * PI * (s as f64).sqrt() / self.l,
                     n2: s as u32,

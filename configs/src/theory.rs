@@ -27,7 +27,11 @@ pub fn s_percus_yevick(phi: f64, k: f64) -> f64 {
     for i in 0..m {
         let x = (i as f64 + 0.5) / m as f64;
         let c = -(l1 + 6.0 * phi * l2 * x + 0.5 * phi * l1 * x * x * x);
-        let j0 = if q * x < 1e-8 { 1.0 } else { (q * x).sin() / (q * x) };
+        let j0 = if q * x < 1e-8 {
+            1.0
+        } else {
+            (q * x).sin() / (q * x)
+        };
         s += x * x * c * j0;
     }
     1.0 / (1.0 - 24.0 * phi * s / m as f64)

@@ -1,7 +1,7 @@
 //! Generator contract: input checks, reproducibility, hard-sphere constraint, file round trip.
 use csm_configs::{
-    box_edge, find_overlap, format_config, generate, parse_config, read_config, write_config, Config, ConfigError,
-    PHI_MAX,
+    Config, ConfigError, PHI_MAX, box_edge, find_overlap, format_config, generate, parse_config,
+    read_config, write_config,
 };
 
 #[test]
@@ -10,30 +10,68 @@ fn same_inputs_give_identical_bits_and_other_indices_differ() {
     let b = generate(42, 3, 64, 0.35).unwrap();
     assert_eq!(a.config, b.config);
     assert_eq!(a.report, b.report);
-    let bits = |c: &Config| c.positions.iter().flat_map(|p| p.map(f64::to_bits)).collect::<Vec<u64>>();
+    let bits = |c: &Config| {
+        c.positions
+            .iter()
+            .flat_map(|p| p.map(f64::to_bits))
+            .collect::<Vec<u64>>()
+    };
     assert_eq!(bits(&a.config), bits(&b.config));
-    assert_ne!(bits(&a.config), bits(&generate(42, 4, 64, 0.35).unwrap().config));
-    assert_ne!(bits(&a.config), bits(&generate(43, 3, 64, 0.35).unwrap().config));
+    assert_ne!(
+        bits(&a.config),
+        bits(&generate(42, 4, 64, 0.35).unwrap().config)
+    );
+    assert_ne!(
+        bits(&a.config),
+        bits(&generate(43, 3, 64, 0.35).unwrap().config)
+    );
 }
 
 #[test]
 fn generated_configurations_satisfy_the_hard_sphere_constraint() {
-    for &(n, phi) in &[(1, 0.3), (1, 0.5), (2, 0.3), (4, 0.45), (5, 0.3), (12, 0.4), (30, 0.5), (100, 0.05), (300, 0.45), (500, 0.52)] {
+    for &(n, phi) in &[
+        (1, 0.3),
+        (1, 0.5),
+        (2, 0.3),
+        (4, 0.45),
+        (5, 0.3),
+        (12, 0.4),
+        (30, 0.5),
+        (100, 0.05),
+        (300, 0.45),
+        (500, 0.52),
+    ] {
         let g = generate(9, 0, n, phi).unwrap_or_else(|e| panic!("N = {n}, phi = {phi}: {e}"));
         let c = &g.config;
         assert_eq!(c.n(), n);
         assert_eq!(c.box_length, box_edge(n, phi));
-        assert!(c.positions.iter().all(|p| p.iter().all(|&x| (0.0..c.box_length).contains(&x))));
+        assert!(
+            c.positions
+                .iter()
+                .all(|p| p.iter().all(|&x| (0.0..c.box_length).contains(&x)))
+        );
         // Exact: tolerance 0, every minimum-image distance >= 2.
-        assert_eq!(find_overlap(&c.positions, c.box_length, 0.0), None, "N = {n}, phi = {phi}");
-        assert_eq!(g.warnings.is_empty(), phi <= 0.494, "N = {n}, phi = {phi}: {:?}", g.warnings);
+        assert_eq!(
+            find_overlap(&c.positions, c.box_length, 0.0),
+            None,
+            "N = {n}, phi = {phi}"
+        );
+        assert_eq!(
+            g.warnings.is_empty(),
+            phi <= 0.494,
+            "N = {n}, phi = {phi}: {:?}",
+            g.warnings
+        );
     }
 }
 
 #[test]
 fn metastable_fluid_is_generated_with_a_warning() {
     let g = generate(1, 0, 108, PHI_MAX).unwrap();
-    assert_eq!(find_overlap(&g.config.positions, g.config.box_length, 0.0), None);
+    assert_eq!(
+        find_overlap(&g.config.positions, g.config.box_length, 0.0),
+        None
+    );
     assert!(g.warnings[0].contains("metastable"), "{:?}", g.warnings);
 }
 
@@ -49,7 +87,10 @@ fn bad_requests_are_refused_with_clear_errors() {
         assert!(matches!(e, ConfigError::CountOutOfRange { .. }), "{e}");
     }
     // One sphere above pi/6 would overlap its own image.
-    assert!(matches!(generate(0, 0, 1, 0.54).unwrap_err(), ConfigError::CompressionStalled { .. }));
+    assert!(matches!(
+        generate(0, 0, 1, 0.54).unwrap_err(),
+        ConfigError::CompressionStalled { .. }
+    ));
 }
 
 #[test]
@@ -99,5 +140,8 @@ fn malformed_and_overlapping_files_are_rejected() {
     assert!(parse_config("2 10\n0 0 0\n2 0 0\n", "t").is_ok());
     assert!(parse_config("2 0\n0 0 0\n1.9999999999 0 0\n", "t").is_ok());
     assert!(parse_config("2 0\n0 0 0\n1.99999999 0 0\n", "t").is_err());
-    assert!(matches!(read_config(std::path::Path::new("/nonexistent/c.txt")), Err(ConfigError::Io { .. })));
+    assert!(matches!(
+        read_config(std::path::Path::new("/nonexistent/c.txt")),
+        Err(ConfigError::Io { .. })
+    ));
 }

@@ -2,8 +2,8 @@
 //! panics and is either a valid configuration or a typed error; valid files round-trip bit
 //! for bit through the writer.
 
-use csm_configs::io::{format_config, parse_config};
 use csm_configs::Config;
+use csm_configs::io::{format_config, parse_config};
 use proptest::prelude::*;
 
 fn no_overlaps(c: &Config) -> bool {

@@ -139,7 +139,10 @@ mod tests {
         for &z in &[1e-3, 0.3, 2.0, 49.0, 51.0, 300.0] {
             let e = (-2.0f64 * z).exp();
             // iota~_0 = 1 - e^{-2z}, iota~_1 = (z - 1) + (z + 1) e^{-2z}
-            assert!(rel(iota_scaled(0, &z), -(-2.0 * z).exp_m1()) < 1e-15, "z={z}");
+            assert!(
+                rel(iota_scaled(0, &z), -(-2.0 * z).exp_m1()) < 1e-15,
+                "z={z}"
+            );
             let i1 = if z < 1.0 {
                 // 2(z cosh z - sinh z) e^-z = 2z^3/3 (1 + ...), use Mp as the reference here
                 iota_scaled(1, &Mp::num(200, z)).to_f64()
@@ -155,7 +158,16 @@ mod tests {
     fn f64_branches_agree_with_multiprecision_on_both_sides_of_each_switch() {
         for n in 0..=IOTA_F64_MAX_ORDER {
             let switch = series_switch(n);
-            for &z in &[1e-8, 0.5, 7.0, switch * (1.0 - 1e-12), switch * (1.0 + 1e-12), 1.5 * switch, 1e4, 1e8] {
+            for &z in &[
+                1e-8,
+                0.5,
+                7.0,
+                switch * (1.0 - 1e-12),
+                switch * (1.0 + 1e-12),
+                1.5 * switch,
+                1e4,
+                1e8,
+            ] {
                 let f = iota_scaled(n as i32, &z);
                 let m = iota_scaled(n as i32, &Mp::num(256, z)).to_f64();
                 if m < 1e-300 {

@@ -43,7 +43,8 @@ impl Stats {
         let n = self.count + other.count;
         let delta = other.mean - self.mean;
         let mean = self.mean + delta * other.count as f64 / n as f64;
-        let m2 = self.m2 + other.m2 + delta * delta * self.count as f64 * other.count as f64 / n as f64;
+        let m2 =
+            self.m2 + other.m2 + delta * delta * self.count as f64 * other.count as f64 / n as f64;
         Stats { count: n, mean, m2 }
     }
 
@@ -76,7 +77,11 @@ pub struct Estimate {
 /// `<X(L_lo)> + <X(L_hi) - X(L_lo)>` (see the module docs); needs two or more values in each.
 pub fn extrapolate_by_difference(low: &Stats, difference: &Stats) -> Option<Estimate> {
     let (se_low, se_diff) = (low.standard_error()?, difference.standard_error()?);
-    Some(Estimate { value: low.mean + difference.mean, standard_error: se_low.hypot(se_diff), systematic: 0.0 })
+    Some(Estimate {
+        value: low.mean + difference.mean,
+        standard_error: se_low.hypot(se_diff),
+        systematic: 0.0,
+    })
 }
 
 /// Least-squares line `X = X_inf + c / L^p` through `(L, mean, standard error)` points
@@ -102,8 +107,18 @@ pub fn extrapolate_in_inverse_order(points: &[(usize, f64, f64)], p: f64) -> Opt
     let mut sorted = points.to_vec();
     sorted.sort_by_key(|pt| pt.0);
     let (value, se) = fit(&sorted)?;
-    let systematic = if sorted.len() >= 3 { fit(&sorted[1..]).map(|(v, _)| (v - value).abs()).unwrap_or(0.0) } else { 0.0 };
-    Some(Estimate { value, standard_error: se, systematic })
+    let systematic = if sorted.len() >= 3 {
+        fit(&sorted[1..])
+            .map(|(v, _)| (v - value).abs())
+            .unwrap_or(0.0)
+    } else {
+        0.0
+    };
+    Some(Estimate {
+        value,
+        standard_error: se,
+        systematic,
+    })
 }
 
 /// The Ladd-type finite-size correction to add to `Dt(N)` (physics.md 2):
@@ -124,7 +139,9 @@ mod tests {
 
     #[test]
     fn merging_equals_the_pooled_sample_whatever_the_split() {
-        let xs: Vec<f64> = (0..37).map(|k| ((k * 7919) % 101) as f64 / 13.0 - 2.0).collect();
+        let xs: Vec<f64> = (0..37)
+            .map(|k| ((k * 7919) % 101) as f64 / 13.0 - 2.0)
+            .collect();
         let all = Stats::from_values(&xs);
         for split in [1usize, 5, 18, 36] {
             let m = Stats::from_values(&xs[..split]).merge(&Stats::from_values(&xs[split..]));
@@ -146,7 +163,8 @@ mod tests {
         let diff = Stats::from_values(&[0.1, 0.12, 0.08]);
         let e = extrapolate_by_difference(&low, &diff).unwrap();
         assert!((e.value - 1.1).abs() < 1e-15);
-        let want = (low.standard_error().unwrap().powi(2) + diff.standard_error().unwrap().powi(2)).sqrt();
+        let want =
+            (low.standard_error().unwrap().powi(2) + diff.standard_error().unwrap().powi(2)).sqrt();
         assert!((e.standard_error - want).abs() < 1e-15);
         assert!(extrapolate_by_difference(&Stats::from_values(&[1.0]), &diff).is_none());
     }
@@ -155,10 +173,20 @@ mod tests {
     fn inverse_order_fit_recovers_an_exact_law() {
         // X(L) = 0.7 + 0.3 / L^2 exactly: the limit is recovered and dropping an order changes
         // nothing; with a 1/L^3 contamination the systematic estimate is non-zero.
-        let pts: Vec<(usize, f64, f64)> = (2..=5).map(|l| (l, 0.7 + 0.3 / (l * l) as f64, 1e-3)).collect();
+        let pts: Vec<(usize, f64, f64)> = (2..=5)
+            .map(|l| (l, 0.7 + 0.3 / (l * l) as f64, 1e-3))
+            .collect();
         let e = extrapolate_in_inverse_order(&pts, 2.0).unwrap();
         assert!((e.value - 0.7).abs() < 1e-12 && e.systematic < 1e-12);
-        let bent: Vec<(usize, f64, f64)> = (2..=5).map(|l| (l, 0.7 + 0.3 / (l * l) as f64 + 0.2 / (l * l * l) as f64, 1e-3)).collect();
+        let bent: Vec<(usize, f64, f64)> = (2..=5)
+            .map(|l| {
+                (
+                    l,
+                    0.7 + 0.3 / (l * l) as f64 + 0.2 / (l * l * l) as f64,
+                    1e-3,
+                )
+            })
+            .collect();
         let e = extrapolate_in_inverse_order(&bent, 2.0).unwrap();
         assert!(e.systematic > 1e-3 && (e.value - 0.7).abs() < 0.05);
         assert!(extrapolate_in_inverse_order(&[(3, 1.0, 0.0), (4, 1.0, 0.1)], 1.0).is_none());

@@ -45,17 +45,21 @@ use std::f64::consts::PI;
 use faer::Mat;
 use thiserror::Error;
 
-use crate::multipole::pair::aitken;
 use crate::multipole::coaxial_pair::CoaxialPair;
 use crate::multipole::error::{MAX_ORDER, SolveError};
+use crate::multipole::pair::aitken;
 use crate::single_particle::{Coefficients, Method};
 
 /// Why resistance functions could not be computed.
 #[derive(Debug, Error)]
 pub enum LubricationError {
-    #[error("the centre distance must be a finite number above contact, s > 2 (got s = {0}); at contact the squeezing resistances are infinite")]
+    #[error(
+        "the centre distance must be a finite number above contact, s > 2 (got s = {0}); at contact the squeezing resistances are infinite"
+    )]
     InvalidSeparation(f64),
-    #[error("the near-contact forms hold for hard spheres only (got gamma = {gamma}, y = {y}); use multipole_resistance for core-shell particles")]
+    #[error(
+        "the near-contact forms hold for hard spheres only (got gamma = {gamma}, y = {y}); use multipole_resistance for core-shell particles"
+    )]
     NotHardSphere { gamma: f64, y: f64 },
     #[error("the Jeffrey-Onishi series needs between {MIN_TERMS} and {MAX_TERMS} terms, got {0}")]
     InvalidTerms(usize),
@@ -83,14 +87,30 @@ pub struct ResistanceFunctions {
 
 /// Names in the order of [`ResistanceFunctions::to_array`] (the column order of
 /// validation-data.md 1.2).
-pub const NAMES: [&str; 10] = ["XA11", "YA11", "YB11", "XC11", "YC11", "XA12", "YA12", "YB12", "XC12", "YC12"];
+pub const NAMES: [&str; 10] = [
+    "XA11", "YA11", "YB11", "XC11", "YC11", "XA12", "YA12", "YB12", "XC12", "YC12",
+];
 
 impl ResistanceFunctions {
     pub fn to_array(&self) -> [f64; 10] {
-        [self.xa11, self.ya11, self.yb11, self.xc11, self.yc11, self.xa12, self.ya12, self.yb12, self.xc12, self.yc12]
+        [
+            self.xa11, self.ya11, self.yb11, self.xc11, self.yc11, self.xa12, self.ya12, self.yb12,
+            self.xc12, self.yc12,
+        ]
     }
     pub fn from_array(a: [f64; 10]) -> Self {
-        ResistanceFunctions { xa11: a[0], ya11: a[1], yb11: a[2], xc11: a[3], yc11: a[4], xa12: a[5], ya12: a[6], yb12: a[7], xc12: a[8], yc12: a[9] }
+        ResistanceFunctions {
+            xa11: a[0],
+            ya11: a[1],
+            yb11: a[2],
+            xc11: a[3],
+            yc11: a[4],
+            xa12: a[5],
+            ya12: a[6],
+            yb12: a[7],
+            xc12: a[8],
+            yc12: a[9],
+        }
     }
 
     /// The 12x12 pair friction in physical units (eta0 = b = 1) for sphere 2 at `+s d` from
@@ -118,7 +138,8 @@ impl ResistanceFunctions {
                 -d[k]
             }
         };
-        let sym = |x: f64, y: f64, i: usize, j: usize| x * d[i] * d[j] + y * (delta(i, j) - d[i] * d[j]);
+        let sym =
+            |x: f64, y: f64, i: usize, j: usize| x * d[i] * d[j] + y * (delta(i, j) - d[i] * d[j]);
         // Y^B of the block (a, b): B_11, B_12 as given, B_21 = -B_12, B_22 = -B_11.
         let yb = |a: usize, b: usize| {
             let v = if a == b { self.yb11 } else { self.yb12 };
@@ -127,7 +148,11 @@ impl ResistanceFunctions {
         let mut r = [[0.0; 12]; 12];
         for a in 0..2 {
             for b in 0..2 {
-                let (xa, ya, xc, yc) = if a == b { (self.xa11, self.ya11, self.xc11, self.yc11) } else { (self.xa12, self.ya12, self.xc12, self.yc12) };
+                let (xa, ya, xc, yc) = if a == b {
+                    (self.xa11, self.ya11, self.xc11, self.yc11)
+                } else {
+                    (self.xa12, self.ya12, self.xc12, self.yc12)
+                };
                 for i in 0..3 {
                     for j in 0..3 {
                         r[6 * a + i][6 * b + j] = 6.0 * PI * sym(xa, ya, i, j);
@@ -144,7 +169,11 @@ impl ResistanceFunctions {
 }
 
 fn check_separation(s: f64) -> Result<(), LubricationError> {
-    if s.is_finite() && s > 2.0 { Ok(()) } else { Err(LubricationError::InvalidSeparation(s)) }
+    if s.is_finite() && s > 2.0 {
+        Ok(())
+    } else {
+        Err(LubricationError::InvalidSeparation(s))
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -155,12 +184,20 @@ fn check_separation(s: f64) -> Result<(), LubricationError> {
 /// coaxial solver of [`crate::multipole::coaxial_pair`]), for any particle model: its 12x12
 /// friction in physical units, normalized by `6 pi`, `4 pi`, `8 pi`. Each function is the
 /// mean of the two matrix elements that carry it (they agree to round-off).
-pub fn multipole_resistance(coefficients: &Coefficients, s: f64, order: usize) -> Result<ResistanceFunctions, LubricationError> {
+pub fn multipole_resistance(
+    coefficients: &Coefficients,
+    s: f64,
+    order: usize,
+) -> Result<ResistanceFunctions, LubricationError> {
     functions_of(&solve_pair(coefficients, s, order)?, order)
 }
 
 /// The coaxial pair at `s >= 2` (touching allowed: core-shell friction stays finite there).
-fn solve_pair(coefficients: &Coefficients, s: f64, order: usize) -> Result<CoaxialPair, LubricationError> {
+fn solve_pair(
+    coefficients: &Coefficients,
+    s: f64,
+    order: usize,
+) -> Result<CoaxialPair, LubricationError> {
     if !s.is_finite() || s < 2.0 {
         return Err(LubricationError::InvalidSeparation(s));
     }
@@ -199,7 +236,11 @@ pub fn functions_from_friction(r: &Mat<f64>) -> ResistanceFunctions {
 /// (Aitken, function by function, as [`crate::multipole::pair::pair_functions_extrapolated`]),
 /// and the largest relative extrapolation step as an error estimate. Below order 3 there is
 /// nothing to extrapolate from: the plain result comes back with an infinite step.
-pub fn multipole_resistance_extrapolated(coefficients: &Coefficients, s: f64, order: usize) -> Result<(ResistanceFunctions, f64), LubricationError> {
+pub fn multipole_resistance_extrapolated(
+    coefficients: &Coefficients,
+    s: f64,
+    order: usize,
+) -> Result<(ResistanceFunctions, f64), LubricationError> {
     if order < 3 {
         return Ok((multipole_resistance(coefficients, s, order)?, f64::INFINITY));
     }
@@ -259,16 +300,16 @@ const ZETA3: f64 = 1.202_056_903_159_594_3;
 /// off by up to 7e-5 (X^A_11) and 4.7e-5 (Y^B_11); the test `table_near_field_rows_are_the_
 /// 100_term_asymptotic_forms` shows this.
 pub const CONTACT_CONSTANTS: [f64; 10] = [
-    0.995_360_805_0,  // XA11
-    0.998_323_654_4,  // YA11
-    0.238_966_538_8,  // YB11
+    0.995_360_805_0,   // XA11
+    0.998_323_654_4,   // YA11
+    0.238_966_538_8,   // YB11
     7.0 * ZETA3 / 8.0, // XC11
-    0.702_851_729_8,  // YC11
-    -0.350_219_379_5, // XA12
-    -0.273_662_553_0, // YA12
-    -0.001_664_092_0, // YB12
+    0.702_851_729_8,   // YC11
+    -0.350_219_379_5,  // XA12
+    -0.273_662_553_0,  // YA12
+    -0.001_664_092_0,  // YB12
     -ZETA3 / 8.0,      // XC12
-    -0.027_434_917_5, // YC12
+    -0.027_434_917_5,  // YC12
 ];
 
 /// The Jeffrey–Onishi near-contact asymptotic forms (lambda = 1) at `s > 2`:
@@ -339,7 +380,11 @@ impl Table {
                 len += p + 1;
             }
         }
-        Table { kmax, base, data: vec![0.0; len] }
+        Table {
+            kmax,
+            base,
+            data: vec![0.0; len],
+        }
     }
     /// The element `(n, p, q)`, zero outside the stored range (negative `p` or `q` included).
     #[inline]
@@ -361,7 +406,14 @@ impl Table {
     /// `2^-k sum_{q=0..k} T(1, k - q, q)`: the lambda = 1 value of JO's `f_k(lambda)/(1+lambda)^k`
     /// (JO (3.15); Townsend eq (9)) divided by `2^k`, i.e. the coefficient of `t^k = (2/s)^k`.
     fn series(&self) -> Vec<f64> {
-        (0..=self.kmax).map(|k| (0..=k).map(|q| self.get(1, (k - q) as isize, q as isize)).sum::<f64>() * 0.5f64.powi(k as i32)).collect()
+        (0..=self.kmax)
+            .map(|k| {
+                (0..=k)
+                    .map(|q| self.get(1, (k - q) as isize, q as isize))
+                    .sum::<f64>()
+                    * 0.5f64.powi(k as i32)
+            })
+            .collect()
     }
 }
 
@@ -380,7 +432,19 @@ fn binomials(nmax: usize) -> Vec<Vec<f64>> {
 /// `n x s` table of a coefficient of the recurrences (they depend on `n` and the summation
 /// index `s` only, so they are computed once, not in the inner loop).
 fn coefficient_table(kmax: usize, f: impl Fn(f64, f64) -> f64) -> Vec<Vec<f64>> {
-    (0..=kmax + 1).map(|n| (0..=kmax + 1).map(|s| if n == 0 || s == 0 { 0.0 } else { f(n as f64, s as f64) }).collect()).collect()
+    (0..=kmax + 1)
+        .map(|n| {
+            (0..=kmax + 1)
+                .map(|s| {
+                    if n == 0 || s == 0 {
+                        0.0
+                    } else {
+                        f(n as f64, s as f64)
+                    }
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// The X^A (axisymmetric translation) recurrences, JO (3.9)-(3.10) with `P_100 = V_100 = 1`,
@@ -390,10 +454,20 @@ fn coefficient_table(kmax: usize, f: impl Fn(f64, f64) -> f64) -> Vec<Vec<f64>> 
 /// `V_npq = P_npq - 2n/((n+1)(2n+3)) sum C(n+s, n) P_s(q-s)(p-n-1)`.
 /// Every term has a lower `p + q`, so the tables fill in order of `p + q`.
 fn recurrence_xa(kmax: usize, c: &[Vec<f64>]) -> Vec<f64> {
-    let a1 = coefficient_table(kmax, |n, s| c[(n + s) as usize][n as usize] * n * (2.0 * n + 1.0) * (2.0 * n * s - n - s + 2.0) / (2.0 * (n + 1.0) * (2.0 * s - 1.0) * (n + s)));
-    let a2 = coefficient_table(kmax, |n, s| c[(n + s) as usize][n as usize] * n * (2.0 * n - 1.0) / (2.0 * (n + 1.0)));
-    let a3 = coefficient_table(kmax, |n, s| c[(n + s) as usize][n as usize] * n * (4.0 * n * n - 1.0) / (2.0 * (n + 1.0) * (2.0 * s + 1.0)));
-    let av = coefficient_table(kmax, |n, s| c[(n + s) as usize][n as usize] * 2.0 * n / ((n + 1.0) * (2.0 * n + 3.0)));
+    let a1 = coefficient_table(kmax, |n, s| {
+        c[(n + s) as usize][n as usize] * n * (2.0 * n + 1.0) * (2.0 * n * s - n - s + 2.0)
+            / (2.0 * (n + 1.0) * (2.0 * s - 1.0) * (n + s))
+    });
+    let a2 = coefficient_table(kmax, |n, s| {
+        c[(n + s) as usize][n as usize] * n * (2.0 * n - 1.0) / (2.0 * (n + 1.0))
+    });
+    let a3 = coefficient_table(kmax, |n, s| {
+        c[(n + s) as usize][n as usize] * n * (4.0 * n * n - 1.0)
+            / (2.0 * (n + 1.0) * (2.0 * s + 1.0))
+    });
+    let av = coefficient_table(kmax, |n, s| {
+        c[(n + s) as usize][n as usize] * 2.0 * n / ((n + 1.0) * (2.0 * n + 3.0))
+    });
     let mut pt = Table::new(kmax);
     let mut vt = Table::new(kmax);
     pt.set(1, 0, 0, 1.0);
@@ -408,7 +482,9 @@ fn recurrence_xa(kmax: usize, c: &[Vec<f64>]) -> Vec<f64> {
                 for s in 1..=q.div_ceil(2) {
                     let si = s as isize;
                     let pm = pt.get(s, qi - si, pi - ni - 1);
-                    sp += a1[n][s] * pt.get(s, qi - si, pi - ni + 1) - a2[n][s] * pm - a3[n][s] * vt.get(s, qi - si - 2, pi - ni + 1);
+                    sp += a1[n][s] * pt.get(s, qi - si, pi - ni + 1)
+                        - a2[n][s] * pm
+                        - a3[n][s] * vt.get(s, qi - si - 2, pi - ni + 1);
                     sv += av[n][s] * pm;
                 }
                 pt.set(n, p, q, sp);
@@ -431,13 +507,25 @@ fn recurrence_xa(kmax: usize, c: &[Vec<f64>]) -> Vec<f64> {
 /// `P_100 = V_100 = 0, Q_100 = 1`. Returns the P and Q series.
 fn recurrence_y(kmax: usize, c: &[Vec<f64>], p0: f64, q0: f64) -> (Vec<f64>, Vec<f64>) {
     let bin = |n: f64, s: f64| c[(n + s) as usize][n as usize + 1];
-    let b1 = coefficient_table(kmax, |n, s| bin(n, s) * (2.0 * n + 1.0) / (2.0 * (n + 1.0)) * (3.0 * (n + s) - (n * s + 1.0) * (2.0 * n * s - s - n + 2.0)) / (s * (n + s) * (2.0 * s - 1.0)));
-    let b2 = coefficient_table(kmax, |n, s| bin(n, s) * n * (2.0 * n - 1.0) / (2.0 * (n + 1.0)));
-    let b3 = coefficient_table(kmax, |n, s| bin(n, s) * n * (4.0 * n * n - 1.0) / (2.0 * (n + 1.0) * (2.0 * s + 1.0)));
-    let b4 = coefficient_table(kmax, |n, s| bin(n, s) * 2.0 * (4.0 * n * n - 1.0) / (3.0 * (n + 1.0)));
+    let b1 = coefficient_table(kmax, |n, s| {
+        bin(n, s) * (2.0 * n + 1.0) / (2.0 * (n + 1.0))
+            * (3.0 * (n + s) - (n * s + 1.0) * (2.0 * n * s - s - n + 2.0))
+            / (s * (n + s) * (2.0 * s - 1.0))
+    });
+    let b2 = coefficient_table(kmax, |n, s| {
+        bin(n, s) * n * (2.0 * n - 1.0) / (2.0 * (n + 1.0))
+    });
+    let b3 = coefficient_table(kmax, |n, s| {
+        bin(n, s) * n * (4.0 * n * n - 1.0) / (2.0 * (n + 1.0) * (2.0 * s + 1.0))
+    });
+    let b4 = coefficient_table(kmax, |n, s| {
+        bin(n, s) * 2.0 * (4.0 * n * n - 1.0) / (3.0 * (n + 1.0))
+    });
     let bq1 = coefficient_table(kmax, |n, s| bin(n, s) * s / (n + 1.0));
     let bq2 = coefficient_table(kmax, |n, s| bin(n, s) * 3.0 / (2.0 * n * s * (n + 1.0)));
-    let bv = coefficient_table(kmax, |n, s| bin(n, s) * 2.0 * n / ((n + 1.0) * (2.0 * n + 3.0)));
+    let bv = coefficient_table(kmax, |n, s| {
+        bin(n, s) * 2.0 * n / ((n + 1.0) * (2.0 * n + 3.0))
+    });
     let mut pt = Table::new(kmax);
     let mut qt = Table::new(kmax);
     let mut vt = Table::new(kmax);
@@ -453,9 +541,12 @@ fn recurrence_y(kmax: usize, c: &[Vec<f64>], p0: f64, q0: f64) -> (Vec<f64>, Vec
                 for s in 1..=q.div_ceil(2) {
                     let si = s as isize;
                     let pm = pt.get(s, qi - si, pi - ni - 1);
-                    sp += b1[n][s] * pt.get(s, qi - si, pi - ni + 1) + b2[n][s] * pm + b3[n][s] * vt.get(s, qi - si - 2, pi - ni + 1)
+                    sp += b1[n][s] * pt.get(s, qi - si, pi - ni + 1)
+                        + b2[n][s] * pm
+                        + b3[n][s] * vt.get(s, qi - si - 2, pi - ni + 1)
                         - b4[n][s] * qt.get(s, qi - si - 1, pi - ni + 1);
-                    sq += bq1[n][s] * qt.get(s, qi - si - 1, pi - ni) - bq2[n][s] * pt.get(s, qi - si, pi - ni);
+                    sq += bq1[n][s] * qt.get(s, qi - si - 1, pi - ni)
+                        - bq2[n][s] * pt.get(s, qi - si, pi - ni);
                     sv += bv[n][s] * pm;
                 }
                 pt.set(n, p, q, sp);
@@ -480,7 +571,12 @@ pub fn series_coefficients(kmax: usize) -> Result<SeriesCoefficients, Lubricatio
     let xa = recurrence_xa(kmax, &c);
     let (ya, qa) = recurrence_y(kmax, &c, 1.0, 0.0);
     let (_, yc) = recurrence_y(kmax, &c, 0.0, 1.0);
-    Ok(SeriesCoefficients { xa, ya, yb: qa.iter().map(|v| 2.0 * v).collect(), yc })
+    Ok(SeriesCoefficients {
+        xa,
+        ya,
+        yb: qa.iter().map(|v| 2.0 * v).collect(),
+        yc,
+    })
 }
 
 /// Closed forms of `(sum t^m, sum (2/m) t^m, sum 4/(m(m+2)) t^m)`, `t = 2/s`, over the odd
@@ -507,7 +603,10 @@ fn remainders(c: &[f64], odd: bool, g: (f64, f64, f64)) -> impl Iterator<Item = 
     let start = if odd { 1 } else { 2 };
     (start..c.len()).step_by(2).map(move |m| {
         let mf = m as f64;
-        (m, c[m] - g.0 - 2.0 * g.1 / mf + 4.0 * g.2 / (mf * (mf + 2.0)))
+        (
+            m,
+            c[m] - g.0 - 2.0 * g.1 / mf + 4.0 * g.2 / (mf * (mf + 2.0)),
+        )
     })
 }
 
@@ -522,7 +621,10 @@ fn twin_sum(c: &[f64], s: f64, odd: bool, g: (f64, f64, f64)) -> f64 {
     if s > DIRECT_SUM_FROM {
         // Far from contact the plain series converges fast, and the closed forms would cancel.
         let start = if odd { 1 } else { 0 };
-        return (start..c.len()).step_by(2).map(|m| c[m] * t.powi(m as i32)).sum();
+        return (start..c.len())
+            .step_by(2)
+            .map(|m| c[m] * t.powi(m as i32))
+            .sum();
     }
     let (s1, s2, s3) = closed_sums(s, odd);
     let mut sum = if odd { 0.0 } else { c[0] };
@@ -546,7 +648,11 @@ const DIRECT_SUM_FROM: f64 = 4.0;
 pub fn contact_constants(c: &SeriesCoefficients) -> [f64; 10] {
     let k = |c: &[f64], odd: bool, g: (f64, f64, f64)| {
         let tail: f64 = remainders(c, odd, g).map(|(_, r)| r).sum();
-        if odd { g.0 / 4.0 + 2.0 * g.1 * std::f64::consts::LN_2 - 2.0 * g.2 + tail } else { c[0] - g.0 / 4.0 - g.2 + tail }
+        if odd {
+            g.0 / 4.0 + 2.0 * g.1 * std::f64::consts::LN_2 - 2.0 * g.2 + tail
+        } else {
+            c[0] - g.0 / 4.0 - g.2 + tail
+        }
     };
     [
         k(&c.xa, false, G_XA),
@@ -674,7 +780,12 @@ fn bispherical_axisymmetric(s: f64) -> (f64, f64, f64, f64) {
     };
     let counter = rot(1.0); // X^C_11 - X^C_12
     let co = rot(-1.0); // X^C_11 + X^C_12
-    (0.5 * (sum_xa + diff_xa), 0.5 * (sum_xa - diff_xa), 0.5 * (counter + co), 0.5 * (co - counter))
+    (
+        0.5 * (sum_xa + diff_xa),
+        0.5 * (sum_xa - diff_xa),
+        0.5 * (counter + co),
+        0.5 * (co - counter),
+    )
 }
 
 /// The exact resistance functions of two equal hard spheres at `s > 2` from the classical
@@ -694,7 +805,15 @@ pub fn jeffrey_onishi(s: f64, terms: usize) -> Result<ResistanceFunctions, Lubri
 /// `F = F_K(t) + (A - A_K) t^K`. Measured on X^A against the exact bispherical functions, this
 /// takes the error of 100 terms from 7e-5 to below 1e-6 at every `s` (the remaining tail
 /// oscillates in sign, so no smooth model does much better); with 60 terms it is below 3e-6.
-fn y_function(c: &[f64], s: f64, odd: bool, g: (f64, f64, f64), sign: f64, index: usize, truncated: &[f64; 10]) -> f64 {
+fn y_function(
+    c: &[f64],
+    s: f64,
+    odd: bool,
+    g: (f64, f64, f64),
+    sign: f64,
+    index: usize,
+    truncated: &[f64; 10],
+) -> f64 {
     let f = sign * twin_sum(c, s, odd, g);
     if s > DIRECT_SUM_FROM {
         return f;
@@ -704,7 +823,10 @@ fn y_function(c: &[f64], s: f64, odd: bool, g: (f64, f64, f64), sign: f64, index
 }
 
 /// [`jeffrey_onishi`] with precomputed series coefficients (for many separations at once).
-pub fn jeffrey_onishi_with(c: &SeriesCoefficients, s: f64) -> Result<ResistanceFunctions, LubricationError> {
+pub fn jeffrey_onishi_with(
+    c: &SeriesCoefficients,
+    s: f64,
+) -> Result<ResistanceFunctions, LubricationError> {
     check_separation(s)?;
     let (xa11, xa12, xc11, xc12) = if s - 2.0 < BISPHERICAL_MIN_GAP {
         let n = near_contact_unchecked(s);
@@ -733,7 +855,10 @@ pub fn jeffrey_onishi_with(c: &SeriesCoefficients, s: f64) -> Result<ResistanceF
 pub fn series_xa_functions(c: &SeriesCoefficients, s: f64) -> Result<(f64, f64), LubricationError> {
     check_separation(s)?;
     let a = contact_constants(c);
-    Ok((y_function(&c.xa, s, false, G_XA, 1.0, 0, &a), y_function(&c.xa, s, true, G_XA, -1.0, 5, &a)))
+    Ok((
+        y_function(&c.xa, s, false, G_XA, 1.0, 0, &a),
+        y_function(&c.xa, s, true, G_XA, -1.0, 5, &a),
+    ))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -758,10 +883,16 @@ pub const SERIES_TERMS: usize = 100;
 /// or y = inf); it is used as given if it reaches order 20, otherwise re-evaluated to order 20
 /// (exact for hard spheres). Costs three pair solves (about 1 s) above the join, one series
 /// evaluation (about 0.1 s) below it.
-pub fn resistance(coefficients: &Coefficients, s: f64) -> Result<ResistanceFunctions, LubricationError> {
+pub fn resistance(
+    coefficients: &Coefficients,
+    s: f64,
+) -> Result<ResistanceFunctions, LubricationError> {
     check_separation(s)?;
     if coefficients.method != Method::HardSphereLimit {
-        return Err(LubricationError::NotHardSphere { gamma: coefficients.particle.gamma(), y: coefficients.particle.y() });
+        return Err(LubricationError::NotHardSphere {
+            gamma: coefficients.particle.gamma(),
+            y: coefficients.particle.y(),
+        });
     }
     if s < JOIN_SEPARATION {
         return jeffrey_onishi(s, SERIES_TERMS);
@@ -770,7 +901,10 @@ pub fn resistance(coefficients: &Coefficients, s: f64) -> Result<ResistanceFunct
     let coefficients = if coefficients.orders.len() >= JOIN_ORDER {
         coefficients
     } else {
-        own = coefficients.particle.coefficients(JOIN_ORDER).map_err(SolveError::from)?;
+        own = coefficients
+            .particle
+            .coefficients(JOIN_ORDER)
+            .map_err(SolveError::from)?;
         &own
     };
     Ok(multipole_resistance_extrapolated(coefficients, s, JOIN_ORDER)?.0)

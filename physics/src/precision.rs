@@ -41,12 +41,25 @@ pub fn extrapolate_in_order(base: &Stats, series: &OrderSeries) -> Option<Estima
     let se_base = base.standard_error()?;
     let Some((_, last)) = series.last() else {
         // No order series: the base level as it is, with no claim on the truncation error.
-        return Some(Estimate { value: base.mean, standard_error: se_base, systematic: f64::INFINITY });
+        return Some(Estimate {
+            value: base.mean,
+            standard_error: se_base,
+            systematic: f64::INFINITY,
+        });
     };
     let se_diff = last.standard_error()?;
     // Step means: D(L) - D(L-1), with D(L_b) = 0.
-    let cumulative: Vec<(f64, f64)> = std::iter::once((0.0, 0.0)).chain(series.iter().map(|(_, s)| (s.mean, s.standard_error().unwrap_or(0.0)))).collect();
-    let steps: Vec<(f64, f64)> = cumulative.windows(2).map(|w| (w[1].0 - w[0].0, w[1].1.max(w[0].1))).collect();
+    let cumulative: Vec<(f64, f64)> = std::iter::once((0.0, 0.0))
+        .chain(
+            series
+                .iter()
+                .map(|(_, s)| (s.mean, s.standard_error().unwrap_or(0.0))),
+        )
+        .collect();
+    let steps: Vec<(f64, f64)> = cumulative
+        .windows(2)
+        .map(|w| (w[1].0 - w[0].0, w[1].1.max(w[0].1)))
+        .collect();
     let (tail, systematic) = match steps.as_slice() {
         [.., (s1, se1), (s2, _)] => {
             let r = s2 / s1;
@@ -60,7 +73,11 @@ pub fn extrapolate_in_order(base: &Stats, series: &OrderSeries) -> Option<Estima
         [(s, _)] => (0.0, s.abs()),
         [] => (0.0, f64::INFINITY),
     };
-    Some(Estimate { value: base.mean + last.mean + tail, standard_error: se_base.hypot(se_diff), systematic })
+    Some(Estimate {
+        value: base.mean + last.mean + tail,
+        standard_error: se_base.hypot(se_diff),
+        systematic,
+    })
 }
 
 /// The four coefficients after extrapolation in L and the finite-size terms.
@@ -78,13 +95,33 @@ pub struct Extrapolated {
 /// Adds the finite-size terms to L-extrapolated estimates at `n` particles. The terms use
 /// `eta` (or 1 + 2.5 phi [A_20] when no stresslet is available) and `a10_normalized =
 /// A_10/A_10^hs`; their uncertainty from that of `eta` is added to the systematic error.
-pub fn with_finite_size(dt: Estimate, dr: Estimate, k: Estimate, eta: Option<Estimate>, phi: f64, n: usize, a10_normalized: f64, dilute_eta: f64) -> Extrapolated {
+pub fn with_finite_size(
+    dt: Estimate,
+    dr: Estimate,
+    k: Estimate,
+    eta: Option<Estimate>,
+    phi: f64,
+    n: usize,
+    a10_normalized: f64,
+    dilute_eta: f64,
+) -> Extrapolated {
     let eta_value = eta.map_or(dilute_eta, |e| e.value);
     let term = finite_size_correction(phi, n, eta_value, a10_normalized);
     let eta_rel = eta.map_or(0.5, |e| (e.standard_error + e.systematic) / e.value);
     let s0 = carnahan_starling_s0(phi);
-    let shift = |e: Estimate, t: f64| Estimate { value: e.value + t, standard_error: e.standard_error, systematic: e.systematic + t.abs() * eta_rel };
-    Extrapolated { dt: shift(dt, term), dr, k: shift(k, term * s0), eta, dt_finite_size: term, k_finite_size: term * s0 }
+    let shift = |e: Estimate, t: f64| Estimate {
+        value: e.value + t,
+        standard_error: e.standard_error,
+        systematic: e.systematic + t.abs() * eta_rel,
+    };
+    Extrapolated {
+        dt: shift(dt, term),
+        dr,
+        k: shift(k, term * s0),
+        eta,
+        dt_finite_size: term,
+        k_finite_size: term * s0,
+    }
 }
 
 #[cfg(test)]
@@ -102,7 +139,9 @@ mod tests {
         let x = |l: usize, jitter: f64| x_inf + c * q.powi(l as i32) + jitter;
         let base = stats(&[x(3, 0.01), x(3, -0.01), x(3, 0.0)]);
         // Per-configuration differences cancel the configuration-to-configuration jitter.
-        let series: Vec<(usize, Stats)> = (4..=5).map(|l| (l, stats(&[x(l, 1e-6) - x(3, 0.0), x(l, -1e-6) - x(3, 0.0)]))).collect();
+        let series: Vec<(usize, Stats)> = (4..=5)
+            .map(|l| (l, stats(&[x(l, 1e-6) - x(3, 0.0), x(l, -1e-6) - x(3, 0.0)])))
+            .collect();
         let e = extrapolate_in_order(&base, &series).unwrap();
         assert!((e.value - x_inf).abs() < 1e-9, "{e:?}");
         assert!((e.systematic - c * q.powi(5)).abs() < 1e-9);
@@ -124,8 +163,21 @@ mod tests {
     /// The finite-size term: Ladd's law for hard spheres, scaled by S(0) for K.
     #[test]
     fn finite_size_terms_follow_ladd() {
-        let e = |v| Estimate { value: v, standard_error: 0.0, systematic: 0.0 };
-        let r = with_finite_size(e(0.42), e(0.8), e(0.18), Some(e(2.17)), 0.25, 64, 1.0, 1.625);
+        let e = |v| Estimate {
+            value: v,
+            standard_error: 0.0,
+            systematic: 0.0,
+        };
+        let r = with_finite_size(
+            e(0.42),
+            e(0.8),
+            e(0.18),
+            Some(e(2.17)),
+            0.25,
+            64,
+            1.0,
+            1.625,
+        );
         let want = 1.7601 * (0.25f64 / 64.0).cbrt() / 2.17;
         assert!((r.dt.value - 0.42 - want).abs() < 1e-12);
         assert!((r.k.value - 0.18 - want * carnahan_starling_s0(0.25)).abs() < 1e-12);

@@ -123,7 +123,11 @@ impl Real for Mp {
         Mp(self.0.exp())
     }
     fn abs(&self) -> Self {
-        if self.0 < FBig::<HalfEven, 2>::ZERO { Mp(-self.0.clone()) } else { self.clone() }
+        if self.0 < FBig::<HalfEven, 2>::ZERO {
+            Mp(-self.0.clone())
+        } else {
+            self.clone()
+        }
     }
     fn to_f64(&self) -> f64 {
         self.0.to_f64().value()

@@ -100,8 +100,13 @@ pub enum Method {
     AnnulusLimit,
     Double,
     /// Orders `from_l..` in multiprecision (lower orders, if any, in f64).
-    Multiprecision { bits: usize, from_l: usize },
-    SmallYInterpolation { bits: usize },
+    Multiprecision {
+        bits: usize,
+        from_l: usize,
+    },
+    SmallYInterpolation {
+        bits: usize,
+    },
 }
 
 impl std::fmt::Display for Method {
@@ -118,7 +123,10 @@ impl std::fmt::Display for Method {
                 "f64 stable form for l < {from_l}, multiprecision ({bits} bits) from l = {from_l}"
             ),
             Method::SmallYInterpolation { bits } => {
-                write!(f, "y^2 interpolation from y = 0 to y = {Y_TINY:e} ({bits} bits)")
+                write!(
+                    f,
+                    "y^2 interpolation from y = 0 to y = {Y_TINY:e} ({bits} bits)"
+                )
             }
         }
     }
@@ -230,9 +238,19 @@ impl CoreShell {
         let lmax = lmax.max(2);
         let (gamma, y) = (self.gamma, self.y);
         let (orders, method) = if gamma == 1.0 || y == f64::INFINITY {
-            ((1..=lmax).map(ScatteringCoefficients::hard_sphere).collect(), Method::HardSphereLimit)
+            (
+                (1..=lmax)
+                    .map(ScatteringCoefficients::hard_sphere)
+                    .collect(),
+                Method::HardSphereLimit,
+            )
         } else if y == 0.0 {
-            ((1..=lmax).map(|l| ScatteringCoefficients::annulus(l, gamma)).collect(), Method::AnnulusLimit)
+            (
+                (1..=lmax)
+                    .map(|l| ScatteringCoefficients::annulus(l, gamma))
+                    .collect(),
+                Method::AnnulusLimit,
+            )
         } else if y < Y_TINY {
             let (at_tiny, bits) = multiprecision(gamma, Y_TINY, lmax, 1)?;
             let t = (y / Y_TINY).powi(2);
@@ -260,7 +278,10 @@ impl CoreShell {
             } else {
                 let (rest, bits) = multiprecision(gamma, y, lmax, split + 1)?;
                 orders.extend(rest);
-                Method::Multiprecision { bits, from_l: split + 1 }
+                Method::Multiprecision {
+                    bits,
+                    from_l: split + 1,
+                }
             };
             (orders, method)
         };
@@ -273,7 +294,12 @@ impl CoreShell {
         let a_20 = orders[1].a_l0;
         let mut orders = orders;
         orders.truncate(asked);
-        Ok(Coefficients { particle: *self, orders, method, a_20 })
+        Ok(Coefficients {
+            particle: *self,
+            orders,
+            method,
+            a_20,
+        })
     }
 }
 
@@ -308,7 +334,11 @@ fn multiprecision(
     lmin: usize,
 ) -> Result<(Vec<ScatteringCoefficients>, usize), SingleParticleError> {
     // Digits lost grow like log(1/y) and with l; start near the need, the loop checks it.
-    let loss = if y < 1.0 { 14.0 * (1.0 / y).log2() } else { 0.0 };
+    let loss = if y < 1.0 {
+        14.0 * (1.0 / y).log2()
+    } else {
+        0.0
+    };
     let mut bits = 128 + loss as usize + 4 * lmax;
     const MAX_BITS: usize = 1 << 16;
     while bits <= MAX_BITS {
@@ -316,16 +346,25 @@ fn multiprecision(
         let hi_bits = bits + 64;
         let hi = evaluate_range(&hi_bits, gamma, y, lmin, lmax);
         let agree = lo.iter().zip(&hi).all(|(a, b)| {
-            [(a.a_l0, b.a_l0), (a.a_l1, b.a_l1), (a.a_l2, b.a_l2), (a.b_l2, b.b_l2)]
-                .iter()
-                .all(|&(u, v)| v.is_finite() && (u - v).abs() <= 2f64.powi(-60) * v.abs())
+            [
+                (a.a_l0, b.a_l0),
+                (a.a_l1, b.a_l1),
+                (a.a_l2, b.a_l2),
+                (a.b_l2, b.b_l2),
+            ]
+            .iter()
+            .all(|&(u, v)| v.is_finite() && (u - v).abs() <= 2f64.powi(-60) * v.abs())
         });
         if agree {
             return Ok((hi, hi_bits));
         }
         bits *= 2;
     }
-    Err(SingleParticleError::NoConvergence { gamma, y, bits: MAX_BITS })
+    Err(SingleParticleError::NoConvergence {
+        gamma,
+        y,
+        bits: MAX_BITS,
+    })
 }
 
 /// Precision handle that turns a context into the numeric type to evaluate in.
@@ -362,7 +401,13 @@ fn evaluate_range<P: Precision>(
     (lmin..=lmax)
         .map(|l| {
             let [a0, a1, a2, b2] = shell.order(l);
-            ScatteringCoefficients { l, a_l0: a0.to_f64(), a_l1: a1.to_f64(), a_l2: a2.to_f64(), b_l2: b2.to_f64() }
+            ScatteringCoefficients {
+                l,
+                a_l0: a0.to_f64(),
+                a_l1: a1.to_f64(),
+                a_l2: a2.to_f64(),
+                b_l2: b2.to_f64(),
+            }
         })
         .collect()
 }
@@ -421,18 +466,43 @@ impl<T: Real> Shell<T> {
         let s = y.clone() - x.clone();
         let e2 = (-(T::num(c, 2.0) * s.clone())).exp();
         let es = (-s).exp();
-        Shell { gamma, y, x, fx, fy, e2, es }
+        Shell {
+            gamma,
+            y,
+            x,
+            fx,
+            fy,
+            e2,
+            es,
+        }
     }
 
     /// `A_l0, A_l1, A_l2, B_l2` of order `l` from the stable form (module docs).
     fn order(&self, l: usize) -> [T; 4] {
-        let Shell { gamma, y, x, fx, fy, e2, es } = self;
+        let Shell {
+            gamma,
+            y,
+            x,
+            fx,
+            fy,
+            e2,
+            es,
+        } = self;
         order_l(gamma, y, x, fx, fy, e2, es, l)
     }
 }
 
 #[allow(clippy::too_many_arguments)]
-fn order_l<T: Real>(gamma: &T, y: &T, x: &T, fx: &Family<T>, fy: &Family<T>, e2: &T, es: &T, l: usize) -> [T; 4] {
+fn order_l<T: Real>(
+    gamma: &T,
+    y: &T,
+    x: &T,
+    fx: &Family<T>,
+    fy: &Family<T>,
+    e2: &T,
+    es: &T,
+    l: usize,
+) -> [T; 4] {
     let c = y.ctx();
     let n = |v: f64| T::num(c, v);
     let (e2, es) = (e2.clone(), es.clone());

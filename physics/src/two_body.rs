@@ -143,16 +143,23 @@ pub fn grid_separations() -> Vec<f64> {
 
 fn grid() -> Vec<f64> {
     let (lo, hi) = (grid_variable(MIN_GAP), grid_variable(cutoff(1) - 2.0));
-    (0..GRID_POINTS).map(|i| lo + (hi - lo) * i as f64 / (GRID_POINTS - 1) as f64).collect()
+    (0..GRID_POINTS)
+        .map(|i| lo + (hi - lo) * i as f64 / (GRID_POINTS - 1) as f64)
+        .collect()
 }
 
 /// A pair solver for the tables: the 22 x 22 pair grand resistances (particle 2 at `+s e_z`,
 /// orders >= 2) at each of `orders`. [`coaxial_grand`] is the one in use; the dense N-body
 /// solve can be passed instead to check or time the coaxial one against it.
-pub type PairGrandFn = dyn Fn(&Coefficients, f64, &[usize]) -> Result<Vec<Mat<f64>>, SolveError> + Sync;
+pub type PairGrandFn =
+    dyn Fn(&Coefficients, f64, &[usize]) -> Result<Vec<Mat<f64>>, SolveError> + Sync;
 
 /// [`PairGrandFn`] by the coaxial pair solver: one factorization for all the orders.
-pub fn coaxial_grand(coefficients: &Coefficients, s: f64, orders: &[usize]) -> Result<Vec<Mat<f64>>, SolveError> {
+pub fn coaxial_grand(
+    coefficients: &Coefficients,
+    s: f64,
+    orders: &[usize],
+) -> Result<Vec<Mat<f64>>, SolveError> {
     let top = orders.iter().copied().max().unwrap_or(2).max(2);
     let pair = CoaxialPair::solve(coefficients, s, top)?;
     orders.iter().map(|&o| pair.grand_resistance(o)).collect()
@@ -168,28 +175,57 @@ impl ExactPairTable {
     }
 
     /// [`ExactPairTable::new`] with the pair grand resistances from `pair_solver`.
-    pub fn with_solver(coefficients: &Coefficients, pair_solver: &PairGrandFn) -> Result<Self, LubricationError> {
-        let _span = tracing::info_span!("two_body_table", gamma = coefficients.particle.gamma(), y = coefficients.particle.y()).entered();
+    pub fn with_solver(
+        coefficients: &Coefficients,
+        pair_solver: &PairGrandFn,
+    ) -> Result<Self, LubricationError> {
+        let _span = tracing::info_span!(
+            "two_body_table",
+            gamma = coefficients.particle.gamma(),
+            y = coefficients.particle.y()
+        )
+        .entered();
         let hard_sphere = coefficients.method == Method::HardSphereLimit;
         let own;
         let coefficients = if coefficients.orders.len() >= EXACT_ORDER {
             coefficients
         } else {
-            own = coefficients.particle.coefficients(EXACT_ORDER).map_err(SolveError::from)?;
+            own = coefficients
+                .particle
+                .coefficients(EXACT_ORDER)
+                .map_err(SolveError::from)?;
             &own
         };
         let log_gap = grid();
-        let series = if hard_sphere { Some(lubrication::series_coefficients(lubrication::SERIES_TERMS)?) } else { None };
+        let series = if hard_sphere {
+            Some(lubrication::series_coefficients(lubrication::SERIES_TERMS)?)
+        } else {
+            None
+        };
         type Row = ([f64; 10], Vec<f64>, f64);
         let rows: Vec<Result<Row, LubricationError>> = log_gap
             .par_iter()
             .map(|&t| {
                 let s = 2.0 + gap_of(t);
-                let g = pair_solver(coefficients, s, &[EXACT_ORDER - 2, EXACT_ORDER - 1, EXACT_ORDER])?;
+                let g = pair_solver(
+                    coefficients,
+                    s,
+                    &[EXACT_ORDER - 2, EXACT_ORDER - 1, EXACT_ORDER],
+                )?;
                 // The ten functions: Aitken over the three orders, function by function (as
                 // `multipole_resistance_extrapolated`); hard spheres near contact from the
                 // exact near-field theory (the series cannot reach the 1/xi divergence).
-                let f: Vec<[f64; 10]> = g.iter().map(|m| lubrication::functions_from_friction(&Mat::<f64>::from_fn(12, 12, |i, j| m[(i, j)])).to_array()).collect();
+                let f: Vec<[f64; 10]> = g
+                    .iter()
+                    .map(|m| {
+                        lubrication::functions_from_friction(&Mat::<f64>::from_fn(
+                            12,
+                            12,
+                            |i, j| m[(i, j)],
+                        ))
+                        .to_array()
+                    })
+                    .collect();
                 let mut step = 0.0f64;
                 let extrapolated: [f64; 10] = std::array::from_fn(|k| {
                     let v = aitken(f[0][k], f[1][k], f[2][k]);
@@ -197,7 +233,9 @@ impl ExactPairTable {
                     v
                 });
                 let functions = match &series {
-                    Some(c) if s < lubrication::JOIN_SEPARATION => lubrication::jeffrey_onishi_with(c, s)?.to_array(),
+                    Some(c) if s < lubrication::JOIN_SEPARATION => {
+                        lubrication::jeffrey_onishi_with(c, s)?.to_array()
+                    }
                     _ => extrapolated,
                 };
                 // The grand resistance for the stresslet correction: the exact-order pair as it
@@ -205,7 +243,9 @@ impl ExactPairTable {
                 // points (Aitken's guard), and the strain problem's Schur complement, which
                 // cancels the large near-contact squeezing terms between its blocks, needs the
                 // blocks smooth and mutually consistent.
-                let grand: Vec<f64> = (0..GRAND * GRAND).map(|k| g[2][(k / GRAND, k % GRAND)]).collect();
+                let grand: Vec<f64> = (0..GRAND * GRAND)
+                    .map(|k| g[2][(k / GRAND, k % GRAND)])
+                    .collect();
                 let step = if hard_sphere { 0.0 } else { step };
                 Ok((functions, grand, step))
             })
@@ -219,7 +259,13 @@ impl ExactPairTable {
             grand.push(g);
             step = step.max(st);
         }
-        Ok(ExactPairTable { hard_sphere, log_gap, exact, grand, step })
+        Ok(ExactPairTable {
+            hard_sphere,
+            log_gap,
+            exact,
+            grand,
+            step,
+        })
     }
 
     /// The tabulated values, for a store outside this crate: the exact functions and the
@@ -232,7 +278,12 @@ impl ExactPairTable {
     /// A table from values returned by [`ExactPairTable::values`] (the grid is this build's,
     /// so values must come from a build with the same [`TABLE_FORMAT`]): refused unless every
     /// length is right and every value finite.
-    pub fn from_values(hard_sphere: bool, exact: Vec<[f64; 10]>, grand: Vec<Vec<f64>>, step: f64) -> Result<Self, LubricationError> {
+    pub fn from_values(
+        hard_sphere: bool,
+        exact: Vec<[f64; 10]>,
+        grand: Vec<Vec<f64>>,
+        step: f64,
+    ) -> Result<Self, LubricationError> {
         let bad = |what: &str| Err(LubricationError::InvalidTable(what.to_string()));
         if exact.len() != GRID_POINTS || grand.len() != GRID_POINTS {
             return bad("wrong number of grid points");
@@ -240,19 +291,40 @@ impl ExactPairTable {
         if grand.iter().any(|g| g.len() != GRAND * GRAND) {
             return bad("a grand resistance of the wrong size");
         }
-        if !step.is_finite() || exact.iter().flatten().chain(grand.iter().flatten()).any(|v| !v.is_finite()) {
+        if !step.is_finite()
+            || exact
+                .iter()
+                .flatten()
+                .chain(grand.iter().flatten())
+                .any(|v| !v.is_finite())
+        {
             return bad("a non-finite value");
         }
-        Ok(ExactPairTable { hard_sphere, log_gap: grid(), exact, grand, step })
+        Ok(ExactPairTable {
+            hard_sphere,
+            log_gap: grid(),
+            exact,
+            grand,
+            step,
+        })
     }
 
     /// The correction at multipole order `order` (cheap: order-`L` pair solves on the grid).
-    pub fn at_order(&self, coefficients: &Coefficients, order: usize) -> Result<PairCorrection, LubricationError> {
+    pub fn at_order(
+        &self,
+        coefficients: &Coefficients,
+        order: usize,
+    ) -> Result<PairCorrection, LubricationError> {
         self.at_order_with(coefficients, order, &coaxial_grand)
     }
 
     /// [`ExactPairTable::at_order`] with the order-`L` pairs from `pair_solver` (order >= 2).
-    pub fn at_order_with(&self, coefficients: &Coefficients, order: usize, pair_solver: &PairGrandFn) -> Result<PairCorrection, LubricationError> {
+    pub fn at_order_with(
+        &self,
+        coefficients: &Coefficients,
+        order: usize,
+        pair_solver: &PairGrandFn,
+    ) -> Result<PairCorrection, LubricationError> {
         let _span = tracing::info_span!("two_body_order", order).entered();
         let rc = cutoff(order);
         type Row = ([f64; 10], Option<Vec<f64>>);
@@ -266,13 +338,28 @@ impl ExactPairTable {
                 let (approx, grand_remainder) = if order >= 2 {
                     let g = pair_solver(coefficients, s, &[order])?.remove(0);
                     let uu = Mat::<f64>::from_fn(12, 12, |i, j| g[(i, j)]);
-                    let rem: Vec<f64> = (0..GRAND * GRAND).map(|k| grand[k] - g[(k / GRAND, k % GRAND)]).collect();
-                    (lubrication::functions_from_friction(&uu).to_array(), Some(rem))
+                    let rem: Vec<f64> = (0..GRAND * GRAND)
+                        .map(|k| grand[k] - g[(k / GRAND, k % GRAND)])
+                        .collect();
+                    (
+                        lubrication::functions_from_friction(&uu).to_array(),
+                        Some(rem),
+                    )
                 } else {
-                    (lubrication::multipole_resistance(coefficients, s, order)?.to_array(), None)
+                    (
+                        lubrication::multipole_resistance(coefficients, s, order)?.to_array(),
+                        None,
+                    )
                 };
-                let singular = if self.hard_sphere { lubrication::near_contact(s)?.to_array() } else { [0.0; 10] };
-                Ok((std::array::from_fn(|k| exact[k] - approx[k] - singular[k]), grand_remainder))
+                let singular = if self.hard_sphere {
+                    lubrication::near_contact(s)?.to_array()
+                } else {
+                    [0.0; 10]
+                };
+                Ok((
+                    std::array::from_fn(|k| exact[k] - approx[k] - singular[k]),
+                    grand_remainder,
+                ))
             })
             .collect();
         let mut remainder = Vec::with_capacity(rows.len());
@@ -285,7 +372,15 @@ impl ExactPairTable {
             }
         }
         let grand_remainder = (grand_remainder.len() == remainder.len()).then_some(grand_remainder);
-        Ok(PairCorrection { order, cutoff: rc, hard_sphere: self.hard_sphere, log_gap: self.log_gap.clone(), remainder, grand_remainder, exact_extrapolation_step: self.step })
+        Ok(PairCorrection {
+            order,
+            cutoff: rc,
+            hard_sphere: self.hard_sphere,
+            log_gap: self.log_gap.clone(),
+            remainder,
+            grand_remainder,
+            exact_extrapolation_step: self.step,
+        })
     }
 }
 
@@ -319,7 +414,12 @@ impl PairCorrection {
             return Ok(None);
         }
         let (i, w) = self.stencil(s - 2.0);
-        let mut out: [f64; 10] = std::array::from_fn(|k| w.iter().enumerate().map(|(q, wq)| wq * self.remainder[i + q][k]).sum());
+        let mut out: [f64; 10] = std::array::from_fn(|k| {
+            w.iter()
+                .enumerate()
+                .map(|(q, wq)| wq * self.remainder[i + q][k])
+                .sum()
+        });
         if self.hard_sphere {
             let nc = lubrication::near_contact(s)?.to_array();
             for k in 0..10 {
@@ -364,7 +464,9 @@ impl PairCorrection {
     /// Omega1, U2, Omega2, E1, E2)`) for particle 2 at `d` from particle 1, rotated from the
     /// tabulated z frame; `None` beyond the cutoff or without a stresslet table.
     pub fn grand_matrix(&self, d: [f64; 3]) -> Result<Option<Mat<f64>>, LubricationError> {
-        let Some(table) = &self.grand_remainder else { return Ok(None) };
+        let Some(table) = &self.grand_remainder else {
+            return Ok(None);
+        };
         let s = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         if !s.is_finite() || s < 2.0 - OVERLAP_TOLERANCE {
             return Err(LubricationError::InvalidSeparation(s));
@@ -373,7 +475,12 @@ impl PairCorrection {
             return Ok(None);
         }
         let (i, w) = self.stencil(s - 2.0);
-        let z = Mat::<f64>::from_fn(GRAND, GRAND, |r, c| w.iter().enumerate().map(|(q, wq)| wq * table[i + q][r * GRAND + c]).sum());
+        let z = Mat::<f64>::from_fn(GRAND, GRAND, |r, c| {
+            w.iter()
+                .enumerate()
+                .map(|(q, wq)| wq * table[i + q][r * GRAND + c])
+                .sum()
+        });
         let t = frame_rotation(d.map(|v| v / s));
         Ok(Some(&t * &z * t.transpose()))
     }
@@ -395,9 +502,16 @@ impl PairCorrection {
 /// `images` lists the lattice translations to try for each pair (just `[0, 0, 0]` in
 /// unbounded fluid); a particle's own images are corrected too (halved: each such pair is seen
 /// from both ends). Returns the number of corrected pairs.
-pub fn add_to_friction(correction: &PairCorrection, positions: &[[f64; 3]], images: &[[f64; 3]], friction: &mut faer::Mat<f64>) -> Result<usize, SolveError> {
+pub fn add_to_friction(
+    correction: &PairCorrection,
+    positions: &[[f64; 3]],
+    images: &[[f64; 3]],
+    friction: &mut faer::Mat<f64>,
+) -> Result<usize, SolveError> {
     for_each_close_pair(correction.cutoff(), positions, images, |i, j, d, weight| {
-        let Some(m) = correction.pair_matrix(d).map_err(|_| touching(i, j, d))? else { return Ok(false) };
+        let Some(m) = correction.pair_matrix(d).map_err(|_| touching(i, j, d))? else {
+            return Ok(false);
+        };
         for (a, pa) in [(0, i), (1, j)] {
             for (b, pb) in [(0, i), (1, j)] {
                 for r in 0..6 {
@@ -412,7 +526,11 @@ pub fn add_to_friction(correction: &PairCorrection, positions: &[[f64; 3]], imag
 }
 
 fn touching(i: usize, j: usize, d: [f64; 3]) -> SolveError {
-    SolveError::TouchingHardSpheres { i, j, distance: (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() }
+    SolveError::TouchingHardSpheres {
+        i,
+        j,
+        distance: (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt(),
+    }
 }
 
 /// Calls `f(i, j, d, weight)` for every pair `i <= j` and lattice translation in `images` with
@@ -450,12 +568,20 @@ fn for_each_close_pair(
 /// proper rotation, so the pseudovectors turn alike) and the real l = 2 representation
 /// `D_{k'k} = <Q_k', R Q_k R^T> / <Q_k', Q_k'>` on each particle's five strain slots.
 pub fn frame_rotation(d: [f64; 3]) -> Mat<f64> {
-    let a = if d[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+    let a = if d[0].abs() < 0.9 {
+        [1.0, 0.0, 0.0]
+    } else {
+        [0.0, 1.0, 0.0]
+    };
     let ad = a[0] * d[0] + a[1] * d[1] + a[2] * d[2];
     let mut u = [a[0] - ad * d[0], a[1] - ad * d[1], a[2] - ad * d[2]];
     let nu = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
     u = u.map(|v| v / nu);
-    let v = [d[1] * u[2] - d[2] * u[1], d[2] * u[0] - d[0] * u[2], d[0] * u[1] - d[1] * u[0]];
+    let v = [
+        d[1] * u[2] - d[2] * u[1],
+        d[2] * u[0] - d[0] * u[2],
+        d[0] * u[1] - d[1] * u[0],
+    ];
     // Columns u, v, d: R e_x = u, R e_y = v, R e_z = d.
     let r = [[u[0], v[0], d[0]], [u[1], v[1], d[1]], [u[2], v[2], d[2]]];
     let q = q_tensors();
@@ -512,7 +638,9 @@ pub fn add_to_grand(
     ee: &mut Mat<f64>,
 ) -> Result<usize, SolveError> {
     for_each_close_pair(correction.cutoff(), positions, images, |i, j, d, weight| {
-        let Some(m) = correction.grand_matrix(d).map_err(|_| touching(i, j, d))? else { return Ok(false) };
+        let Some(m) = correction.grand_matrix(d).map_err(|_| touching(i, j, d))? else {
+            return Ok(false);
+        };
         let (u_of, e_of) = (|a: usize| 6 * a, |a: usize| 12 + 5 * a);
         for (a, pa) in [(0, i), (1, j)] {
             for (b, pb) in [(0, i), (1, j)] {
@@ -543,7 +671,11 @@ pub fn periodic_images(box_length: f64, cutoff: f64) -> Vec<[f64; 3]> {
     for a in -k..=k {
         for b in -k..=k {
             for c in -k..=k {
-                out.push([a as f64 * box_length, b as f64 * box_length, c as f64 * box_length]);
+                out.push([
+                    a as f64 * box_length,
+                    b as f64 * box_length,
+                    c as f64 * box_length,
+                ]);
             }
         }
     }
@@ -552,4 +684,15 @@ pub fn periodic_images(box_length: f64, cutoff: f64) -> Vec<[f64; 3]> {
 
 /// The friction scale of the ten functions (`6 pi`, `4 pi`, `8 pi` for A, B, C), for tests and
 /// reports that want physical units.
-pub const SCALES: [f64; 10] = [6.0 * PI, 6.0 * PI, 4.0 * PI, 8.0 * PI, 8.0 * PI, 6.0 * PI, 6.0 * PI, 4.0 * PI, 8.0 * PI, 8.0 * PI];
+pub const SCALES: [f64; 10] = [
+    6.0 * PI,
+    6.0 * PI,
+    4.0 * PI,
+    8.0 * PI,
+    8.0 * PI,
+    6.0 * PI,
+    6.0 * PI,
+    4.0 * PI,
+    8.0 * PI,
+    8.0 * PI,
+];

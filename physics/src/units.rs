@@ -37,13 +37,20 @@ pub enum UnitsError {
 impl PhysicalParticle {
     /// Checks every field and returns the dimensionless `(gamma, y)`.
     pub fn dimensionless(&self) -> Result<(f64, f64), UnitsError> {
-        for (name, value) in [("b", self.b), ("eta0", self.eta0), ("temperature", self.temperature)] {
+        for (name, value) in [
+            ("b", self.b),
+            ("eta0", self.eta0),
+            ("temperature", self.temperature),
+        ] {
             if !(value.is_finite() && value > 0.0) {
                 return Err(UnitsError::NotPositive { name, value });
             }
         }
         if !(self.a >= 0.0 && self.a <= self.b) {
-            return Err(UnitsError::CoreOutsideParticle { a: self.a, b: self.b });
+            return Err(UnitsError::CoreOutsideParticle {
+                a: self.a,
+                b: self.b,
+            });
         }
         if self.penetration_depth.is_nan() || self.penetration_depth < 0.0 {
             return Err(UnitsError::BadPenetrationDepth(self.penetration_depth));
@@ -70,7 +77,13 @@ mod tests {
 
     #[test]
     fn hard_sphere_gives_stokes_einstein() {
-        let p = PhysicalParticle { b: 1e-7, a: 1e-7, penetration_depth: 0.0, eta0: 1e-3, temperature: 300.0 };
+        let p = PhysicalParticle {
+            b: 1e-7,
+            a: 1e-7,
+            penetration_depth: 0.0,
+            eta0: 1e-3,
+            temperature: 300.0,
+        };
         let se = BOLTZMANN * 300.0 / (6.0 * std::f64::consts::PI * 1e-3 * 1e-7);
         assert!((p.d0t(1.5) / se - 1.0).abs() < 1e-15);
         let ser = BOLTZMANN * 300.0 / (8.0 * std::f64::consts::PI * 1e-3 * 1e-21);
@@ -80,14 +93,32 @@ mod tests {
 
     #[test]
     fn bad_physical_input_is_named() {
-        let ok = PhysicalParticle { b: 1e-7, a: 5e-8, penetration_depth: 1e-8, eta0: 1e-3, temperature: 300.0 };
+        let ok = PhysicalParticle {
+            b: 1e-7,
+            a: 5e-8,
+            penetration_depth: 1e-8,
+            eta0: 1e-3,
+            temperature: 300.0,
+        };
         assert_eq!(ok.dimensionless().unwrap(), (0.5, 10.0000000000000002));
-        let e = PhysicalParticle { a: 2e-7, ..ok }.dimensionless().unwrap_err();
+        let e = PhysicalParticle { a: 2e-7, ..ok }
+            .dimensionless()
+            .unwrap_err();
         assert!(matches!(e, UnitsError::CoreOutsideParticle { .. }));
-        let e = PhysicalParticle { eta0: f64::NAN, ..ok }.dimensionless().unwrap_err();
+        let e = PhysicalParticle {
+            eta0: f64::NAN,
+            ..ok
+        }
+        .dimensionless()
+        .unwrap_err();
         assert!(matches!(e, UnitsError::NotPositive { name: "eta0", .. }));
         assert!(e.to_string().contains("eta0"));
-        let e = PhysicalParticle { penetration_depth: -1.0, ..ok }.dimensionless().unwrap_err();
+        let e = PhysicalParticle {
+            penetration_depth: -1.0,
+            ..ok
+        }
+        .dimensionless()
+        .unwrap_err();
         assert!(matches!(e, UnitsError::BadPenetrationDepth(_)));
     }
 }

@@ -25,14 +25,18 @@ fn worst_difference(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
 }
 
 fn rows(m: &faer::Mat<f64>) -> Vec<Vec<f64>> {
-    (0..m.nrows()).map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect()).collect()
+    (0..m.nrows())
+        .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+        .collect()
 }
 
 /// The rigid-body friction of the dense solve (the inverse of its mobility, physical units).
 fn dense_friction(c: &csm_physics::Coefficients, s: f64, order: usize) -> Vec<Vec<f64>> {
     let sol = solve_unbounded(&[[0.0; 3], [0.0, 0.0, s]], c, order).unwrap();
-    let phys = faer::Mat::<f64>::from_fn(12, 12, |i, j| sol.mobility_at(i, j) / mobility_unit(i, j));
-    let inv: faer::Mat<f64> = faer::linalg::solvers::DenseSolveCore::inverse(&phys.llt(faer::Side::Lower).unwrap());
+    let phys =
+        faer::Mat::<f64>::from_fn(12, 12, |i, j| sol.mobility_at(i, j) / mobility_unit(i, j));
+    let inv: faer::Mat<f64> =
+        faer::linalg::solvers::DenseSolveCore::inverse(&phys.llt(faer::Side::Lower).unwrap());
     rows(&inv)
 }
 
@@ -51,9 +55,15 @@ fn check_model(gamma: f64, y: f64, high_orders_every: usize) {
             let d = if order == 1 {
                 worst_difference(&rows(&pair.friction(1).unwrap()), &dense_friction(&c, s, 1))
             } else {
-                worst_difference(&rows(&pair.grand_resistance(order).unwrap()), &rows(&dense_pair_grand_resistance(&c, s, order).unwrap()))
+                worst_difference(
+                    &rows(&pair.grand_resistance(order).unwrap()),
+                    &rows(&dense_pair_grand_resistance(&c, s, order).unwrap()),
+                )
             };
-            assert!(d <= 1e-10, "gamma {gamma} y {y} s {s} order {order}: coaxial and dense differ by {d:e}");
+            assert!(
+                d <= 1e-10,
+                "gamma {gamma} y {y} s {s} order {order}: coaxial and dense differ by {d:e}"
+            );
             worst = worst.max(d);
         }
     }
@@ -81,7 +91,11 @@ fn mobility_is_the_inverse_friction_of_the_dense_solve() {
         for (i, row) in m.iter().enumerate() {
             for (j, v) in row.iter().enumerate() {
                 let scale = (sol.mobility_at(i, i) * sol.mobility_at(j, j)).sqrt();
-                assert!((v - sol.mobility_at(i, j)).abs() <= 1e-12 * scale, "s {s} ({i},{j}): {v} vs {}", sol.mobility_at(i, j));
+                assert!(
+                    (v - sol.mobility_at(i, j)).abs() <= 1e-12 * scale,
+                    "s {s} ({i},{j}): {v} vs {}",
+                    sol.mobility_at(i, j)
+                );
             }
         }
     }
@@ -89,14 +103,36 @@ fn mobility_is_the_inverse_friction_of_the_dense_solve() {
 
 #[test]
 fn bad_input_gets_the_solver_errors() {
-    let c = CoreShell::new(1.0, f64::INFINITY).unwrap().coefficients(6).unwrap();
-    assert!(matches!(CoaxialPair::solve(&c, 1.9, 4), Err(SolveError::Overlap { .. })));
-    assert!(matches!(CoaxialPair::solve(&c, f64::NAN, 4), Err(SolveError::NonFinitePosition(_))));
-    assert!(matches!(CoaxialPair::solve(&c, 3.0, 0), Err(SolveError::InvalidOrder { .. })));
-    assert!(matches!(CoaxialPair::solve(&c, 3.0, MAX_PAIR_ORDER + 1), Err(SolveError::InvalidOrder { .. })));
-    assert!(matches!(CoaxialPair::solve(&c, 3.0, 7), Err(SolveError::MissingOrders(7))));
+    let c = CoreShell::new(1.0, f64::INFINITY)
+        .unwrap()
+        .coefficients(6)
+        .unwrap();
+    assert!(matches!(
+        CoaxialPair::solve(&c, 1.9, 4),
+        Err(SolveError::Overlap { .. })
+    ));
+    assert!(matches!(
+        CoaxialPair::solve(&c, f64::NAN, 4),
+        Err(SolveError::NonFinitePosition(_))
+    ));
+    assert!(matches!(
+        CoaxialPair::solve(&c, 3.0, 0),
+        Err(SolveError::InvalidOrder { .. })
+    ));
+    assert!(matches!(
+        CoaxialPair::solve(&c, 3.0, MAX_PAIR_ORDER + 1),
+        Err(SolveError::InvalidOrder { .. })
+    ));
+    assert!(matches!(
+        CoaxialPair::solve(&c, 3.0, 7),
+        Err(SolveError::MissingOrders(7))
+    ));
     let pair = CoaxialPair::solve(&c, 3.0, 4).unwrap();
-    assert!(pair.grand_resistance(1).is_err() && pair.grand_resistance(5).is_err() && pair.friction(0).is_err());
+    assert!(
+        pair.grand_resistance(1).is_err()
+            && pair.grand_resistance(5).is_err()
+            && pair.friction(0).is_err()
+    );
 }
 
 /// How far the exact table's order (Aitken over `L - 2..=L`, `L` = 20 today) is from the
@@ -108,9 +144,17 @@ fn exact_order_convergence_near_contact() {
     use csm_physics::lubrication::functions_from_friction;
     use csm_physics::multipole::pair::aitken;
     for (gamma, y) in [(0.0, 50.0), (0.0, 100.0), (0.9, 100.0), (0.9, 20.0)] {
-        let c = CoreShell::new(gamma, y).unwrap().coefficients(MAX_PAIR_ORDER).unwrap();
-        println!("gamma {gamma}, y {y}: largest relative deviation of the ten functions from Aitken(58..60)");
-        println!("{:>9} {:>12} {:>12} {:>12} {:>12} {:>12} {:>12}", "s", "L20", "A(18-20)", "A(28-30)", "A(38-40)", "nu L20", "nu L40");
+        let c = CoreShell::new(gamma, y)
+            .unwrap()
+            .coefficients(MAX_PAIR_ORDER)
+            .unwrap();
+        println!(
+            "gamma {gamma}, y {y}: largest relative deviation of the ten functions from Aitken(58..60)"
+        );
+        println!(
+            "{:>9} {:>12} {:>12} {:>12} {:>12} {:>12} {:>12}",
+            "s", "L20", "A(18-20)", "A(28-30)", "A(38-40)", "nu L20", "nu L40"
+        );
         for s in [2.0, 2.0001, 2.001, 2.01, 2.05, 2.2, 2.6] {
             let pair = CoaxialPair::solve(&c, s, MAX_PAIR_ORDER).unwrap();
             let f = |l: usize| functions_from_friction(&pair.friction(l).unwrap()).to_array();
@@ -119,21 +163,35 @@ fn exact_order_convergence_near_contact() {
                 std::array::from_fn(|k| aitken(a[k], b[k], d[k]))
             };
             let limit = ait(60);
-            let dev = |v: [f64; 10]| (0..10).map(|k| (v[k] - limit[k]).abs() / limit[k].abs().max(1e-300)).fold(0.0, f64::max);
+            let dev = |v: [f64; 10]| {
+                (0..10)
+                    .map(|k| (v[k] - limit[k]).abs() / limit[k].abs().max(1e-300))
+                    .fold(0.0, f64::max)
+            };
             // The pair viscosity from the unextrapolated grand resistance at 20 and 40 against 60.
             let nu = |l: usize| {
                 let g = pair.grand_resistance(l).unwrap();
                 let uu = faer::Mat::<f64>::from_fn(12, 12, |i, j| g[(i, j)]);
                 let ue = faer::Mat::<f64>::from_fn(12, 10, |i, j| g[(i, 12 + j)]);
                 let ee = faer::Mat::<f64>::from_fn(10, 10, |i, j| g[(12 + i, 12 + j)]);
-                let sum = faer::Mat::<f64>::from_fn(10, 5, |r, k| if r % 5 == k { 1.0 } else { 0.0 });
+                let sum =
+                    faer::Mat::<f64>::from_fn(10, 5, |r, k| if r % 5 == k { 1.0 } else { 0.0 });
                 let ue_s: faer::Mat<f64> = &ue * &sum;
                 let llt = uu.llt(faer::Side::Lower).unwrap();
-                let schur: faer::Mat<f64> = sum.transpose() * (&ee * &sum) - ue_s.transpose() * faer::linalg::solvers::Solve::solve(&llt, &ue_s);
+                let schur: faer::Mat<f64> = sum.transpose() * (&ee * &sum)
+                    - ue_s.transpose() * faer::linalg::solvers::Solve::solve(&llt, &ue_s);
                 (0..5).map(|k| schur[(k, k)]).sum::<f64>() / 500.0
             };
             let nu_dev = |l: usize| (nu(l) - nu(60)).abs() / nu(60).abs();
-            println!("{s:>9} {:>12.2e} {:>12.2e} {:>12.2e} {:>12.2e} {:>12.2e} {:>12.2e}", dev(f(20)), dev(ait(20)), dev(ait(30)), dev(ait(40)), nu_dev(20), nu_dev(40));
+            println!(
+                "{s:>9} {:>12.2e} {:>12.2e} {:>12.2e} {:>12.2e} {:>12.2e} {:>12.2e}",
+                dev(f(20)),
+                dev(ait(20)),
+                dev(ait(30)),
+                dev(ait(40)),
+                nu_dev(20),
+                nu_dev(40)
+            );
         }
     }
 }

@@ -9,12 +9,96 @@ use csm_physics::multipole::solver::{SolveError, solve_unbounded};
 /// validation-data.md 1.2, columns in the order of `NAMES`, as printed (the printed digits set
 /// each entry's rounding tolerance).
 const TABLE: [(f64, [&str; 10]); 6] = [
-    (2.0001, ["2503.07", "2.53337", "-2.06378", "1.05168", "2.54508", "-2502.42", "-1.80871", "2.30108", "-0.150142", "0.43311"]),
-    (2.01, ["27.0328", "1.76585", "-0.918129", "1.04604", "1.63253", "-26.3876", "-1.04118", "1.15543", "-0.144501", "0.20565"]),
-    (2.1, ["4.0321", "1.39301", "-0.394506", "1.02831", "1.23303", "-3.3812", "-0.659875", "0.617144", "-0.11683", "0.10174"]),
-    (2.5, ["1.72267", "1.16486", "-0.124149", "1.00702", "1.05274", "-1.04975", "-0.401079", "0.297031", "-0.0648468", "0.0417154"]),
-    (3.0, ["1.36848", "1.0921", "-0.0567465", "1.00196", "1.01799", "-0.670175", "-0.297176", "0.185388", "-0.0371454", "0.0216647"]),
-    (4.0, ["1.16947", "1.0433", "-0.0203314", "1.0003", "1.00423", "-0.427212", "-0.204477", "0.0981523", "-0.0156307", "0.00845802"]),
+    (
+        2.0001,
+        [
+            "2503.07",
+            "2.53337",
+            "-2.06378",
+            "1.05168",
+            "2.54508",
+            "-2502.42",
+            "-1.80871",
+            "2.30108",
+            "-0.150142",
+            "0.43311",
+        ],
+    ),
+    (
+        2.01,
+        [
+            "27.0328",
+            "1.76585",
+            "-0.918129",
+            "1.04604",
+            "1.63253",
+            "-26.3876",
+            "-1.04118",
+            "1.15543",
+            "-0.144501",
+            "0.20565",
+        ],
+    ),
+    (
+        2.1,
+        [
+            "4.0321",
+            "1.39301",
+            "-0.394506",
+            "1.02831",
+            "1.23303",
+            "-3.3812",
+            "-0.659875",
+            "0.617144",
+            "-0.11683",
+            "0.10174",
+        ],
+    ),
+    (
+        2.5,
+        [
+            "1.72267",
+            "1.16486",
+            "-0.124149",
+            "1.00702",
+            "1.05274",
+            "-1.04975",
+            "-0.401079",
+            "0.297031",
+            "-0.0648468",
+            "0.0417154",
+        ],
+    ),
+    (
+        3.0,
+        [
+            "1.36848",
+            "1.0921",
+            "-0.0567465",
+            "1.00196",
+            "1.01799",
+            "-0.670175",
+            "-0.297176",
+            "0.185388",
+            "-0.0371454",
+            "0.0216647",
+        ],
+    ),
+    (
+        4.0,
+        [
+            "1.16947",
+            "1.0433",
+            "-0.0203314",
+            "1.0003",
+            "1.00423",
+            "-0.427212",
+            "-0.204477",
+            "0.0981523",
+            "-0.0156307",
+            "0.00845802",
+        ],
+    ),
 ];
 
 /// Value and half a unit of the last printed digit.
@@ -24,16 +108,30 @@ fn entry(text: &str) -> (f64, f64) {
 }
 
 fn hard_spheres(order: usize) -> csm_physics::Coefficients {
-    CoreShell::new(1.0, f64::INFINITY).unwrap().coefficients(order).unwrap()
+    CoreShell::new(1.0, f64::INFINITY)
+        .unwrap()
+        .coefficients(order)
+        .unwrap()
 }
 
 fn max_rel(a: &ResistanceFunctions, b: &ResistanceFunctions) -> f64 {
-    a.to_array().iter().zip(b.to_array()).map(|(x, y)| ((x - y) / y).abs()).fold(0.0, f64::max)
+    a.to_array()
+        .iter()
+        .zip(b.to_array())
+        .map(|(x, y)| ((x - y) / y).abs())
+        .fold(0.0, f64::max)
 }
 
 /// Checks every entry of one row to `slack` times its rounding, plus `rel` relative; returns
 /// the largest relative deviation.
-fn check_row(what: &str, s: f64, got: &ResistanceFunctions, row: &[&str; 10], slack: f64, rel: f64) -> f64 {
+fn check_row(
+    what: &str,
+    s: f64,
+    got: &ResistanceFunctions,
+    row: &[&str; 10],
+    slack: f64,
+    rel: f64,
+) -> f64 {
     let mut worst = 0.0f64;
     let mut line = format!("{what} s = {s}:");
     for (k, (g, t)) in got.to_array().iter().zip(row).enumerate() {
@@ -41,7 +139,11 @@ fn check_row(what: &str, s: f64, got: &ResistanceFunctions, row: &[&str; 10], sl
         let dev = (g - want).abs();
         worst = worst.max(dev / want.abs());
         line += &format!(" {}={:.1e}", NAMES[k], dev / want.abs());
-        assert!(dev <= slack * half_unit + rel * want.abs(), "{what}: {} at s = {s}: {g} vs table {want}", NAMES[k]);
+        assert!(
+            dev <= slack * half_unit + rel * want.abs(),
+            "{what}: {} at s = {s}: {g} vs table {want}",
+            NAMES[k]
+        );
     }
     println!("{line}");
     worst
@@ -62,11 +164,28 @@ fn table_near_field_rows_are_the_100_term_asymptotic_forms() {
         for k in 0..10 {
             with100[k] += a100[k] - CONTACT_CONSTANTS[k];
         }
-        check_row("100-term near-contact forms", *s, &ResistanceFunctions::from_array(with100), row, 1.1, 2e-8);
+        check_row(
+            "100-term near-contact forms",
+            *s,
+            &ResistanceFunctions::from_array(with100),
+            row,
+            1.1,
+            2e-8,
+        );
         // With the converged constants the rows move by the truncation error of the 100-term
         // constants (at most 1.4e-4 relative, Y^C_12 at s = 2.01).
-        let worst = check_row("converged near-contact forms", *s, &ResistanceFunctions::from_array(best), row, 1.0, 1.5e-4);
-        assert!(worst > 1e-5, "the converged constants should differ visibly from Townsend's");
+        let worst = check_row(
+            "converged near-contact forms",
+            *s,
+            &ResistanceFunctions::from_array(best),
+            row,
+            1.0,
+            1.5e-4,
+        );
+        assert!(
+            worst > 1e-5,
+            "the converged constants should differ visibly from Townsend's"
+        );
     }
 }
 
@@ -87,7 +206,10 @@ fn resistance_matches_the_table() {
             _ => (1.0, 1e-9),
         };
         let worst = check_row("resistance", *s, &got, row, slack, rel);
-        println!("    largest relative deviation {worst:.1e} ({:.2} s)", t0.elapsed().as_secs_f64());
+        println!(
+            "    largest relative deviation {worst:.1e} ({:.2} s)",
+            t0.elapsed().as_secs_f64()
+        );
     }
 }
 
@@ -103,14 +225,28 @@ fn near_contact_forms_are_the_exact_limit() {
         let exact = jeffrey_onishi_with(&c, s).unwrap().to_array();
         let near = near_contact(s).unwrap().to_array();
         let slope: Vec<f64> = exact.iter().zip(near).map(|(e, n)| (e - n) / xi).collect();
-        println!("xi = {xi:e}: (exact - near)/xi = {:?}", slope.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>());
+        println!(
+            "xi = {xi:e}: (exact - near)/xi = {:?}",
+            slope.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>()
+        );
         for k in 0..10 {
-            assert!(slope[k].abs() < 0.5, "{}: |exact - near| = {} xi at xi = {xi}", NAMES[k], slope[k]);
+            assert!(
+                slope[k].abs() < 0.5,
+                "{}: |exact - near| = {} xi at xi = {xi}",
+                NAMES[k],
+                slope[k]
+            );
             if let Some(p) = prev
                 && xi <= 1e-4
                 && p[k].abs() > 1e-3
             {
-                assert!((slope[k] / p[k] - 1.0).abs() < 0.5, "{}: O(xi) coefficient not settling: {} then {}", NAMES[k], p[k], slope[k]);
+                assert!(
+                    (slope[k] / p[k] - 1.0).abs() < 0.5,
+                    "{}: O(xi) coefficient not settling: {} then {}",
+                    NAMES[k],
+                    p[k],
+                    slope[k]
+                );
             }
         }
         prev = Some(slope.try_into().unwrap());
@@ -130,7 +266,12 @@ fn series_reproduces_the_exact_axisymmetric_functions() {
         let exact = jeffrey_onishi_with(&c, s).unwrap();
         let err = (x11 - exact.xa11).abs().max((x12 - exact.xa12).abs());
         worst = worst.max(err);
-        assert!(err < 1e-6, "series X^A at s = {s}: {x11}, {x12} vs exact {}, {}", exact.xa11, exact.xa12);
+        assert!(
+            err < 1e-6,
+            "series X^A at s = {s}: {x11}, {x12} vs exact {}, {}",
+            exact.xa11,
+            exact.xa12
+        );
     }
     println!("JO series X^A (100 terms) vs exact bispherical: max abs error {worst:.1e}");
     // The X^A contact constants are the exact ones (fitted to the bispherical solution).
@@ -147,7 +288,13 @@ fn series_reproduces_the_exact_axisymmetric_functions() {
 fn near_contact_constants_are_the_series_limits() {
     let a150 = contact_constants(&series_coefficients(150).unwrap());
     for k in 0..10 {
-        assert!((a150[k] - CONTACT_CONSTANTS[k]).abs() < 3e-5, "{}: {} vs {}", NAMES[k], a150[k], CONTACT_CONSTANTS[k]);
+        assert!(
+            (a150[k] - CONTACT_CONSTANTS[k]).abs() < 3e-5,
+            "{}: {} vs {}",
+            NAMES[k],
+            a150[k],
+            CONTACT_CONSTANTS[k]
+        );
     }
     // JO's 4-digit values for lambda = 1 (A^X_11 = 0.9954, A^Y_11 = 0.9983, C^Y_11 = 0.7029).
     assert!((CONTACT_CONSTANTS[0] - 0.9954).abs() < 5e-5);
@@ -171,22 +318,43 @@ fn contact_limits_and_squeezing_identities() {
         let r = f(xi);
         let xi = gap(xi);
         let l = xi * (1.0 / xi).ln();
-        assert!((r.xc11 - 7.0 * zeta3 / 8.0).abs() < 0.13 * l + 0.1 * xi + 1e-12, "XC11 at xi = {xi}: {}", r.xc11);
-        assert!((r.xc12 + zeta3 / 8.0).abs() < 0.13 * l + 0.1 * xi + 1e-12, "XC12 at xi = {xi}: {}", r.xc12);
-        assert!(((r.xa11 - r.xa12) * 2.0 * xi - 1.0).abs() < 2.0 * l + 3.0 * xi, "squeeze at xi = {xi}");
+        assert!(
+            (r.xc11 - 7.0 * zeta3 / 8.0).abs() < 0.13 * l + 0.1 * xi + 1e-12,
+            "XC11 at xi = {xi}: {}",
+            r.xc11
+        );
+        assert!(
+            (r.xc12 + zeta3 / 8.0).abs() < 0.13 * l + 0.1 * xi + 1e-12,
+            "XC12 at xi = {xi}: {}",
+            r.xc12
+        );
+        assert!(
+            ((r.xa11 - r.xa12) * 2.0 * xi - 1.0).abs() < 2.0 * l + 3.0 * xi,
+            "squeeze at xi = {xi}"
+        );
     }
     let r = f(1e-10);
     assert!((r.xc11 - 1.05180).abs() < 5e-6 && (r.xc12 + 0.150257).abs() < 5e-7);
     // Logarithmic squeeze terms: (XA11 - XA12) - 1/(2 xi) -> (9/20) ln(1/xi) + const.
     let (a, b) = (f(1e-6), f(1e-8));
     let d = |r: &ResistanceFunctions, xi: f64| r.xa11 - r.xa12 - 0.5 / xi;
-    assert!(((d(&b, gap(1e-8)) - d(&a, gap(1e-6))) / (gap(1e-6) / gap(1e-8)).ln() - 0.45).abs() < 1e-6);
+    assert!(
+        ((d(&b, gap(1e-8)) - d(&a, gap(1e-6))) / (gap(1e-6) / gap(1e-8)).ln() - 0.45).abs() < 1e-6
+    );
     // Co-moving combinations stay finite: no change beyond O(xi ln xi) between 1e-6 and 1e-8.
-    for (name, x, y) in [("XA11+XA12", a.xa11 + a.xa12, b.xa11 + b.xa12), ("YA11+YA12", a.ya11 + a.ya12, b.ya11 + b.ya12), ("YB11+YB12", a.yb11 + a.yb12, b.yb11 + b.yb12)] {
+    for (name, x, y) in [
+        ("XA11+XA12", a.xa11 + a.xa12, b.xa11 + b.xa12),
+        ("YA11+YA12", a.ya11 + a.ya12, b.ya11 + b.ya12),
+        ("YB11+YB12", a.yb11 + a.yb12, b.yb11 + b.yb12),
+    ] {
         assert!((x - y).abs() < 1e-4, "{name} diverges: {x} then {y}");
     }
     // Stimson-Jeffery co-translation of touching spheres: 0.645 (validation-data.md 1.2 sums).
-    assert!((b.xa11 + b.xa12 - 0.6451).abs() < 1e-4, "{}", b.xa11 + b.xa12);
+    assert!(
+        (b.xa11 + b.xa12 - 0.6451).abs() < 1e-4,
+        "{}",
+        b.xa11 + b.xa12
+    );
 }
 
 /// The multipole resistance is the inverse of the multipole mobility: the 12x12 friction
@@ -207,10 +375,15 @@ fn multipole_resistance_is_the_inverse_of_the_mobility() {
         let mut worst = 0.0f64;
         for i in 0..12 {
             for j in 0..12 {
-                let rm: f64 = (0..12).map(|k| r[i][k] * sol.mobility_at(k, j) / scale(k, j)).sum();
+                let rm: f64 = (0..12)
+                    .map(|k| r[i][k] * sol.mobility_at(k, j) / scale(k, j))
+                    .sum();
                 let want = if i == j { 1.0 } else { 0.0 };
                 worst = worst.max((rm - want).abs());
-                assert!((r[i][j] - r[j][i]).abs() < 1e-12 * r[i][i].abs(), "friction not symmetric");
+                assert!(
+                    (r[i][j] - r[j][i]).abs() < 1e-12 * r[i][i].abs(),
+                    "friction not symmetric"
+                );
             }
         }
         println!("d = {d:?}: |R M - I| = {worst:.1e}");
@@ -252,7 +425,11 @@ fn far_field_fixes_the_conventions() {
     let r = resistance(&hs, s).unwrap();
     println!("s = 20: {:?}", r);
     assert!((r.yb12 * s * s / 1.5 - 1.0).abs() < 0.01);
-    assert!((r.yb11 * s.powi(3) / -1.125 - 1.0).abs() < 0.05, "YB11 {}", r.yb11);
+    assert!(
+        (r.yb11 * s.powi(3) / -1.125 - 1.0).abs() < 0.05,
+        "YB11 {}",
+        r.yb11
+    );
     assert!((r.xa12 * s / -1.5 - 1.0).abs() < 0.01);
     assert!((r.ya12 * s / -0.75 - 1.0).abs() < 0.01);
     assert!((r.xc12 * s.powi(3) + 1.0).abs() < 0.01);
@@ -269,22 +446,55 @@ fn far_field_fixes_the_conventions() {
 fn bad_input_is_an_error() {
     let hs = hard_spheres(20);
     for s in [1.9, 2.0, f64::NAN, f64::INFINITY, -3.0] {
-        assert!(matches!(resistance(&hs, s), Err(LubricationError::InvalidSeparation(_))), "s = {s}");
-        assert!(matches!(near_contact(s), Err(LubricationError::InvalidSeparation(_))));
-        assert!(matches!(jeffrey_onishi(s, 20), Err(LubricationError::InvalidSeparation(_))));
+        assert!(
+            matches!(
+                resistance(&hs, s),
+                Err(LubricationError::InvalidSeparation(_))
+            ),
+            "s = {s}"
+        );
+        assert!(matches!(
+            near_contact(s),
+            Err(LubricationError::InvalidSeparation(_))
+        ));
+        assert!(matches!(
+            jeffrey_onishi(s, 20),
+            Err(LubricationError::InvalidSeparation(_))
+        ));
     }
-    assert!(matches!(multipole_resistance(&hs, 1.5, 4), Err(LubricationError::InvalidSeparation(_))));
-    assert!(matches!(multipole_resistance(&hs, 3.0, 0), Err(LubricationError::Solve(SolveError::InvalidOrder { .. }))));
-    assert!(matches!(multipole_resistance(&hard_spheres(4), 3.0, 6), Err(LubricationError::Solve(SolveError::MissingOrders(_)))));
-    assert!(matches!(jeffrey_onishi(2.5, 5), Err(LubricationError::InvalidTerms(5))));
-    assert!(matches!(series_coefficients(10_000), Err(LubricationError::InvalidTerms(_))));
+    assert!(matches!(
+        multipole_resistance(&hs, 1.5, 4),
+        Err(LubricationError::InvalidSeparation(_))
+    ));
+    assert!(matches!(
+        multipole_resistance(&hs, 3.0, 0),
+        Err(LubricationError::Solve(SolveError::InvalidOrder { .. }))
+    ));
+    assert!(matches!(
+        multipole_resistance(&hard_spheres(4), 3.0, 6),
+        Err(LubricationError::Solve(SolveError::MissingOrders(_)))
+    ));
+    assert!(matches!(
+        jeffrey_onishi(2.5, 5),
+        Err(LubricationError::InvalidTerms(5))
+    ));
+    assert!(matches!(
+        series_coefficients(10_000),
+        Err(LubricationError::InvalidTerms(_))
+    ));
     let shell = CoreShell::new(0.9, 10.0).unwrap().coefficients(6).unwrap();
-    assert!(matches!(resistance(&shell, 2.5), Err(LubricationError::NotHardSphere { .. })));
+    assert!(matches!(
+        resistance(&shell, 2.5),
+        Err(LubricationError::NotHardSphere { .. })
+    ));
     // Core-shell pairs do go through the multipole route.
     let r = multipole_resistance(&shell, 2.5, 6).unwrap();
     assert!(r.to_array().iter().all(|v| v.is_finite()));
     let ones = ResistanceFunctions::from_array([1.0; 10]);
-    assert!(ones.friction_matrix([0.0; 3]).is_none() && ones.friction_matrix([f64::NAN, 0.0, 1.0]).is_none());
+    assert!(
+        ones.friction_matrix([0.0; 3]).is_none()
+            && ones.friction_matrix([f64::NAN, 0.0, 1.0]).is_none()
+    );
     // Too few orders in the given coefficients: resistance re-evaluates them.
     assert!(resistance(&hard_spheres(3), 3.0).is_ok());
 }

@@ -25,7 +25,10 @@ struct OracleRow {
 }
 
 fn oracle() -> Vec<OracleRow> {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data/single_particle_oracle.csv");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../tests/data/single_particle_oracle.csv"
+    );
     let text = std::fs::read_to_string(path).expect("oracle table present");
     text.lines()
         .skip(1)
@@ -46,13 +49,20 @@ fn oracle() -> Vec<OracleRow> {
 #[test]
 fn matches_the_high_precision_oracle_to_1e_12_over_the_whole_grid() {
     let rows = oracle();
-    assert!(rows.len() >= 8 * 11 * 16, "oracle table too small: {}", rows.len());
+    assert!(
+        rows.len() >= 8 * 11 * 16,
+        "oracle table too small: {}",
+        rows.len()
+    );
     let mut worst = (0.0f64, String::new());
     let mut cache: Option<((u64, u64), Coefficients)> = None;
     for r in &rows {
         let key = (r.gamma.to_bits(), r.y.to_bits());
         if cache.as_ref().map(|c| c.0) != Some(key) {
-            let c = CoreShell::new(r.gamma, r.y).unwrap().coefficients(16).unwrap();
+            let c = CoreShell::new(r.gamma, r.y)
+                .unwrap()
+                .coefficients(16)
+                .unwrap();
             cache = Some((key, c));
         }
         let c = &cache.as_ref().unwrap().1;
@@ -60,11 +70,20 @@ fn matches_the_high_precision_oracle_to_1e_12_over_the_whole_grid() {
         for k in 0..4 {
             let e = rel(got[k], r.vals[k]);
             if e > worst.0 || e.is_nan() {
-                worst = (e, format!("{} at gamma={} y={} l={} ({}): {} vs {}", NAMES[k], r.gamma, r.y, r.l, c.method, got[k], r.vals[k]));
+                worst = (
+                    e,
+                    format!(
+                        "{} at gamma={} y={} l={} ({}): {} vs {}",
+                        NAMES[k], r.gamma, r.y, r.l, c.method, got[k], r.vals[k]
+                    ),
+                );
             }
         }
     }
-    println!("worst relative error against the oracle: {:.3e}, {}", worst.0, worst.1);
+    println!(
+        "worst relative error against the oracle: {:.3e}, {}",
+        worst.0, worst.1
+    );
     assert!(worst.0 <= 1e-12, "worst {:.3e}: {}", worst.0, worst.1);
 }
 
@@ -73,41 +92,319 @@ fn matches_the_high_precision_oracle_to_1e_12_over_the_whole_grid() {
 #[test]
 fn matches_the_independent_first_principles_table() {
     let table: &[(f64, f64, usize, [f64; 4])] = &[
-        (0.0, 1.0, 1, [0.175607177858, 0.060894143502, 0.0485742286424, 0.107286134296]),
-        (0.0, 1.0, 2, [0.0378473337665, 0.0273597526734, 0.0188972334173, 0.0272011190531]),
-        (0.0, 1.0, 3, [0.0159235572426, 0.0154722198674, 0.00970743931474, 0.0124201325838]),
-        (0.0, 1.0, 4, [0.00869323570016, 0.00993159226553, 0.00589026488226, 0.00712356829958]),
-        (0.0, 5.0, 1, [0.763375312417, 0.519945517611, 0.387889959478, 0.56494104972]),
-        (0.0, 5.0, 2, [0.430426239959, 0.35014186512, 0.26181600408, 0.337661226572]),
-        (0.0, 5.0, 3, [0.256017352242, 0.24568365793, 0.171802266362, 0.209321298335]),
-        (0.0, 5.0, 4, [0.164304116058, 0.179226561252, 0.117618832215, 0.138471997914]),
-        (0.0, 20.0, 1, [0.946627639036, 0.8575, 0.779401507131, 0.861182038986]),
-        (0.0, 20.0, 2, [0.839503151196, 0.774342105263, 0.701340329193, 0.76748454996]),
-        (0.0, 20.0, 3, [0.736895857504, 0.699744897959, 0.622512477574, 0.676789071778]),
-        (0.0, 20.0, 4, [0.643048674307, 0.632946049278, 0.548410820291, 0.593149523871]),
-        (0.5, 1.0, 1, [0.528728078043, 0.161407466833, 0.0673369740568, 0.167602789466]),
-        (0.5, 1.0, 2, [0.148323013054, 0.0545161640279, 0.0250160241865, 0.0526590642152]),
-        (0.5, 1.0, 3, [0.0449387228886, 0.0225182889162, 0.0114057265851, 0.0194066331915]),
-        (0.5, 1.0, 4, [0.016101046026, 0.0117319674086, 0.00633493503501, 0.00893554184471]),
-        (0.5, 5.0, 1, [0.776780036911, 0.523455252183, 0.406169394761, 0.545807693023]),
-        (0.5, 5.0, 2, [0.447499175823, 0.352197568896, 0.262448783646, 0.335311422697]),
-        (0.5, 5.0, 3, [0.263954063599, 0.24656664166, 0.171899314525, 0.209909029949]),
-        (0.5, 5.0, 4, [0.167037922349, 0.179547062387, 0.117687587597, 0.138882554988]),
-        (0.5, 20.0, 1, [0.946885901079, 0.857500000506, 0.780975516869, 0.860326637687]),
-        (0.5, 20.0, 2, [0.840074282296, 0.77434210589, 0.701376753268, 0.767327181031]),
-        (0.8, 3.0, 1, [0.818567014897, 0.554007377614, 0.382912462338, 0.554910612088]),
-        (0.8, 3.0, 2, [0.545284655657, 0.375189117956, 0.257144164536, 0.370963005656]),
-        (0.8, 3.0, 3, [0.361924135545, 0.255638483391, 0.172826013762, 0.247583528599]),
-        (0.9, 10.0, 1, [0.922654376554, 0.788614813991, 0.678413807786, 0.788859840612]),
-        (0.9, 10.0, 2, [0.782822213372, 0.673525436318, 0.576351323958, 0.669727449825]),
-        (0.9, 10.0, 4, [0.557953863971, 0.492697202974, 0.412683364083, 0.47840572869]),
+        (
+            0.0,
+            1.0,
+            1,
+            [
+                0.175607177858,
+                0.060894143502,
+                0.0485742286424,
+                0.107286134296,
+            ],
+        ),
+        (
+            0.0,
+            1.0,
+            2,
+            [
+                0.0378473337665,
+                0.0273597526734,
+                0.0188972334173,
+                0.0272011190531,
+            ],
+        ),
+        (
+            0.0,
+            1.0,
+            3,
+            [
+                0.0159235572426,
+                0.0154722198674,
+                0.00970743931474,
+                0.0124201325838,
+            ],
+        ),
+        (
+            0.0,
+            1.0,
+            4,
+            [
+                0.00869323570016,
+                0.00993159226553,
+                0.00589026488226,
+                0.00712356829958,
+            ],
+        ),
+        (
+            0.0,
+            5.0,
+            1,
+            [
+                0.763375312417,
+                0.519945517611,
+                0.387889959478,
+                0.56494104972,
+            ],
+        ),
+        (
+            0.0,
+            5.0,
+            2,
+            [0.430426239959, 0.35014186512, 0.26181600408, 0.337661226572],
+        ),
+        (
+            0.0,
+            5.0,
+            3,
+            [
+                0.256017352242,
+                0.24568365793,
+                0.171802266362,
+                0.209321298335,
+            ],
+        ),
+        (
+            0.0,
+            5.0,
+            4,
+            [
+                0.164304116058,
+                0.179226561252,
+                0.117618832215,
+                0.138471997914,
+            ],
+        ),
+        (
+            0.0,
+            20.0,
+            1,
+            [0.946627639036, 0.8575, 0.779401507131, 0.861182038986],
+        ),
+        (
+            0.0,
+            20.0,
+            2,
+            [
+                0.839503151196,
+                0.774342105263,
+                0.701340329193,
+                0.76748454996,
+            ],
+        ),
+        (
+            0.0,
+            20.0,
+            3,
+            [
+                0.736895857504,
+                0.699744897959,
+                0.622512477574,
+                0.676789071778,
+            ],
+        ),
+        (
+            0.0,
+            20.0,
+            4,
+            [
+                0.643048674307,
+                0.632946049278,
+                0.548410820291,
+                0.593149523871,
+            ],
+        ),
+        (
+            0.5,
+            1.0,
+            1,
+            [
+                0.528728078043,
+                0.161407466833,
+                0.0673369740568,
+                0.167602789466,
+            ],
+        ),
+        (
+            0.5,
+            1.0,
+            2,
+            [
+                0.148323013054,
+                0.0545161640279,
+                0.0250160241865,
+                0.0526590642152,
+            ],
+        ),
+        (
+            0.5,
+            1.0,
+            3,
+            [
+                0.0449387228886,
+                0.0225182889162,
+                0.0114057265851,
+                0.0194066331915,
+            ],
+        ),
+        (
+            0.5,
+            1.0,
+            4,
+            [
+                0.016101046026,
+                0.0117319674086,
+                0.00633493503501,
+                0.00893554184471,
+            ],
+        ),
+        (
+            0.5,
+            5.0,
+            1,
+            [
+                0.776780036911,
+                0.523455252183,
+                0.406169394761,
+                0.545807693023,
+            ],
+        ),
+        (
+            0.5,
+            5.0,
+            2,
+            [
+                0.447499175823,
+                0.352197568896,
+                0.262448783646,
+                0.335311422697,
+            ],
+        ),
+        (
+            0.5,
+            5.0,
+            3,
+            [
+                0.263954063599,
+                0.24656664166,
+                0.171899314525,
+                0.209909029949,
+            ],
+        ),
+        (
+            0.5,
+            5.0,
+            4,
+            [
+                0.167037922349,
+                0.179547062387,
+                0.117687587597,
+                0.138882554988,
+            ],
+        ),
+        (
+            0.5,
+            20.0,
+            1,
+            [
+                0.946885901079,
+                0.857500000506,
+                0.780975516869,
+                0.860326637687,
+            ],
+        ),
+        (
+            0.5,
+            20.0,
+            2,
+            [
+                0.840074282296,
+                0.77434210589,
+                0.701376753268,
+                0.767327181031,
+            ],
+        ),
+        (
+            0.8,
+            3.0,
+            1,
+            [
+                0.818567014897,
+                0.554007377614,
+                0.382912462338,
+                0.554910612088,
+            ],
+        ),
+        (
+            0.8,
+            3.0,
+            2,
+            [
+                0.545284655657,
+                0.375189117956,
+                0.257144164536,
+                0.370963005656,
+            ],
+        ),
+        (
+            0.8,
+            3.0,
+            3,
+            [
+                0.361924135545,
+                0.255638483391,
+                0.172826013762,
+                0.247583528599,
+            ],
+        ),
+        (
+            0.9,
+            10.0,
+            1,
+            [
+                0.922654376554,
+                0.788614813991,
+                0.678413807786,
+                0.788859840612,
+            ],
+        ),
+        (
+            0.9,
+            10.0,
+            2,
+            [
+                0.782822213372,
+                0.673525436318,
+                0.576351323958,
+                0.669727449825,
+            ],
+        ),
+        (
+            0.9,
+            10.0,
+            4,
+            [
+                0.557953863971,
+                0.492697202974,
+                0.412683364083,
+                0.47840572869,
+            ],
+        ),
     ];
     for &(gamma, y, l, [a0, a1, a2_formalism, b2_formalism]) in table {
         let c = CoreShell::new(gamma, y).unwrap().coefficients(4).unwrap();
         let n = c.orders[l - 1].normalized();
-        for (got, want, name) in [(n.a_l0, a0, "A_l0"), (n.a_l1, a1, "A_l1"), (n.b_l2, a2_formalism, "B_l2"), (n.a_l2, b2_formalism, "A_l2")] {
+        for (got, want, name) in [
+            (n.a_l0, a0, "A_l0"),
+            (n.a_l1, a1, "A_l1"),
+            (n.b_l2, a2_formalism, "B_l2"),
+            (n.a_l2, b2_formalism, "A_l2"),
+        ] {
             // 12 significant digits printed: half a unit is at most 5e-12 relative.
-            assert!(rel(got, want) < 6e-12, "{name} gamma={gamma} y={y} l={l}: {got} vs {want}");
+            assert!(
+                rel(got, want) < 6e-12,
+                "{name} gamma={gamma} y={y} l={l}: {got} vs {want}"
+            );
         }
     }
 }
@@ -121,15 +418,28 @@ fn brinkman_sphere_closed_forms() {
         let t = 1.0 - y.tanh() / y;
         let a10 = 1.5 * 2.0 * y * y * t / (2.0 * y * y + 3.0 * t);
         let a11 = 1.0 + 3.0 / (y * y) - 3.0 / (y.tanh() * y);
-        assert!(rel(c.orders[0].a_l0, a10) < 2e-14, "A10 y={y}: {} vs {a10}", c.orders[0].a_l0);
-        assert!(rel(c.orders[0].a_l1, a11) < 2e-13, "A11 y={y}: {} vs {a11}", c.orders[0].a_l1);
+        assert!(
+            rel(c.orders[0].a_l0, a10) < 2e-14,
+            "A10 y={y}: {} vs {a10}",
+            c.orders[0].a_l0
+        );
+        assert!(
+            rel(c.orders[0].a_l1, a11) < 2e-13,
+            "A11 y={y}: {} vs {a11}",
+            c.orders[0].a_l1
+        );
     }
 }
 
 #[test]
 fn hard_sphere_limits_are_exact_and_approached_continuously() {
     for lmax in [1usize, 16, 40] {
-        for (g, y) in [(1.0, 0.0), (1.0, 3.0), (0.3, f64::INFINITY), (0.0, f64::INFINITY)] {
+        for (g, y) in [
+            (1.0, 0.0),
+            (1.0, 3.0),
+            (0.3, f64::INFINITY),
+            (0.0, f64::INFINITY),
+        ] {
             let c = CoreShell::new(g, y).unwrap().coefficients(lmax).unwrap();
             for o in &c.orders {
                 assert_eq!(*o, ScatteringCoefficients::hard_sphere(o.l));
@@ -150,14 +460,20 @@ fn hard_sphere_limits_are_exact_and_approached_continuously() {
                 for (v, n) in values(&o.normalized()).into_iter().zip(n) {
                     // O(n^2/y) from the next order of the expansion, plus f64 rounding of 1 - v.
                     let tol = n * n / y + 4.0 * f64::EPSILON;
-                    assert!(((1.0 - v) - n / y).abs() <= tol, "y={y} g={g} l={l}: 1 - {v} vs {n}/y");
+                    assert!(
+                        ((1.0 - v) - n / y).abs() <= tol,
+                        "y={y} g={g} l={l}: 1 - {v} vs {n}/y"
+                    );
                 }
             }
         }
     }
     // gamma -> 1 at fixed y: the shell thins to nothing.
     for &y in &[0.1, 1.0, 10.0, 100.0] {
-        let c = CoreShell::new(1.0 - 1e-12, y).unwrap().coefficients(16).unwrap();
+        let c = CoreShell::new(1.0 - 1e-12, y)
+            .unwrap()
+            .coefficients(16)
+            .unwrap();
         for o in &c.orders {
             for v in values(&o.normalized()) {
                 assert!((v - 1.0).abs() < 1e-9, "y={y} l={}: {v}", o.l);
@@ -174,12 +490,22 @@ fn annulus_limit_is_exact_at_zero_and_continuous_below_y_tiny() {
             assert_eq!(*o, ScatteringCoefficients::annulus(o.l, g));
         }
         // The interpolated branch against the Ziv branch itself on both sides of Y_TINY.
-        for &y in &[Y_TINY * 0.999_999, Y_TINY * 0.5, Y_TINY * 1.000_001, Y_TINY * 3.0] {
+        for &y in &[
+            Y_TINY * 0.999_999,
+            Y_TINY * 0.5,
+            Y_TINY * 1.000_001,
+            Y_TINY * 3.0,
+        ] {
             let c = CoreShell::new(g, y).unwrap().coefficients(16).unwrap();
             let direct = eval_mp(g, y, 16, 1400);
             for (a, b) in c.orders.iter().zip(&direct) {
                 for (u, v) in values(a).into_iter().zip(values(b)) {
-                    assert!(rel(u, v) < 1e-13, "gamma={g} y={y:e} l={}: {u} vs {v} ({})", a.l, c.method);
+                    assert!(
+                        rel(u, v) < 1e-13,
+                        "gamma={g} y={y:e} l={}: {u} vs {v} ({})",
+                        a.l,
+                        c.method
+                    );
                 }
             }
         }
@@ -194,13 +520,21 @@ fn annulus_limit_is_exact_at_zero_and_continuous_below_y_tiny() {
 fn f64_and_multiprecision_branches_agree_across_every_switch() {
     let gammas = [0.0, 1e-6, 0.5, 0.9, 0.999];
     for l in 1..=23usize {
-        for y in [y_f64_min(l) * (1.0 - 1e-12), y_f64_min(l) * (1.0 + 1e-12), y_f64_max(l) * (1.0 - 1e-12)] {
+        for y in [
+            y_f64_min(l) * (1.0 - 1e-12),
+            y_f64_min(l) * (1.0 + 1e-12),
+            y_f64_max(l) * (1.0 - 1e-12),
+        ] {
             for &g in &gammas {
                 let f = eval_f64(g, y, l).pop().unwrap();
                 let m = eval_mp(g, y, l, 320).pop().unwrap();
                 for k in 0..4 {
                     let (u, v) = (values(&f)[k], values(&m)[k]);
-                    assert!(rel(u, v) < 1e-13, "{} l={l} y={y} gamma={g}: f64 {u} vs mp {v}", NAMES[k]);
+                    assert!(
+                        rel(u, v) < 1e-13,
+                        "{} l={l} y={y} gamma={g}: f64 {u} vs mp {v}",
+                        NAMES[k]
+                    );
                 }
             }
         }
@@ -208,8 +542,14 @@ fn f64_and_multiprecision_branches_agree_across_every_switch() {
     // Just above y_f64_max the public API switches to multiprecision: continuity there.
     for &g in &[0.0, 0.6] {
         let top = y_f64_max(8);
-        let below = CoreShell::new(g, top * (1.0 - 1e-12)).unwrap().coefficients(8).unwrap();
-        let above = CoreShell::new(g, top * (1.0 + 1e-12)).unwrap().coefficients(8).unwrap();
+        let below = CoreShell::new(g, top * (1.0 - 1e-12))
+            .unwrap()
+            .coefficients(8)
+            .unwrap();
+        let above = CoreShell::new(g, top * (1.0 + 1e-12))
+            .unwrap()
+            .coefficients(8)
+            .unwrap();
         assert_eq!(below.method, Method::Double);
         assert!(matches!(above.method, Method::Multiprecision { .. }));
         for (a, b) in below.orders.iter().zip(&above.orders) {
@@ -243,7 +583,10 @@ fn z0_blocks_are_symmetric_positive_definite_and_hard_sphere_exact() {
             for o in &c.orders {
                 let z = o.z0_block();
                 assert!(z.z00 > 0.0 && z.z22 > 0.0 && z.z11 > 0.0, "{z:?}");
-                assert!(z.z00 * z.z22 - z.z02 * z.z02 > 0.0, "not positive definite: gamma={g} y={y} {z:?}");
+                assert!(
+                    z.z00 * z.z22 - z.z02 * z.z02 > 0.0,
+                    "not positive definite: gamma={g} y={y} {z:?}"
+                );
             }
         }
     }
@@ -251,17 +594,36 @@ fn z0_blocks_are_symmetric_positive_definite_and_hard_sphere_exact() {
     let z = ScatteringCoefficients::hard_sphere(2).z0_block();
     assert_eq!(z.z22, 50.0); // the Einstein stresslet element quoted in formalism 2.5
     let z1 = ScatteringCoefficients::hard_sphere(1).z0_block();
-    assert_eq!((z1.z00, z1.z02, z1.z22, z1.z11), (1.0 * 2.0 * 9.0 / 20.0, 1.5, 4.5, 6.0));
+    assert_eq!(
+        (z1.z00, z1.z02, z1.z22, z1.z11),
+        (1.0 * 2.0 * 9.0 / 20.0, 1.5, 4.5, 6.0)
+    );
 }
 
 #[test]
 fn bad_input_is_rejected_with_a_named_error() {
-    assert_eq!(CoreShell::new(1.5, 1.0), Err(SingleParticleError::InvalidGamma(1.5)));
-    assert!(matches!(CoreShell::new(f64::NAN, 1.0), Err(SingleParticleError::InvalidGamma(_))));
-    assert_eq!(CoreShell::new(0.5, -1.0), Err(SingleParticleError::InvalidY(-1.0)));
-    assert!(matches!(CoreShell::new(0.5, f64::NAN), Err(SingleParticleError::InvalidY(_))));
+    assert_eq!(
+        CoreShell::new(1.5, 1.0),
+        Err(SingleParticleError::InvalidGamma(1.5))
+    );
+    assert!(matches!(
+        CoreShell::new(f64::NAN, 1.0),
+        Err(SingleParticleError::InvalidGamma(_))
+    ));
+    assert_eq!(
+        CoreShell::new(0.5, -1.0),
+        Err(SingleParticleError::InvalidY(-1.0))
+    );
+    assert!(matches!(
+        CoreShell::new(0.5, f64::NAN),
+        Err(SingleParticleError::InvalidY(_))
+    ));
     let p = CoreShell::new(0.5, 1.0).unwrap();
     assert_eq!(p.coefficients(0), Err(SingleParticleError::InvalidLmax(0)));
     assert!(p.coefficients(LMAX_LIMIT + 1).is_err());
-    assert!(SingleParticleError::InvalidGamma(1.5).to_string().contains("gamma"));
+    assert!(
+        SingleParticleError::InvalidGamma(1.5)
+            .to_string()
+            .contains("gamma")
+    );
 }

@@ -8,13 +8,19 @@ use csm_physics::CoreShell;
 use csm_physics::multipole::solver::{Boundary, solve};
 
 fn hs(order: usize) -> csm_physics::Coefficients {
-    CoreShell::new(1.0, f64::INFINITY).unwrap().coefficients(order.max(2)).unwrap()
+    CoreShell::new(1.0, f64::INFINITY)
+        .unwrap()
+        .coefficients(order.max(2))
+        .unwrap()
 }
 
 /// One hard sphere per cubic cell of volume fraction `phi`: (mu_t, mu_r) at order L.
 fn lattice(phi: f64, order: usize) -> (f64, f64) {
     let box_length = (4.0 * PI / (3.0 * phi)).cbrt();
-    let boundary = Boundary::Periodic { box_length, tolerance: 1e-13 };
+    let boundary = Boundary::Periodic {
+        box_length,
+        tolerance: 1e-13,
+    };
     let sol = solve(&[[0.3, 0.1, -0.2]], &boundary, &hs(order), order).unwrap();
     (sol.mobility_at(0, 0), sol.mobility_at(3, 3))
 }
@@ -37,9 +43,17 @@ fn simple_cubic_lattice_table() {
     for (order, t125, r125, t45, r45) in table {
         let (a, b) = lattice(0.125, order);
         let (c, d) = lattice(0.45, order);
-        for (got, want, what) in [(a, t125, "mu_t(0.125)"), (b, r125, "mu_r(0.125)"), (c, t45, "mu_t(0.45)"), (d, r45, "mu_r(0.45)")] {
+        for (got, want, what) in [
+            (a, t125, "mu_t(0.125)"),
+            (b, r125, "mu_r(0.125)"),
+            (c, t45, "mu_t(0.45)"),
+            (d, r45, "mu_r(0.45)"),
+        ] {
             // The table prints 10 decimals.
-            assert!((got - want).abs() < 1e-10, "L={order} {what}: {got} vs {want}");
+            assert!(
+                (got - want).abs() < 1e-10,
+                "L={order} {what}: {got} vs {want}"
+            );
         }
     }
 }
@@ -48,21 +62,46 @@ fn simple_cubic_lattice_table() {
 /// at L = 10; and the Sangani–Acrivos series to 1e-4 for phi <= 0.2.
 #[test]
 fn zick_homsy_and_sangani_acrivos() {
-    let zh = [(0.027, 2.008, 5e-4), (0.064, 2.810, 5e-4), (0.125, 4.292, 5e-4), (0.216, 7.442, 5e-4), (0.343, 15.4, 0.05), (0.45, 28.1, 0.05), (PI / 6.0, 42.1, 0.05)]; // 0.5236 is the touching array, phi = pi/6
+    let zh = [
+        (0.027, 2.008, 5e-4),
+        (0.064, 2.810, 5e-4),
+        (0.125, 4.292, 5e-4),
+        (0.216, 7.442, 5e-4),
+        (0.343, 15.4, 0.05),
+        (0.45, 28.1, 0.05),
+        (PI / 6.0, 42.1, 0.05),
+    ]; // 0.5236 is the touching array, phi = pi/6
     for (phi, k, half_unit) in zh {
         let (mt, _) = lattice(phi, 10);
-        println!("phi = {phi}: 1/mu_t(L = 10) = {:.6}, Zick–Homsy {k}", 1.0 / mt);
-        assert!((1.0 / mt - k).abs() <= half_unit, "phi={phi}: {} vs {k}", 1.0 / mt);
+        println!(
+            "phi = {phi}: 1/mu_t(L = 10) = {:.6}, Zick–Homsy {k}",
+            1.0 / mt
+        );
+        assert!(
+            (1.0 / mt - k).abs() <= half_unit,
+            "phi={phi}: {} vs {k}",
+            1.0 / mt
+        );
     }
     let q = [
-        1.000000, 1.418649, 2.012564, 2.331523, 2.564809, 2.584787, 2.873609, 3.340163, 3.536763, 3.504092, 3.253622, 2.689757, 2.037769, 1.809341, 1.877347, 1.534685, 0.9034708, 0.2857896,
-        -0.5512626, -1.278724, 1.013350, 5.492491, 4.615388, -0.5736023, -2.865924, -4.709215, -6.870076, 0.1455304, 12.51891, 9.742811, -5.566269,
+        1.000000, 1.418649, 2.012564, 2.331523, 2.564809, 2.584787, 2.873609, 3.340163, 3.536763,
+        3.504092, 3.253622, 2.689757, 2.037769, 1.809341, 1.877347, 1.534685, 0.9034708, 0.2857896,
+        -0.5512626, -1.278724, 1.013350, 5.492491, 4.615388, -0.5736023, -2.865924, -4.709215,
+        -6.870076, 0.1455304, 12.51891, 9.742811, -5.566269,
     ];
     for phi in [0.001, 0.01, 0.027, 0.064, 0.125, 0.2] {
         let chi = (phi / (PI / 6.0)).cbrt();
-        let k_sa: f64 = q.iter().enumerate().map(|(s, qs)| qs * chi.powi(s as i32)).sum();
+        let k_sa: f64 = q
+            .iter()
+            .enumerate()
+            .map(|(s, qs)| qs * chi.powi(s as i32))
+            .sum();
         let (mt, _) = lattice(phi, 8);
-        assert!((1.0 / mt / k_sa - 1.0).abs() < 1e-4, "phi={phi}: {} vs SA {k_sa}", 1.0 / mt);
+        assert!(
+            (1.0 / mt / k_sa - 1.0).abs() < 1e-4,
+            "phi={phi}: {} vs SA {k_sa}",
+            1.0 / mt
+        );
     }
 }
 
@@ -72,12 +111,19 @@ fn zick_homsy_and_sangani_acrivos() {
 fn hasimoto_small_phi_law() {
     for x in [0.01, 0.02, 0.04, 0.08] {
         let box_length = 1.0 / x;
-        let boundary = Boundary::Periodic { box_length, tolerance: 1e-14 };
+        let boundary = Boundary::Periodic {
+            box_length,
+            tolerance: 1e-14,
+        };
         let sol = solve(&[[0.0; 3]], &boundary, &hs(4), 4).unwrap();
         let phi = 4.0 * PI / 3.0 * x.powi(3);
         let resid = sol.mobility_at(0, 0) - (1.0 - 2.837297479 * x + 4.0 * PI / 3.0 * x.powi(3));
         // Hasimoto's next term -1.5593 phi^2 = -27.35 x^6, within 30%.
-        assert!((resid / x.powi(6) + 27.35).abs() < 0.3 * 27.35, "x={x}: residual/x^6 = {}", resid / x.powi(6));
+        assert!(
+            (resid / x.powi(6) + 27.35).abs() < 0.3 * 27.35,
+            "x={x}: residual/x^6 = {}",
+            resid / x.powi(6)
+        );
         let rot = sol.mobility_at(3, 3) - (1.0 - phi);
         assert!(rot.abs() < 0.05 * phi, "x={x}: rotation {rot}");
     }
@@ -86,7 +132,10 @@ fn hasimoto_small_phi_law() {
 #[test]
 fn periodic_mobility_is_symmetric_positive_definite_at_phi_045() {
     let generated = csm_configs::generate(7, 0, 27, 0.45).unwrap();
-    let boundary = Boundary::Periodic { box_length: generated.config.box_length, tolerance: 1e-10 };
+    let boundary = Boundary::Periodic {
+        box_length: generated.config.box_length,
+        tolerance: 1e-10,
+    };
     for (g, y) in [(1.0, f64::INFINITY), (0.9, 20.0)] {
         let c = CoreShell::new(g, y).unwrap().coefficients(3).unwrap();
         let sol = solve(&generated.config.positions, &boundary, &c, 3).unwrap();
@@ -99,8 +148,16 @@ fn periodic_mobility_is_symmetric_positive_definite_at_phi_045() {
             }
         }
         let m = faer::Mat::<f64>::from_fn(n, n, |i, j| sol.mobility[i * n + j]);
-        let lmin = m.self_adjoint_eigenvalues(faer::Side::Lower).unwrap().into_iter().fold(f64::INFINITY, f64::min);
-        println!("phi = 0.45, N = 27, gamma = {g}, y = {y}, L = 3: asymmetry {:.1e}, smallest eigenvalue {lmin:.4e}, residual {:.1e}", asym / scale, sol.residual);
+        let lmin = m
+            .self_adjoint_eigenvalues(faer::Side::Lower)
+            .unwrap()
+            .into_iter()
+            .fold(f64::INFINITY, f64::min);
+        println!(
+            "phi = 0.45, N = 27, gamma = {g}, y = {y}, L = 3: asymmetry {:.1e}, smallest eigenvalue {lmin:.4e}, residual {:.1e}",
+            asym / scale,
+            sol.residual
+        );
         assert!(asym <= 1e-12 * scale);
         assert!(lmin > 0.0);
         assert!(sol.residual < 1e-10);
@@ -122,7 +179,10 @@ fn dilute_suspensions_reproduce_the_virial_slopes() {
     let (mut dt, mut kk, mut eta) = (vec![], vec![], vec![]);
     for index in 0..count {
         let g = csm_configs::generate(11, index, n, phi).unwrap();
-        let boundary = Boundary::Periodic { box_length: g.config.box_length, tolerance: 1e-10 };
+        let boundary = Boundary::Periodic {
+            box_length: g.config.box_length,
+            tolerance: 1e-10,
+        };
         let sol = solve(&g.config.positions, &boundary, &c, order).unwrap();
         let t = csm_physics::multipole::observables::transport(&sol, &c, Some(phi));
         dt.push(t.dt);
@@ -137,8 +197,14 @@ fn dilute_suspensions_reproduce_the_virial_slopes() {
     let s0 = csm_physics::extrapolation::carnahan_starling_s0(phi);
     let corr = csm_physics::extrapolation::finite_size_correction(phi, n, e, 1.0);
     let (d_inf, k_inf) = (d + corr, k + corr * s0);
-    let (d_want, k_want) = (1.0 + v.lambda_t * phi + 0.88 * phi * phi, 1.0 + v.lambda_k * phi + 21.918 * phi * phi);
-    println!("phi = {phi}, N = {n}, L = {order}: Dt(inf) = {d_inf:.4} ± {sd:.4} vs {d_want:.4}; K(inf) = {k_inf:.4} ± {sk:.4} vs {k_want:.4} (lambda_t = {:.4}, lambda_K = {:.4})", v.lambda_t, v.lambda_k);
+    let (d_want, k_want) = (
+        1.0 + v.lambda_t * phi + 0.88 * phi * phi,
+        1.0 + v.lambda_k * phi + 21.918 * phi * phi,
+    );
+    println!(
+        "phi = {phi}, N = {n}, L = {order}: Dt(inf) = {d_inf:.4} ± {sd:.4} vs {d_want:.4}; K(inf) = {k_inf:.4} ± {sk:.4} vs {k_want:.4} (lambda_t = {:.4}, lambda_K = {:.4})",
+        v.lambda_t, v.lambda_k
+    );
     // 3 sigma, plus 0.002 for the finite-size law and the phi^2 coefficient's truncation at L = 2.
     assert!((d_inf - d_want).abs() < 3.0 * sd + 0.002, "Dt");
     assert!((k_inf - k_want).abs() < 3.0 * sk + 0.01, "K");
@@ -153,11 +219,17 @@ fn dilute_suspensions_reproduce_the_virial_slopes() {
 #[test]
 fn permeable_spheres_match_the_published_table_at_low_phi() {
     let (gamma, y, phi, n, order) = (0.0, 10.0, 0.05, 64usize, 3usize);
-    let c = CoreShell::new(gamma, y).unwrap().coefficients(order).unwrap();
+    let c = CoreShell::new(gamma, y)
+        .unwrap()
+        .coefficients(order)
+        .unwrap();
     let mut stats = [csm_physics::extrapolation::Stats::default(); 4];
     for index in 0..12 {
         let g = csm_configs::generate(5, index, n, phi).unwrap();
-        let boundary = Boundary::Periodic { box_length: g.config.box_length, tolerance: 1e-10 };
+        let boundary = Boundary::Periodic {
+            box_length: g.config.box_length,
+            tolerance: 1e-10,
+        };
         let sol = solve(&g.config.positions, &boundary, &c, order).unwrap();
         let t = csm_physics::multipole::observables::transport(&sol, &c, Some(phi));
         for (s, v) in stats.iter_mut().zip([t.dt, t.dr, t.k, t.eta.unwrap()]) {
@@ -165,15 +237,36 @@ fn permeable_spheres_match_the_published_table_at_low_phi() {
         }
     }
     let eta = stats[3].mean;
-    let corr = csm_physics::extrapolation::finite_size_correction(phi, n, eta, c.orders[0].normalized().a_l0);
+    let corr = csm_physics::extrapolation::finite_size_correction(
+        phi,
+        n,
+        eta,
+        c.orders[0].normalized().a_l0,
+    );
     let s0 = csm_physics::extrapolation::carnahan_starling_s0(phi);
-    let ours = [stats[0].mean + corr, stats[1].mean, stats[2].mean + corr * s0, eta];
+    let ours = [
+        stats[0].mean + corr,
+        stats[1].mean,
+        stats[2].mean + corr * s0,
+        eta,
+    ];
     let published = [0.947, 0.987, 0.763, 1.09];
     let accuracy = [0.005, 0.005, 0.01, 0.005];
     for k in 0..4 {
         let se = stats[k].standard_error().unwrap();
         let tol = accuracy[k] * published[k] + 3.0 * se;
-        println!("{}: ours {:.4} ± {se:.4}, published {}", ["Dt", "Dr", "K", "eta"][k], ours[k], published[k]);
-        assert!((ours[k] - published[k]).abs() <= tol, "{}: {} vs {}", ["Dt", "Dr", "K", "eta"][k], ours[k], published[k]);
+        println!(
+            "{}: ours {:.4} ± {se:.4}, published {}",
+            ["Dt", "Dr", "K", "eta"][k],
+            ours[k],
+            published[k]
+        );
+        assert!(
+            (ours[k] - published[k]).abs() <= tol,
+            "{}: {} vs {}",
+            ["Dt", "Dr", "K", "eta"][k],
+            ours[k],
+            published[k]
+        );
     }
 }

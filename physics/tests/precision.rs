@@ -20,18 +20,31 @@ use csm_physics::two_body::ExactPairTable;
 #[test]
 fn hard_spheres_at_phi_025_match_the_published_table() {
     let (phi, n, base_configs, series_configs) = (0.25, 64, 48, 6);
-    let hs = CoreShell::new(1.0, f64::INFINITY).unwrap().coefficients(20).unwrap();
+    let hs = CoreShell::new(1.0, f64::INFINITY)
+        .unwrap()
+        .coefficients(20)
+        .unwrap();
     let table = ExactPairTable::new(&hs).unwrap();
     let corrections: Vec<_> = (3..=5).map(|l| table.at_order(&hs, l).unwrap()).collect();
     let mut base: [Stats; 4] = Default::default();
     let mut series: Vec<[Stats; 4]> = vec![Default::default(); 2];
     for k in 0..base_configs {
         let config = csm_configs::generate(1, k as u64, n, phi).unwrap().config;
-        let boundary = Boundary::Periodic { box_length: config.box_length, tolerance: 1e-10 };
+        let boundary = Boundary::Periodic {
+            box_length: config.box_length,
+            tolerance: 1e-10,
+        };
         let orders = if k < series_configs { 3..=5 } else { 3..=3 };
         let mut values = Vec::new();
         for order in orders {
-            let sol = solve_corrected(&config.positions, &boundary, &hs, order, Some(&corrections[order - 3])).unwrap();
+            let sol = solve_corrected(
+                &config.positions,
+                &boundary,
+                &hs,
+                order,
+                Some(&corrections[order - 3]),
+            )
+            .unwrap();
             assert!(sol.residual < 1e-10, "residual {}", sol.residual);
             let t = transport(&sol, &hs, Some(phi));
             values.push([t.dt, t.dr, t.k, t.eta.unwrap()]);
@@ -43,18 +56,58 @@ fn hard_spheres_at_phi_025_match_the_published_table() {
             }
         }
     }
-    let est: Vec<_> = (0..4).map(|q| extrapolate_in_order(&base[q], &[(4, series[0][q]), (5, series[1][q])]).unwrap()).collect();
-    let e = with_finite_size(est[0], est[1], est[2], Some(est[3]), phi, n, 1.0, 1.0 + 2.5 * phi);
-    for (name, got, published, accuracy) in [("Dt", e.dt, 0.546, 0.005), ("Dr", e.dr, 0.796, 0.005), ("K", e.k, 0.192, 0.01), ("eta", e.eta.unwrap(), 2.17, 0.005)] {
+    let est: Vec<_> = (0..4)
+        .map(|q| extrapolate_in_order(&base[q], &[(4, series[0][q]), (5, series[1][q])]).unwrap())
+        .collect();
+    let e = with_finite_size(
+        est[0],
+        est[1],
+        est[2],
+        Some(est[3]),
+        phi,
+        n,
+        1.0,
+        1.0 + 2.5 * phi,
+    );
+    for (name, got, published, accuracy) in [
+        ("Dt", e.dt, 0.546, 0.005),
+        ("Dr", e.dr, 0.796, 0.005),
+        ("K", e.k, 0.192, 0.01),
+        ("eta", e.eta.unwrap(), 2.17, 0.005),
+    ] {
         let dev = got.value - published;
-        println!("{name}: {:.4} ± {:.4} (systematic {:.4}) vs published {published}: {:+.2} %", got.value, got.standard_error, got.systematic, 100.0 * dev / published);
-        assert!(dev.abs() <= accuracy * published + got.standard_error, "{name}: {} vs {published}", got.value);
+        println!(
+            "{name}: {:.4} ± {:.4} (systematic {:.4}) vs published {published}: {:+.2} %",
+            got.value,
+            got.standard_error,
+            got.systematic,
+            100.0 * dev / published
+        );
+        assert!(
+            dev.abs() <= accuracy * published + got.standard_error,
+            "{name}: {} vs {published}",
+            got.value
+        );
     }
     // Without the correction, L = 3 alone is far off (the slow convergence it repairs).
     let config = csm_configs::generate(1, 0, n, phi).unwrap().config;
-    let boundary = Boundary::Periodic { box_length: config.box_length, tolerance: 1e-10 };
-    let plain = transport(&solve_corrected(&config.positions, &boundary, &hs, 3, None).unwrap(), &hs, Some(phi));
-    let corrected = transport(&solve_corrected(&config.positions, &boundary, &hs, 3, Some(&corrections[0])).unwrap(), &hs, Some(phi));
-    println!("configuration 0 at L = 3: Dt {:.4} without, {:.4} with the two-body correction", plain.dt, corrected.dt);
+    let boundary = Boundary::Periodic {
+        box_length: config.box_length,
+        tolerance: 1e-10,
+    };
+    let plain = transport(
+        &solve_corrected(&config.positions, &boundary, &hs, 3, None).unwrap(),
+        &hs,
+        Some(phi),
+    );
+    let corrected = transport(
+        &solve_corrected(&config.positions, &boundary, &hs, 3, Some(&corrections[0])).unwrap(),
+        &hs,
+        Some(phi),
+    );
+    println!(
+        "configuration 0 at L = 3: Dt {:.4} without, {:.4} with the two-body correction",
+        plain.dt, corrected.dt
+    );
     assert!(plain.dt > corrected.dt * 1.05);
 }

@@ -48,12 +48,18 @@ fn axpy(a: C, u: V3, b: C, x: [f64; 3]) -> V3 {
 
 /// `x times u` for real `x`, complex `u`.
 fn cross(x: [f64; 3], u: V3) -> V3 {
-    [x[1] * u[2] - x[2] * u[1], x[2] * u[0] - x[0] * u[2], x[0] * u[1] - x[1] * u[0]]
+    [
+        x[1] * u[2] - x[2] * u[1],
+        x[2] * u[0] - x[0] * u[2],
+        x[0] * u[1] - x[1] * u[0],
+    ]
 }
 
 /// Position of `(l, m)` (l >= 0) in the scalar harmonic tables below.
 fn lm(l: usize, m: i32) -> usize {
-    (l * l + l).checked_add_signed(m as isize).expect("|m| <= l")
+    (l * l + l)
+        .checked_add_signed(m as isize)
+        .expect("|m| <= l")
 }
 
 /// Regular solid harmonics `Phi^+_lm(x) = r^l Y_lm` (orthonormal, Condon–Shortley) and their
@@ -86,7 +92,8 @@ fn solid_regular(x: [f64; 3], lmax: usize) -> Vec<(C, V3)> {
             let mut g = [0, 1, 2].map(|k| a * x[2] * g1[k]);
             g[2] += a * v1;
             if l >= m + 2 {
-                let b = (((lf - 1.0).powi(2) - mf * mf) * (2.0 * lf + 1.0) / ((2.0 * lf - 3.0) * (lf * lf - mf * mf)))
+                let b = (((lf - 1.0).powi(2) - mf * mf) * (2.0 * lf + 1.0)
+                    / ((2.0 * lf - 3.0) * (lf * lf - mf * mf)))
                     .sqrt();
                 let (v2, g2) = t[lm(l - 2, mi)];
                 v -= b * r2 * v2;
@@ -113,7 +120,11 @@ fn solid_regular(x: [f64; 3], lmax: usize) -> Vec<(C, V3)> {
 /// `v_0 = c_grad r^2 grad Phi + c_r x Phi`, `v_1 = x times grad Phi`, `v_2 = grad Phi`.
 fn family(x: [f64; 3], phi: C, grad: V3, c_grad: f64, c_r: f64) -> [V3; 3] {
     let r2 = norm2(x);
-    [axpy(C::from(c_grad * r2), grad, c_r * phi, x), cross(x, grad), grad]
+    [
+        axpy(C::from(c_grad * r2), grad, c_r * phi, x),
+        cross(x, grad),
+        grad,
+    ]
 }
 
 /// All regular fields `v^+_{lm rho}(x)`, `l = 1..=ORDER`, at `index(l, m, rho)`.
@@ -218,8 +229,20 @@ fn sphere_grid() -> &'static [([f64; 3], f64)] {
 
 /// `R_z(a) R_y(b) R_z(c)` as a row-major matrix.
 fn rotation_zyz(a: f64, b: f64, c: f64) -> [[f64; 3]; 3] {
-    let rz = |t: f64| [[t.cos(), -t.sin(), 0.0], [t.sin(), t.cos(), 0.0], [0.0, 0.0, 1.0]];
-    let ry = |t: f64| [[t.cos(), 0.0, t.sin()], [0.0, 1.0, 0.0], [-t.sin(), 0.0, t.cos()]];
+    let rz = |t: f64| {
+        [
+            [t.cos(), -t.sin(), 0.0],
+            [t.sin(), t.cos(), 0.0],
+            [0.0, 0.0, 1.0],
+        ]
+    };
+    let ry = |t: f64| {
+        [
+            [t.cos(), 0.0, t.sin()],
+            [0.0, 1.0, 0.0],
+            [-t.sin(), 0.0, t.cos()],
+        ]
+    };
     let mul = |x: [[f64; 3]; 3], y: [[f64; 3]; 3]| {
         [0, 1, 2].map(|i| [0, 1, 2].map(|j| (0..3).map(|k| x[i][k] * y[k][j]).sum::<f64>()))
     };
@@ -252,7 +275,11 @@ fn project(radius: f64, field: impl Fn([f64; 3]) -> Vec<V3>) -> Vec<C> {
                 let (y, g) = sh[j];
                 let psi = axpy(C::from(1.0), g, -l * y, n);
                 let phi = cross(n, psi);
-                (w * y.conj(), psi.map(|c| w * c.conj()), phi.map(|c| w * c.conj()))
+                (
+                    w * y.conj(),
+                    psi.map(|c| w * c.conj()),
+                    phi.map(|c| w * c.conj()),
+                )
             })
             .collect();
         for (col, uc) in u.iter().enumerate() {
@@ -278,7 +305,7 @@ fn project(radius: f64, field: impl Fn([f64; 3]) -> Vec<V3>) -> Vec<C> {
     for l in 1..=ORDER {
         let lf = l as f64;
         let norm = lf * (lf + 1.0); // |Psi|^2 = |Phi|^2 on the unit sphere
-                                    // Radial functions of v^+ (formalism 2.1): rho = 0 (a0, b0), rho = 2 (a2, b2), rho = 1 c1.
+        // Radial functions of v^+ (formalism 2.1): rho = 0 (a0, b0), rho = 2 (a2, b2), rho = 1 c1.
         let a0 = lf * (lf + 1.0) * radius.powi(l as i32 + 1) / (2.0 * (2.0 * lf + 3.0));
         let b0 = (lf + 3.0) * radius.powi(l as i32 + 1) / (2.0 * (2.0 * lf + 3.0));
         let (a2, b2) = (lf * radius.powi(l as i32 - 1), radius.powi(l as i32 - 1));
@@ -299,8 +326,13 @@ fn project(radius: f64, field: impl Fn([f64; 3]) -> Vec<V3>) -> Vec<C> {
 
 /// Separations `R = R_i - R_j` checked: three generic ones (those of green-operator.md 4) and
 /// two on coordinate axes, where the closed form's angles are degenerate.
-const SEPARATIONS: [[f64; 3]; 5] =
-    [[0.727, 1.729, 0.695], [-1.1, 0.4, -2.2], [0.3, -0.2, -1.5], [0.0, 0.0, 2.5], [2.5, 0.0, 0.0]];
+const SEPARATIONS: [[f64; 3]; 5] = [
+    [0.727, 1.729, 0.695],
+    [-1.1, 0.4, -2.2],
+    [0.3, -0.2, -1.5],
+    [0.0, 0.0, 2.5],
+    [2.5, 0.0, 0.0],
+];
 
 /// The oracle `S(R)` for each of `SEPARATIONS`, computed once (in parallel) for all tests.
 /// Samples at `x - R_i = p` on the sphere `|p| = |R|/2`, where the source sees `x - R_j = R + p`.
@@ -311,7 +343,11 @@ fn oracles() -> &'static [Vec<C>] {
             let handles: Vec<_> = SEPARATIONS
                 .iter()
                 .map(|&r| {
-                    s.spawn(move || project(norm2(r).sqrt() / 2.0, |p| outgoing_fields([0, 1, 2].map(|k| r[k] + p[k]))))
+                    s.spawn(move || {
+                        project(norm2(r).sqrt() / 2.0, |p| {
+                            outgoing_fields([0, 1, 2].map(|k| r[k] + p[k]))
+                        })
+                    })
                 })
                 .collect();
             handles.into_iter().map(|h| h.join().unwrap()).collect()
@@ -332,18 +368,18 @@ struct Element {
 
 impl Element {
     fn tol(&self) -> f64 {
-        if self.low_order {
-            TOL_LOW
-        } else {
-            TOL_HIGH
-        }
+        if self.low_order { TOL_LOW } else { TOL_HIGH }
     }
 }
 
 fn elements(r: [f64; 3]) -> Vec<Element> {
     let d = norm2(r).sqrt();
     let n = block_size(ORDER);
-    let lms = || (1..=ORDER).flat_map(|l| (-(l as i32)..=l as i32).flat_map(move |m| (0..3).map(move |s| (l, m, s))));
+    let lms = || {
+        (1..=ORDER).flat_map(|l| {
+            (-(l as i32)..=l as i32).flat_map(move |m| (0..3).map(move |s| (l, m, s)))
+        })
+    };
     let mut out = Vec::new();
     for row @ (l, m, rho) in lms() {
         for col @ (lp, mp, sigma) in lms() {
@@ -361,7 +397,11 @@ fn elements(r: [f64; 3]) -> Vec<Element> {
 
 /// Largest scaled values, for `l, l' <= 3` and for the rest, as `(low, high)`.
 fn track(worst: &mut (f64, f64), e: &Element, value: f64) {
-    let w = if e.low_order { &mut worst.0 } else { &mut worst.1 };
+    let w = if e.low_order {
+        &mut worst.0
+    } else {
+        &mut worst.1
+    };
     *w = w.max(value);
 }
 
@@ -372,7 +412,11 @@ fn gauss_legendre_is_exact_to_degree_2n_minus_1() {
         // Odd moments vanish by the mirrored construction; check the even ones.
         let exact = 2.0 / (2 * k + 1) as f64;
         let q: f64 = rule.iter().map(|&(x, w)| w * x.powi(2 * k as i32)).sum();
-        assert!((q - exact).abs() <= 2e-15, "moment {}: {q} vs {exact}", 2 * k);
+        assert!(
+            (q - exact).abs() <= 2e-15,
+            "moment {}: {q} vs {exact}",
+            2 * k
+        );
     }
 }
 
@@ -388,7 +432,11 @@ fn projecting_a_regular_field_returns_its_unit_coefficient() {
                 let expected = if row == col { 1.0 } else { 0.0 };
                 let err = (c[row * n + col] - expected).norm();
                 worst = worst.max(err);
-                assert!(err <= 1e-13, "radius {radius}: coefficient ({row}, {col}) = {}", c[row * n + col]);
+                assert!(
+                    err <= 1e-13,
+                    "radius {radius}: coefficient ({row}, {col}) = {}",
+                    c[row * n + col]
+                );
             }
         }
         println!("self-projection at radius {radius}: max error {worst:.2e}");
@@ -408,12 +456,23 @@ fn closed_form_matches_projection() {
             let err = (a - b).norm() / e.scale;
             track(&mut worst, &e, err);
             if err > e.tol() {
-                failures.push(format!("R={r:?} {:?};{:?}: closed {a} oracle {b} scaled err {err:.2e}", e.row, e.col));
+                failures.push(format!(
+                    "R={r:?} {:?};{:?}: closed {a} oracle {b} scaled err {err:.2e}",
+                    e.row, e.col
+                ));
             }
         }
-        println!("R={r:?}: max scaled error {:.2e} (l,l'<=3), {:.2e} (l or l'=4)", worst.0, worst.1);
+        println!(
+            "R={r:?}: max scaled error {:.2e} (l,l'<=3), {:.2e} (l or l'=4)",
+            worst.0, worst.1
+        );
     }
-    assert!(failures.is_empty(), "{} elements disagree:\n{}", failures.len(), failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "{} elements disagree:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
 }
 
 #[test]
@@ -428,9 +487,24 @@ fn absent_blocks_vanish_in_the_oracle() {
             }
             let (o, c) = (oracle[e.at].norm() / e.scale, closed[e.at].norm() / e.scale);
             track(&mut worst, &e, o);
-            assert!(o <= e.tol(), "R={r:?} {:?};{:?}: oracle {} (scaled {o:.2e})", e.row, e.col, oracle[e.at]);
-            assert!(c <= e.tol(), "R={r:?} {:?};{:?}: closed form {} (scaled {c:.2e})", e.row, e.col, closed[e.at]);
+            assert!(
+                o <= e.tol(),
+                "R={r:?} {:?};{:?}: oracle {} (scaled {o:.2e})",
+                e.row,
+                e.col,
+                oracle[e.at]
+            );
+            assert!(
+                c <= e.tol(),
+                "R={r:?} {:?};{:?}: closed form {} (scaled {c:.2e})",
+                e.row,
+                e.col,
+                closed[e.at]
+            );
         }
-        println!("R={r:?}: absent blocks, max scaled oracle value {:.2e} (l,l'<=3), {:.2e} (rest)", worst.0, worst.1);
+        println!(
+            "R={r:?}: absent blocks, max scaled oracle value {:.2e} (l,l'<=3), {:.2e} (rest)",
+            worst.0, worst.1
+        );
     }
 }

@@ -3,25 +3,57 @@
 //! Stimson–Jeffery), symmetry and positive definiteness, core-shell convergence and limits.
 
 use csm_physics::CoreShell;
-use csm_physics::multipole::pair::{NAMES, PairFunctions, pair_functions, pair_functions_extrapolated, virial};
+use csm_physics::multipole::pair::{
+    NAMES, PairFunctions, pair_functions, pair_functions_extrapolated, virial,
+};
 use csm_physics::multipole::solver::{Solution, solve_unbounded};
 
 fn solve(gamma: f64, y: f64, positions: &[[f64; 3]], order: usize) -> Solution {
-    let c = CoreShell::new(gamma, y).unwrap().coefficients(order.max(2)).unwrap();
+    let c = CoreShell::new(gamma, y)
+        .unwrap()
+        .coefficients(order.max(2))
+        .unwrap();
     solve_unbounded(positions, &c, order).unwrap()
 }
 
 fn pair(gamma: f64, y: f64, s: f64, order: usize) -> PairFunctions {
-    let c = CoreShell::new(gamma, y).unwrap().coefficients(order.max(2)).unwrap();
+    let c = CoreShell::new(gamma, y)
+        .unwrap()
+        .coefficients(order.max(2))
+        .unwrap();
     pair_functions(&c, s, order).unwrap()
 }
 
 /// validation-data.md 1.1 (Wilson's two-sphere code, via Pecnut/stokesian-dynamics).
 const WILSON: [(f64, [f64; 10]); 4] = [
-    (2.1, [0.835613, 0.974065, 0.024635, 0.985189, 0.878824, 0.700721, 0.417674, -0.115933, 0.111931, -0.023091]),
-    (2.5, [0.923383, 0.993896, 0.004621, 0.997168, 0.974187, 0.562687, 0.332484, -0.080223, 0.064213, -0.027838]),
-    (3.0, [0.961280, 0.998237, 0.001063, 0.999418, 0.992894, 0.470760, 0.268565, -0.055584, 0.037051, -0.017839]),
-    (4.0, [0.986769, 0.999716, 0.000120, 0.999948, 0.998914, 0.360471, 0.195314, -0.031251, 0.015625, -0.007769]),
+    (
+        2.1,
+        [
+            0.835613, 0.974065, 0.024635, 0.985189, 0.878824, 0.700721, 0.417674, -0.115933,
+            0.111931, -0.023091,
+        ],
+    ),
+    (
+        2.5,
+        [
+            0.923383, 0.993896, 0.004621, 0.997168, 0.974187, 0.562687, 0.332484, -0.080223,
+            0.064213, -0.027838,
+        ],
+    ),
+    (
+        3.0,
+        [
+            0.961280, 0.998237, 0.001063, 0.999418, 0.992894, 0.470760, 0.268565, -0.055584,
+            0.037051, -0.017839,
+        ],
+    ),
+    (
+        4.0,
+        [
+            0.986769, 0.999716, 0.000120, 0.999948, 0.998914, 0.360471, 0.195314, -0.031251,
+            0.015625, -0.007769,
+        ],
+    ),
 ];
 
 #[test]
@@ -35,16 +67,28 @@ fn one_sphere_reproduces_the_single_particle_coefficients() {
             let sol = solve_unbounded(&[[0.3, -1.0, 2.0]], &c, 3).unwrap();
             let (t, r) = (c.d0t_ratio(), c.d0r_ratio());
             for k in 0..3 {
-                assert!((sol.mobility_at(k, k) / t - 1.0).abs() < 1e-13, "tt g={g} y={y}");
-                assert!((sol.mobility_at(3 + k, 3 + k) / r - 1.0).abs() < 1e-13, "rr g={g} y={y}");
+                assert!(
+                    (sol.mobility_at(k, k) / t - 1.0).abs() < 1e-13,
+                    "tt g={g} y={y}"
+                );
+                assert!(
+                    (sol.mobility_at(3 + k, 3 + k) / r - 1.0).abs() < 1e-13,
+                    "rr g={g} y={y}"
+                );
                 assert!(sol.mobility_at(k, 3 + k).abs() < 1e-15);
             }
             let nu = sol.viscosity_per_particle.unwrap();
-            assert!((2.5 * nu / c.intrinsic_viscosity() - 1.0).abs() < 1e-13, "[eta] g={g} y={y}: {nu}");
+            assert!(
+                (2.5 * nu / c.intrinsic_viscosity() - 1.0).abs() < 1e-13,
+                "[eta] g={g} y={y}: {nu}"
+            );
             // The stresslet of a hard sphere in strain E is -E (units of (20/3) pi eta b^3).
             let s = &sol.stresslets[0][0];
             for e in 0..9 {
-                assert!((s[e] + sol.strains[0][e] * 2.5 * nu / 2.5).abs() < 1e-13, "stresslet");
+                assert!(
+                    (s[e] + sol.strains[0][e] * 2.5 * nu / 2.5).abs() < 1e-13,
+                    "stresslet"
+                );
             }
         }
     }
@@ -55,27 +99,60 @@ fn one_sphere_reproduces_the_single_particle_coefficients() {
 /// extrapolated from L = 10, 11, 12 (Aitken), which the "L <= 12" allows.
 #[test]
 fn two_hard_spheres_match_wilson_and_converge_monotonically() {
-    let hs = CoreShell::new(1.0, f64::INFINITY).unwrap().coefficients(12).unwrap();
+    let hs = CoreShell::new(1.0, f64::INFINITY)
+        .unwrap()
+        .coefficients(12)
+        .unwrap();
     for (s, want) in WILSON {
         let mut hist = Vec::new();
         for order in [2usize, 4, 6, 8, 10, 12] {
             hist.push(pair_functions(&hs, s, order).unwrap().to_array());
         }
         let (best, tol) = if s < 2.45 {
-            (pair_functions_extrapolated(&hs, s, 12).unwrap().0.to_array(), 1e-4)
+            (
+                pair_functions_extrapolated(&hs, s, 12)
+                    .unwrap()
+                    .0
+                    .to_array(),
+                1e-4,
+            )
         } else {
             (*hist.last().unwrap(), 1e-5)
         };
-        let errs: Vec<String> = hist.iter().map(|h| format!("{:.1e}", h.iter().zip(want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max))).collect();
+        let errs: Vec<String> = hist
+            .iter()
+            .map(|h| {
+                format!(
+                    "{:.1e}",
+                    h.iter()
+                        .zip(want)
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max)
+                )
+            })
+            .collect();
         println!("s = {s}: max |error| vs Wilson at L = 2,4,..,12: {errs:?}");
         for k in 0..10 {
-            assert!((best[k] - want[k]).abs() <= tol, "{} at s={s}: {} vs {}", NAMES[k], best[k], want[k]);
+            assert!(
+                (best[k] - want[k]).abs() <= tol,
+                "{} at s={s}: {} vs {}",
+                NAMES[k],
+                best[k],
+                want[k]
+            );
             // Monotone convergence: the distance to the L = 12 value shrinks with L, checked
             // where it is resolvable above round-off.
             let last = hist.last().unwrap()[k];
-            let diffs: Vec<f64> = hist[..hist.len() - 1].iter().map(|h| (h[k] - last).abs()).collect();
+            let diffs: Vec<f64> = hist[..hist.len() - 1]
+                .iter()
+                .map(|h| (h[k] - last).abs())
+                .collect();
             for w in diffs.windows(2) {
-                assert!(w[1] <= w[0] + 1e-13, "{} at s={s} not monotone: {diffs:?}", NAMES[k]);
+                assert!(
+                    w[1] <= w[0] + 1e-13,
+                    "{} at s={s} not monotone: {diffs:?}",
+                    NAMES[k]
+                );
             }
         }
     }
@@ -85,22 +162,43 @@ fn two_hard_spheres_match_wilson_and_converge_monotonically() {
 /// Wajnryb 1999), from our own pair mobilities at L <= 12 (Aitken-extrapolated).
 #[test]
 fn hard_sphere_virial_coefficients() {
-    let hs = CoreShell::new(1.0, f64::INFINITY).unwrap().coefficients(12).unwrap();
+    let hs = CoreShell::new(1.0, f64::INFINITY)
+        .unwrap()
+        .coefficients(12)
+        .unwrap();
     let v = virial(&hs, 12, 6).unwrap();
-    println!("hard spheres: lambda_t = {:.5}, lambda_r = {:.5}, lambda_K = {:.5}", v.lambda_t, v.lambda_r, v.lambda_k);
-    assert!((v.lambda_t + 1.8315).abs() < 2e-3, "lambda_t {}", v.lambda_t);
-    assert!((v.lambda_k + 6.5464).abs() < 2e-3, "lambda_K {}", v.lambda_k);
+    println!(
+        "hard spheres: lambda_t = {:.5}, lambda_r = {:.5}, lambda_K = {:.5}",
+        v.lambda_t, v.lambda_r, v.lambda_k
+    );
+    assert!(
+        (v.lambda_t + 1.8315).abs() < 2e-3,
+        "lambda_t {}",
+        v.lambda_t
+    );
+    assert!(
+        (v.lambda_k + 6.5464).abs() < 2e-3,
+        "lambda_K {}",
+        v.lambda_k
+    );
 }
 
 /// validation-data.md 6: the annulus model (y = 0) against Riest et al.'s fits to
 /// HYDROMULTIPOLE data and the integrals of Wilson's data (both about 1e-3 uncertain).
 #[test]
 fn annulus_virial_coefficients() {
-    let table = [(0.9, -1.1778, -1.1779, -5.7242, -5.7197), (0.8, -0.7316, -0.7354, -4.9682, -4.9664), (0.6, -0.2387, -0.2362, -3.6087, -3.6123)];
+    let table = [
+        (0.9, -1.1778, -1.1779, -5.7242, -5.7197),
+        (0.8, -0.7316, -0.7354, -4.9682, -4.9664),
+        (0.6, -0.2387, -0.2362, -3.6087, -3.6123),
+    ];
     for (g, lt_riest, lt_data, lk_riest, lk_data) in table {
         let c = CoreShell::new(g, 0.0).unwrap().coefficients(10).unwrap();
         let v = virial(&c, 10, 6).unwrap();
-        println!("annulus gamma = {g}: lambda_t = {:.4} (Riest {lt_riest}, data {lt_data}), lambda_K = {:.4} (Riest {lk_riest}, data {lk_data})", v.lambda_t, v.lambda_k);
+        println!(
+            "annulus gamma = {g}: lambda_t = {:.4} (Riest {lt_riest}, data {lt_data}), lambda_K = {:.4} (Riest {lk_riest}, data {lk_data})",
+            v.lambda_t, v.lambda_k
+        );
         assert!((v.lambda_t - lt_riest).abs() < 5e-3 && (v.lambda_t - lt_data).abs() < 5e-3);
         assert!((v.lambda_k - lk_riest).abs() < 8e-3 && (v.lambda_k - lk_data).abs() < 8e-3);
     }
@@ -125,18 +223,41 @@ fn stimson_jeffery_co_translation() {
 /// the translational part of the pair friction (the inverse of the physical mobility).
 #[test]
 fn broadside_co_translation_without_rotation() {
-    let hs = CoreShell::new(1.0, f64::INFINITY).unwrap().coefficients(12).unwrap();
-    for (order, want) in [(2usize, 0.8387946584), (4, 0.8388254539), (6, 0.8388261520), (10, 0.8388261579), (12, 0.8388261579)] {
+    let hs = CoreShell::new(1.0, f64::INFINITY)
+        .unwrap()
+        .coefficients(12)
+        .unwrap();
+    for (order, want) in [
+        (2usize, 0.8387946584),
+        (4, 0.8388254539),
+        (6, 0.8388261520),
+        (10, 0.8388261579),
+        (12, 0.8388261579),
+    ] {
         let sol = solve_unbounded(&[[0.0, 0.0, 0.0], [0.0, 0.0, 4.0]], &hs, order).unwrap();
-        let scale = |k: usize| if k % 6 < 3 { 6.0 * std::f64::consts::PI } else { 8.0 * std::f64::consts::PI };
+        let scale = |k: usize| {
+            if k % 6 < 3 {
+                6.0 * std::f64::consts::PI
+            } else {
+                8.0 * std::f64::consts::PI
+            }
+        };
         // Physical mobility: tt / 6pi, rr / 8pi, tr and rt / 6pi (the solver's units).
         let phys = faer::Mat::<f64>::from_fn(12, 12, |i, j| {
-            let s = if i % 6 >= 3 && j % 6 >= 3 { scale(i) } else { 6.0 * std::f64::consts::PI };
+            let s = if i % 6 >= 3 && j % 6 >= 3 {
+                scale(i)
+            } else {
+                6.0 * std::f64::consts::PI
+            };
             sol.mobility_at(i, j) / s
         });
-        let friction = faer::linalg::solvers::DenseSolveCore::inverse(&phys.llt(faer::Side::Lower).unwrap());
+        let friction =
+            faer::linalg::solvers::DenseSolveCore::inverse(&phys.llt(faer::Side::Lower).unwrap());
         let lambda = (friction[(0, 0)] + friction[(0, 6)]) / (6.0 * std::f64::consts::PI);
-        assert!((lambda - want).abs() < 2e-10, "L={order}: {lambda} vs {want}");
+        assert!(
+            (lambda - want).abs() < 2e-10,
+            "L={order}: {lambda} vs {want}"
+        );
     }
 }
 
@@ -151,9 +272,26 @@ fn mobility_is_symmetric_positive_definite_with_touching_pairs() {
     // A chain and a cluster with exactly touching pairs, and a tetrahedron of touching spheres.
     let h = 3f64.sqrt();
     let configs: Vec<Vec<[f64; 3]>> = vec![
-        vec![[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [4.0, 0.0, 0.0], [6.0, 0.0, 0.0]],
-        vec![[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [1.0, h, 0.0], [1.0, h / 3.0, 2.0 * (2.0f64 / 3.0).sqrt()]],
-        vec![[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.3, 0.4, 2.5], [3.1, 2.2, -0.5], [-2.0, 0.1, 0.0]],
+        vec![
+            [0.0, 0.0, 0.0],
+            [2.0, 0.0, 0.0],
+            [4.0, 0.0, 0.0],
+            [6.0, 0.0, 0.0],
+        ],
+        vec![
+            [0.0, 0.0, 0.0],
+            [2.0, 0.0, 0.0],
+            [1.0, h, 0.0],
+            [1.0, h / 3.0, 2.0 * (2.0f64 / 3.0).sqrt()],
+        ],
+        vec![
+            [0.0, 0.0, 0.0],
+            [2.0, 0.0, 0.0],
+            [0.0, 2.0, 0.0],
+            [0.3, 0.4, 2.5],
+            [3.1, 2.2, -0.5],
+            [-2.0, 0.1, 0.0],
+        ],
     ];
     for pos in &configs {
         for (g, y) in [(1.0, f64::INFINITY), (0.9, 10.0), (0.0, 1.0)] {
@@ -168,7 +306,13 @@ fn mobility_is_symmetric_positive_definite_with_touching_pairs() {
                     }
                 }
                 let lmin = symmetric_eigen_min(&sol.mobility, n);
-                println!("N={} gamma={g} y={y} L={order}: asymmetry {:.1e}, smallest eigenvalue {lmin:.4e}, residual {:.1e}, cond >= {:.1e}", pos.len(), asym / scale, sol.residual, sol.condition_estimate);
+                println!(
+                    "N={} gamma={g} y={y} L={order}: asymmetry {:.1e}, smallest eigenvalue {lmin:.4e}, residual {:.1e}, cond >= {:.1e}",
+                    pos.len(),
+                    asym / scale,
+                    sol.residual,
+                    sol.condition_estimate
+                );
                 assert!(asym <= 1e-12 * scale);
                 assert!(lmin > 0.0);
                 assert!(sol.residual < 1e-10);
@@ -182,9 +326,20 @@ fn core_shell_pairs_converge_in_l_and_reach_their_limits() {
     let s = 2.2;
     for &g in &[0.0, 0.6, 0.9, 0.97] {
         for &y in &[1.0, 10.0, 100.0] {
-            let hist: Vec<[f64; 10]> = [2usize, 4, 6, 8].iter().map(|&o| pair(g, y, s, o).to_array()).collect();
-            let d1 = hist[1].iter().zip(&hist[3]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-            let d2 = hist[2].iter().zip(&hist[3]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let hist: Vec<[f64; 10]> = [2usize, 4, 6, 8]
+                .iter()
+                .map(|&o| pair(g, y, s, o).to_array())
+                .collect();
+            let d1 = hist[1]
+                .iter()
+                .zip(&hist[3])
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            let d2 = hist[2]
+                .iter()
+                .zip(&hist[3])
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
             println!("gamma={g} y={y}: |f(4)-f(8)| = {d1:.2e}, |f(6)-f(8)| = {d2:.2e}");
             assert!(d2 < d1, "no convergence in L at gamma={g} y={y}");
         }
@@ -204,15 +359,31 @@ fn core_shell_pairs_converge_in_l_and_reach_their_limits() {
         let powers = [1, 1, 2, 3, 3, 1, 1, 2, 3, 3];
         for k in 0..10 {
             let want = hs[k] / g.powi(powers[k]);
-            assert!((ann[k] - want).abs() <= 1e-12 * want.abs().max(1e-3), "{} gamma={g}: {} vs {want}", NAMES[k], ann[k]);
+            assert!(
+                (ann[k] - want).abs() <= 1e-12 * want.abs().max(1e-3),
+                "{} gamma={g}: {} vs {want}",
+                NAMES[k],
+                ann[k]
+            );
         }
     }
 }
 
 #[test]
 fn oversized_problems_are_refused_before_allocating() {
-    let c = CoreShell::new(1.0, f64::INFINITY).unwrap().coefficients(20).unwrap();
-    let pos: Vec<[f64; 3]> = (0..2000).map(|k| [3.0 * (k % 13) as f64, 3.0 * ((k / 13) % 13) as f64, 3.0 * (k / 169) as f64]).collect();
+    let c = CoreShell::new(1.0, f64::INFINITY)
+        .unwrap()
+        .coefficients(20)
+        .unwrap();
+    let pos: Vec<[f64; 3]> = (0..2000)
+        .map(|k| {
+            [
+                3.0 * (k % 13) as f64,
+                3.0 * ((k / 13) % 13) as f64,
+                3.0 * (k / 169) as f64,
+            ]
+        })
+        .collect();
     let err = solve_unbounded(&pos, &c, 20).unwrap_err();
     assert!(err.to_string().contains("GiB"), "{err}");
 }

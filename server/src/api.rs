@@ -15,7 +15,8 @@ use axum::middleware::{self, Next};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
 use csm_shared::service::{
-    FailPost, HeartbeatBody, HeartbeatResponse, JobRequest, JobStatus, Lease, LeaseRequest, ResultPost, SingleParticleAnswer, SubmitResponse, TokenBody,
+    FailPost, HeartbeatBody, HeartbeatResponse, JobRequest, JobStatus, Lease, LeaseRequest,
+    ResultPost, SingleParticleAnswer, SubmitResponse, TokenBody,
 };
 use serde::de::DeserializeOwned;
 use subtle::ConstantTimeEq;
@@ -55,7 +56,12 @@ pub struct AppState {
 
 impl AppState {
     pub fn new(store: Store, config: Arc<ServerConfig>) -> AppState {
-        AppState { store, config, metrics: Arc::new(Metrics::default()), started_ms: now_ms() }
+        AppState {
+            store,
+            config,
+            metrics: Arc::new(Metrics::default()),
+            started_ms: now_ms(),
+        }
     }
 
     fn lease_ms(&self) -> i64 {
@@ -69,8 +75,12 @@ impl AppState {
                 if up.requeued + up.failed > 0 {
                     tracing::warn!(requeued = up.requeued, failed = up.failed, "expired leases");
                 }
-                self.metrics.batches_expired.fetch_add(up.requeued + up.failed, Ordering::Relaxed);
-                self.metrics.batches_failed.fetch_add(up.failed, Ordering::Relaxed);
+                self.metrics
+                    .batches_expired
+                    .fetch_add(up.requeued + up.failed, Ordering::Relaxed);
+                self.metrics
+                    .batches_failed
+                    .fetch_add(up.failed, Ordering::Relaxed);
             }
             Err(e) => tracing::error!(error = %e, "upkeep failed"),
         }
@@ -133,7 +143,11 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
             if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
                 ApiError::TooLarge(BODY_LIMIT)
             } else {
-                ApiError::BadRequest { code: "unreadable_body", field: None, message: e.body_text() }
+                ApiError::BadRequest {
+                    code: "unreadable_body",
+                    field: None,
+                    message: e.body_text(),
+                }
             }
         })?;
         parse_json(&bytes).map(ApiJson)
@@ -145,34 +159,76 @@ pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let value: Result<T, _> = serde_path_to_error::deserialize(&mut de);
     if value.is_ok() {
-        de.end().map_err(|e| ApiError::BadRequest { code: "malformed_json", field: None, message: format!("the body is not valid JSON: {e}") })?;
+        de.end().map_err(|e| ApiError::BadRequest {
+            code: "malformed_json",
+            field: None,
+            message: format!("the body is not valid JSON: {e}"),
+        })?;
     }
     value.map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner();
         let message = inner.to_string();
-        let named = |after: &str| message.split(after).nth(1).and_then(|r| r.split('`').next()).map(str::to_string);
-        let prefix = if path == "." { String::new() } else { format!("{path}.") };
+        let named = |after: &str| {
+            message
+                .split(after)
+                .nth(1)
+                .and_then(|r| r.split('`').next())
+                .map(str::to_string)
+        };
+        let prefix = if path == "." {
+            String::new()
+        } else {
+            format!("{path}.")
+        };
         match inner.classify() {
-            serde_json::error::Category::Syntax | serde_json::error::Category::Eof | serde_json::error::Category::Io => {
-                ApiError::BadRequest { code: "malformed_json", field: (path != ".").then_some(path), message: format!("the body is not valid JSON: {message}") }
-            }
+            serde_json::error::Category::Syntax
+            | serde_json::error::Category::Eof
+            | serde_json::error::Category::Io => ApiError::BadRequest {
+                code: "malformed_json",
+                field: (path != ".").then_some(path),
+                message: format!("the body is not valid JSON: {message}"),
+            },
             serde_json::error::Category::Data => {
                 if let Some(f) = named("unknown field `") {
-                    let field = if path.ends_with(&f) { path } else { format!("{prefix}{f}") };
-                    ApiError::BadRequest { code: "unknown_field", field: Some(field), message }
+                    let field = if path.ends_with(&f) {
+                        path
+                    } else {
+                        format!("{prefix}{f}")
+                    };
+                    ApiError::BadRequest {
+                        code: "unknown_field",
+                        field: Some(field),
+                        message,
+                    }
                 } else if let Some(f) = named("missing field `") {
-                    ApiError::BadRequest { code: "missing_field", field: Some(format!("{prefix}{f}")), message }
+                    ApiError::BadRequest {
+                        code: "missing_field",
+                        field: Some(format!("{prefix}{f}")),
+                        message,
+                    }
                 } else if let Some(f) = named("duplicate field `") {
                     // serde reports a repeated key at the enclosing object's path: name the key.
-                    ApiError::BadRequest { code: "duplicate_field", field: Some(format!("{prefix}{f}")), message }
+                    ApiError::BadRequest {
+                        code: "duplicate_field",
+                        field: Some(format!("{prefix}{f}")),
+                        message,
+                    }
                 } else {
-                    let field = if path == "." { None } else { Some(path.clone()) };
+                    let field = if path == "." {
+                        None
+                    } else {
+                        Some(path.clone())
+                    };
                     let message = match &field {
                         Some(f) => format!("{f}: {message}"),
                         None => message,
                     };
-                    ApiError::BadRequest { code: "invalid_type", field, message }
+                    ApiError::BadRequest {
+                        code: "invalid_type",
+                        field,
+                        message,
+                    }
                 }
             }
         }
@@ -180,16 +236,31 @@ pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
 }
 
 fn parse_id(path: Result<Path<String>, PathRejection>, what: &str) -> Result<i64, ApiError> {
-    let Path(raw) = path.map_err(|e| ApiError::BadRequest { code: "invalid_path", field: Some("id".into()), message: e.body_text() })?;
-    raw.parse::<i64>().ok().filter(|v| *v > 0).ok_or_else(|| ApiError::NotFound(format!("no {what} {raw:?} (ids are positive integers)")))
+    let Path(raw) = path.map_err(|e| ApiError::BadRequest {
+        code: "invalid_path",
+        field: Some("id".into()),
+        message: e.body_text(),
+    })?;
+    raw.parse::<i64>()
+        .ok()
+        .filter(|v| *v > 0)
+        .ok_or_else(|| ApiError::NotFound(format!("no {what} {raw:?} (ids are positive integers)")))
 }
 
 type Params = Result<Query<HashMap<String, String>>, axum::extract::rejection::QueryRejection>;
 
 fn params(q: Params, allowed: &[&str]) -> Result<HashMap<String, String>, ApiError> {
-    let Query(map) = q.map_err(|e| ApiError::BadRequest { code: "invalid_query", field: None, message: e.body_text() })?;
+    let Query(map) = q.map_err(|e| ApiError::BadRequest {
+        code: "invalid_query",
+        field: None,
+        message: e.body_text(),
+    })?;
     if let Some(k) = map.keys().find(|k| !allowed.contains(&k.as_str())) {
-        return Err(ApiError::BadRequest { code: "unknown_field", field: Some(k.clone()), message: format!("unknown query parameter {k:?}; expected one of {allowed:?}") });
+        return Err(ApiError::BadRequest {
+            code: "unknown_field",
+            field: Some(k.clone()),
+            message: format!("unknown query parameter {k:?}; expected one of {allowed:?}"),
+        });
     }
     Ok(map)
 }
@@ -200,7 +271,12 @@ fn number(map: &HashMap<String, String>, name: &str) -> Result<Option<f64>, ApiE
             if s == "inf" {
                 return Ok(f64::INFINITY);
             }
-            s.parse::<f64>().ok().filter(|v| !v.is_nan()).ok_or_else(|| ApiError::invalid(name, format!("{name} must be a number (or inf), got {s:?}")))
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| !v.is_nan())
+                .ok_or_else(|| {
+                    ApiError::invalid(name, format!("{name} must be a number (or inf), got {s:?}"))
+                })
         })
         .transpose()
 }
@@ -209,9 +285,19 @@ fn number(map: &HashMap<String, String>, name: &str) -> Result<Option<f64>, ApiE
 // Auth.
 
 fn check_token(expected: Option<&str>, headers: &HeaderMap) -> Result<(), ApiError> {
-    let Some(expected) = expected else { return Ok(()) };
-    let got = headers.get(header::AUTHORIZATION).and_then(|v| v.to_str().ok()).and_then(|v| v.strip_prefix("Bearer ")).unwrap_or("");
-    if bool::from(got.as_bytes().ct_eq(expected.as_bytes())) { Ok(()) } else { Err(ApiError::Unauthorized) }
+    let Some(expected) = expected else {
+        return Ok(());
+    };
+    let got = headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .unwrap_or("");
+    if bool::from(got.as_bytes().ct_eq(expected.as_bytes())) {
+        Ok(())
+    } else {
+        Err(ApiError::Unauthorized)
+    }
 }
 
 async fn client_auth(State(s): State<AppState>, req: Request, next: Next) -> Response {
@@ -244,29 +330,56 @@ async fn healthz() -> impl IntoResponse {
 }
 
 async fn openapi() -> impl IntoResponse {
-    ([(header::CONTENT_TYPE, "application/json")], crate::openapi::document())
+    (
+        [(header::CONTENT_TYPE, "application/json")],
+        crate::openapi::document(),
+    )
 }
 
 async fn page() -> Html<&'static str> {
     Html(crate::page::PAGE)
 }
 
-async fn submit(State(s): State<AppState>, body: Result<ApiJson<JobRequest>, ApiError>) -> Result<Response, ApiError> {
+async fn submit(
+    State(s): State<AppState>,
+    body: Result<ApiJson<JobRequest>, ApiError>,
+) -> Result<Response, ApiError> {
     let ApiJson(req) = body?;
     let spec = crate::plan::normalize(&req)?;
     let (id, status, created) = s.store.submit(&spec, now_ms()).await?;
     let span = tracing::info_span!("job", job_id = id);
-    span.in_scope(|| tracing::info!(created, gamma = spec.gamma, y = spec.y, phi = spec.phi, levels = spec.plan.len(), "job submitted"));
+    span.in_scope(|| {
+        tracing::info!(
+            created,
+            gamma = spec.gamma,
+            y = spec.y,
+            phi = spec.phi,
+            levels = spec.plan.len(),
+            "job submitted"
+        )
+    });
     if created {
         s.metrics.jobs_submitted.fetch_add(1, Ordering::Relaxed);
     }
     let location = format!("/v1/jobs/{id}");
-    let body = SubmitResponse { id, status, deduplicated: !created, location: location.clone() };
-    let code = if created { StatusCode::CREATED } else { StatusCode::OK };
+    let body = SubmitResponse {
+        id,
+        status,
+        deduplicated: !created,
+        location: location.clone(),
+    };
+    let code = if created {
+        StatusCode::CREATED
+    } else {
+        StatusCode::OK
+    };
     Ok((code, [(header::LOCATION, location)], axum::Json(body)).into_response())
 }
 
-async fn get_job(State(s): State<AppState>, path: Result<Path<String>, PathRejection>) -> Result<Response, ApiError> {
+async fn get_job(
+    State(s): State<AppState>,
+    path: Result<Path<String>, PathRejection>,
+) -> Result<Response, ApiError> {
     let id = parse_id(path, "job")?;
     match s.store.job(id).await? {
         Some(j) => Ok(axum::Json(j).into_response()),
@@ -274,7 +387,10 @@ async fn get_job(State(s): State<AppState>, path: Result<Path<String>, PathRejec
     }
 }
 
-async fn job_batches(State(s): State<AppState>, path: Result<Path<String>, PathRejection>) -> Result<Response, ApiError> {
+async fn job_batches(
+    State(s): State<AppState>,
+    path: Result<Path<String>, PathRejection>,
+) -> Result<Response, ApiError> {
     let id = parse_id(path, "job")?;
     match s.store.batches(id).await? {
         Some(b) => Ok(axum::Json(b).into_response()),
@@ -292,18 +408,35 @@ async fn list_jobs(State(s): State<AppState>, q: Params) -> Result<Response, Api
     }
     let limit = match map.get("limit") {
         None => 20,
-        Some(v) => v.parse::<u32>().ok().filter(|l| (1..=100).contains(l)).ok_or_else(|| ApiError::invalid("limit", format!("limit must be an integer in 1..=100, got {v:?}")))?,
+        Some(v) => v
+            .parse::<u32>()
+            .ok()
+            .filter(|l| (1..=100).contains(l))
+            .ok_or_else(|| {
+                ApiError::invalid(
+                    "limit",
+                    format!("limit must be an integer in 1..=100, got {v:?}"),
+                )
+            })?,
     };
     let from = match map.get("from") {
         None => None,
-        Some(v) => Some(v.parse::<i64>().ok().filter(|f| *f > 0).ok_or_else(|| ApiError::invalid("from", format!("from must be a positive job id, got {v:?}")))?),
+        Some(v) => Some(v.parse::<i64>().ok().filter(|f| *f > 0).ok_or_else(|| {
+            ApiError::invalid("from", format!("from must be a positive job id, got {v:?}"))
+        })?),
     };
     Ok(axum::Json(s.store.jobs(&statuses, limit, from).await?).into_response())
 }
 
-async fn cancel_job(State(s): State<AppState>, path: Result<Path<String>, PathRejection>) -> Result<Response, ApiError> {
+async fn cancel_job(
+    State(s): State<AppState>,
+    path: Result<Path<String>, PathRejection>,
+) -> Result<Response, ApiError> {
     let id = parse_id(path, "job")?;
-    s.store.cancel(id, now_ms()).instrument(tracing::info_span!("job", job_id = id)).await?;
+    s.store
+        .cancel(id, now_ms())
+        .instrument(tracing::info_span!("job", job_id = id))
+        .await?;
     tracing::info!(job_id = id, "job canceled");
     match s.store.job(id).await? {
         Some(j) => Ok(axum::Json(j).into_response()),
@@ -313,15 +446,30 @@ async fn cancel_job(State(s): State<AppState>, path: Result<Path<String>, PathRe
 
 async fn single_particle(q: Params) -> Result<Response, ApiError> {
     let map = params(q, &["gamma", "y"])?;
-    let gamma = number(&map, "gamma")?.ok_or_else(|| ApiError::BadRequest { code: "missing_field", field: Some("gamma".into()), message: "gamma is required".into() })?;
-    let y = number(&map, "y")?.ok_or_else(|| ApiError::BadRequest { code: "missing_field", field: Some("y".into()), message: "y is required".into() })?;
+    let gamma = number(&map, "gamma")?.ok_or_else(|| ApiError::BadRequest {
+        code: "missing_field",
+        field: Some("gamma".into()),
+        message: "gamma is required".into(),
+    })?;
+    let y = number(&map, "y")?.ok_or_else(|| ApiError::BadRequest {
+        code: "missing_field",
+        field: Some("y".into()),
+        message: "y is required".into(),
+    })?;
     if !(0.0..=1.0).contains(&gamma) {
-        return Err(ApiError::invalid("gamma", format!("gamma = a/b must lie in [0, 1], got {gamma}")));
+        return Err(ApiError::invalid(
+            "gamma",
+            format!("gamma = a/b must lie in [0, 1], got {gamma}"),
+        ));
     }
     if y < 0.0 {
-        return Err(ApiError::invalid("y", format!("y = kappa b must lie in [0, inf], got {y}")));
+        return Err(ApiError::invalid(
+            "y",
+            format!("y = kappa b must lie in [0, inf], got {y}"),
+        ));
     }
-    let particle = csm_physics::CoreShell::new(gamma, y).map_err(|e| ApiError::invalid("y", e.to_string()))?;
+    let particle =
+        csm_physics::CoreShell::new(gamma, y).map_err(|e| ApiError::invalid("y", e.to_string()))?;
     let c = tokio::task::spawn_blocking(move || particle.coefficients(2))
         .await
         .map_err(|e| ApiError::Corrupt(e.to_string()))?
@@ -334,16 +482,32 @@ async fn single_particle(q: Params) -> Result<Response, ApiError> {
         intrinsic_viscosity: c.intrinsic_viscosity(),
         code_version: csm_shared::CODE_VERSION.to_string(),
     };
-    if [answer.d0t_ratio, answer.d0r_ratio, answer.intrinsic_viscosity].iter().any(|v| !v.is_finite()) {
-        return Err(ApiError::invalid("y", "this particle has no finite isolated-particle mobility (gamma = 0 and y = 0 is invisible)"));
+    if [
+        answer.d0t_ratio,
+        answer.d0r_ratio,
+        answer.intrinsic_viscosity,
+    ]
+    .iter()
+    .any(|v| !v.is_finite())
+    {
+        return Err(ApiError::invalid(
+            "y",
+            "this particle has no finite isolated-particle mobility (gamma = 0 and y = 0 is invisible)",
+        ));
     }
     Ok(axum::Json(answer).into_response())
 }
 
-async fn lease(State(s): State<AppState>, body: Result<ApiJson<LeaseRequest>, ApiError>) -> Result<Response, ApiError> {
+async fn lease(
+    State(s): State<AppState>,
+    body: Result<ApiJson<LeaseRequest>, ApiError>,
+) -> Result<Response, ApiError> {
     let ApiJson(req) = body?;
     if req.worker.is_empty() || req.worker.len() > 256 {
-        return Err(ApiError::invalid("worker", "worker must be 1 to 256 characters"));
+        return Err(ApiError::invalid(
+            "worker",
+            "worker must be 1 to 256 characters",
+        ));
     }
     let Some(l) = s.store.lease(&req.worker, now_ms(), s.lease_ms()).await? else {
         return Ok(StatusCode::NO_CONTENT.into_response());
@@ -374,14 +538,35 @@ async fn lease(State(s): State<AppState>, body: Result<ApiJson<LeaseRequest>, Ap
     Ok(axum::Json(lease).into_response())
 }
 
-async fn heartbeat(State(s): State<AppState>, path: Result<Path<String>, PathRejection>, body: Result<ApiJson<HeartbeatBody>, ApiError>) -> Result<Response, ApiError> {
+async fn heartbeat(
+    State(s): State<AppState>,
+    path: Result<Path<String>, PathRejection>,
+    body: Result<ApiJson<HeartbeatBody>, ApiError>,
+) -> Result<Response, ApiError> {
     let id = parse_id(path, "batch")?;
     let ApiJson(b) = body?;
-    let deadline = s.store.heartbeat(id, &b.token, now_ms(), s.lease_ms(), b.phase.map(|p| p.as_str())).await?;
-    Ok(axum::Json(HeartbeatResponse { deadline: rfc3339(deadline), lease_seconds: s.config.lease.as_secs() }).into_response())
+    let deadline = s
+        .store
+        .heartbeat(
+            id,
+            &b.token,
+            now_ms(),
+            s.lease_ms(),
+            b.phase.map(|p| p.as_str()),
+        )
+        .await?;
+    Ok(axum::Json(HeartbeatResponse {
+        deadline: rfc3339(deadline),
+        lease_seconds: s.config.lease.as_secs(),
+    })
+    .into_response())
 }
 
-async fn release(State(s): State<AppState>, path: Result<Path<String>, PathRejection>, body: Result<ApiJson<TokenBody>, ApiError>) -> Result<Response, ApiError> {
+async fn release(
+    State(s): State<AppState>,
+    path: Result<Path<String>, PathRejection>,
+    body: Result<ApiJson<TokenBody>, ApiError>,
+) -> Result<Response, ApiError> {
     let id = parse_id(path, "batch")?;
     let ApiJson(b) = body?;
     s.store.release(id, &b.token).await?;
@@ -389,24 +574,39 @@ async fn release(State(s): State<AppState>, path: Result<Path<String>, PathRejec
     Ok(axum::Json(serde_json::json!({ "released": true })).into_response())
 }
 
-async fn fail(State(s): State<AppState>, path: Result<Path<String>, PathRejection>, body: Result<ApiJson<FailPost>, ApiError>) -> Result<Response, ApiError> {
+async fn fail(
+    State(s): State<AppState>,
+    path: Result<Path<String>, PathRejection>,
+    body: Result<ApiJson<FailPost>, ApiError>,
+) -> Result<Response, ApiError> {
     let id = parse_id(path, "batch")?;
     let ApiJson(b) = body?;
     let error: String = b.error.chars().take(2000).collect();
     s.store.fail(id, &b.token, &error, now_ms()).await?;
-    tracing::info_span!("batch", batch_id = id).in_scope(|| tracing::warn!(error = %error, "batch failed"));
+    tracing::info_span!("batch", batch_id = id)
+        .in_scope(|| tracing::warn!(error = %error, "batch failed"));
     Ok(axum::Json(serde_json::json!({ "recorded": true })).into_response())
 }
 
-async fn post_result(State(s): State<AppState>, path: Result<Path<String>, PathRejection>, body: Result<ApiJson<ResultPost>, ApiError>) -> Result<Response, ApiError> {
+async fn post_result(
+    State(s): State<AppState>,
+    path: Result<Path<String>, PathRejection>,
+    body: Result<ApiJson<ResultPost>, ApiError>,
+) -> Result<Response, ApiError> {
     let id = parse_id(path, "batch")?;
     let ApiJson(post) = body?;
     let span = tracing::info_span!("batch", batch_id = id);
-    let ack = s.store.post_result(id, &post, now_ms()).instrument(span.clone()).await;
+    let ack = s
+        .store
+        .post_result(id, &post, now_ms())
+        .instrument(span.clone())
+        .await;
     match &ack {
         Ok(a) if a.accepted => {
             s.metrics.results_accepted.fetch_add(1, Ordering::Relaxed);
-            s.metrics.configurations.fetch_add(post.configs.len() as u64, Ordering::Relaxed);
+            s.metrics
+                .configurations
+                .fetch_add(post.configs.len() as u64, Ordering::Relaxed);
             span.in_scope(|| tracing::info!(host = %post.host, configs = post.configs.len(), job_status = a.job_status.as_str(), "result merged"));
         }
         Ok(_) => {
@@ -428,29 +628,78 @@ async fn metrics(State(s): State<AppState>) -> Result<Response, ApiError> {
     let (jobs, batches, recent) = s.store.counts(now - window_ms).await?;
     let m = &s.metrics;
     let mut out = String::new();
-    let _ = writeln!(out, "# HELP csm_jobs Jobs in the store by status.\n# TYPE csm_jobs gauge");
+    let _ = writeln!(
+        out,
+        "# HELP csm_jobs Jobs in the store by status.\n# TYPE csm_jobs gauge"
+    );
     for st in JobStatus::ALL {
-        let c = jobs.iter().find(|(s, _)| s == st.as_str()).map_or(0, |(_, c)| *c);
+        let c = jobs
+            .iter()
+            .find(|(s, _)| s == st.as_str())
+            .map_or(0, |(_, c)| *c);
         let _ = writeln!(out, "csm_jobs{{status=\"{}\"}} {c}", st.as_str());
     }
-    let _ = writeln!(out, "# HELP csm_batches Batches in the store by status.\n# TYPE csm_batches gauge");
+    let _ = writeln!(
+        out,
+        "# HELP csm_batches Batches in the store by status.\n# TYPE csm_batches gauge"
+    );
     for st in ["pending", "leased", "done", "failed", "canceled"] {
         let c = batches.iter().find(|(s, _)| s == st).map_or(0, |(_, c)| *c);
         let _ = writeln!(out, "csm_batches{{status=\"{st}\"}} {c}");
     }
     let counters = [
-        ("csm_batches_leased_total", "Leases handed out since start-up.", &m.batches_leased),
-        ("csm_batches_expired_total", "Leases that expired since start-up.", &m.batches_expired),
-        ("csm_batches_failed_total", "Batches failed for good (3 failures or expiries) by the upkeep since start-up.", &m.batches_failed),
-        ("csm_results_accepted_total", "Result posts merged since start-up.", &m.results_accepted),
-        ("csm_results_duplicate_total", "Repeated result posts ignored since start-up.", &m.results_duplicate),
-        ("csm_results_rejected_total", "Result posts refused (stale lease, bad values) since start-up.", &m.results_rejected),
-        ("csm_configurations_total", "Configurations merged since start-up.", &m.configurations),
-        ("csm_jobs_submitted_total", "New jobs since start-up.", &m.jobs_submitted),
-        ("csm_http_server_errors_total", "Responses with a 5xx status since start-up.", &m.server_errors),
+        (
+            "csm_batches_leased_total",
+            "Leases handed out since start-up.",
+            &m.batches_leased,
+        ),
+        (
+            "csm_batches_expired_total",
+            "Leases that expired since start-up.",
+            &m.batches_expired,
+        ),
+        (
+            "csm_batches_failed_total",
+            "Batches failed for good (3 failures or expiries) by the upkeep since start-up.",
+            &m.batches_failed,
+        ),
+        (
+            "csm_results_accepted_total",
+            "Result posts merged since start-up.",
+            &m.results_accepted,
+        ),
+        (
+            "csm_results_duplicate_total",
+            "Repeated result posts ignored since start-up.",
+            &m.results_duplicate,
+        ),
+        (
+            "csm_results_rejected_total",
+            "Result posts refused (stale lease, bad values) since start-up.",
+            &m.results_rejected,
+        ),
+        (
+            "csm_configurations_total",
+            "Configurations merged since start-up.",
+            &m.configurations,
+        ),
+        (
+            "csm_jobs_submitted_total",
+            "New jobs since start-up.",
+            &m.jobs_submitted,
+        ),
+        (
+            "csm_http_server_errors_total",
+            "Responses with a 5xx status since start-up.",
+            &m.server_errors,
+        ),
     ];
     for (name, help, c) in counters {
-        let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} counter\n{name} {}", c.load(Ordering::Relaxed));
+        let _ = writeln!(
+            out,
+            "# HELP {name} {help}\n# TYPE {name} counter\n{name} {}",
+            c.load(Ordering::Relaxed)
+        );
     }
     let _ = writeln!(
         out,

@@ -9,7 +9,11 @@ use csm_shared::service::ApiErrorBody;
 pub enum ApiError {
     /// The body is not JSON, or not JSON of the expected shape (unknown field, wrong type).
     #[error("{message}")]
-    BadRequest { code: &'static str, field: Option<String>, message: String },
+    BadRequest {
+        code: &'static str,
+        field: Option<String>,
+        message: String,
+    },
     /// A well-formed value out of its range.
     #[error("{message}")]
     Invalid { field: String, message: String },
@@ -35,17 +39,25 @@ pub enum ApiError {
 
 impl ApiError {
     pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> ApiError {
-        ApiError::Invalid { field: field.into(), message: message.into() }
+        ApiError::Invalid {
+            field: field.into(),
+            message: message.into(),
+        }
     }
 
     pub fn conflict(code: &'static str, message: impl Into<String>) -> ApiError {
-        ApiError::Conflict { code, message: message.into() }
+        ApiError::Conflict {
+            code,
+            message: message.into(),
+        }
     }
 
     pub fn status(&self) -> StatusCode {
         match self {
             ApiError::BadRequest { .. } => StatusCode::BAD_REQUEST,
-            ApiError::Invalid { .. } | ApiError::NotAvailable { .. } => StatusCode::UNPROCESSABLE_ENTITY,
+            ApiError::Invalid { .. } | ApiError::NotAvailable { .. } => {
+                StatusCode::UNPROCESSABLE_ENTITY
+            }
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
             ApiError::Conflict { .. } => StatusCode::CONFLICT,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
@@ -67,7 +79,11 @@ impl ApiError {
             ApiError::MethodNotAllowed => ("method_not_allowed", None),
             ApiError::Store(_) | ApiError::Corrupt(_) => ("internal", None),
         };
-        ApiErrorBody { code: code.to_string(), message: self.to_string(), field }
+        ApiErrorBody {
+            code: code.to_string(),
+            message: self.to_string(),
+            field,
+        }
     }
 }
 
@@ -79,7 +95,10 @@ impl IntoResponse for ApiError {
         }
         let mut response = (status, axum::Json(self.body())).into_response();
         if matches!(self, ApiError::Unauthorized) {
-            response.headers_mut().insert(axum::http::header::WWW_AUTHENTICATE, axum::http::HeaderValue::from_static("Bearer"));
+            response.headers_mut().insert(
+                axum::http::header::WWW_AUTHENTICATE,
+                axum::http::HeaderValue::from_static("Bearer"),
+            );
         }
         response
     }

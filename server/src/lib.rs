@@ -31,10 +31,15 @@ pub use store::Store;
 /// Why the server could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum ServeError {
-    #[error("refusing to listen on {0}, which is not a loopback address, without both a client token and a worker token (set CSM_CLIENT_TOKEN and CSM_WORKER_TOKEN or pass --client-token and --worker-token)")]
+    #[error(
+        "refusing to listen on {0}, which is not a loopback address, without both a client token and a worker token (set CSM_CLIENT_TOKEN and CSM_WORKER_TOKEN or pass --client-token and --worker-token)"
+    )]
     InsecureListen(SocketAddr),
     #[error("cannot listen on {addr}: {source}")]
-    Bind { addr: SocketAddr, source: std::io::Error },
+    Bind {
+        addr: SocketAddr,
+        source: std::io::Error,
+    },
     #[error("cannot open the job store: {0}")]
     Store(#[from] sqlx::Error),
     #[error("cannot migrate the job store: {0}")]
@@ -93,7 +98,10 @@ impl Running {
     /// Stops accepting, finishes the requests in flight, and closes the store.
     pub async fn shutdown(self) -> Result<(), ServeError> {
         let _ = self.stop.send(true);
-        let served = self.serve.await.map_err(|e| std::io::Error::other(e.to_string()))?;
+        let served = self
+            .serve
+            .await
+            .map_err(|e| std::io::Error::other(e.to_string()))?;
         self.upkeep.abort();
         let _ = self.upkeep.await;
         self.store.close().await;
@@ -103,7 +111,9 @@ impl Running {
 
 /// Opens the store, binds `config.listen` and serves in the background.
 pub async fn start(config: ServerConfig) -> Result<Running, ServeError> {
-    if !config.listen.ip().is_loopback() && (config.client_token.is_none() || config.worker_token.is_none()) {
+    if !config.listen.ip().is_loopback()
+        && (config.client_token.is_none() || config.worker_token.is_none())
+    {
         return Err(ServeError::InsecureListen(config.listen));
     }
     let store = Store::open(&config.db).await?;
@@ -113,7 +123,12 @@ pub async fn start(config: ServerConfig) -> Result<Running, ServeError> {
             tracing::info!(batches = n, "re-queued the leases of a previous run");
         }
     }
-    let listener = tokio::net::TcpListener::bind(config.listen).await.map_err(|source| ServeError::Bind { addr: config.listen, source })?;
+    let listener = tokio::net::TcpListener::bind(config.listen)
+        .await
+        .map_err(|source| ServeError::Bind {
+            addr: config.listen,
+            source,
+        })?;
     let addr = listener.local_addr()?;
     let state = api::AppState::new(store.clone(), Arc::new(config.clone()));
     let app = api::router(state.clone());
@@ -138,5 +153,11 @@ pub async fn start(config: ServerConfig) -> Result<Running, ServeError> {
         }
     });
     tracing::info!(%addr, db = %config.db.display(), "csm server listening");
-    Ok(Running { addr, store, stop, serve, upkeep })
+    Ok(Running {
+        addr,
+        store,
+        stop,
+        serve,
+        upkeep,
+    })
 }

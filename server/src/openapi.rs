@@ -30,7 +30,10 @@ fn err_responses(codes: &[&str]) -> Value {
 
 fn ok(code: &str, desc: &str, schema: Value, errors: &[&str]) -> Value {
     let mut m = err_responses(errors);
-    m.as_object_mut().unwrap().insert(code.to_string(), json!({ "description": desc, "content": { "application/json": { "schema": schema } } }));
+    m.as_object_mut().unwrap().insert(
+        code.to_string(),
+        json!({ "description": desc, "content": { "application/json": { "schema": schema } } }),
+    );
     m
 }
 
@@ -45,8 +48,16 @@ fn id_param() -> Value {
 /// The document as JSON text.
 pub fn document() -> String {
     let y = json!({ "oneOf": [{ "type": "number", "minimum": 0 }, { "const": "inf" }] });
-    let welford = obj(&["count", "mean", "m2"], json!({ "count": { "type": "integer", "minimum": 0 }, "mean": num(), "m2": num() }), true);
-    let summary = obj(&["count", "mean", "std_dev", "stderr"], json!({ "count": { "type": "integer" }, "mean": num(), "std_dev": opt(num()), "stderr": opt(num()) }), false);
+    let welford = obj(
+        &["count", "mean", "m2"],
+        json!({ "count": { "type": "integer", "minimum": 0 }, "mean": num(), "m2": num() }),
+        true,
+    );
+    let summary = obj(
+        &["count", "mean", "std_dev", "stderr"],
+        json!({ "count": { "type": "integer" }, "mean": num(), "std_dev": opt(num()), "stderr": opt(num()) }),
+        false,
+    );
     let estimate = obj(
         &["value", "stderr"],
         json!({ "value": num(), "stderr": opt(num()),
@@ -79,13 +90,26 @@ pub fn document() -> String {
         true,
     );
     let job_spec = obj(
-        &["gamma", "y", "phi", "seed", "target", "plan", "batch_size", "ewald_tolerance"],
+        &[
+            "gamma",
+            "y",
+            "phi",
+            "seed",
+            "target",
+            "plan",
+            "batch_size",
+            "ewald_tolerance",
+        ],
         json!({ "gamma": num(), "y": y, "phi": num(), "seed": { "type": "integer" }, "target": opt(num()), "plan": { "type": "array", "items": r("LevelSpec") },
                 "batch_size": { "type": "integer" }, "ewald_tolerance": num() }),
         false,
     );
     let status = json!({ "type": "string", "enum": ["queued", "running", "succeeded", "failed", "canceled"] });
-    let level_progress = obj(&["n", "order", "done", "total"], json!({ "n": { "type": "integer" }, "order": { "type": "integer" }, "done": { "type": "integer" }, "total": { "type": "integer" } }), false);
+    let level_progress = obj(
+        &["n", "order", "done", "total"],
+        json!({ "n": { "type": "integer" }, "order": { "type": "integer" }, "done": { "type": "integer" }, "total": { "type": "integer" } }),
+        false,
+    );
     let progress = obj(
         &["done", "total", "levels", "preparing"],
         json!({ "done": { "type": "integer" }, "total": { "type": "integer" }, "levels": { "type": "array", "items": r("LevelProgress") },
@@ -93,30 +117,68 @@ pub fn document() -> String {
         false,
     );
     let level_result = obj(
-        &["n", "order", "two_body", "configs", "dt", "dr", "k", "eta", "residual_max", "solve_seconds"],
+        &[
+            "n",
+            "order",
+            "two_body",
+            "configs",
+            "dt",
+            "dr",
+            "k",
+            "eta",
+            "residual_max",
+            "solve_seconds",
+        ],
         json!({ "n": { "type": "integer" }, "order": { "type": "integer" }, "two_body": { "type": "boolean" }, "reference_order": { "type": "integer" }, "configs": { "type": "integer" },
                 "dt": opt(r("Summary")), "dr": opt(r("Summary")), "k": opt(r("Summary")), "eta": opt(r("Summary")), "residual_max": opt(num()), "solve_seconds": num() }),
         false,
     );
-    let coefficients = obj(&["dt", "dr", "k", "eta"], json!({ "dt": r("Estimate"), "dr": r("Estimate"), "k": r("Estimate"), "eta": opt(r("Estimate")) }), false);
+    let coefficients = obj(
+        &["dt", "dr", "k", "eta"],
+        json!({ "dt": r("Estimate"), "dr": r("Estimate"), "k": r("Estimate"), "eta": opt(r("Estimate")) }),
+        false,
+    );
     let extrapolation = obj(
         &["extrapolated", "method", "from_level", "note"],
         json!({ "extrapolated": { "type": "boolean" }, "method": { "type": "string" }, "from_level": { "type": "integer" }, "note": { "type": "string" } }),
         false,
     );
     let provenance = obj(
-        &["code_version", "seed", "configurations", "counts", "worker_hosts", "ewald_tolerance"],
+        &[
+            "code_version",
+            "seed",
+            "configurations",
+            "counts",
+            "worker_hosts",
+            "ewald_tolerance",
+        ],
         json!({ "code_version": { "type": "string" }, "seed": { "type": "integer" }, "configurations": { "type": "string" }, "counts": { "type": "array", "items": { "type": "integer" } },
                 "worker_hosts": { "type": "array", "items": { "type": "string" } }, "ewald_tolerance": num() }),
         false,
     );
     let job_result = obj(
-        &["complete", "coefficients", "extrapolation", "levels", "provenance"],
+        &[
+            "complete",
+            "coefficients",
+            "extrapolation",
+            "levels",
+            "provenance",
+        ],
         json!({ "complete": { "type": "boolean" }, "coefficients": opt(r("Coefficients")), "extrapolation": opt(r("Extrapolation")), "levels": { "type": "array", "items": r("LevelResult") }, "provenance": r("Provenance") }),
         false,
     );
     let job_view = obj(
-        &["id", "status", "spec", "created_at", "started_at", "finished_at", "progress", "result", "error"],
+        &[
+            "id",
+            "status",
+            "spec",
+            "created_at",
+            "started_at",
+            "finished_at",
+            "progress",
+            "result",
+            "error",
+        ],
         json!({ "id": { "type": "integer" }, "status": status, "spec": r("JobSpec"), "created_at": { "type": "string", "format": "date-time" },
                 "started_at": opt(json!({ "type": "string", "format": "date-time" })), "finished_at": opt(json!({ "type": "string", "format": "date-time" })),
                 "progress": r("Progress"), "result": r("JobResult"), "error": opt(json!({ "type": "string" })) }),
@@ -127,17 +189,51 @@ pub fn document() -> String {
         json!({ "results": { "type": "array", "items": r("JobView") }, "limit": { "type": "integer" }, "from": opt(json!({ "type": "integer" })), "next": opt(json!({ "type": "integer" })), "total": { "type": "integer" } }),
         false,
     );
-    let submit_response = obj(&["id", "status", "deduplicated", "location"], json!({ "id": { "type": "integer" }, "status": status, "deduplicated": { "type": "boolean" }, "location": { "type": "string" } }), false);
+    let submit_response = obj(
+        &["id", "status", "deduplicated", "location"],
+        json!({ "id": { "type": "integer" }, "status": status, "deduplicated": { "type": "boolean" }, "location": { "type": "string" } }),
+        false,
+    );
     let batch_view = obj(
-        &["id", "level", "first_index", "count", "status", "attempts", "failures", "worker", "last_error"],
+        &[
+            "id",
+            "level",
+            "first_index",
+            "count",
+            "status",
+            "attempts",
+            "failures",
+            "worker",
+            "last_error",
+        ],
         json!({ "id": { "type": "integer" }, "level": { "type": "integer" }, "first_index": { "type": "integer" }, "count": { "type": "integer" },
                 "status": { "type": "string", "enum": ["pending", "leased", "done", "failed", "canceled"] }, "attempts": { "type": "integer" }, "failures": { "type": "integer" },
                 "worker": opt(json!({ "type": "string" })), "last_error": opt(json!({ "type": "string" })) }),
         false,
     );
-    let lease_request = obj(&["worker"], json!({ "worker": { "type": "string", "minLength": 1, "maxLength": 256 } }), true);
+    let lease_request = obj(
+        &["worker"],
+        json!({ "worker": { "type": "string", "minLength": 1, "maxLength": 256 } }),
+        true,
+    );
     let lease = obj(
-        &["batch_id", "token", "lease_seconds", "deadline", "attempt", "job_id", "gamma", "y", "phi", "seed", "n", "order", "first_index", "count", "ewald_tolerance"],
+        &[
+            "batch_id",
+            "token",
+            "lease_seconds",
+            "deadline",
+            "attempt",
+            "job_id",
+            "gamma",
+            "y",
+            "phi",
+            "seed",
+            "n",
+            "order",
+            "first_index",
+            "count",
+            "ewald_tolerance",
+        ],
         json!({ "batch_id": { "type": "integer" }, "token": { "type": "string" }, "lease_seconds": { "type": "integer" }, "deadline": { "type": "string", "format": "date-time" },
                 "attempt": { "type": "integer" }, "job_id": { "type": "integer" }, "gamma": num(), "y": y, "phi": num(), "seed": { "type": "integer" }, "n": { "type": "integer" },
                 "order": { "type": "integer" }, "first_index": { "type": "integer" }, "count": { "type": "integer" }, "ewald_tolerance": num(),
@@ -150,24 +246,61 @@ pub fn document() -> String {
         json!({ "token": { "type": "string" }, "phase": { "type": "string", "enum": ["preparing", "solving"], "description": "what the worker is doing: preparing (two-body tables) or solving" } }),
         true,
     );
-    let heartbeat = obj(&["deadline", "lease_seconds"], json!({ "deadline": { "type": "string", "format": "date-time" }, "lease_seconds": { "type": "integer" } }), false);
+    let heartbeat = obj(
+        &["deadline", "lease_seconds"],
+        json!({ "deadline": { "type": "string", "format": "date-time" }, "lease_seconds": { "type": "integer" } }),
+        false,
+    );
     let config_obs = obj(
-        &["index", "dt", "dr", "k", "eta", "nu", "residual", "condition_estimate", "seconds"],
+        &[
+            "index",
+            "dt",
+            "dr",
+            "k",
+            "eta",
+            "nu",
+            "residual",
+            "condition_estimate",
+            "seconds",
+        ],
         json!({ "index": { "type": "integer", "minimum": 0 }, "dt": num(), "dr": num(), "k": num(), "eta": opt(num()), "nu": opt(num()),
                 "residual": { "type": "number", "minimum": 0 }, "condition_estimate": num(), "seconds": { "type": "number", "minimum": 0 } }),
         true,
     );
-    let partial = obj(&["dt", "dr", "k"], json!({ "dt": r("Welford"), "dr": r("Welford"), "k": r("Welford"), "eta": opt(r("Welford")) }), true);
+    let partial = obj(
+        &["dt", "dr", "k"],
+        json!({ "dt": r("Welford"), "dr": r("Welford"), "k": r("Welford"), "eta": opt(r("Welford")) }),
+        true,
+    );
     let result_post = obj(
         &["token", "host", "configs", "partial"],
         json!({ "token": { "type": "string" }, "host": { "type": "string", "minLength": 1, "maxLength": 256 }, "configs": { "type": "array", "items": r("ConfigObservables") }, "partial": r("Partial") }),
         true,
     );
-    let result_ack = obj(&["accepted", "duplicate", "job_status"], json!({ "accepted": { "type": "boolean" }, "duplicate": { "type": "boolean" }, "job_status": status }), false);
-    let fail_post = obj(&["token", "error"], json!({ "token": { "type": "string" }, "error": { "type": "string" } }), true);
-    let api_error = obj(&["code", "message", "field"], json!({ "code": { "type": "string" }, "message": { "type": "string" }, "field": opt(json!({ "type": "string" })) }), false);
+    let result_ack = obj(
+        &["accepted", "duplicate", "job_status"],
+        json!({ "accepted": { "type": "boolean" }, "duplicate": { "type": "boolean" }, "job_status": status }),
+        false,
+    );
+    let fail_post = obj(
+        &["token", "error"],
+        json!({ "token": { "type": "string" }, "error": { "type": "string" } }),
+        true,
+    );
+    let api_error = obj(
+        &["code", "message", "field"],
+        json!({ "code": { "type": "string" }, "message": { "type": "string" }, "field": opt(json!({ "type": "string" })) }),
+        false,
+    );
     let single = obj(
-        &["gamma", "y", "d0t_ratio", "d0r_ratio", "intrinsic_viscosity", "code_version"],
+        &[
+            "gamma",
+            "y",
+            "d0t_ratio",
+            "d0r_ratio",
+            "intrinsic_viscosity",
+            "code_version",
+        ],
         json!({ "gamma": num(), "y": y, "d0t_ratio": num(), "d0r_ratio": num(), "intrinsic_viscosity": num(), "code_version": { "type": "string" } }),
         false,
     );
@@ -224,11 +357,19 @@ pub fn document() -> String {
         }
     });
     let mut doc = doc;
-    let mut submit = ok("201", "created", r("SubmitResponse"), &["400", "401", "413", "422"]);
+    let mut submit = ok(
+        "201",
+        "created",
+        r("SubmitResponse"),
+        &["400", "401", "413", "422"],
+    );
     submit.as_object_mut().unwrap().insert("200".into(), json!({ "description": "an identical job existed and is returned", "content": { "application/json": { "schema": r("SubmitResponse") } } }));
     doc["paths"]["/v1/jobs"]["post"]["responses"] = submit;
     let mut lease_resp = ok("200", "a batch", r("Lease"), &["400", "401", "413", "422"]);
-    lease_resp.as_object_mut().unwrap().insert("204".into(), json!({ "description": "nothing to do" }));
+    lease_resp
+        .as_object_mut()
+        .unwrap()
+        .insert("204".into(), json!({ "description": "nothing to do" }));
     doc["paths"]["/v1/batches/lease"]["post"]["responses"] = lease_resp;
     serde_json::to_string_pretty(&doc).expect("the document serializes")
 }

@@ -7,7 +7,9 @@
 
 use csm_physics::extrapolation::Stats;
 use csm_physics::precision::{METHOD, extrapolate_in_order, with_finite_size};
-use csm_shared::service::{Coefficients, Estimate, Extrapolation, JobResult, JobSpec, LevelResult, Provenance, Summary};
+use csm_shared::service::{
+    Coefficients, Estimate, Extrapolation, JobResult, JobSpec, LevelResult, Provenance, Summary,
+};
 
 /// How configuration k of a level is made (recorded in every result).
 pub const CONFIGURATIONS: &str = "csm_configs::generate(seed, k, N, phi), k = 0..configs: equilibrium hard spheres, ChaCha8, one stream per configuration";
@@ -16,7 +18,11 @@ pub const CONFIGURATIONS: &str = "csm_configs::generate(seed, k, N, phi), k = 0.
 fn series_of(levels: &[LevelResult], b: usize) -> Vec<usize> {
     let base = &levels[b];
     let mut s: Vec<usize> = (0..levels.len())
-        .filter(|&i| levels[i].reference_order == Some(base.order) && levels[i].n == base.n && levels[i].two_body == base.two_body)
+        .filter(|&i| {
+            levels[i].reference_order == Some(base.order)
+                && levels[i].n == base.n
+                && levels[i].two_body == base.two_body
+        })
         .collect();
     s.sort_by_key(|&i| levels[i].order);
     s
@@ -25,40 +31,80 @@ fn series_of(levels: &[LevelResult], b: usize) -> Vec<usize> {
 /// Index of the base level: among the levels without a reference order, those with an order
 /// series first, then the largest N, then the highest order.
 pub fn base_level(levels: &[LevelResult]) -> Option<usize> {
-    (0..levels.len()).filter(|&i| levels[i].reference_order.is_none()).max_by_key(|&i| (!series_of(levels, i).is_empty(), levels[i].n, levels[i].order, levels[i].two_body))
+    (0..levels.len())
+        .filter(|&i| levels[i].reference_order.is_none())
+        .max_by_key(|&i| {
+            (
+                !series_of(levels, i).is_empty(),
+                levels[i].n,
+                levels[i].order,
+                levels[i].two_body,
+            )
+        })
 }
 
 fn stats(s: &Summary) -> Stats {
-    let m2 = s.std_dev.map_or(0.0, |sd| sd * sd * (s.count.saturating_sub(1)) as f64);
-    Stats { count: s.count, mean: s.mean, m2 }
+    let m2 = s
+        .std_dev
+        .map_or(0.0, |sd| sd * sd * (s.count.saturating_sub(1)) as f64);
+    Stats {
+        count: s.count,
+        mean: s.mean,
+        m2,
+    }
 }
 
 fn wire(e: csm_physics::extrapolation::Estimate) -> Estimate {
-    Estimate { value: e.value, stderr: Some(e.standard_error), systematic: e.systematic.is_finite().then_some(e.systematic) }
+    Estimate {
+        value: e.value,
+        stderr: Some(e.standard_error),
+        systematic: e.systematic.is_finite().then_some(e.systematic),
+    }
 }
 
 /// The extrapolated coefficients, or why there are none.
-fn extrapolate(spec: &JobSpec, levels: &[LevelResult], b: usize) -> Result<(Coefficients, String), String> {
+fn extrapolate(
+    spec: &JobSpec,
+    levels: &[LevelResult],
+    b: usize,
+) -> Result<(Coefficients, String), String> {
     let series = series_of(levels, b);
     let base = &levels[b];
-    let one = |pick: fn(&LevelResult) -> Option<&Summary>, name: &str| -> Result<Option<csm_physics::extrapolation::Estimate>, String> {
-        let Some(bs) = pick(base) else { return Ok(None) };
+    let one = |pick: fn(&LevelResult) -> Option<&Summary>,
+               name: &str|
+     -> Result<Option<csm_physics::extrapolation::Estimate>, String> {
+        let Some(bs) = pick(base) else {
+            return Ok(None);
+        };
         let mut ser = Vec::new();
         for &i in &series {
             let s = pick(&levels[i]).ok_or_else(|| format!("level {i} has no {name}"))?;
             ser.push((levels[i].order as usize, stats(s)));
         }
-        extrapolate_in_order(&stats(bs), &ser).map(Some).ok_or_else(|| format!("too few configurations to estimate {name} (two per level needed)"))
+        extrapolate_in_order(&stats(bs), &ser)
+            .map(Some)
+            .ok_or_else(|| {
+                format!("too few configurations to estimate {name} (two per level needed)")
+            })
     };
-    let (Some(dt), Some(dr), Some(k)) = (one(|l| l.dt.as_ref(), "Dt")?, one(|l| l.dr.as_ref(), "Dr")?, one(|l| l.k.as_ref(), "K")?) else {
+    let (Some(dt), Some(dr), Some(k)) = (
+        one(|l| l.dt.as_ref(), "Dt")?,
+        one(|l| l.dr.as_ref(), "Dr")?,
+        one(|l| l.k.as_ref(), "K")?,
+    ) else {
         return Err("the base level has no averages".to_string());
     };
     let eta = one(|l| l.eta.as_ref(), "eta")?;
-    let coefficients = csm_physics::CoreShell::new(spec.gamma, spec.y).and_then(|p| p.coefficients(2)).map_err(|e| e.to_string())?;
+    let coefficients = csm_physics::CoreShell::new(spec.gamma, spec.y)
+        .and_then(|p| p.coefficients(2))
+        .map_err(|e| e.to_string())?;
     let a10 = coefficients.orders[0].normalized().a_l0;
     let dilute_eta = 1.0 + spec.phi * coefficients.intrinsic_viscosity();
     let e = with_finite_size(dt, dr, k, eta, spec.phi, base.n as usize, a10, dilute_eta);
-    let orders: Vec<String> = series.iter().map(|&i| levels[i].order.to_string()).collect();
+    let orders: Vec<String> = series
+        .iter()
+        .map(|&i| levels[i].order.to_string())
+        .collect();
     let note = if series.is_empty() {
         format!(
             "base level {b} (N = {}, L = {}, two-body {}) with the finite-size term for Dt and K; no order-difference levels, so no extrapolation in L (systematic error unknown)",
@@ -77,10 +123,23 @@ fn extrapolate(spec: &JobSpec, levels: &[LevelResult], b: usize) -> Result<(Coef
             e.k_finite_size
         )
     };
-    Ok((Coefficients { dt: wire(e.dt), dr: wire(e.dr), k: wire(e.k), eta: e.eta.map(wire) }, note))
+    Ok((
+        Coefficients {
+            dt: wire(e.dt),
+            dr: wire(e.dr),
+            k: wire(e.k),
+            eta: e.eta.map(wire),
+        },
+        note,
+    ))
 }
 
-pub fn build_result(spec: &JobSpec, complete: bool, levels: Vec<LevelResult>, worker_hosts: Vec<String>) -> JobResult {
+pub fn build_result(
+    spec: &JobSpec,
+    complete: bool,
+    levels: Vec<LevelResult>,
+    worker_hosts: Vec<String>,
+) -> JobResult {
     let provenance = Provenance {
         code_version: csm_shared::CODE_VERSION.to_string(),
         seed: spec.seed,
@@ -91,12 +150,34 @@ pub fn build_result(spec: &JobSpec, complete: bool, levels: Vec<LevelResult>, wo
     };
     let (coefficients, extrapolation) = match (complete, base_level(&levels)) {
         (true, Some(b)) => match extrapolate(spec, &levels, b) {
-            Ok((c, note)) => (Some(c), Some(Extrapolation { extrapolated: true, method: METHOD.to_string(), from_level: b, note })),
-            Err(why) => (None, Some(Extrapolation { extrapolated: false, method: "none".to_string(), from_level: b, note: why })),
+            Ok((c, note)) => (
+                Some(c),
+                Some(Extrapolation {
+                    extrapolated: true,
+                    method: METHOD.to_string(),
+                    from_level: b,
+                    note,
+                }),
+            ),
+            Err(why) => (
+                None,
+                Some(Extrapolation {
+                    extrapolated: false,
+                    method: "none".to_string(),
+                    from_level: b,
+                    note: why,
+                }),
+            ),
         },
         _ => (None, None),
     };
-    JobResult { complete, coefficients, extrapolation, levels, provenance }
+    JobResult {
+        complete,
+        coefficients,
+        extrapolation,
+        levels,
+        provenance,
+    }
 }
 
 #[cfg(test)]
@@ -106,23 +187,53 @@ mod tests {
 
     fn summary(values: &[f64]) -> Summary {
         let s = Stats::from_values(values);
-        Summary { count: s.count, mean: s.mean, std_dev: s.variance().map(f64::sqrt), stderr: s.standard_error() }
+        Summary {
+            count: s.count,
+            mean: s.mean,
+            std_dev: s.variance().map(f64::sqrt),
+            stderr: s.standard_error(),
+        }
     }
 
     fn level(n: u32, order: u32, reference_order: Option<u32>, v: &[f64]) -> LevelResult {
         let s = Some(summary(v));
-        LevelResult { n, order, two_body: true, reference_order, configs: v.len() as u64, dt: s, dr: s, k: s, eta: s, residual_max: None, solve_seconds: 0.0 }
+        LevelResult {
+            n,
+            order,
+            two_body: true,
+            reference_order,
+            configs: v.len() as u64,
+            dt: s,
+            dr: s,
+            k: s,
+            eta: s,
+            residual_max: None,
+            solve_seconds: 0.0,
+        }
     }
 
     fn spec(plan: Vec<LevelSpec>) -> JobSpec {
-        JobSpec { gamma: 1.0, y: f64::INFINITY, phi: 0.25, seed: 1, target: None, plan, batch_size: 4, ewald_tolerance: 1e-10 }
+        JobSpec {
+            gamma: 1.0,
+            y: f64::INFINITY,
+            phi: 0.25,
+            seed: 1,
+            target: None,
+            plan,
+            batch_size: 4,
+            ewald_tolerance: 1e-10,
+        }
     }
 
     /// The base level plus its order differences plus the geometric tail plus Ladd's term,
     /// computed independently here from the same numbers.
     #[test]
     fn levels_are_combined_by_the_precision_scheme() {
-        let levels = vec![level(64, 3, None, &[0.40, 0.42, 0.44, 0.42]), level(64, 4, Some(3), &[-0.010, -0.012]), level(64, 5, Some(3), &[-0.015, -0.017])];
+        let levels = vec![
+            level(64, 3, None, &[0.40, 0.42, 0.44, 0.42]),
+            level(64, 4, Some(3), &[-0.010, -0.012]),
+            level(64, 5, Some(3), &[-0.015, -0.017]),
+        ];
         let r = build_result(&spec(vec![]), true, levels, vec![]);
         let c = r.coefficients.unwrap();
         let x = r.extrapolation.unwrap();
@@ -131,19 +242,33 @@ mod tests {
         let tail = -0.005 * (0.005 / 0.011) / (1.0 - 0.005 / 0.011);
         let ladd = 1.7601 * (0.25f64 / 64.0).cbrt() / c.eta.unwrap().value;
         assert!((c.dr.value - (0.42 - 0.016 + tail)).abs() < 1e-12, "{c:?}");
-        assert!((c.dt.value - (0.42 - 0.016 + tail + ladd)).abs() < 1e-12, "{c:?}");
-        assert!((c.dr.systematic.unwrap() - tail.abs()).abs() < 1e-12 && c.dt.systematic.unwrap() > tail.abs(), "{c:?}");
+        assert!(
+            (c.dt.value - (0.42 - 0.016 + tail + ladd)).abs() < 1e-12,
+            "{c:?}"
+        );
+        assert!(
+            (c.dr.systematic.unwrap() - tail.abs()).abs() < 1e-12
+                && c.dt.systematic.unwrap() > tail.abs(),
+            "{c:?}"
+        );
     }
 
     /// Without order-difference levels the base level is reported with an infinite (null)
     /// systematic error; an incomplete job has no coefficients.
     #[test]
     fn plain_levels_and_incomplete_jobs() {
-        let levels = vec![level(64, 2, None, &[0.5, 0.52]), level(64, 3, None, &[0.45, 0.47])];
+        let levels = vec![
+            level(64, 2, None, &[0.5, 0.52]),
+            level(64, 3, None, &[0.45, 0.47]),
+        ];
         let r = build_result(&spec(vec![]), true, levels.clone(), vec![]);
         assert_eq!(r.extrapolation.as_ref().unwrap().from_level, 1);
         assert!(r.coefficients.unwrap().dr.systematic.is_none());
-        assert!(build_result(&spec(vec![]), false, levels, vec![]).coefficients.is_none());
+        assert!(
+            build_result(&spec(vec![]), false, levels, vec![])
+                .coefficients
+                .is_none()
+        );
         let lonely = vec![level(64, 3, None, &[0.45])];
         let r = build_result(&spec(vec![]), true, lonely, vec![]);
         assert!(r.coefficients.is_none() && !r.extrapolation.unwrap().extrapolated);

@@ -11,10 +11,12 @@ use std::path::Path;
 use std::time::Duration;
 
 use csm_shared::service::{
-    BatchView, ConfigObservables, JobList, JobResult, JobSpec, JobStatus, JobView, LevelProgress, LevelResult, Partial, Progress, ResultAck, ResultPost,
-    Summary,
+    BatchView, ConfigObservables, JobList, JobResult, JobSpec, JobStatus, JobView, LevelProgress,
+    LevelResult, Partial, Progress, ResultAck, ResultPost, Summary,
 };
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::sqlite::{
+    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
+};
 use subtle::ConstantTimeEq;
 
 use crate::error::ApiError;
@@ -65,7 +67,12 @@ fn status_of(s: &str) -> Result<JobStatus, ApiError> {
 /// Creates `path` empty with mode 0600 if it does not exist (an existing file is left as is).
 fn create_private(path: &Path) -> std::io::Result<()> {
     use std::os::unix::fs::OpenOptionsExt;
-    match std::fs::OpenOptions::new().write(true).create_new(true).mode(0o600).open(path) {
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(0o600)
+        .open(path)
+    {
         Ok(_) => Ok(()),
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(()),
         Err(e) => Err(e),
@@ -98,7 +105,10 @@ impl Store {
             .synchronous(SqliteSynchronous::Normal)
             .busy_timeout(Duration::from_secs(10))
             .foreign_keys(true);
-        let pool = SqlitePoolOptions::new().max_connections(4).connect_with(options).await?;
+        let pool = SqlitePoolOptions::new()
+            .max_connections(4)
+            .connect_with(options)
+            .await?;
         sqlx::migrate!("../migrations").run(&pool).await?;
         Ok(Store { pool })
     }
@@ -107,8 +117,12 @@ impl Store {
     /// synchronous)`, `("wal", 1)` (1 = NORMAL) by construction. For tests and diagnostics.
     pub async fn settings(&self) -> Result<(String, i64), ApiError> {
         let mut conn = self.pool.acquire().await?;
-        let (journal,): (String,) = sqlx::query_as("PRAGMA journal_mode").fetch_one(&mut *conn).await?;
-        let (synchronous,): (i64,) = sqlx::query_as("PRAGMA synchronous").fetch_one(&mut *conn).await?;
+        let (journal,): (String,) = sqlx::query_as("PRAGMA journal_mode")
+            .fetch_one(&mut *conn)
+            .await?;
+        let (synchronous,): (i64,) = sqlx::query_as("PRAGMA synchronous")
+            .fetch_one(&mut *conn)
+            .await?;
         Ok((journal, synchronous))
     }
 
@@ -117,18 +131,31 @@ impl Store {
     /// `csm serve --db DEST` starts from the copy.
     pub async fn backup(&self, dest: &Path) -> Result<(), crate::ServeError> {
         if dest.exists() {
-            return Err(crate::ServeError::Backup(format!("{} already exists; choose a new backup path", dest.display())));
+            return Err(crate::ServeError::Backup(format!(
+                "{} already exists; choose a new backup path",
+                dest.display()
+            )));
         }
-        let dest_str = dest.to_str().ok_or_else(|| crate::ServeError::Backup(format!("the path {} is not valid UTF-8", dest.display())))?;
-        sqlx::query("VACUUM INTO ?1").bind(dest_str).execute(&self.pool).await?;
+        let dest_str = dest.to_str().ok_or_else(|| {
+            crate::ServeError::Backup(format!("the path {} is not valid UTF-8", dest.display()))
+        })?;
+        sqlx::query("VACUUM INTO ?1")
+            .bind(dest_str)
+            .execute(&self.pool)
+            .await?;
         set_private(dest)?;
         Ok(())
     }
 
     /// Stores a new job, or returns the live (or succeeded) job with the same spec:
     /// `(id, status, created)`.
-    pub async fn submit(&self, spec: &JobSpec, now: i64) -> Result<(i64, JobStatus, bool), ApiError> {
-        let key = serde_json::to_string(spec).map_err(|e| ApiError::invalid("spec", e.to_string()))?;
+    pub async fn submit(
+        &self,
+        spec: &JobSpec,
+        now: i64,
+    ) -> Result<(i64, JobStatus, bool), ApiError> {
+        let key =
+            serde_json::to_string(spec).map_err(|e| ApiError::invalid("spec", e.to_string()))?;
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let existing: Option<(i64, String)> =
             sqlx::query_as("SELECT id, status FROM jobs WHERE dedup_key = ?1 AND status NOT IN ('failed', 'canceled')").bind(&key).fetch_optional(&mut *tx).await?;
@@ -170,7 +197,12 @@ impl Store {
     }
 
     /// Leases the oldest pending batch of a live job to `worker`, in one statement.
-    pub async fn lease(&self, worker: &str, now: i64, lease_ms: i64) -> Result<Option<Leased>, ApiError> {
+    pub async fn lease(
+        &self,
+        worker: &str,
+        now: i64,
+        lease_ms: i64,
+    ) -> Result<Option<Leased>, ApiError> {
         let token = new_token();
         let deadline = now + lease_ms;
         let row: Option<(i64, i64, i64, i64, i64, i64)> = sqlx::query_as(
@@ -186,13 +218,18 @@ impl Store {
         .bind(now)
         .fetch_optional(&self.pool)
         .await?;
-        let Some((batch_id, job_id, level, first_index, count, attempts)) = row else { return Ok(None) };
+        let Some((batch_id, job_id, level, first_index, count, attempts)) = row else {
+            return Ok(None);
+        };
         sqlx::query("UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, ?2) WHERE id = ?1 AND status = 'queued'")
             .bind(job_id)
             .bind(now)
             .execute(&self.pool)
             .await?;
-        let (spec,): (String,) = sqlx::query_as("SELECT spec FROM jobs WHERE id = ?1").bind(job_id).fetch_one(&self.pool).await?;
+        let (spec,): (String,) = sqlx::query_as("SELECT spec FROM jobs WHERE id = ?1")
+            .bind(job_id)
+            .fetch_one(&self.pool)
+            .await?;
         Ok(Some(Leased {
             batch_id,
             job_id,
@@ -208,21 +245,46 @@ impl Store {
 
     /// Why a token is not current for `batch_id`: 404 for an unknown batch, else 409.
     async fn not_current(&self, batch_id: i64) -> ApiError {
-        let row: Result<Option<(String,)>, _> = sqlx::query_as("SELECT status FROM batches WHERE id = ?1").bind(batch_id).fetch_optional(&self.pool).await;
+        let row: Result<Option<(String,)>, _> =
+            sqlx::query_as("SELECT status FROM batches WHERE id = ?1")
+                .bind(batch_id)
+                .fetch_optional(&self.pool)
+                .await;
         match row {
             Err(e) => e.into(),
             Ok(None) => ApiError::NotFound(format!("no batch {batch_id}")),
             Ok(Some((status,))) => match status.as_str() {
-                "canceled" => ApiError::conflict("job_canceled", format!("batch {batch_id} belongs to a canceled job")),
-                "failed" => ApiError::conflict("batch_failed", format!("batch {batch_id} has failed {MAX_FAILURES} times and is closed")),
-                "done" => ApiError::conflict("stale_lease", format!("batch {batch_id} is already done under another lease")),
-                _ => ApiError::conflict("stale_lease", format!("this lease of batch {batch_id} is no longer current (expired and re-queued, or released)")),
+                "canceled" => ApiError::conflict(
+                    "job_canceled",
+                    format!("batch {batch_id} belongs to a canceled job"),
+                ),
+                "failed" => ApiError::conflict(
+                    "batch_failed",
+                    format!("batch {batch_id} has failed {MAX_FAILURES} times and is closed"),
+                ),
+                "done" => ApiError::conflict(
+                    "stale_lease",
+                    format!("batch {batch_id} is already done under another lease"),
+                ),
+                _ => ApiError::conflict(
+                    "stale_lease",
+                    format!(
+                        "this lease of batch {batch_id} is no longer current (expired and re-queued, or released)"
+                    ),
+                ),
             },
         }
     }
 
     /// Extends a current lease to `now + lease_ms`, recording the worker's phase if it names one.
-    pub async fn heartbeat(&self, batch_id: i64, token: &str, now: i64, lease_ms: i64, phase: Option<&str>) -> Result<i64, ApiError> {
+    pub async fn heartbeat(
+        &self,
+        batch_id: i64,
+        token: &str,
+        now: i64,
+        lease_ms: i64,
+        phase: Option<&str>,
+    ) -> Result<i64, ApiError> {
         let row: Option<(i64,)> =
             sqlx::query_as("UPDATE batches SET deadline = ?3, phase = COALESCE(?4, phase) WHERE id = ?1 AND token = ?2 AND status = 'leased' RETURNING deadline")
                 .bind(batch_id)
@@ -252,7 +314,13 @@ impl Store {
     }
 
     /// Records a failure of a leased batch: re-queued, or failed with its job at the third.
-    pub async fn fail(&self, batch_id: i64, token: &str, error: &str, now: i64) -> Result<(), ApiError> {
+    pub async fn fail(
+        &self,
+        batch_id: i64,
+        token: &str,
+        error: &str,
+        now: i64,
+    ) -> Result<(), ApiError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let row: Option<(i64, String)> = sqlx::query_as(
             "UPDATE batches SET failures = failures + 1, last_error = ?3, token = NULL, deadline = NULL,
@@ -270,7 +338,13 @@ impl Store {
             return Err(self.not_current(batch_id).await);
         };
         if status == "failed" {
-            fail_job(&mut tx, job_id, &format!("batch {batch_id} failed {MAX_FAILURES} times; last error: {error}"), now).await?;
+            fail_job(
+                &mut tx,
+                job_id,
+                &format!("batch {batch_id} failed {MAX_FAILURES} times; last error: {error}"),
+                now,
+            )
+            .await?;
         }
         tx.commit().await?;
         Ok(())
@@ -310,17 +384,35 @@ impl Store {
 
     /// Accepts the result of a batch once, under its current token; a repeat of the accepted
     /// post is acknowledged as a duplicate and merged no second time.
-    pub async fn post_result(&self, batch_id: i64, post: &ResultPost, now: i64) -> Result<ResultAck, ApiError> {
+    pub async fn post_result(
+        &self,
+        batch_id: i64,
+        post: &ResultPost,
+        now: i64,
+    ) -> Result<ResultAck, ApiError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let row: Option<(String, Option<String>, i64, i64, i64, i64)> =
-            sqlx::query_as("SELECT status, token, job_id, level, first_index, count FROM batches WHERE id = ?1").bind(batch_id).fetch_optional(&mut *tx).await?;
+        let row: Option<(String, Option<String>, i64, i64, i64, i64)> = sqlx::query_as(
+            "SELECT status, token, job_id, level, first_index, count FROM batches WHERE id = ?1",
+        )
+        .bind(batch_id)
+        .fetch_optional(&mut *tx)
+        .await?;
         let Some((status, token, job_id, level, first_index, count)) = row else {
             return Err(ApiError::NotFound(format!("no batch {batch_id}")));
         };
-        let current = token.as_deref().is_some_and(|t| tokens_equal(t, &post.token));
+        let current = token
+            .as_deref()
+            .is_some_and(|t| tokens_equal(t, &post.token));
         if status == "done" && current {
-            let (js,): (String,) = sqlx::query_as("SELECT status FROM jobs WHERE id = ?1").bind(job_id).fetch_one(&mut *tx).await?;
-            return Ok(ResultAck { accepted: false, duplicate: true, job_status: status_of(&js)? });
+            let (js,): (String,) = sqlx::query_as("SELECT status FROM jobs WHERE id = ?1")
+                .bind(job_id)
+                .fetch_one(&mut *tx)
+                .await?;
+            return Ok(ResultAck {
+                accepted: false,
+                duplicate: true,
+                job_status: status_of(&js)?,
+            });
         }
         if status != "leased" || !current {
             drop(tx);
@@ -329,8 +421,14 @@ impl Store {
         let (order, stats, residual_max, solve_seconds): (i64, String, Option<f64>, f64) =
             sqlx::query_as("SELECT ord, stats, residual_max, solve_seconds FROM levels WHERE job_id = ?1 AND level = ?2").bind(job_id).bind(level).fetch_one(&mut *tx).await?;
         // An order-difference level has stresslets only if its reference order has them too.
-        let (spec,): (String,) = sqlx::query_as("SELECT spec FROM jobs WHERE id = ?1").bind(job_id).fetch_one(&mut *tx).await?;
-        let reference = parse_spec(&spec)?.plan.get(level as usize).and_then(|l| l.reference_order);
+        let (spec,): (String,) = sqlx::query_as("SELECT spec FROM jobs WHERE id = ?1")
+            .bind(job_id)
+            .fetch_one(&mut *tx)
+            .await?;
+        let reference = parse_spec(&spec)?
+            .plan
+            .get(level as usize)
+            .and_then(|l| l.reference_order);
         let stresslet_order = reference.map_or(order as u32, |r| r.min(order as u32));
         let partial = check_post(post, first_index as u64, count as usize, stresslet_order)?;
         for c in &post.configs {
@@ -372,7 +470,11 @@ impl Store {
             .bind(now)
             .execute(&mut *tx)
             .await?;
-        let (left,): (i64,) = sqlx::query_as("SELECT COUNT(*) FROM batches WHERE job_id = ?1 AND status != 'done'").bind(job_id).fetch_one(&mut *tx).await?;
+        let (left,): (i64,) =
+            sqlx::query_as("SELECT COUNT(*) FROM batches WHERE job_id = ?1 AND status != 'done'")
+                .bind(job_id)
+                .fetch_one(&mut *tx)
+                .await?;
         let job_status = if left == 0 {
             sqlx::query("UPDATE jobs SET status = 'succeeded', finished_at = ?2 WHERE id = ?1 AND status IN ('queued', 'running')")
                 .bind(job_id)
@@ -384,7 +486,11 @@ impl Store {
             JobStatus::Running
         };
         tx.commit().await?;
-        Ok(ResultAck { accepted: true, duplicate: false, job_status })
+        Ok(ResultAck {
+            accepted: true,
+            duplicate: false,
+            job_status,
+        })
     }
 
     /// Cancels a queued or running job and its open batches.
@@ -396,10 +502,15 @@ impl Store {
             .fetch_optional(&mut *tx)
             .await?;
         if row.is_none() {
-            let st: Option<(String,)> = sqlx::query_as("SELECT status FROM jobs WHERE id = ?1").bind(job_id).fetch_optional(&mut *tx).await?;
+            let st: Option<(String,)> = sqlx::query_as("SELECT status FROM jobs WHERE id = ?1")
+                .bind(job_id)
+                .fetch_optional(&mut *tx)
+                .await?;
             return Err(match st {
                 None => ApiError::NotFound(format!("no job {job_id}")),
-                Some((s,)) => ApiError::conflict("job_finished", format!("job {job_id} is already {s}")),
+                Some((s,)) => {
+                    ApiError::conflict("job_finished", format!("job {job_id} is already {s}"))
+                }
             });
         }
         sqlx::query("UPDATE batches SET status = 'canceled', token = NULL WHERE job_id = ?1 AND status IN ('pending', 'leased')").bind(job_id).execute(&mut *tx).await?;
@@ -412,7 +523,9 @@ impl Store {
         let mut tx = self.pool.begin().await?;
         let row: Option<(String, String, Option<String>, i64, Option<i64>, Option<i64>)> =
             sqlx::query_as("SELECT spec, status, error, created_at, started_at, finished_at FROM jobs WHERE id = ?1").bind(job_id).fetch_optional(&mut *tx).await?;
-        let Some((spec, status, error, created, started, finished)) = row else { return Ok(None) };
+        let Some((spec, status, error, created, started, finished)) = row else {
+            return Ok(None);
+        };
         let spec = parse_spec(&spec)?;
         let status = status_of(&status)?;
         let levels: Vec<(i64, i64, bool, i64, i64, String, Option<f64>, f64)> =
@@ -427,13 +540,25 @@ impl Store {
             .fetch_one(&mut *tx)
             .await?;
         tx.commit().await?;
-        let mut progress = Progress { done: 0, total: 0, levels: Vec::new(), preparing: preparing as u64 };
+        let mut progress = Progress {
+            done: 0,
+            total: 0,
+            levels: Vec::new(),
+            preparing: preparing as u64,
+        };
         let mut results = Vec::new();
-        for (index, (n, order, two_body, configs, done, stats, residual_max, solve_seconds)) in levels.into_iter().enumerate() {
+        for (index, (n, order, two_body, configs, done, stats, residual_max, solve_seconds)) in
+            levels.into_iter().enumerate()
+        {
             let stats = parse_stats(&stats)?;
             progress.done += done as u64;
             progress.total += configs as u64;
-            progress.levels.push(LevelProgress { n: n as u32, order: order as u32, done: done as u64, total: configs as u64 });
+            progress.levels.push(LevelProgress {
+                n: n as u32,
+                order: order as u32,
+                done: done as u64,
+                total: configs as u64,
+            });
             let some = |w: &csm_shared::service::Welford| (w.count > 0).then(|| Summary::of(w));
             results.push(LevelResult {
                 n: n as u32,
@@ -449,7 +574,12 @@ impl Store {
                 solve_seconds,
             });
         }
-        let result: JobResult = build_result(&spec, status == JobStatus::Succeeded, results, hosts.into_iter().map(|h| h.0).collect());
+        let result: JobResult = build_result(
+            &spec,
+            status == JobStatus::Succeeded,
+            results,
+            hosts.into_iter().map(|h| h.0).collect(),
+        );
         Ok(Some(JobView {
             id: job_id,
             status,
@@ -464,8 +594,17 @@ impl Store {
     }
 
     /// One page of jobs, newest first, optionally only those in `statuses`.
-    pub async fn jobs(&self, statuses: &[JobStatus], limit: u32, from: Option<i64>) -> Result<JobList, ApiError> {
-        let wanted: Vec<&str> = if statuses.is_empty() { JobStatus::ALL.iter().map(|s| s.as_str()).collect() } else { statuses.iter().map(|s| s.as_str()).collect() };
+    pub async fn jobs(
+        &self,
+        statuses: &[JobStatus],
+        limit: u32,
+        from: Option<i64>,
+    ) -> Result<JobList, ApiError> {
+        let wanted: Vec<&str> = if statuses.is_empty() {
+            JobStatus::ALL.iter().map(|s| s.as_str()).collect()
+        } else {
+            statuses.iter().map(|s| s.as_str()).collect()
+        };
         let wanted = serde_json::to_string(&wanted).expect("strings serialize");
         let ids: Vec<(i64,)> = sqlx::query_as("SELECT id FROM jobs WHERE status IN (SELECT value FROM json_each(?1)) AND id <= ?2 ORDER BY id DESC LIMIT ?3")
             .bind(&wanted)
@@ -473,7 +612,12 @@ impl Store {
             .bind(limit as i64 + 1)
             .fetch_all(&self.pool)
             .await?;
-        let (total,): (i64,) = sqlx::query_as("SELECT COUNT(*) FROM jobs WHERE status IN (SELECT value FROM json_each(?1))").bind(&wanted).fetch_one(&self.pool).await?;
+        let (total,): (i64,) = sqlx::query_as(
+            "SELECT COUNT(*) FROM jobs WHERE status IN (SELECT value FROM json_each(?1))",
+        )
+        .bind(&wanted)
+        .fetch_one(&self.pool)
+        .await?;
         let next = (ids.len() > limit as usize).then(|| ids[limit as usize].0);
         let mut results = Vec::new();
         for (id,) in ids.into_iter().take(limit as usize) {
@@ -481,12 +625,21 @@ impl Store {
                 results.push(j);
             }
         }
-        Ok(JobList { results, limit, from, next, total: total as u64 })
+        Ok(JobList {
+            results,
+            limit,
+            from,
+            next,
+            total: total as u64,
+        })
     }
 
     /// The batches of a job, in order.
     pub async fn batches(&self, job_id: i64) -> Result<Option<Vec<BatchView>>, ApiError> {
-        let exists: Option<(i64,)> = sqlx::query_as("SELECT id FROM jobs WHERE id = ?1").bind(job_id).fetch_optional(&self.pool).await?;
+        let exists: Option<(i64,)> = sqlx::query_as("SELECT id FROM jobs WHERE id = ?1")
+            .bind(job_id)
+            .fetch_optional(&self.pool)
+            .await?;
         if exists.is_none() {
             return Ok(None);
         }
@@ -498,23 +651,31 @@ impl Store {
         .await?;
         Ok(Some(
             rows.into_iter()
-                .map(|(id, level, first, count, status, attempts, failures, worker, last_error)| BatchView {
-                    id,
-                    level: level as u32,
-                    first_index: first as u64,
-                    count: count as u32,
-                    status,
-                    attempts: attempts as u32,
-                    failures: failures as u32,
-                    worker,
-                    last_error,
-                })
+                .map(
+                    |(id, level, first, count, status, attempts, failures, worker, last_error)| {
+                        BatchView {
+                            id,
+                            level: level as u32,
+                            first_index: first as u64,
+                            count: count as u32,
+                            status,
+                            attempts: attempts as u32,
+                            failures: failures as u32,
+                            worker,
+                            last_error,
+                        }
+                    },
+                )
                 .collect(),
         ))
     }
 
     /// The per-configuration observables of a level, by index (for checks and exports).
-    pub async fn config_results(&self, job_id: i64, level: usize) -> Result<Vec<ConfigObservables>, ApiError> {
+    pub async fn config_results(
+        &self,
+        job_id: i64,
+        level: usize,
+    ) -> Result<Vec<ConfigObservables>, ApiError> {
         let rows: Vec<(i64, f64, f64, f64, Option<f64>, Option<f64>, f64, f64, f64)> = sqlx::query_as(
             "SELECT idx, dt, dr, k, eta, nu, residual, condition_estimate, seconds FROM config_results WHERE job_id = ?1 AND level = ?2 ORDER BY idx",
         )
@@ -524,15 +685,38 @@ impl Store {
         .await?;
         Ok(rows
             .into_iter()
-            .map(|(i, dt, dr, k, eta, nu, residual, condition_estimate, seconds)| ConfigObservables { index: i as u64, dt, dr, k, eta, nu, residual, condition_estimate, seconds })
+            .map(
+                |(i, dt, dr, k, eta, nu, residual, condition_estimate, seconds)| {
+                    ConfigObservables {
+                        index: i as u64,
+                        dt,
+                        dr,
+                        k,
+                        eta,
+                        nu,
+                        residual,
+                        condition_estimate,
+                        seconds,
+                    }
+                },
+            )
             .collect())
     }
 
     /// Counts for `/metrics`: jobs by status, batches by status, configurations finished since
     /// `since` (ms).
-    pub async fn counts(&self, since: i64) -> Result<(Vec<(String, i64)>, Vec<(String, i64)>, i64), ApiError> {
-        let jobs: Vec<(String, i64)> = sqlx::query_as("SELECT status, COUNT(*) FROM jobs GROUP BY status").fetch_all(&self.pool).await?;
-        let batches: Vec<(String, i64)> = sqlx::query_as("SELECT status, COUNT(*) FROM batches GROUP BY status").fetch_all(&self.pool).await?;
+    pub async fn counts(
+        &self,
+        since: i64,
+    ) -> Result<(Vec<(String, i64)>, Vec<(String, i64)>, i64), ApiError> {
+        let jobs: Vec<(String, i64)> =
+            sqlx::query_as("SELECT status, COUNT(*) FROM jobs GROUP BY status")
+                .fetch_all(&self.pool)
+                .await?;
+        let batches: Vec<(String, i64)> =
+            sqlx::query_as("SELECT status, COUNT(*) FROM batches GROUP BY status")
+                .fetch_all(&self.pool)
+                .await?;
         let (recent,): (i64,) =
             sqlx::query_as("SELECT COALESCE(SUM(count), 0) FROM batches WHERE status = 'done' AND finished_at >= ?1").bind(since).fetch_one(&self.pool).await?;
         Ok((jobs, batches, recent))
@@ -543,7 +727,12 @@ impl Store {
     }
 }
 
-async fn fail_job(tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>, job_id: i64, error: &str, now: i64) -> Result<(), ApiError> {
+async fn fail_job(
+    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    job_id: i64,
+    error: &str,
+    now: i64,
+) -> Result<(), ApiError> {
     sqlx::query("UPDATE jobs SET status = 'failed', error = ?2, finished_at = ?3 WHERE id = ?1 AND status IN ('queued', 'running')")
         .bind(job_id)
         .bind(error)
@@ -562,29 +751,69 @@ fn close(a: f64, b: f64, rel: f64) -> bool {
 /// values, `eta` present exactly when the order has stresslets, and partial sums that match
 /// the values. Returns the partial sums recomputed here (the ones merged).
 /// `order` decides whether stresslets (eta, nu) must be there: from order 2 on.
-fn check_post(post: &ResultPost, first_index: u64, count: usize, order: u32) -> Result<Partial, ApiError> {
+fn check_post(
+    post: &ResultPost,
+    first_index: u64,
+    count: usize,
+    order: u32,
+) -> Result<Partial, ApiError> {
     if post.configs.len() != count {
-        return Err(ApiError::invalid("configs", format!("the batch has {count} configurations, the post {}", post.configs.len())));
+        return Err(ApiError::invalid(
+            "configs",
+            format!(
+                "the batch has {count} configurations, the post {}",
+                post.configs.len()
+            ),
+        ));
     }
     if post.host.is_empty() || post.host.len() > 256 {
-        return Err(ApiError::invalid("host", "host must be 1 to 256 characters"));
+        return Err(ApiError::invalid(
+            "host",
+            "host must be 1 to 256 characters",
+        ));
     }
     for (i, c) in post.configs.iter().enumerate() {
         let field = |name: &str| format!("configs[{i}].{name}");
         if c.index != first_index + i as u64 {
-            return Err(ApiError::invalid(field("index"), format!("expected configuration {}, got {}", first_index + i as u64, c.index)));
+            return Err(ApiError::invalid(
+                field("index"),
+                format!(
+                    "expected configuration {}, got {}",
+                    first_index + i as u64,
+                    c.index
+                ),
+            ));
         }
-        for (name, v) in [("dt", c.dt), ("dr", c.dr), ("k", c.k), ("residual", c.residual), ("condition_estimate", c.condition_estimate), ("seconds", c.seconds)] {
+        for (name, v) in [
+            ("dt", c.dt),
+            ("dr", c.dr),
+            ("k", c.k),
+            ("residual", c.residual),
+            ("condition_estimate", c.condition_estimate),
+            ("seconds", c.seconds),
+        ] {
             if !v.is_finite() {
-                return Err(ApiError::invalid(field(name), format!("{name} must be finite")));
+                return Err(ApiError::invalid(
+                    field(name),
+                    format!("{name} must be finite"),
+                ));
             }
         }
         if c.seconds < 0.0 || c.residual < 0.0 {
-            return Err(ApiError::invalid(field("seconds"), "seconds and residual must be non-negative"));
+            return Err(ApiError::invalid(
+                field("seconds"),
+                "seconds and residual must be non-negative",
+            ));
         }
         let want_eta = order >= 2;
         if c.eta.is_some() != want_eta || c.nu.is_some() != want_eta {
-            return Err(ApiError::invalid(field("eta"), format!("eta and nu are {} at order {order}", if want_eta { "required" } else { "absent" })));
+            return Err(ApiError::invalid(
+                field("eta"),
+                format!(
+                    "eta and nu are {} at order {order}",
+                    if want_eta { "required" } else { "absent" }
+                ),
+            ));
         }
         if c.eta.is_some_and(|v| !v.is_finite()) || c.nu.is_some_and(|v| !v.is_finite()) {
             return Err(ApiError::invalid(field("eta"), "eta and nu must be finite"));
@@ -592,15 +821,27 @@ fn check_post(post: &ResultPost, first_index: u64, count: usize, order: u32) -> 
     }
     let mine = Partial::of(&post.configs);
     let theirs = &post.partial;
-    let pairs = [("dt", Some(mine.dt), Some(theirs.dt)), ("dr", Some(mine.dr), Some(theirs.dr)), ("k", Some(mine.k), Some(theirs.k)), ("eta", mine.eta, theirs.eta)];
+    let pairs = [
+        ("dt", Some(mine.dt), Some(theirs.dt)),
+        ("dr", Some(mine.dr), Some(theirs.dr)),
+        ("k", Some(mine.k), Some(theirs.k)),
+        ("eta", mine.eta, theirs.eta),
+    ];
     for (name, a, b) in pairs {
         let ok = match (a, b) {
             (None, None) => true,
-            (Some(a), Some(b)) => a.count == b.count && close(a.mean, b.mean, 1e-12) && (close(a.m2, b.m2, 1e-6) || (a.m2 - b.m2).abs() <= 1e-12 * a.mean * a.mean),
+            (Some(a), Some(b)) => {
+                a.count == b.count
+                    && close(a.mean, b.mean, 1e-12)
+                    && (close(a.m2, b.m2, 1e-6) || (a.m2 - b.m2).abs() <= 1e-12 * a.mean * a.mean)
+            }
             _ => false,
         };
         if !ok {
-            return Err(ApiError::invalid(format!("partial.{name}"), format!("the partial sums of {name} do not match the configurations posted")));
+            return Err(ApiError::invalid(
+                format!("partial.{name}"),
+                format!("the partial sums of {name} do not match the configurations posted"),
+            ));
         }
     }
     Ok(mine)

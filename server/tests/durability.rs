@@ -12,7 +12,13 @@ fn spec(seed: u64) -> JobSpec {
         phi: 0.2,
         seed,
         target: None,
-        plan: vec![LevelSpec { n: 8, order: 2, configs: 4, two_body: false, reference_order: None }],
+        plan: vec![LevelSpec {
+            n: 8,
+            order: 2,
+            configs: 4,
+            two_body: false,
+            reference_order: None,
+        }],
         batch_size: 2,
         ewald_tolerance: 1e-10,
     }
@@ -23,7 +29,10 @@ async fn store_is_owner_only_and_backup_is_a_consistent_copy() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("jobs.sqlite");
     let store = Store::open(&db).await.unwrap();
-    assert_eq!(std::fs::metadata(&db).unwrap().permissions().mode() & 0o777, 0o600);
+    assert_eq!(
+        std::fs::metadata(&db).unwrap().permissions().mode() & 0o777,
+        0o600
+    );
     let (a, _, created_a) = store.submit(&spec(1), 1_000).await.unwrap();
     let (b, _, created_b) = store.submit(&spec(2), 2_000).await.unwrap();
     assert!(created_a && created_b && a != b);
@@ -31,8 +40,14 @@ async fn store_is_owner_only_and_backup_is_a_consistent_copy() {
     // Online: the source store stays open and usable while it is copied.
     let copy = dir.path().join("backup.sqlite");
     store.backup(&copy).await.unwrap();
-    assert_eq!(std::fs::metadata(&copy).unwrap().permissions().mode() & 0o777, 0o600);
-    assert!(store.backup(&copy).await.is_err(), "an existing destination must not be overwritten");
+    assert_eq!(
+        std::fs::metadata(&copy).unwrap().permissions().mode() & 0o777,
+        0o600
+    );
+    assert!(
+        store.backup(&copy).await.is_err(),
+        "an existing destination must not be overwritten"
+    );
     let (c, _, _) = store.submit(&spec(3), 3_000).await.unwrap();
 
     // The copy opens as a store and holds exactly the jobs that existed at backup time;

@@ -21,13 +21,20 @@ struct App {
 
 async fn app_with(client_token: Option<&str>, worker_token: Option<&str>) -> App {
     let dir = tempfile::tempdir().unwrap();
-    let mut config = ServerConfig::new("127.0.0.1:0".parse().unwrap(), dir.path().join("jobs.sqlite"));
+    let mut config = ServerConfig::new(
+        "127.0.0.1:0".parse().unwrap(),
+        dir.path().join("jobs.sqlite"),
+    );
     config.client_token = client_token.map(str::to_string);
     config.worker_token = worker_token.map(str::to_string);
     config.lease = Duration::from_secs(30);
     let store = Store::open(&config.db).await.unwrap();
     let router = router(AppState::new(store.clone(), Arc::new(config)));
-    App { router, store, _dir: dir }
+    App {
+        router,
+        store,
+        _dir: dir,
+    }
 }
 
 async fn app() -> App {
@@ -35,16 +42,28 @@ async fn app() -> App {
 }
 
 impl App {
-    async fn call(&self, method: &str, path: &str, body: Option<String>, token: Option<&str>) -> (StatusCode, Value) {
+    async fn call(
+        &self,
+        method: &str,
+        path: &str,
+        body: Option<String>,
+        token: Option<&str>,
+    ) -> (StatusCode, Value) {
         let mut req = Request::builder().method(method).uri(path);
         if let Some(t) = token {
             req = req.header("authorization", format!("Bearer {t}"));
         }
-        let req = req.header("content-type", "application/json").body(body.map(Body::from).unwrap_or_else(Body::empty)).unwrap();
+        let req = req
+            .header("content-type", "application/json")
+            .body(body.map(Body::from).unwrap_or_else(Body::empty))
+            .unwrap();
         let resp = self.router.clone().oneshot(req).await.unwrap();
         let status = resp.status();
-        let bytes = axum::body::to_bytes(resp.into_body(), 1 << 24).await.unwrap();
-        let value = serde_json::from_slice(&bytes).unwrap_or_else(|_| Value::String(String::from_utf8_lossy(&bytes).into_owned()));
+        let bytes = axum::body::to_bytes(resp.into_body(), 1 << 24)
+            .await
+            .unwrap();
+        let value = serde_json::from_slice(&bytes)
+            .unwrap_or_else(|_| Value::String(String::from_utf8_lossy(&bytes).into_owned()));
         (status, value)
     }
 
@@ -57,7 +76,9 @@ impl App {
     }
 
     async fn lease(&self) -> Option<Lease> {
-        let (s, v) = self.post("/v1/batches/lease", json!({ "worker": "test:1" })).await;
+        let (s, v) = self
+            .post("/v1/batches/lease", json!({ "worker": "test:1" }))
+            .await;
         match s {
             StatusCode::NO_CONTENT => None,
             StatusCode::OK => Some(serde_json::from_value(v).unwrap()),
@@ -75,14 +96,33 @@ fn fake_post(lease: &Lease, offset: f64) -> ResultPost {
     let configs: Vec<ConfigObservables> = (0..lease.count as u64)
         .map(|i| {
             let x = (lease.first_index + i) as f64;
-            ConfigObservables { index: lease.first_index + i, dt: 0.5 + 0.01 * x + offset, dr: 0.9 - 0.001 * x, k: 0.3 + 0.002 * x * x, eta: Some(1.4 + 0.01 * x), nu: Some(1.0), residual: 1e-14, condition_estimate: 10.0, seconds: 0.01 }
+            ConfigObservables {
+                index: lease.first_index + i,
+                dt: 0.5 + 0.01 * x + offset,
+                dr: 0.9 - 0.001 * x,
+                k: 0.3 + 0.002 * x * x,
+                eta: Some(1.4 + 0.01 * x),
+                nu: Some(1.0),
+                residual: 1e-14,
+                condition_estimate: 10.0,
+                seconds: 0.01,
+            }
         })
         .collect();
-    ResultPost { token: lease.token.clone(), host: "host-a".into(), partial: Partial::of(&configs), configs }
+    ResultPost {
+        token: lease.token.clone(),
+        host: "host-a".into(),
+        partial: Partial::of(&configs),
+        configs,
+    }
 }
 
 async fn post_result(app: &App, lease: &Lease, post: &ResultPost) -> (StatusCode, Value) {
-    app.post(&format!("/v1/batches/{}/result", lease.batch_id), serde_json::to_value(post).unwrap()).await
+    app.post(
+        &format!("/v1/batches/{}/result", lease.batch_id),
+        serde_json::to_value(post).unwrap(),
+    )
+    .await
 }
 
 #[tokio::test]
@@ -108,7 +148,10 @@ async fn bad_input_is_a_4xx_naming_the_field() {
     for (body, status, field) in cases {
         let (s, v) = app.call("POST", "/v1/jobs", Some(body.clone()), None).await;
         assert_eq!(s.as_u16(), status, "{body}: {v}");
-        assert!(v["code"].is_string() && v["message"].is_string(), "{body}: {v}");
+        assert!(
+            v["code"].is_string() && v["message"].is_string(),
+            "{body}: {v}"
+        );
         if let Some(f) = field {
             assert_eq!(v["field"], f, "{body}: {v}");
         }
@@ -117,13 +160,32 @@ async fn bad_input_is_a_4xx_naming_the_field() {
     let (_, list) = app.get("/v1/jobs").await;
     assert_eq!(list["total"], 0);
     // Too large a body, bad ids, bad queries, unknown routes.
-    let (s, _) = app.call("POST", "/v1/jobs", Some(format!("{{\"gamma\":\"{}\"}}", "x".repeat(2 << 20))), None).await;
+    let (s, _) = app
+        .call(
+            "POST",
+            "/v1/jobs",
+            Some(format!("{{\"gamma\":\"{}\"}}", "x".repeat(2 << 20))),
+            None,
+        )
+        .await;
     assert_eq!(s, StatusCode::PAYLOAD_TOO_LARGE);
-    for path in ["/v1/jobs/abc", "/v1/jobs/-1", "/v1/jobs/99999999999999999999", "/v1/jobs/5", "/nowhere"] {
+    for path in [
+        "/v1/jobs/abc",
+        "/v1/jobs/-1",
+        "/v1/jobs/99999999999999999999",
+        "/v1/jobs/5",
+        "/nowhere",
+    ] {
         let (s, v) = app.get(path).await;
         assert_eq!(s, StatusCode::NOT_FOUND, "{path}: {v}");
     }
-    for (path, field) in [("/v1/jobs?limit=0", "limit"), ("/v1/jobs?status=done", "status"), ("/v1/jobs?colour=1", "colour"), ("/v1/single-particle?gamma=2&y=1", "gamma"), ("/v1/single-particle?gamma=0.5", "y")] {
+    for (path, field) in [
+        ("/v1/jobs?limit=0", "limit"),
+        ("/v1/jobs?status=done", "status"),
+        ("/v1/jobs?colour=1", "colour"),
+        ("/v1/single-particle?gamma=2&y=1", "gamma"),
+        ("/v1/single-particle?gamma=0.5", "y"),
+    ] {
         let (s, v) = app.get(path).await;
         assert!(s.is_client_error(), "{path}: {s}");
         assert_eq!(v["field"], field, "{path}: {v}");
@@ -140,7 +202,10 @@ async fn submit_dedups_and_lists() {
     assert_eq!(a["deduplicated"], false);
     let (s, b) = app.post("/v1/jobs", job(4, 2)).await;
     assert_eq!(s, StatusCode::OK);
-    assert_eq!((b["id"].clone(), b["deduplicated"].clone()), (a["id"].clone(), json!(true)));
+    assert_eq!(
+        (b["id"].clone(), b["deduplicated"].clone()),
+        (a["id"].clone(), json!(true))
+    );
     let (s, c) = app.post("/v1/jobs", json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "plan": [{ "n": 8, "order": 2, "configs": 4 }], "batch_size": 2, "seed": 8 })).await;
     assert_eq!(s, StatusCode::CREATED);
     assert_ne!(c["id"], a["id"]);
@@ -148,7 +213,9 @@ async fn submit_dedups_and_lists() {
     assert_eq!(list["total"], 2);
     assert_eq!(list["results"][0]["id"], c["id"]);
     assert_eq!(list["next"], a["id"]);
-    let (_, page2) = app.get(&format!("/v1/jobs?limit=1&from={}", list["next"])).await;
+    let (_, page2) = app
+        .get(&format!("/v1/jobs?limit=1&from={}", list["next"]))
+        .await;
     assert_eq!(page2["results"][0]["id"], a["id"]);
     let (_, q) = app.get("/v1/jobs?status=queued,running").await;
     assert_eq!(q["total"], 2);
@@ -157,7 +224,12 @@ async fn submit_dedups_and_lists() {
     assert_eq!(view["status"], "queued");
     assert_eq!(view["progress"]["total"], 4);
     // A target job gets the documented plan.
-    let (_, t) = app.post("/v1/jobs", json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "target": 0.01 })).await;
+    let (_, t) = app
+        .post(
+            "/v1/jobs",
+            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "target": 0.01 }),
+        )
+        .await;
     let (_, tv) = app.get(&format!("/v1/jobs/{}", t["id"])).await;
     assert_eq!(
         tv["spec"]["plan"],
@@ -176,53 +248,132 @@ async fn results_are_merged_once_and_stale_posts_refused() {
     let id = a["id"].as_i64().unwrap();
     let mut posts = Vec::new();
     let first = app.lease().await.unwrap();
-    assert_eq!((first.first_index, first.count, first.n, first.order, first.seed, first.attempt), (0, 2, 8, 2, 7, 1));
+    assert_eq!(
+        (
+            first.first_index,
+            first.count,
+            first.n,
+            first.order,
+            first.seed,
+            first.attempt
+        ),
+        (0, 2, 8, 2, 7, 1)
+    );
     // Heartbeat with the right and a wrong token.
-    let (s, _) = app.post(&format!("/v1/batches/{}/heartbeat", first.batch_id), json!({ "token": first.token })).await;
+    let (s, _) = app
+        .post(
+            &format!("/v1/batches/{}/heartbeat", first.batch_id),
+            json!({ "token": first.token }),
+        )
+        .await;
     assert_eq!(s, StatusCode::OK);
-    let (s, v) = app.post(&format!("/v1/batches/{}/heartbeat", first.batch_id), json!({ "token": "nope" })).await;
-    assert_eq!((s, v["code"].clone()), (StatusCode::CONFLICT, json!("stale_lease")));
-    let (s, _) = app.post("/v1/batches/999/heartbeat", json!({ "token": "nope" })).await;
+    let (s, v) = app
+        .post(
+            &format!("/v1/batches/{}/heartbeat", first.batch_id),
+            json!({ "token": "nope" }),
+        )
+        .await;
+    assert_eq!(
+        (s, v["code"].clone()),
+        (StatusCode::CONFLICT, json!("stale_lease"))
+    );
+    let (s, _) = app
+        .post("/v1/batches/999/heartbeat", json!({ "token": "nope" }))
+        .await;
     assert_eq!(s, StatusCode::NOT_FOUND);
     // The worker's phase shows in the job's progress until it says it is solving; a phase
     // outside the two named is refused, naming the field.
     let hb = format!("/v1/batches/{}/heartbeat", first.batch_id);
-    assert_eq!(app.get(&format!("/v1/jobs/{id}")).await.1["progress"]["preparing"], json!(0));
-    assert_eq!(app.post(&hb, json!({ "token": first.token, "phase": "preparing" })).await.0, StatusCode::OK);
-    assert_eq!(app.post(&hb, json!({ "token": first.token })).await.0, StatusCode::OK);
-    assert_eq!(app.get(&format!("/v1/jobs/{id}")).await.1["progress"]["preparing"], json!(1), "a plain heartbeat keeps the phase");
-    assert_eq!(app.post(&hb, json!({ "token": first.token, "phase": "solving" })).await.0, StatusCode::OK);
-    assert_eq!(app.get(&format!("/v1/jobs/{id}")).await.1["progress"]["preparing"], json!(0));
-    let (s, v) = app.post(&hb, json!({ "token": first.token, "phase": "napping" })).await;
-    assert_eq!((s, v["field"].clone()), (StatusCode::BAD_REQUEST, json!("phase")), "{v}");
+    assert_eq!(
+        app.get(&format!("/v1/jobs/{id}")).await.1["progress"]["preparing"],
+        json!(0)
+    );
+    assert_eq!(
+        app.post(&hb, json!({ "token": first.token, "phase": "preparing" }))
+            .await
+            .0,
+        StatusCode::OK
+    );
+    assert_eq!(
+        app.post(&hb, json!({ "token": first.token })).await.0,
+        StatusCode::OK
+    );
+    assert_eq!(
+        app.get(&format!("/v1/jobs/{id}")).await.1["progress"]["preparing"],
+        json!(1),
+        "a plain heartbeat keeps the phase"
+    );
+    assert_eq!(
+        app.post(&hb, json!({ "token": first.token, "phase": "solving" }))
+            .await
+            .0,
+        StatusCode::OK
+    );
+    assert_eq!(
+        app.get(&format!("/v1/jobs/{id}")).await.1["progress"]["preparing"],
+        json!(0)
+    );
+    let (s, v) = app
+        .post(&hb, json!({ "token": first.token, "phase": "napping" }))
+        .await;
+    assert_eq!(
+        (s, v["field"].clone()),
+        (StatusCode::BAD_REQUEST, json!("phase")),
+        "{v}"
+    );
     // Inconsistent partial sums and wrong indices are refused (and merge nothing).
     let mut bad = fake_post(&first, 0.0);
     bad.partial.dt.mean += 1e-3;
     let (s, v) = post_result(&app, &first, &bad).await;
-    assert_eq!((s, v["field"].clone()), (StatusCode::UNPROCESSABLE_ENTITY, json!("partial.dt")));
+    assert_eq!(
+        (s, v["field"].clone()),
+        (StatusCode::UNPROCESSABLE_ENTITY, json!("partial.dt"))
+    );
     let mut bad = fake_post(&first, 0.0);
     bad.configs[1].index = 9;
     bad.partial = Partial::of(&bad.configs);
     let (s, v) = post_result(&app, &first, &bad).await;
-    assert_eq!((s, v["field"].clone()), (StatusCode::UNPROCESSABLE_ENTITY, json!("configs[1].index")));
+    assert_eq!(
+        (s, v["field"].clone()),
+        (StatusCode::UNPROCESSABLE_ENTITY, json!("configs[1].index"))
+    );
     // Accepted once; the repeat is harmless.
     let post = fake_post(&first, 0.0);
     let (s, v) = post_result(&app, &first, &post).await;
-    assert_eq!((s, v["accepted"].clone()), (StatusCode::OK, json!(true)), "{v}");
+    assert_eq!(
+        (s, v["accepted"].clone()),
+        (StatusCode::OK, json!(true)),
+        "{v}"
+    );
     let (s, v) = post_result(&app, &first, &post).await;
-    assert_eq!((s, v["accepted"].clone(), v["duplicate"].clone()), (StatusCode::OK, json!(false), json!(true)));
+    assert_eq!(
+        (s, v["accepted"].clone(), v["duplicate"].clone()),
+        (StatusCode::OK, json!(false), json!(true))
+    );
     posts.push(post);
     // A lease that expires is re-queued; the old token's post is then stale.
     let second = app.lease().await.unwrap();
-    let up = app.store.requeue_expired(csm_server::time::now_ms() + 3_600_000).await.unwrap();
+    let up = app
+        .store
+        .requeue_expired(csm_server::time::now_ms() + 3_600_000)
+        .await
+        .unwrap();
     assert_eq!(up.requeued, 1);
     let (s, v) = post_result(&app, &second, &fake_post(&second, 0.0)).await;
-    assert_eq!((s, v["code"].clone()), (StatusCode::CONFLICT, json!("stale_lease")));
+    assert_eq!(
+        (s, v["code"].clone()),
+        (StatusCode::CONFLICT, json!("stale_lease"))
+    );
     let again = app.lease().await.unwrap();
     assert_eq!((again.batch_id, again.attempt), (second.batch_id, 2));
     assert_ne!(again.token, second.token);
     // The rest of the batches, one of them released first.
-    let (s, _) = app.post(&format!("/v1/batches/{}/release", again.batch_id), json!({ "token": again.token })).await;
+    let (s, _) = app
+        .post(
+            &format!("/v1/batches/{}/release", again.batch_id),
+            json!({ "token": again.token }),
+        )
+        .await;
     assert_eq!(s, StatusCode::OK);
     while let Some(l) = app.lease().await {
         let p = fake_post(&l, 0.0);
@@ -242,15 +393,35 @@ async fn results_are_merged_once_and_stale_posts_refused() {
     let direct = Partial::of(&all);
     let rel = |a: f64, b: f64| (a - b).abs() / b.abs();
     assert!(rel(level["dt"]["mean"].as_f64().unwrap(), direct.dt.mean) < 1e-14);
-    assert!(rel(level["k"]["stderr"].as_f64().unwrap(), direct.k.stderr().unwrap()) < 1e-12);
+    assert!(
+        rel(
+            level["k"]["stderr"].as_f64().unwrap(),
+            direct.k.stderr().unwrap()
+        ) < 1e-12
+    );
     assert_eq!(level["configs"], 5);
     // One plain level: Dr as merged; Dt and K with the finite-size term; no L extrapolation,
     // so no systematic error is claimed.
     assert_eq!(view["result"]["extrapolation"]["extrapolated"], true);
-    assert_eq!(view["result"]["coefficients"]["dr"]["value"], level["dr"]["mean"]);
-    assert!(view["result"]["coefficients"]["dt"]["value"].as_f64().unwrap() > level["dt"]["mean"].as_f64().unwrap());
-    assert!(view["result"]["coefficients"]["dr"].get("systematic").is_none());
-    assert_eq!(view["result"]["provenance"]["worker_hosts"], json!(["host-a"]));
+    assert_eq!(
+        view["result"]["coefficients"]["dr"]["value"],
+        level["dr"]["mean"]
+    );
+    assert!(
+        view["result"]["coefficients"]["dt"]["value"]
+            .as_f64()
+            .unwrap()
+            > level["dt"]["mean"].as_f64().unwrap()
+    );
+    assert!(
+        view["result"]["coefficients"]["dr"]
+            .get("systematic")
+            .is_none()
+    );
+    assert_eq!(
+        view["result"]["provenance"]["worker_hosts"],
+        json!(["host-a"])
+    );
     assert_eq!(app.store.config_results(id, 0).await.unwrap(), all);
     // Posting to a finished batch with its stale token: still refused; a late duplicate: fine.
     let (s, _) = post_result(&app, &second, &fake_post(&second, 0.0)).await;
@@ -271,9 +442,17 @@ async fn three_failures_fail_the_job_and_cancel_stops_leases() {
         let l = app.lease().await.unwrap();
         assert_eq!((l.first_index, l.attempt), (0, attempt));
         if attempt == 2 {
-            app.store.requeue_expired(csm_server::time::now_ms() + 3_600_000).await.unwrap();
+            app.store
+                .requeue_expired(csm_server::time::now_ms() + 3_600_000)
+                .await
+                .unwrap();
         } else {
-            let (s, _) = app.post(&format!("/v1/batches/{}/fail", l.batch_id), json!({ "token": l.token, "error": "boom" })).await;
+            let (s, _) = app
+                .post(
+                    &format!("/v1/batches/{}/fail", l.batch_id),
+                    json!({ "token": l.token, "error": "boom" }),
+                )
+                .await;
             assert_eq!(s, StatusCode::OK);
         }
     }
@@ -288,28 +467,76 @@ async fn three_failures_fail_the_job_and_cancel_stops_leases() {
     let (s, b) = app.post("/v1/jobs", job(2, 1)).await;
     assert_eq!(s, StatusCode::CREATED);
     let l = app.lease().await.unwrap();
-    let (s, v) = app.post(&format!("/v1/jobs/{}/cancel", b["id"]), json!({})).await;
-    assert_eq!((s, v["status"].clone()), (StatusCode::OK, json!("canceled")));
+    let (s, v) = app
+        .post(&format!("/v1/jobs/{}/cancel", b["id"]), json!({}))
+        .await;
+    assert_eq!(
+        (s, v["status"].clone()),
+        (StatusCode::OK, json!("canceled"))
+    );
     assert!(app.lease().await.is_none());
     let (s, v) = post_result(&app, &l, &fake_post(&l, 0.0)).await;
-    assert_eq!((s, v["code"].clone()), (StatusCode::CONFLICT, json!("job_canceled")));
+    assert_eq!(
+        (s, v["code"].clone()),
+        (StatusCode::CONFLICT, json!("job_canceled"))
+    );
 }
 
 #[tokio::test]
 async fn tokens_guard_clients_and_workers() {
     let app = app_with(Some("client-secret"), Some("worker-secret")).await;
     let body = Some(job(2, 1).to_string());
-    assert_eq!(app.call("POST", "/v1/jobs", body.clone(), None).await.0, StatusCode::UNAUTHORIZED);
-    assert_eq!(app.call("POST", "/v1/jobs", body.clone(), Some("worker-secret")).await.0, StatusCode::UNAUTHORIZED);
-    assert_eq!(app.call("POST", "/v1/jobs", body, Some("client-secret")).await.0, StatusCode::CREATED);
+    assert_eq!(
+        app.call("POST", "/v1/jobs", body.clone(), None).await.0,
+        StatusCode::UNAUTHORIZED
+    );
+    assert_eq!(
+        app.call("POST", "/v1/jobs", body.clone(), Some("worker-secret"))
+            .await
+            .0,
+        StatusCode::UNAUTHORIZED
+    );
+    assert_eq!(
+        app.call("POST", "/v1/jobs", body, Some("client-secret"))
+            .await
+            .0,
+        StatusCode::CREATED
+    );
     let lease = Some(json!({ "worker": "w" }).to_string());
-    assert_eq!(app.call("POST", "/v1/batches/lease", lease.clone(), Some("client-secret")).await.0, StatusCode::UNAUTHORIZED);
-    assert_eq!(app.call("POST", "/v1/batches/lease", lease, Some("worker-secret")).await.0, StatusCode::OK);
-    assert_eq!(app.call("GET", "/metrics", None, None).await.0, StatusCode::UNAUTHORIZED);
-    assert_eq!(app.call("GET", "/healthz", None, None).await.0, StatusCode::OK);
+    assert_eq!(
+        app.call(
+            "POST",
+            "/v1/batches/lease",
+            lease.clone(),
+            Some("client-secret")
+        )
+        .await
+        .0,
+        StatusCode::UNAUTHORIZED
+    );
+    assert_eq!(
+        app.call("POST", "/v1/batches/lease", lease, Some("worker-secret"))
+            .await
+            .0,
+        StatusCode::OK
+    );
+    assert_eq!(
+        app.call("GET", "/metrics", None, None).await.0,
+        StatusCode::UNAUTHORIZED
+    );
+    assert_eq!(
+        app.call("GET", "/healthz", None, None).await.0,
+        StatusCode::OK
+    );
     // No tokens: refuse a non-loopback address.
-    let config = ServerConfig::new("0.0.0.0:0".parse().unwrap(), std::env::temp_dir().join("never-created.sqlite"));
-    assert!(matches!(csm_server::start(config).await, Err(csm_server::ServeError::InsecureListen(_))));
+    let config = ServerConfig::new(
+        "0.0.0.0:0".parse().unwrap(),
+        std::env::temp_dir().join("never-created.sqlite"),
+    );
+    assert!(matches!(
+        csm_server::start(config).await,
+        Err(csm_server::ServeError::InsecureListen(_))
+    ));
 }
 
 #[tokio::test]
@@ -318,7 +545,13 @@ async fn plain_endpoints() {
     let (s, doc) = app.get("/v1/openapi.json").await;
     assert_eq!(s, StatusCode::OK);
     assert_eq!(doc["openapi"], "3.1.0");
-    for p in ["/v1/jobs", "/v1/jobs/{id}", "/v1/batches/lease", "/v1/batches/{id}/result", "/v1/single-particle"] {
+    for p in [
+        "/v1/jobs",
+        "/v1/jobs/{id}",
+        "/v1/batches/lease",
+        "/v1/batches/{id}/result",
+        "/v1/single-particle",
+    ] {
         assert!(doc["paths"][p].is_object(), "{p}");
     }
     // Every $ref resolves.
@@ -329,7 +562,10 @@ async fn plain_endpoints() {
     }
     let (s, sp) = app.get("/v1/single-particle?gamma=0&y=inf").await;
     assert_eq!(s, StatusCode::OK);
-    assert!((sp["d0t_ratio"].as_f64().unwrap() - 1.0).abs() < 1e-12, "{sp}");
+    assert!(
+        (sp["d0t_ratio"].as_f64().unwrap() - 1.0).abs() < 1e-12,
+        "{sp}"
+    );
     assert!((sp["intrinsic_viscosity"].as_f64().unwrap() - 2.5).abs() < 1e-12);
     let (s, page) = app.get("/").await;
     assert_eq!(s, StatusCode::OK);
@@ -340,7 +576,12 @@ async fn plain_endpoints() {
     let (s, m) = app.get("/metrics").await;
     assert_eq!(s, StatusCode::OK);
     let m = m.as_str().unwrap();
-    for line in ["csm_jobs{status=\"running\"} 1", "csm_batches_leased_total 1", "csm_configurations_total 1", "csm_batches{status=\"pending\"} 1"] {
+    for line in [
+        "csm_jobs{status=\"running\"} 1",
+        "csm_batches_leased_total 1",
+        "csm_configurations_total 1",
+        "csm_batches{status=\"pending\"} 1",
+    ] {
         assert!(m.contains(line), "{line} in\n{m}");
     }
     assert!(m.contains("csm_configurations_per_second "));

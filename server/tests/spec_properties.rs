@@ -5,7 +5,9 @@
 //! field.
 
 use csm_server::api::parse_json;
-use csm_server::plan::{self, MAX_BATCHES, MAX_CONFIGS, MAX_DIMENSION, MAX_LEVELS, MAX_N, MAX_ORDER, TARGET_RANGE};
+use csm_server::plan::{
+    self, MAX_BATCHES, MAX_CONFIGS, MAX_DIMENSION, MAX_LEVELS, MAX_N, MAX_ORDER, TARGET_RANGE,
+};
 use csm_shared::service::{JobRequest, JobSpec};
 use proptest::prelude::*;
 
@@ -52,16 +54,39 @@ fn value() -> impl Strategy<Value = String> {
 }
 
 fn level() -> impl Strategy<Value = String> {
-    let field = prop_oneof![Just("n"), Just("order"), Just("configs"), Just("two_body"), Just("reference_order"), Just("bogus")];
-    let pairs = proptest::collection::vec((field, prop_oneof![3 => (1u32..600).prop_map(|v| v.to_string()), 1 => value(), 1 => Just("false".to_string())]), 0..5);
+    let field = prop_oneof![
+        Just("n"),
+        Just("order"),
+        Just("configs"),
+        Just("two_body"),
+        Just("reference_order"),
+        Just("bogus")
+    ];
+    let pairs = proptest::collection::vec(
+        (
+            field,
+            prop_oneof![3 => (1u32..600).prop_map(|v| v.to_string()), 1 => value(), 1 => Just("false".to_string())],
+        ),
+        0..5,
+    );
     prop_oneof![
         // Well-formed levels (mostly accepted) ...
-        (2u32..80, 1u32..10, 1u32..50).prop_map(|(n, l, m)| format!(r#"{{"n":{n},"order":{l},"configs":{m}}}"#)),
+        (2u32..80, 1u32..10, 1u32..50)
+            .prop_map(|(n, l, m)| format!(r#"{{"n":{n},"order":{l},"configs":{m}}}"#)),
         // Order-difference levels with two-body corrections (accepted when their base is there).
-        (2u32..80, 1u32..10, 1u32..50, 1u32..10, any::<bool>())
-            .prop_map(|(n, l, m, r, tb)| format!(r#"{{"n":{n},"order":{l},"configs":{m},"reference_order":{r},"two_body":{tb}}}"#)),
+        (2u32..80, 1u32..10, 1u32..50, 1u32..10, any::<bool>()).prop_map(
+            |(n, l, m, r, tb)| format!(
+                r#"{{"n":{n},"order":{l},"configs":{m},"reference_order":{r},"two_body":{tb}}}"#
+            )
+        ),
         // ... and arbitrary objects of level fields.
-        pairs.prop_map(|ps| format!("{{{}}}", ps.iter().map(|(k, v)| format!("\"{k}\":{v}")).collect::<Vec<_>>().join(","))),
+        pairs.prop_map(|ps| format!(
+            "{{{}}}",
+            ps.iter()
+                .map(|(k, v)| format!("\"{k}\":{v}"))
+                .collect::<Vec<_>>()
+                .join(",")
+        )),
         value(),
     ]
 }
@@ -83,12 +108,39 @@ fn field_value(name: &'static str) -> BoxedStrategy<String> {
 
 /// A plausible job (mostly accepted), with one field now and then replaced by a hostile value.
 fn near_valid() -> impl Strategy<Value = String> {
-    let levels = proptest::collection::vec((2u32..70, 1u32..5, 1u32..40).prop_map(|(n, l, m)| format!(r#"{{"n":{n},"order":{l},"configs":{m}}}"#)), 1..3);
-    let how = prop_oneof![(0.002f64..0.2).prop_map(|t| format!(r#""target":{t}"#)), levels.prop_map(|ls| format!(r#""plan":[{}]"#, ls.join(",")))];
-    let names = prop_oneof![Just("gamma"), Just("y"), Just("phi"), Just("target"), Just("seed"), Just("batch_size"), Just("plan")];
-    (0.0f64..=1.0, 0.0f64..100.0, 0.001f64..0.55, how, proptest::option::of(any::<u64>()), proptest::option::of(1u32..40), proptest::option::weighted(0.5, (names, value())))
+    let levels = proptest::collection::vec(
+        (2u32..70, 1u32..5, 1u32..40)
+            .prop_map(|(n, l, m)| format!(r#"{{"n":{n},"order":{l},"configs":{m}}}"#)),
+        1..3,
+    );
+    let how = prop_oneof![
+        (0.002f64..0.2).prop_map(|t| format!(r#""target":{t}"#)),
+        levels.prop_map(|ls| format!(r#""plan":[{}]"#, ls.join(",")))
+    ];
+    let names = prop_oneof![
+        Just("gamma"),
+        Just("y"),
+        Just("phi"),
+        Just("target"),
+        Just("seed"),
+        Just("batch_size"),
+        Just("plan")
+    ];
+    (
+        0.0f64..=1.0,
+        0.0f64..100.0,
+        0.001f64..0.55,
+        how,
+        proptest::option::of(any::<u64>()),
+        proptest::option::of(1u32..40),
+        proptest::option::weighted(0.5, (names, value())),
+    )
         .prop_map(|(g, y, phi, how, seed, batch, hostile)| {
-            let mut fields = vec![("gamma".to_string(), g.to_string()), ("y".to_string(), y.to_string()), ("phi".to_string(), phi.to_string())];
+            let mut fields = vec![
+                ("gamma".to_string(), g.to_string()),
+                ("y".to_string(), y.to_string()),
+                ("phi".to_string(), phi.to_string()),
+            ];
             let (k, v) = how.split_once(':').expect("a field");
             fields.push((k.trim_matches('"').to_string(), v.to_string()));
             fields.extend(seed.map(|s| ("seed".to_string(), s.to_string())));
@@ -97,7 +149,14 @@ fn near_valid() -> impl Strategy<Value = String> {
                 fields.retain(|(k, _)| k != name);
                 fields.push((name.to_string(), v));
             }
-            format!("{{{}}}", fields.iter().map(|(k, v)| format!("\"{k}\":{v}")).collect::<Vec<_>>().join(","))
+            format!(
+                "{{{}}}",
+                fields
+                    .iter()
+                    .map(|(k, v)| format!("\"{k}\":{v}"))
+                    .collect::<Vec<_>>()
+                    .join(",")
+            )
         })
 }
 
@@ -107,7 +166,16 @@ fn request_text() -> impl Strategy<Value = String> {
 }
 
 fn any_fields() -> impl Strategy<Value = String> {
-    let names = ["gamma", "y", "phi", "target", "plan", "seed", "batch_size", "colour"];
+    let names = [
+        "gamma",
+        "y",
+        "phi",
+        "target",
+        "plan",
+        "seed",
+        "batch_size",
+        "colour",
+    ];
     let fields: Vec<BoxedStrategy<Option<(String, String)>>> = names
         .iter()
         .map(|&n| {
@@ -122,7 +190,14 @@ fn any_fields() -> impl Strategy<Value = String> {
         }
         let by = shuffle as usize % present.len().max(1);
         present.rotate_left(by);
-        format!("{{{}}}", present.iter().map(|(k, v)| format!("\"{k}\":{v}")).collect::<Vec<_>>().join(","))
+        format!(
+            "{{{}}}",
+            present
+                .iter()
+                .map(|(k, v)| format!("\"{k}\":{v}"))
+                .collect::<Vec<_>>()
+                .join(",")
+        )
     })
 }
 
@@ -135,14 +210,26 @@ fn assert_valid(spec: &JobSpec, text: &str) -> Result<(), TestCaseError> {
     if let Some(t) = spec.target {
         prop_assert!((TARGET_RANGE.0..=TARGET_RANGE.1).contains(&t), "{text}");
     }
-    prop_assert!(!spec.plan.is_empty() && spec.plan.len() <= MAX_LEVELS, "{text}");
+    prop_assert!(
+        !spec.plan.is_empty() && spec.plan.len() <= MAX_LEVELS,
+        "{text}"
+    );
     let mut total = 0u64;
     for (i, l) in spec.plan.iter().enumerate() {
-        prop_assert!((2..=MAX_N).contains(&l.n) && (1..=MAX_ORDER).contains(&l.order), "{text}");
-        prop_assert!(l.n as u64 * 3 * l.order as u64 * (l.order as u64 + 2) <= MAX_DIMENSION, "{text}");
+        prop_assert!(
+            (2..=MAX_N).contains(&l.n) && (1..=MAX_ORDER).contains(&l.order),
+            "{text}"
+        );
+        prop_assert!(
+            l.n as u64 * 3 * l.order as u64 * (l.order as u64 + 2) <= MAX_DIMENSION,
+            "{text}"
+        );
         prop_assert!((1..=MAX_CONFIGS).contains(&l.configs), "{text}");
         prop_assert!(
-            spec.plan[..i].iter().all(|o| (o.n, o.order, o.two_body, o.reference_order) != (l.n, l.order, l.two_body, l.reference_order)),
+            spec.plan[..i]
+                .iter()
+                .all(|o| (o.n, o.order, o.two_body, o.reference_order)
+                    != (l.n, l.order, l.two_body, l.reference_order)),
             "duplicate level: {text}"
         );
         // An order-difference level has its base: same N and two-body flag, the reference
@@ -150,7 +237,11 @@ fn assert_valid(spec: &JobSpec, text: &str) -> Result<(), TestCaseError> {
         if let Some(r) = l.reference_order {
             prop_assert!(r >= 1 && r < l.order, "{text}");
             prop_assert!(
-                spec.plan.iter().any(|o| o.reference_order.is_none() && o.n == l.n && o.order == r && o.two_body == l.two_body && o.configs >= l.configs),
+                spec.plan.iter().any(|o| o.reference_order.is_none()
+                    && o.n == l.n
+                    && o.order == r
+                    && o.two_body == l.two_body
+                    && o.configs >= l.configs),
                 "order-difference level without its base: {text}"
             );
         }
@@ -158,10 +249,19 @@ fn assert_valid(spec: &JobSpec, text: &str) -> Result<(), TestCaseError> {
     }
     prop_assert!(total <= MAX_CONFIGS as u64, "{text}");
     prop_assert!((1..=1000).contains(&spec.batch_size), "{text}");
-    prop_assert!(spec.plan.iter().map(|l| l.configs.div_ceil(spec.batch_size) as u64).sum::<u64>() <= MAX_BATCHES, "{text}");
+    prop_assert!(
+        spec.plan
+            .iter()
+            .map(|l| l.configs.div_ceil(spec.batch_size) as u64)
+            .sum::<u64>()
+            <= MAX_BATCHES,
+        "{text}"
+    );
     // What the store keeps must round-trip (y = inf travels as "inf").
-    let stored = serde_json::to_string(spec).map_err(|e| TestCaseError::fail(format!("{text}: {e}")))?;
-    let back: JobSpec = serde_json::from_str(&stored).map_err(|e| TestCaseError::fail(format!("{text}: {e}")))?;
+    let stored =
+        serde_json::to_string(spec).map_err(|e| TestCaseError::fail(format!("{text}: {e}")))?;
+    let back: JobSpec =
+        serde_json::from_str(&stored).map_err(|e| TestCaseError::fail(format!("{text}: {e}")))?;
     prop_assert_eq!(&back, spec);
     Ok(())
 }
@@ -173,7 +273,10 @@ fn submit(text: &str) -> Result<(), TestCaseError> {
         Err(e) => {
             prop_assert!(e.status().is_client_error(), "{text}: {} {e}", e.status());
             let body = e.body();
-            prop_assert!(body.field.as_deref().is_some_and(|f| !f.is_empty()), "{text}: no field named in {body:?}");
+            prop_assert!(
+                body.field.as_deref().is_some_and(|f| !f.is_empty()),
+                "{text}: no field named in {body:?}"
+            );
             prop_assert!(!body.message.is_empty());
             Ok(())
         }

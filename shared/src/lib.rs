@@ -9,9 +9,9 @@
 //!   written: producers must fail instead.
 
 pub mod extended_f64;
+pub mod service;
 pub mod single_particle;
 pub mod solve;
-pub mod service;
 
 /// Version of the code that produced a document (recorded in every result).
 pub const CODE_VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -25,7 +25,13 @@ pub enum JobStatus {
 }
 
 impl JobStatus {
-    pub const ALL: [JobStatus; 5] = [JobStatus::Queued, JobStatus::Running, JobStatus::Succeeded, JobStatus::Failed, JobStatus::Canceled];
+    pub const ALL: [JobStatus; 5] = [
+        JobStatus::Queued,
+        JobStatus::Running,
+        JobStatus::Succeeded,
+        JobStatus::Failed,
+        JobStatus::Canceled,
+    ];
 
     pub fn as_str(self) -> &'static str {
         match self {
@@ -43,7 +49,10 @@ impl JobStatus {
 
     /// Whether the job can change no more.
     pub fn is_terminal(self) -> bool {
-        matches!(self, JobStatus::Succeeded | JobStatus::Failed | JobStatus::Canceled)
+        matches!(
+            self,
+            JobStatus::Succeeded | JobStatus::Failed | JobStatus::Canceled
+        )
     }
 }
 
@@ -194,7 +203,12 @@ pub struct Summary {
 
 impl Summary {
     pub fn of(w: &Welford) -> Summary {
-        Summary { count: w.count, mean: w.mean, std_dev: w.std_dev(), stderr: w.stderr() }
+        Summary {
+            count: w.count,
+            mean: w.mean,
+            std_dev: w.std_dev(),
+            stderr: w.stderr(),
+        }
     }
 }
 
@@ -395,13 +409,21 @@ pub struct Welford {
 /// serializable counterpart on the wire.
 impl From<Welford> for Stats {
     fn from(w: Welford) -> Stats {
-        Stats { count: w.count, mean: w.mean, m2: w.m2 }
+        Stats {
+            count: w.count,
+            mean: w.mean,
+            m2: w.m2,
+        }
     }
 }
 
 impl From<Stats> for Welford {
     fn from(s: Stats) -> Welford {
-        Welford { count: s.count, mean: s.mean, m2: s.m2 }
+        Welford {
+            count: s.count,
+            mean: s.mean,
+            m2: s.m2,
+        }
     }
 }
 
@@ -471,7 +493,12 @@ impl Partial {
             (None, b) if self.dt.count == 0 => b,
             _ => None,
         };
-        Partial { dt: self.dt.merge(&other.dt), dr: self.dr.merge(&other.dr), k: self.k.merge(&other.k), eta }
+        Partial {
+            dt: self.dt.merge(&other.dt),
+            dr: self.dr.merge(&other.dr),
+            k: self.k.merge(&other.k),
+            eta,
+        }
     }
 }
 
@@ -534,7 +561,9 @@ mod tests {
 
     #[test]
     fn chan_merge_equals_the_whole_sample() {
-        let xs: Vec<f64> = (0..37).map(|i| ((i * 7919) % 101) as f64 * 0.013 + 1.0).collect();
+        let xs: Vec<f64> = (0..37)
+            .map(|i| ((i * 7919) % 101) as f64 * 0.013 + 1.0)
+            .collect();
         let whole = Welford::of(xs.iter().copied());
         for split in [0, 1, 5, 36, 37] {
             let a = Welford::of(xs[..split].iter().copied());
@@ -551,9 +580,13 @@ mod tests {
 
     #[test]
     fn requests_refuse_unknown_fields() {
-        let err = serde_json::from_str::<JobRequest>(r#"{"gamma":0.5,"y":1,"phi":0.1,"colour":1}"#).unwrap_err();
+        let err = serde_json::from_str::<JobRequest>(r#"{"gamma":0.5,"y":1,"phi":0.1,"colour":1}"#)
+            .unwrap_err();
         assert!(err.to_string().contains("colour"), "{err}");
-        let ok: JobRequest = serde_json::from_str(r#"{"gamma":0.5,"y":"inf","phi":0.1,"plan":[{"n":8,"order":2,"configs":3}]}"#).unwrap();
+        let ok: JobRequest = serde_json::from_str(
+            r#"{"gamma":0.5,"y":"inf","phi":0.1,"plan":[{"n":8,"order":2,"configs":3}]}"#,
+        )
+        .unwrap();
         assert_eq!(ok.y, f64::INFINITY);
         assert!(!ok.plan.unwrap()[0].two_body);
     }

@@ -4,7 +4,8 @@
 use std::time::Duration;
 
 use csm_shared::service::{
-    ApiErrorBody, BatchPhase, FailPost, HeartbeatBody, HeartbeatResponse, JobList, JobRequest, JobView, Lease, LeaseRequest, ResultAck, ResultPost, SubmitResponse, TokenBody,
+    ApiErrorBody, BatchPhase, FailPost, HeartbeatBody, HeartbeatResponse, JobList, JobRequest,
+    JobView, Lease, LeaseRequest, ResultAck, ResultPost, SubmitResponse, TokenBody,
 };
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -22,7 +23,11 @@ pub enum ClientError {
     Api { status: u16, body: ApiErrorBody },
     /// The server answered something that is not the expected JSON.
     #[error("unexpected answer from {url} (status {status}): {message}")]
-    Decode { url: String, status: u16, message: String },
+    Decode {
+        url: String,
+        status: u16,
+        message: String,
+    },
 }
 
 impl ClientError {
@@ -48,8 +53,16 @@ pub struct Client {
 impl Client {
     /// A client of the server at `base` (`http://host:port`), sending `token` as bearer.
     pub fn new(base: &str, token: Option<String>) -> Client {
-        let agent: ureq::Agent = ureq::Agent::config_builder().http_status_as_error(false).timeout_global(Some(Duration::from_secs(30))).build().into();
-        Client { agent, base: base.trim_end_matches('/').to_string(), token }
+        let agent: ureq::Agent = ureq::Agent::config_builder()
+            .http_status_as_error(false)
+            .timeout_global(Some(Duration::from_secs(30)))
+            .build()
+            .into();
+        Client {
+            agent,
+            base: base.trim_end_matches('/').to_string(),
+            token,
+        }
     }
 
     pub fn base(&self) -> &str {
@@ -57,9 +70,17 @@ impl Client {
     }
 
     /// One request; `Ok((status, body))` for any 2xx.
-    pub fn raw(&self, method: &str, path: &str, body: Option<String>) -> Result<(u16, String), ClientError> {
+    pub fn raw(
+        &self,
+        method: &str,
+        path: &str,
+        body: Option<String>,
+    ) -> Result<(u16, String), ClientError> {
         let url = format!("{}{path}", self.base);
-        let transport = |e: ureq::Error| ClientError::Transport { url: url.clone(), message: e.to_string() };
+        let transport = |e: ureq::Error| ClientError::Transport {
+            url: url.clone(),
+            message: e.to_string(),
+        };
         let auth = self.token.as_ref().map(|t| format!("Bearer {t}"));
         let mut response = match method {
             "GET" => {
@@ -70,57 +91,125 @@ impl Client {
                 r.call().map_err(transport)?
             }
             _ => {
-                let mut r = self.agent.post(&url).header("content-type", "application/json");
+                let mut r = self
+                    .agent
+                    .post(&url)
+                    .header("content-type", "application/json");
                 if let Some(a) = &auth {
                     r = r.header("authorization", a);
                 }
-                r.send(body.unwrap_or_else(|| "{}".to_string())).map_err(transport)?
+                r.send(body.unwrap_or_else(|| "{}".to_string()))
+                    .map_err(transport)?
             }
         };
         let status = response.status().as_u16();
         // ureq reads at most 10 MB by default; the batch list of a job at the plan's limit
         // (100 000 batches, about 150 bytes each) is larger, so allow what the API can send.
-        let text = response.body_mut().with_config().limit(MAX_ANSWER_BYTES).read_to_string().map_err(|e| ClientError::Transport { url: url.clone(), message: e.to_string() })?;
+        let text = response
+            .body_mut()
+            .with_config()
+            .limit(MAX_ANSWER_BYTES)
+            .read_to_string()
+            .map_err(|e| ClientError::Transport {
+                url: url.clone(),
+                message: e.to_string(),
+            })?;
         if (200..300).contains(&status) {
             return Ok((status, text));
         }
         match serde_json::from_str::<ApiErrorBody>(&text) {
             Ok(body) => Err(ClientError::Api { status, body }),
-            Err(_) => Err(ClientError::Decode { url, status, message: text.chars().take(300).collect() }),
+            Err(_) => Err(ClientError::Decode {
+                url,
+                status,
+                message: text.chars().take(300).collect(),
+            }),
         }
     }
 
-    fn call<B: Serialize, R: DeserializeOwned>(&self, method: &str, path: &str, body: Option<&B>) -> Result<R, ClientError> {
+    fn call<B: Serialize, R: DeserializeOwned>(
+        &self,
+        method: &str,
+        path: &str,
+        body: Option<&B>,
+    ) -> Result<R, ClientError> {
         let body = body.map(|b| serde_json::to_string(b).expect("wire types serialize"));
         let (status, text) = self.raw(method, path, body)?;
-        serde_json::from_str(&text).map_err(|e| ClientError::Decode { url: format!("{}{path}", self.base), status, message: e.to_string() })
+        serde_json::from_str(&text).map_err(|e| ClientError::Decode {
+            url: format!("{}{path}", self.base),
+            status,
+            message: e.to_string(),
+        })
     }
 
     /// Leases a batch; `None` when there is nothing to do.
     pub fn lease(&self, worker: &str) -> Result<Option<Lease>, ClientError> {
-        let body = serde_json::to_string(&LeaseRequest { worker: worker.to_string() }).expect("serializes");
+        let body = serde_json::to_string(&LeaseRequest {
+            worker: worker.to_string(),
+        })
+        .expect("serializes");
         let (status, text) = self.raw("POST", "/v1/batches/lease", Some(body))?;
         if status == 204 {
             return Ok(None);
         }
-        serde_json::from_str(&text).map(Some).map_err(|e| ClientError::Decode { url: format!("{}/v1/batches/lease", self.base), status, message: e.to_string() })
+        serde_json::from_str(&text)
+            .map(Some)
+            .map_err(|e| ClientError::Decode {
+                url: format!("{}/v1/batches/lease", self.base),
+                status,
+                message: e.to_string(),
+            })
     }
 
     /// Keeps a lease; `phase` (when given) tells the server what the worker is doing.
-    pub fn heartbeat(&self, batch_id: i64, token: &str, phase: Option<BatchPhase>) -> Result<HeartbeatResponse, ClientError> {
-        self.call("POST", &format!("/v1/batches/{batch_id}/heartbeat"), Some(&HeartbeatBody { token: token.to_string(), phase }))
+    pub fn heartbeat(
+        &self,
+        batch_id: i64,
+        token: &str,
+        phase: Option<BatchPhase>,
+    ) -> Result<HeartbeatResponse, ClientError> {
+        self.call(
+            "POST",
+            &format!("/v1/batches/{batch_id}/heartbeat"),
+            Some(&HeartbeatBody {
+                token: token.to_string(),
+                phase,
+            }),
+        )
     }
 
     pub fn post_result(&self, batch_id: i64, post: &ResultPost) -> Result<ResultAck, ClientError> {
-        self.call("POST", &format!("/v1/batches/{batch_id}/result"), Some(post))
+        self.call(
+            "POST",
+            &format!("/v1/batches/{batch_id}/result"),
+            Some(post),
+        )
     }
 
-    pub fn fail(&self, batch_id: i64, token: &str, error: &str) -> Result<serde_json::Value, ClientError> {
-        self.call("POST", &format!("/v1/batches/{batch_id}/fail"), Some(&FailPost { token: token.to_string(), error: error.to_string() }))
+    pub fn fail(
+        &self,
+        batch_id: i64,
+        token: &str,
+        error: &str,
+    ) -> Result<serde_json::Value, ClientError> {
+        self.call(
+            "POST",
+            &format!("/v1/batches/{batch_id}/fail"),
+            Some(&FailPost {
+                token: token.to_string(),
+                error: error.to_string(),
+            }),
+        )
     }
 
     pub fn release(&self, batch_id: i64, token: &str) -> Result<serde_json::Value, ClientError> {
-        self.call("POST", &format!("/v1/batches/{batch_id}/release"), Some(&TokenBody { token: token.to_string() }))
+        self.call(
+            "POST",
+            &format!("/v1/batches/{batch_id}/release"),
+            Some(&TokenBody {
+                token: token.to_string(),
+            }),
+        )
     }
 
     pub fn submit(&self, request: &JobRequest) -> Result<SubmitResponse, ClientError> {

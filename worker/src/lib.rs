@@ -31,11 +31,20 @@ pub enum SolveFailure {
     #[error("particle: {0}")]
     Particle(#[from] csm_physics::single_particle::SingleParticleError),
     #[error("configuration {index}: {source}")]
-    Config { index: u64, source: csm_configs::ConfigError },
+    Config {
+        index: u64,
+        source: csm_configs::ConfigError,
+    },
     #[error("configuration {index}: {source}")]
-    Solve { index: u64, source: csm_physics::multipole::solver::SolveError },
+    Solve {
+        index: u64,
+        source: csm_physics::multipole::solver::SolveError,
+    },
     #[error("configuration {index}: {source}")]
-    Series { index: u64, source: series::SeriesError },
+    Series {
+        index: u64,
+        source: series::SeriesError,
+    },
     #[error("preparing the two-body tables: {0}")]
     Preparation(series::SeriesError),
     #[error("configuration {index}: the solve gave a non-finite {what}")]
@@ -81,40 +90,89 @@ impl LevelJob {
 
     /// Solves configuration `index` of a two-body or order-difference level.
     fn solve_series(&self, index: u64) -> Result<ConfigObservables, SolveFailure> {
-        let _span = tracing::info_span!("solve", index, n = self.n, order = self.order, two_body = self.two_body, reference_order = self.reference_order).entered();
+        let _span = tracing::info_span!(
+            "solve",
+            index,
+            n = self.n,
+            order = self.order,
+            two_body = self.two_body,
+            reference_order = self.reference_order
+        )
+        .entered();
         let start = Instant::now();
-        let generated = csm_configs::generate(self.seed, index, self.n, self.phi).map_err(|source| SolveFailure::Config { index, source })?;
-        let particle = series::shared_particle(self.gamma, self.y, self.order).map_err(|source| SolveFailure::Series { index, source })?;
+        let generated = csm_configs::generate(self.seed, index, self.n, self.phi)
+            .map_err(|source| SolveFailure::Config { index, source })?;
+        let particle = series::shared_particle(self.gamma, self.y, self.order)
+            .map_err(|source| SolveFailure::Series { index, source })?;
         let mut orders = vec![self.order];
         if let Some(r) = self.reference_order {
             orders.insert(0, r);
         }
-        let results = series::solve_orders(&generated.config, &particle, &orders, self.two_body, self.ewald_tolerance).map_err(|source| SolveFailure::Series { index, source })?;
+        let results = series::solve_orders(
+            &generated.config,
+            &particle,
+            &orders,
+            self.two_body,
+            self.ewald_tolerance,
+        )
+        .map_err(|source| SolveFailure::Series { index, source })?;
         let top = results.last().expect("at least one order").transport;
         let top_nu = results.last().expect("at least one order").nu;
         let (dt, dr, k, eta, nu) = match self.reference_order {
             None => (top.dt, top.dr, top.k, top.eta, top_nu),
             Some(_) => {
                 let (r, r_nu) = (results[0].transport, results[0].nu);
-                (top.dt - r.dt, top.dr - r.dr, top.k - r.k, top.eta.zip(r.eta).map(|(a, b)| a - b), top_nu.zip(r_nu).map(|(a, b)| a - b))
+                (
+                    top.dt - r.dt,
+                    top.dr - r.dr,
+                    top.k - r.k,
+                    top.eta.zip(r.eta).map(|(a, b)| a - b),
+                    top_nu.zip(r_nu).map(|(a, b)| a - b),
+                )
             }
         };
         let residual = results.iter().map(|o| o.residual).fold(0.0, f64::max);
-        for (what, v) in [("Dt", Some(dt)), ("Dr", Some(dr)), ("K", Some(k)), ("eta", eta), ("residual", Some(residual))] {
+        for (what, v) in [
+            ("Dt", Some(dt)),
+            ("Dr", Some(dr)),
+            ("K", Some(k)),
+            ("eta", eta),
+            ("residual", Some(residual)),
+        ] {
             if v.is_some_and(|v| !v.is_finite()) {
                 return Err(SolveFailure::NonFinite { index, what });
             }
         }
-        let condition = results.iter().map(|o| o.condition_estimate).fold(0.0, f64::max);
-        let condition_estimate = if condition.is_finite() { condition } else { f64::MAX };
-        Ok(ConfigObservables { index, dt, dr, k, eta, nu, residual, condition_estimate, seconds: start.elapsed().as_secs_f64() })
+        let condition = results
+            .iter()
+            .map(|o| o.condition_estimate)
+            .fold(0.0, f64::max);
+        let condition_estimate = if condition.is_finite() {
+            condition
+        } else {
+            f64::MAX
+        };
+        Ok(ConfigObservables {
+            index,
+            dt,
+            dr,
+            k,
+            eta,
+            nu,
+            residual,
+            condition_estimate,
+            seconds: start.elapsed().as_secs_f64(),
+        })
     }
 
     /// Fetches or builds the two-body tables of this level (its order and reference order).
     pub fn prepare(&self) -> Result<(), SolveFailure> {
-        let particle = series::shared_particle(self.gamma, self.y, self.order).map_err(SolveFailure::Preparation)?;
+        let particle = series::shared_particle(self.gamma, self.y, self.order)
+            .map_err(SolveFailure::Preparation)?;
         for order in std::iter::once(self.order).chain(self.reference_order) {
-            particle.correction(order).map_err(SolveFailure::Preparation)?;
+            particle
+                .correction(order)
+                .map_err(SolveFailure::Preparation)?;
         }
         Ok(())
     }
@@ -125,19 +183,34 @@ impl LevelJob {
     }
 
     /// Regenerates configuration `index` and solves it.
-    pub fn solve_configuration(&self, coefficients: &Coefficients, index: u64) -> Result<ConfigObservables, SolveFailure> {
+    pub fn solve_configuration(
+        &self,
+        coefficients: &Coefficients,
+        index: u64,
+    ) -> Result<ConfigObservables, SolveFailure> {
         if self.uses_series() {
             return self.solve_series(index);
         }
         let _span = tracing::info_span!("solve", index, n = self.n, order = self.order).entered();
         let start = Instant::now();
-        let generated = csm_configs::generate(self.seed, index, self.n, self.phi).map_err(|source| SolveFailure::Config { index, source })?;
+        let generated = csm_configs::generate(self.seed, index, self.n, self.phi)
+            .map_err(|source| SolveFailure::Config { index, source })?;
         let config = generated.config;
-        let boundary = Boundary::Periodic { box_length: config.box_length, tolerance: self.ewald_tolerance };
-        let sol = solve(&config.positions, &boundary, coefficients, self.order).map_err(|source| SolveFailure::Solve { index, source })?;
+        let boundary = Boundary::Periodic {
+            box_length: config.box_length,
+            tolerance: self.ewald_tolerance,
+        };
+        let sol = solve(&config.positions, &boundary, coefficients, self.order)
+            .map_err(|source| SolveFailure::Solve { index, source })?;
         let phi = config.volume_fraction().unwrap_or(self.phi);
         let o = observables(&sol, coefficients, phi);
-        for (what, v) in [("Dt", Some(o.dt)), ("Dr", Some(o.dr)), ("K", Some(o.k)), ("eta", o.eta), ("residual", Some(sol.residual))] {
+        for (what, v) in [
+            ("Dt", Some(o.dt)),
+            ("Dr", Some(o.dr)),
+            ("K", Some(o.k)),
+            ("eta", o.eta),
+            ("residual", Some(sol.residual)),
+        ] {
             if v.is_some_and(|v| !v.is_finite()) {
                 return Err(SolveFailure::NonFinite { index, what });
             }
@@ -152,7 +225,11 @@ impl LevelJob {
             eta: o.eta,
             nu: o.nu,
             residual: sol.residual,
-            condition_estimate: if sol.condition_estimate.is_finite() { sol.condition_estimate } else { f64::MAX },
+            condition_estimate: if sol.condition_estimate.is_finite() {
+                sol.condition_estimate
+            } else {
+                f64::MAX
+            },
             seconds,
         })
     }
@@ -195,8 +272,14 @@ impl WorkerOptions {
             host,
             poll: Duration::from_millis(500),
             exit_when_idle: None,
-            debug_delay: std::env::var("CSM_WORKER_DEBUG_DELAY_MS").ok().and_then(|v| v.parse().ok()).map(Duration::from_millis).unwrap_or_default(),
-            debug_poison: std::env::var("CSM_WORKER_DEBUG_POISON").ok().and_then(|v| parse_poison(&v)),
+            debug_delay: std::env::var("CSM_WORKER_DEBUG_DELAY_MS")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .map(Duration::from_millis)
+                .unwrap_or_default(),
+            debug_poison: std::env::var("CSM_WORKER_DEBUG_POISON")
+                .ok()
+                .and_then(|v| parse_poison(&v)),
             lease_latencies: None,
         }
     }
@@ -213,7 +296,12 @@ pub fn hostname() -> String {
     std::env::var("HOSTNAME")
         .ok()
         .filter(|h| !h.is_empty())
-        .or_else(|| std::fs::read_to_string("/etc/hostname").ok().map(|h| h.trim().to_string()).filter(|h| !h.is_empty()))
+        .or_else(|| {
+            std::fs::read_to_string("/etc/hostname")
+                .ok()
+                .map(|h| h.trim().to_string())
+                .filter(|h| !h.is_empty())
+        })
         .unwrap_or_else(|| "localhost".to_string())
 }
 
@@ -261,7 +349,9 @@ pub fn run(options: &WorkerOptions, stop: Arc<AtomicBool>) -> Result<WorkerRepor
     let client = Client::new(&options.server, options.token.clone());
     let result: Result<(), WorkerError> = std::thread::scope(|scope| {
         let (client, stop, counters) = (&client, &stop, &counters);
-        let handles: Vec<_> = (0..options.threads).map(|t| scope.spawn(move || worker_loop(t, options, client, stop, counters))).collect();
+        let handles: Vec<_> = (0..options.threads)
+            .map(|t| scope.spawn(move || worker_loop(t, options, client, stop, counters)))
+            .collect();
         let mut out = Ok(());
         for h in handles {
             if let Ok(Err(e)) = h.join() {
@@ -281,7 +371,13 @@ pub fn run(options: &WorkerOptions, stop: Arc<AtomicBool>) -> Result<WorkerRepor
     })
 }
 
-fn worker_loop(thread: usize, options: &WorkerOptions, client: &Client, stop: &AtomicBool, counters: &Counters) -> Result<(), WorkerError> {
+fn worker_loop(
+    thread: usize,
+    options: &WorkerOptions,
+    client: &Client,
+    stop: &AtomicBool,
+    counters: &Counters,
+) -> Result<(), WorkerError> {
     let name = format!("{}/{thread}", options.name);
     let mut idle_since = Instant::now();
     let mut backoff = Duration::from_millis(200);
@@ -290,19 +386,27 @@ fn worker_loop(thread: usize, options: &WorkerOptions, client: &Client, stop: &A
         match client.lease(&name) {
             Ok(Some(lease)) => {
                 if let Some(latencies) = &options.lease_latencies {
-                    latencies.lock().unwrap_or_else(|p| p.into_inner()).push(asked.elapsed());
+                    latencies
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .push(asked.elapsed());
                 }
                 backoff = Duration::from_millis(200);
                 run_batch(&lease, options, client, stop, counters);
                 idle_since = Instant::now();
             }
             Ok(None) => {
-                if options.exit_when_idle.is_some_and(|d| idle_since.elapsed() >= d) {
+                if options
+                    .exit_when_idle
+                    .is_some_and(|d| idle_since.elapsed() >= d)
+                {
                     break;
                 }
                 nap(options.poll, stop);
             }
-            Err(e) if matches!(e.status(), Some(401) | Some(403)) => return Err(WorkerError::Refused(e)),
+            Err(e) if matches!(e.status(), Some(401) | Some(403)) => {
+                return Err(WorkerError::Refused(e));
+            }
             Err(e) => {
                 tracing::warn!(error = %e, "lease failed; retrying");
                 nap(backoff, stop);
@@ -334,7 +438,10 @@ fn heartbeat_loop(client: &Client, lease: &Lease, done: mpsc::Receiver<()>, lost
 }
 
 /// Retries `f` while the server is unreachable (a restart), for at most `patience`.
-fn with_retries<T>(patience: Duration, mut f: impl FnMut() -> Result<T, ClientError>) -> Result<T, ClientError> {
+fn with_retries<T>(
+    patience: Duration,
+    mut f: impl FnMut() -> Result<T, ClientError>,
+) -> Result<T, ClientError> {
     let end = Instant::now() + patience;
     let mut wait = Duration::from_millis(100);
     loop {
@@ -349,8 +456,22 @@ fn with_retries<T>(patience: Duration, mut f: impl FnMut() -> Result<T, ClientEr
     }
 }
 
-fn run_batch(lease: &Lease, options: &WorkerOptions, client: &Client, stop: &AtomicBool, counters: &Counters) {
-    let span = tracing::info_span!("batch", batch_id = lease.batch_id, job_id = lease.job_id, n = lease.n, order = lease.order, first = lease.first_index, count = lease.count);
+fn run_batch(
+    lease: &Lease,
+    options: &WorkerOptions,
+    client: &Client,
+    stop: &AtomicBool,
+    counters: &Counters,
+) {
+    let span = tracing::info_span!(
+        "batch",
+        batch_id = lease.batch_id,
+        job_id = lease.job_id,
+        n = lease.n,
+        order = lease.order,
+        first = lease.first_index,
+        count = lease.count
+    );
     let _entered = span.enter();
     tracing::info!(attempt = lease.attempt, "batch leased");
     let lost = AtomicBool::new(false);
@@ -376,7 +497,11 @@ fn run_batch(lease: &Lease, options: &WorkerOptions, client: &Client, stop: &Ato
                     return Ok(None);
                 }
                 if options.debug_poison == Some((lease.seed, index)) {
-                    tracing::error!(seed = lease.seed, index, "poisoned configuration (CSM_WORKER_DEBUG_POISON): aborting the process");
+                    tracing::error!(
+                        seed = lease.seed,
+                        index,
+                        "poisoned configuration (CSM_WORKER_DEBUG_POISON): aborting the process"
+                    );
                     std::process::abort();
                 }
                 configs.push(level.solve_configuration(&coefficients, index)?);
@@ -392,12 +517,23 @@ fn run_batch(lease: &Lease, options: &WorkerOptions, client: &Client, stop: &Ato
         }
         match outcome {
             Ok(Some(configs)) => {
-                let post = ResultPost { token: lease.token.clone(), host: options.host.clone(), partial: Partial::of(&configs), configs };
+                let post = ResultPost {
+                    token: lease.token.clone(),
+                    host: options.host.clone(),
+                    partial: Partial::of(&configs),
+                    configs,
+                };
                 match with_retries(patience, || client.post_result(lease.batch_id, &post)) {
                     Ok(ack) => {
                         counters.batches.fetch_add(1, Ordering::Relaxed);
-                        counters.configurations.fetch_add(post.configs.len() as u64, Ordering::Relaxed);
-                        tracing::info!(duplicate = ack.duplicate, job_status = ack.job_status.as_str(), "result posted");
+                        counters
+                            .configurations
+                            .fetch_add(post.configs.len() as u64, Ordering::Relaxed);
+                        tracing::info!(
+                            duplicate = ack.duplicate,
+                            job_status = ack.job_status.as_str(),
+                            "result posted"
+                        );
                     }
                     Err(e) => {
                         counters.lost.fetch_add(1, Ordering::Relaxed);
@@ -407,7 +543,9 @@ fn run_batch(lease: &Lease, options: &WorkerOptions, client: &Client, stop: &Ato
             }
             Ok(None) => {
                 counters.released.fetch_add(1, Ordering::Relaxed);
-                match with_retries(Duration::from_secs(5), || client.release(lease.batch_id, &lease.token)) {
+                match with_retries(Duration::from_secs(5), || {
+                    client.release(lease.batch_id, &lease.token)
+                }) {
                     Ok(_) => tracing::info!("batch released (stopping)"),
                     Err(e) => tracing::warn!(error = %e, "release failed; the lease will expire"),
                 }
@@ -415,7 +553,9 @@ fn run_batch(lease: &Lease, options: &WorkerOptions, client: &Client, stop: &Ato
             Err(failure) => {
                 counters.failed.fetch_add(1, Ordering::Relaxed);
                 tracing::error!(error = %failure, "batch failed");
-                if let Err(e) = with_retries(patience, || client.fail(lease.batch_id, &lease.token, &failure.to_string())) {
+                if let Err(e) = with_retries(patience, || {
+                    client.fail(lease.batch_id, &lease.token, &failure.to_string())
+                }) {
                     tracing::warn!(error = %e, "failure report refused");
                 }
             }

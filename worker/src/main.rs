@@ -3,7 +3,11 @@
 use clap::Parser;
 
 #[derive(Parser)]
-#[command(name = "csm-worker", version, about = "Lease configuration batches from a csm server and solve them")]
+#[command(
+    name = "csm-worker",
+    version,
+    about = "Lease configuration batches from a csm server and solve them"
+)]
 struct Args {
     /// Server URL (or CSM_SERVER).
     #[arg(long)]
@@ -17,12 +21,27 @@ struct Args {
 }
 
 fn main() -> anyhow::Result<()> {
-    tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into())).with_writer(std::io::stderr).init();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
     let args = Args::parse();
-    let server = args.server.or_else(|| std::env::var("CSM_SERVER").ok()).unwrap_or_else(|| "http://127.0.0.1:8080".to_string());
-    let token = args.token.or_else(|| std::env::var("CSM_WORKER_TOKEN").ok());
-    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
-    let _ = rayon::ThreadPoolBuilder::new().num_threads(threads).build_global();
+    let server = args
+        .server
+        .or_else(|| std::env::var("CSM_SERVER").ok())
+        .unwrap_or_else(|| "http://127.0.0.1:8080".to_string());
+    let token = args
+        .token
+        .or_else(|| std::env::var("CSM_WORKER_TOKEN").ok());
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let _ = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global();
     let stop = csm_worker::stop_on_signals()?;
     let options = csm_worker::WorkerOptions::new(&server, token, threads);
     tracing::info!(server = %server, threads, name = %options.name, "worker started");

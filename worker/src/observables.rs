@@ -19,5 +19,11 @@ pub struct Observables {
 /// formulas live), for a periodic cube of volume fraction `phi`.
 pub fn observables(solution: &Solution, coefficients: &Coefficients, phi: f64) -> Observables {
     let t = csm_physics::multipole::observables::transport(solution, coefficients, Some(phi));
-    Observables { dt: t.dt, dr: t.dr, k: t.k, eta: t.eta, nu: solution.viscosity_per_particle }
+    Observables {
+        dt: t.dt,
+        dr: t.dr,
+        k: t.k,
+        eta: t.eta,
+        nu: solution.viscosity_per_particle,
+    }
 }

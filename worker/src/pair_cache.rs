@@ -26,7 +26,9 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Instant;
 
 use csm_physics::single_particle::{Coefficients, Method};
-use csm_physics::two_body::{EXACT_ORDER, ExactPairTable, GAP_SCALE, GRID_POINTS, MIN_GAP, TABLE_FORMAT};
+use csm_physics::two_body::{
+    EXACT_ORDER, ExactPairTable, GAP_SCALE, GRID_POINTS, MIN_GAP, TABLE_FORMAT,
+};
 
 const MAGIC: &[u8; 8] = b"CSM-PAIR";
 const GRAND_LEN: usize = 22 * 22;
@@ -57,9 +59,17 @@ pub struct ModelKey {
 impl ModelKey {
     pub fn of(coefficients: &Coefficients) -> ModelKey {
         if coefficients.method == Method::HardSphereLimit {
-            ModelKey { hard_sphere: true, gamma: 1.0, y: f64::INFINITY }
+            ModelKey {
+                hard_sphere: true,
+                gamma: 1.0,
+                y: f64::INFINITY,
+            }
         } else {
-            ModelKey { hard_sphere: false, gamma: coefficients.particle.gamma(), y: coefficients.particle.y() }
+            ModelKey {
+                hard_sphere: false,
+                gamma: coefficients.particle.gamma(),
+                y: coefficients.particle.y(),
+            }
         }
     }
 
@@ -68,7 +78,10 @@ impl ModelKey {
         if self.hard_sphere {
             format!("{FILE_PREFIX}{TABLE_FORMAT}-hard-spheres.bin")
         } else {
-            format!("{FILE_PREFIX}{TABLE_FORMAT}-gamma{}-y{}.bin", self.gamma, self.y)
+            format!(
+                "{FILE_PREFIX}{TABLE_FORMAT}-gamma{}-y{}.bin",
+                self.gamma, self.y
+            )
         }
     }
 
@@ -79,7 +92,11 @@ impl ModelKey {
 
 impl std::fmt::Display for ModelKey {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        if self.hard_sphere { write!(f, "hard spheres") } else { write!(f, "gamma {}, y {}", self.gamma, self.y) }
+        if self.hard_sphere {
+            write!(f, "hard spheres")
+        } else {
+            write!(f, "gamma {}, y {}", self.gamma, self.y)
+        }
     }
 }
 
@@ -136,10 +153,14 @@ impl Reader<'_> {
         Ok(head)
     }
     fn u32(&mut self) -> Result<u32, CacheError> {
-        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
+        Ok(u32::from_le_bytes(
+            self.take(4)?.try_into().expect("4 bytes"),
+        ))
     }
     fn f64(&mut self) -> Result<f64, CacheError> {
-        Ok(f64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+        Ok(f64::from_le_bytes(
+            self.take(8)?.try_into().expect("8 bytes"),
+        ))
     }
 }
 
@@ -157,7 +178,9 @@ pub fn decode(bytes: &[u8]) -> Result<(ModelKey, ExactPairTable), CacheError> {
     }
     let format = r.u32()?;
     if format != TABLE_FORMAT {
-        return Err(CacheError::Foreign(format!("table format {format}, this build reads {TABLE_FORMAT}")));
+        return Err(CacheError::Foreign(format!(
+            "table format {format}, this build reads {TABLE_FORMAT}"
+        )));
     }
     if bytes.len() < 4 {
         return Err(CacheError::Corrupt("cut short".into()));
@@ -165,22 +188,37 @@ pub fn decode(bytes: &[u8]) -> Result<(ModelKey, ExactPairTable), CacheError> {
     let (body, tail) = bytes.split_at(bytes.len() - 4);
     let stored = u32::from_le_bytes(tail.try_into().expect("4 bytes"));
     if crc32fast::hash(body) != stored {
-        return Err(CacheError::Corrupt("checksum mismatch (cut short or altered)".into()));
+        return Err(CacheError::Corrupt(
+            "checksum mismatch (cut short or altered)".into(),
+        ));
     }
     let hard_sphere = match r.take(1)?[0] {
         0 => false,
         1 => true,
         other => return Err(CacheError::Corrupt(format!("hard-sphere flag {other}"))),
     };
-    let key = ModelKey { hard_sphere, gamma: r.f64()?, y: r.f64()? };
+    let key = ModelKey {
+        hard_sphere,
+        gamma: r.f64()?,
+        y: r.f64()?,
+    };
     let (order, points) = (r.u32()? as usize, r.u32()? as usize);
     let (min_gap, gap_scale, step) = (r.f64()?, r.f64()?, r.f64()?);
-    if order != EXACT_ORDER || points != GRID_POINTS || min_gap.to_bits() != MIN_GAP.to_bits() || gap_scale.to_bits() != GAP_SCALE.to_bits() {
-        return Err(CacheError::Foreign(format!("grid of {points} points from gap {min_gap}, order {order}")));
+    if order != EXACT_ORDER
+        || points != GRID_POINTS
+        || min_gap.to_bits() != MIN_GAP.to_bits()
+        || gap_scale.to_bits() != GAP_SCALE.to_bits()
+    {
+        return Err(CacheError::Foreign(format!(
+            "grid of {points} points from gap {min_gap}, order {order}"
+        )));
     }
     let expected = 8 * points * (10 + GRAND_LEN) + 4;
     if r.0.len() != expected {
-        return Err(CacheError::Corrupt(format!("{} bytes of values, expected {expected}", r.0.len())));
+        return Err(CacheError::Corrupt(format!(
+            "{} bytes of values, expected {expected}",
+            r.0.len()
+        )));
     }
     let mut exact = Vec::with_capacity(points);
     for _ in 0..points {
@@ -192,9 +230,14 @@ pub fn decode(bytes: &[u8]) -> Result<(ModelKey, ExactPairTable), CacheError> {
     }
     let mut grand = Vec::with_capacity(points);
     for _ in 0..points {
-        grand.push((0..GRAND_LEN).map(|_| r.f64()).collect::<Result<Vec<f64>, _>>()?);
+        grand.push(
+            (0..GRAND_LEN)
+                .map(|_| r.f64())
+                .collect::<Result<Vec<f64>, _>>()?,
+        );
     }
-    let table = ExactPairTable::from_values(hard_sphere, exact, grand, step).map_err(|e| CacheError::Corrupt(e.to_string()))?;
+    let table = ExactPairTable::from_values(hard_sphere, exact, grand, step)
+        .map_err(|e| CacheError::Corrupt(e.to_string()))?;
     Ok((key, table))
 }
 
@@ -209,7 +252,9 @@ pub fn load(dir: &Path, key: &ModelKey) -> Result<Option<ExactPairTable>, CacheE
     };
     let (stored, table) = decode(&bytes)?;
     if stored.bits() != key.bits() {
-        return Err(CacheError::Foreign(format!("written for {stored}, wanted for {key}")));
+        return Err(CacheError::Foreign(format!(
+            "written for {stored}, wanted for {key}"
+        )));
     }
     Ok(Some(table))
 }
@@ -218,7 +263,10 @@ pub fn load(dir: &Path, key: &ModelKey) -> Result<Option<ExactPairTable>, CacheE
 pub fn store(dir: &Path, key: &ModelKey, table: &ExactPairTable) -> Result<PathBuf, CacheError> {
     std::fs::create_dir_all(dir)?;
     let path = dir.join(key.file_name());
-    let mut tmp = tempfile::Builder::new().prefix(".pair-").suffix(".tmp").tempfile_in(dir)?;
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".pair-")
+        .suffix(".tmp")
+        .tempfile_in(dir)?;
     tmp.write_all(&encode(key, table))?;
     tmp.as_file().sync_all()?;
     tmp.persist(&path).map_err(|e| CacheError::Io(e.error))?;
@@ -250,14 +298,25 @@ fn slots() -> &'static Slots {
 /// preparing when it is not).
 pub fn in_memory(coefficients: &Coefficients) -> bool {
     let key = ModelKey::of(coefficients);
-    slots().lock().unwrap_or_else(|e| e.into_inner()).get(&key.bits()).is_some_and(|s| s.get().is_some())
+    slots()
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .get(&key.bits())
+        .is_some_and(|s| s.get().is_some())
 }
 
 /// The exact table of `coefficients`' particle model: from memory, else from the disk cache,
 /// else built (and stored). Threads asking for the same model at once wait for one build.
-pub fn exact_table(coefficients: &Coefficients) -> Result<(Arc<ExactPairTable>, Origin), CacheError> {
+pub fn exact_table(
+    coefficients: &Coefficients,
+) -> Result<(Arc<ExactPairTable>, Origin), CacheError> {
     let key = ModelKey::of(coefficients);
-    let slot = slots().lock().unwrap_or_else(|e| e.into_inner()).entry(key.bits()).or_default().clone();
+    let slot = slots()
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .entry(key.bits())
+        .or_default()
+        .clone();
     let mut origin = Origin::Memory;
     let table = slot.get_or_init(|| {
         let (table, o) = fetch(coefficients, &key, cache_dir().as_deref())?;
@@ -271,7 +330,11 @@ pub fn exact_table(coefficients: &Coefficients) -> Result<(Arc<ExactPairTable>, 
 }
 
 /// Reads or builds (and stores) one table, logging what it does and what it cost.
-pub fn fetch(coefficients: &Coefficients, key: &ModelKey, dir: Option<&Path>) -> Result<(ExactPairTable, Origin), String> {
+pub fn fetch(
+    coefficients: &Coefficients,
+    key: &ModelKey,
+    dir: Option<&Path>,
+) -> Result<(ExactPairTable, Origin), String> {
     let _span = tracing::info_span!("two_body_table", model = %key).entered();
     let start = Instant::now();
     if let Some(dir) = dir {
@@ -281,15 +344,21 @@ pub fn fetch(coefficients: &Coefficients, key: &ModelKey, dir: Option<&Path>) ->
                 return Ok((table, Origin::Disk));
             }
             Ok(None) => {}
-            Err(e) => tracing::warn!(error = %e, path = %dir.join(key.file_name()).display(), "cached two-body table not usable; rebuilding it"),
+            Err(e) => {
+                tracing::warn!(error = %e, path = %dir.join(key.file_name()).display(), "cached two-body table not usable; rebuilding it")
+            }
         }
     }
     tracing::info!("building the two-body table");
     let table = ExactPairTable::new(coefficients).map_err(|e| e.to_string())?;
     let seconds = start.elapsed().as_secs_f64();
     match dir.map(|d| store(d, key, &table)) {
-        Some(Ok(path)) => tracing::info!(seconds, path = %path.display(), "two-body table built and cached"),
-        Some(Err(e)) => tracing::warn!(seconds, error = %e, "two-body table built; writing it to the cache failed"),
+        Some(Ok(path)) => {
+            tracing::info!(seconds, path = %path.display(), "two-body table built and cached")
+        }
+        Some(Err(e)) => {
+            tracing::warn!(seconds, error = %e, "two-body table built; writing it to the cache failed")
+        }
         None => tracing::info!(seconds, "two-body table built (no cache directory)"),
     }
     Ok((table, Origin::Built))
@@ -321,11 +390,20 @@ pub fn list(dir: &Path) -> std::io::Result<Vec<Entry>> {
         let path = entry.path();
         let bytes = entry.metadata()?.len();
         let model = if name.ends_with(".tmp") {
-            Err(CacheError::Corrupt("temporary file of an interrupted write".into()))
+            Err(CacheError::Corrupt(
+                "temporary file of an interrupted write".into(),
+            ))
         } else {
-            std::fs::read(&path).map_err(CacheError::from).and_then(|b| decode_key(&b)).and_then(|k| {
-                if k.file_name() == name { Ok(k) } else { Err(CacheError::Foreign(format!("holds the table of {k}"))) }
-            })
+            std::fs::read(&path)
+                .map_err(CacheError::from)
+                .and_then(|b| decode_key(&b))
+                .and_then(|k| {
+                    if k.file_name() == name {
+                        Ok(k)
+                    } else {
+                        Err(CacheError::Foreign(format!("holds the table of {k}")))
+                    }
+                })
         };
         out.push(Entry { path, bytes, model });
     }
@@ -334,7 +412,8 @@ pub fn list(dir: &Path) -> std::io::Result<Vec<Entry>> {
 }
 
 fn is_ours(name: &str) -> bool {
-    (name.starts_with(FILE_PREFIX) && name.ends_with(".bin")) || (name.starts_with(".pair-") && name.ends_with(".tmp"))
+    (name.starts_with(FILE_PREFIX) && name.ends_with(".bin"))
+        || (name.starts_with(".pair-") && name.ends_with(".tmp"))
 }
 
 /// Removes the table files of `dir` (nothing else); returns how many.

@@ -45,20 +45,37 @@ impl Particle {
     /// Coefficients up to `max_order` (at least 2, for the stresslets).
     pub fn new(gamma: f64, y: f64, max_order: usize) -> Result<Self, SeriesError> {
         let coefficients = CoreShell::new(gamma, y)?.coefficients(max_order.max(2))?;
-        Ok(Particle { gamma, y, coefficients, corrections: Mutex::new(HashMap::new()) })
+        Ok(Particle {
+            gamma,
+            y,
+            coefficients,
+            corrections: Mutex::new(HashMap::new()),
+        })
     }
 
     /// The two-body correction at `order` (built on first use from the process-wide exact
     /// table of this particle model, which serves every order).
     pub fn correction(&self, order: usize) -> Result<Arc<PairCorrection>, SeriesError> {
-        if let Some(c) = self.corrections.lock().unwrap_or_else(|e| e.into_inner()).get(&order) {
+        if let Some(c) = self
+            .corrections
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&order)
+        {
             return Ok(c.clone());
         }
         let (exact, _) = crate::pair_cache::exact_table(&self.coefficients)?;
         let start = Instant::now();
         let c = Arc::new(exact.at_order(&self.coefficients, order)?);
-        tracing::debug!(order, seconds = start.elapsed().as_secs_f64(), "two-body correction tabulated");
-        self.corrections.lock().unwrap_or_else(|e| e.into_inner()).insert(order, c.clone());
+        tracing::debug!(
+            order,
+            seconds = start.elapsed().as_secs_f64(),
+            "two-body correction tabulated"
+        );
+        self.corrections
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(order, c.clone());
         Ok(c)
     }
 }
@@ -94,16 +111,42 @@ pub struct OrderResult {
 }
 
 /// Solves `config` (periodic) at each of `orders`, with the two-body correction if asked.
-pub fn solve_orders(config: &Config, particle: &Particle, orders: &[usize], two_body: bool, tolerance: f64) -> Result<Vec<OrderResult>, SeriesError> {
+pub fn solve_orders(
+    config: &Config,
+    particle: &Particle,
+    orders: &[usize],
+    two_body: bool,
+    tolerance: f64,
+) -> Result<Vec<OrderResult>, SeriesError> {
     let phi = config.volume_fraction().ok_or(SeriesError::NotPeriodic)?;
-    let boundary = Boundary::Periodic { box_length: config.box_length, tolerance };
+    let boundary = Boundary::Periodic {
+        box_length: config.box_length,
+        tolerance,
+    };
     orders
         .iter()
         .map(|&order| {
-            let correction = if two_body { Some(particle.correction(order)?) } else { None };
+            let correction = if two_body {
+                Some(particle.correction(order)?)
+            } else {
+                None
+            };
             let t0 = Instant::now();
-            let sol = solve_corrected(&config.positions, &boundary, &particle.coefficients, order, correction.as_deref())?;
-            Ok(OrderResult { order, transport: transport(&sol, &particle.coefficients, Some(phi)), nu: sol.viscosity_per_particle, residual: sol.residual, condition_estimate: sol.condition_estimate, seconds: t0.elapsed().as_secs_f64() })
+            let sol = solve_corrected(
+                &config.positions,
+                &boundary,
+                &particle.coefficients,
+                order,
+                correction.as_deref(),
+            )?;
+            Ok(OrderResult {
+                order,
+                transport: transport(&sol, &particle.coefficients, Some(phi)),
+                nu: sol.viscosity_per_particle,
+                residual: sol.residual,
+                condition_estimate: sol.condition_estimate,
+                seconds: t0.elapsed().as_secs_f64(),
+            })
         })
         .collect()
 }

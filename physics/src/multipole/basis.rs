@@ -73,7 +73,11 @@ pub fn real_map(slot: i32, m: i32) -> Complex64 {
 /// [`super::solver`]): `8 pi` for rotation-rotation (`1/(8 pi eta0 b^3)`), else `6 pi`, for
 /// rows and columns ordered per particle `(U, Omega)` against `(F, T)`.
 pub fn mobility_unit(row: usize, col: usize) -> f64 {
-    if row % 6 >= 3 && col % 6 >= 3 { 8.0 * std::f64::consts::PI } else { 6.0 * std::f64::consts::PI }
+    if row % 6 >= 3 && col % 6 >= 3 {
+        8.0 * std::f64::consts::PI
+    } else {
+        6.0 * std::f64::consts::PI
+    }
 }
 
 /// The real-basis slots of the Cartesian directions at l = 1 (x, y, z).
@@ -86,11 +90,11 @@ pub fn q_tensors() -> [[f64; 9]; 5] {
     let b = (15.0 / (16.0 * PI)).sqrt();
     let c = (5.0 / (16.0 * PI)).sqrt();
     [
-        [0.0, a / 2.0, 0.0, a / 2.0, 0.0, 0.0, 0.0, 0.0, 0.0],   // -2: a xy
-        [0.0, 0.0, 0.0, 0.0, 0.0, a / 2.0, 0.0, a / 2.0, 0.0],   // -1: a yz
-        [-c, 0.0, 0.0, 0.0, -c, 0.0, 0.0, 0.0, 2.0 * c],         //  0: c (3z^2 - r^2)
-        [0.0, 0.0, a / 2.0, 0.0, 0.0, 0.0, a / 2.0, 0.0, 0.0],   //  1: a xz
-        [b, 0.0, 0.0, 0.0, -b, 0.0, 0.0, 0.0, 0.0],              //  2: b (x^2 - y^2)
+        [0.0, a / 2.0, 0.0, a / 2.0, 0.0, 0.0, 0.0, 0.0, 0.0], // -2: a xy
+        [0.0, 0.0, 0.0, 0.0, 0.0, a / 2.0, 0.0, a / 2.0, 0.0], // -1: a yz
+        [-c, 0.0, 0.0, 0.0, -c, 0.0, 0.0, 0.0, 2.0 * c],       //  0: c (3z^2 - r^2)
+        [0.0, 0.0, a / 2.0, 0.0, 0.0, 0.0, a / 2.0, 0.0, 0.0], //  1: a xz
+        [b, 0.0, 0.0, 0.0, -b, 0.0, 0.0, 0.0, 0.0],            //  2: b (x^2 - y^2)
     ]
 }
 
@@ -113,7 +117,16 @@ mod tests {
             }
             assert!(seen.iter().all(|&s| s));
         }
-        assert_eq!([block_size(1), block_size(2), block_size(3), block_size(4), block_size(5)], [9, 24, 45, 72, 105]);
+        assert_eq!(
+            [
+                block_size(1),
+                block_size(2),
+                block_size(3),
+                block_size(4),
+                block_size(5)
+            ],
+            [9, 24, 45, 72, 105]
+        );
     }
 
     #[test]

@@ -23,7 +23,9 @@
 //! unit incident field `c_{2k2} = 1`.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::cholesky::llt::factor::{LltError, LltRegularization, cholesky_in_place, cholesky_in_place_scratch};
+use faer::linalg::cholesky::llt::factor::{
+    LltError, LltRegularization, cholesky_in_place, cholesky_in_place_scratch,
+};
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{Mat, Par};
 
@@ -61,7 +63,11 @@ struct Unknown {
 fn partners(slot: i32) -> &'static [i32] {
     // Only |slot| <= 2 occurs here.
     const P: [[i32; 2]; 5] = [[-2, 2], [-1, 1], [0, 0], [1, -1], [2, -2]];
-    if slot == 0 { &P[2][..1] } else { &P[(slot + 2) as usize][..] }
+    if slot == 0 {
+        &P[2][..1]
+    } else {
+        &P[(slot + 2) as usize][..]
+    }
 }
 
 /// `Z0^(1/2)` of order `l` as a 3 x 3 matrix over `rho`.
@@ -73,16 +79,27 @@ impl CoaxialPair {
     /// Solves the pair at centre distance `s` (units of b) for every order up to `max_order`.
     /// `coefficients` must reach `max_order`. A pair closer than contact (beyond the rounding
     /// tolerance of the configuration files) is refused.
-    pub fn solve(coefficients: &Coefficients, s: f64, max_order: usize) -> Result<Self, SolveError> {
+    pub fn solve(
+        coefficients: &Coefficients,
+        s: f64,
+        max_order: usize,
+    ) -> Result<Self, SolveError> {
         let _span = tracing::trace_span!("coaxial_pair", s, max_order).entered();
         if max_order == 0 || max_order > MAX_PAIR_ORDER {
-            return Err(SolveError::InvalidOrder { got: max_order, max: MAX_PAIR_ORDER });
+            return Err(SolveError::InvalidOrder {
+                got: max_order,
+                max: MAX_PAIR_ORDER,
+            });
         }
         if !s.is_finite() {
             return Err(SolveError::NonFinitePosition(1));
         }
         if s < 2.0 - OVERLAP_TOLERANCE {
-            return Err(SolveError::Overlap { i: 0, j: 1, distance: s });
+            return Err(SolveError::Overlap {
+                i: 0,
+                j: 1,
+                distance: s,
+            });
         }
         let sqrt = sqrt_blocks(coefficients, max_order)?;
         let mut grand = vec![vec![0.0; GRAND * GRAND]; max_order];
@@ -97,7 +114,10 @@ impl CoaxialPair {
 
     fn check(&self, order: usize) -> Result<&[f64], SolveError> {
         if order == 0 || order > self.grand.len() {
-            return Err(SolveError::InvalidOrder { got: order, max: self.grand.len() });
+            return Err(SolveError::InvalidOrder {
+                got: order,
+                max: self.grand.len(),
+            });
         }
         Ok(&self.grand[order - 1])
     }
@@ -105,7 +125,10 @@ impl CoaxialPair {
     /// The 22 x 22 grand resistance at `order` (2..=max_order; order 1 has no strain problem).
     pub fn grand_resistance(&self, order: usize) -> Result<Mat<f64>, SolveError> {
         if order < 2 {
-            return Err(SolveError::InvalidOrder { got: order, max: self.grand.len() });
+            return Err(SolveError::InvalidOrder {
+                got: order,
+                max: self.grand.len(),
+            });
         }
         let g = self.check(order)?;
         Ok(Mat::from_fn(GRAND, GRAND, |i, j| g[i * GRAND + j]))
@@ -122,7 +145,9 @@ impl CoaxialPair {
     /// inverse of [`CoaxialPair::friction`], as [`super::solver::Solution::mobility`].
     pub fn mobility(&self, order: usize) -> Result<[[f64; 12]; 12], SolveError> {
         let friction = self.friction(order)?;
-        let llt = friction.llt(faer::Side::Lower).map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
+        let llt = friction
+            .llt(faer::Side::Lower)
+            .map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
         let inv: Mat<f64> = faer::linalg::solvers::DenseSolveCore::inverse(&llt);
         let mut out = [[0.0; 12]; 12];
         for (r, row) in out.iter_mut().enumerate() {
@@ -138,12 +163,22 @@ impl CoaxialPair {
 }
 
 /// Solves the `|m| = mu` block at every order and adds its share to `grand[L - 1]`.
-fn solve_block(sqrt: &[SqrtBlock], s: f64, max_order: usize, mu: usize, grand: &mut [Vec<f64>]) -> Result<(), SolveError> {
+fn solve_block(
+    sqrt: &[SqrtBlock],
+    s: f64,
+    max_order: usize,
+    mu: usize,
+    grand: &mut [Vec<f64>],
+) -> Result<(), SolveError> {
     let lmin = mu.max(1);
     if lmin > max_order {
         return Ok(());
     }
-    let slots: &[i32] = if mu == 0 { &[0] } else { &[mu as i32, -(mu as i32)] };
+    let slots: &[i32] = if mu == 0 {
+        &[0]
+    } else {
+        &[mu as i32, -(mu as i32)]
+    };
     let mut unknowns = Vec::new();
     // One past the last row of each order's section (index l - lmin).
     let mut section_end = Vec::new();
@@ -165,7 +200,11 @@ fn solve_block(sqrt: &[SqrtBlock], s: f64, max_order: usize, mu: usize, grand: &
     let width = max_order + 1;
     let scalars: Vec<Vec<f64>> = [mu as i32, -(mu as i32)]
         .iter()
-        .map(|&m| (0..width * width).map(|k| coaxial::scalar(k / width, k % width, m, s)).collect())
+        .map(|&m| {
+            (0..width * width)
+                .map(|k| coaxial::scalar(k / width, k % width, m, s))
+                .collect()
+        })
         .collect();
     let scalar = |l: usize, lp: usize, m: i32| scalars[usize::from(m < 0)][l * width + lp];
 
@@ -181,7 +220,16 @@ fn solve_block(sqrt: &[SqrtBlock], s: f64, max_order: usize, mu: usize, grand: &
             let u = real_map(t.slot, m).conj() * real_map(c.slot, m);
             let sbar = bar(c.rho);
             // t.l >= 1, and the table starts at l = 0 for the (2, 0) element's T_{l-1}.
-            let g = coaxial::element_from_scalars(t.l, t.rho, c.l, sbar, m, s, scalar(t.l, c.l, m), scalar(t.l - 1, c.l, m)) / pairing(c.l, sbar);
+            let g = coaxial::element_from_scalars(
+                t.l,
+                t.rho,
+                c.l,
+                sbar,
+                m,
+                s,
+                scalar(t.l, c.l, m),
+                scalar(t.l - 1, c.l, m),
+            ) / pairing(c.l, sbar);
             acc += (u * g).re;
         }
         acc
@@ -250,10 +298,19 @@ fn solve_block(sqrt: &[SqrtBlock], s: f64, max_order: usize, mu: usize, grand: &
     let columns: Vec<usize> = rhs.iter().map(|r| r.0).collect();
     let mut b = Mat::<f64>::zeros(n, rhs.len());
     for (col, &(_, l, slot, p, rho, value)) in rhs.iter().enumerate() {
-        let section_start = if l > lmin { section_end[l - lmin - 1] } else { 0 };
-        let slot_pos = slots.iter().position(|&x| x == slot).expect("slot of this block");
+        let section_start = if l > lmin {
+            section_end[l - lmin - 1]
+        } else {
+            0
+        };
+        let slot_pos = slots
+            .iter()
+            .position(|&x| x == slot)
+            .expect("slot of this block");
         let base = section_start + p * per_particle + 3 * slot_pos;
-        debug_assert!(unknowns[base].l == l && unknowns[base].p == p && unknowns[base].slot == slot);
+        debug_assert!(
+            unknowns[base].l == l && unknowns[base].p == p && unknowns[base].slot == slot
+        );
         let z = sqrt_matrix(&sqrt[l - 1]);
         for a in 0..3 {
             b[(base + a, col)] = z[a][rho] * value;
@@ -264,8 +321,16 @@ fn solve_block(sqrt: &[SqrtBlock], s: f64, max_order: usize, mu: usize, grand: &
     {
         let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
         let stack = MemStack::new(&mut mem);
-        cholesky_in_place(m.as_mut(), LltRegularization::default(), par, stack, Default::default())
-            .map_err(|LltError::NonPositivePivot { index }| SolveError::NotPositiveDefinite { pivot: index })?;
+        cholesky_in_place(
+            m.as_mut(),
+            LltRegularization::default(),
+            par,
+            stack,
+            Default::default(),
+        )
+        .map_err(|LltError::NonPositivePivot { index }| {
+            SolveError::NotPositiveDefinite { pivot: index }
+        })?;
     }
     solve_lower_triangular_in_place(m.as_ref(), b.as_mut(), par);
 
@@ -299,7 +364,11 @@ fn solve_block(sqrt: &[SqrtBlock], s: f64, max_order: usize, mu: usize, grand: &
 
 /// The grand resistance of two particles, the second at `+s e_z` from the first, at `order`
 /// (at least 2), ordered `(U1, Omega1, U2, Omega2, E1, E2)` (22 x 22).
-pub fn pair_grand_resistance(coefficients: &Coefficients, s: f64, order: usize) -> Result<Mat<f64>, SolveError> {
+pub fn pair_grand_resistance(
+    coefficients: &Coefficients,
+    s: f64,
+    order: usize,
+) -> Result<Mat<f64>, SolveError> {
     let order = order.max(2);
     CoaxialPair::solve(coefficients, s, order)?.grand_resistance(order)
 }

@@ -29,7 +29,11 @@ fn displacement_on_axis(z: f64, order: usize) -> Vec<Complex64> {
     for l in 1..=order {
         for lp in 1..=order {
             let mu_max = l.min(lp) as i32;
-            let parity = if z > 0.0 || (l + lp) % 2 == 0 { 1.0 } else { -1.0 };
+            let parity = if z > 0.0 || (l + lp) % 2 == 0 {
+                1.0
+            } else {
+                -1.0
+            };
             for rho in 0..3 {
                 for sigma in 0..3 {
                     for m in -mu_max..=mu_max {
@@ -50,7 +54,15 @@ pub fn displacement_rotated(r: [f64; 3], order: usize) -> Vec<Complex64> {
     let d = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
     let theta = (r[2] / d).clamp(-1.0, 1.0).acos();
     let phi = r[1].atan2(r[0]);
-    let rot: Vec<Vec<Complex64>> = (0..=order).map(|l| if l == 0 { vec![] } else { wigner::rotation(l, phi, theta) }).collect();
+    let rot: Vec<Vec<Complex64>> = (0..=order)
+        .map(|l| {
+            if l == 0 {
+                vec![]
+            } else {
+                wigner::rotation(l, phi, theta)
+            }
+        })
+        .collect();
     let mut s = vec![Complex64::new(0.0, 0.0); n * n];
     for l in 1..=order {
         let nl = 2 * l + 1;
@@ -60,7 +72,9 @@ pub fn displacement_rotated(r: [f64; 3], order: usize) -> Vec<Complex64> {
             for rho in 0..3 {
                 for sigma in 0..3 {
                     // Coaxial diagonal, one value per mu; skip the identically zero blocks.
-                    let sz: Vec<Complex64> = (-mu_max..=mu_max).map(|mu| coaxial::element(l, rho, lp, sigma, mu, d)).collect();
+                    let sz: Vec<Complex64> = (-mu_max..=mu_max)
+                        .map(|mu| coaxial::element(l, rho, lp, sigma, mu, d))
+                        .collect();
                     if sz.iter().all(|v| v.norm() == 0.0) {
                         continue;
                     }
@@ -69,8 +83,10 @@ pub fn displacement_rotated(r: [f64; 3], order: usize) -> Vec<Complex64> {
                         for mp in -(lp as i32)..=(lp as i32) {
                             let mut acc = Complex64::new(0.0, 0.0);
                             for (k, mu) in (-mu_max..=mu_max).enumerate() {
-                                let dl = rot[l][((m + l as i32) as usize) * nl + (mu + l as i32) as usize];
-                                let dlp = rot[lp][((mp + lp as i32) as usize) * nlp + (mu + lp as i32) as usize];
+                                let dl = rot[l]
+                                    [((m + l as i32) as usize) * nl + (mu + l as i32) as usize];
+                                let dlp = rot[lp]
+                                    [((mp + lp as i32) as usize) * nlp + (mu + lp as i32) as usize];
                                 acc += dl * sz[k] * dlp.conj();
                             }
                             s[row * n + index(lp, mp, sigma)] = acc;
@@ -119,7 +135,11 @@ fn slot_partners(slot: i32) -> &'static [i32] {
         }
         p
     };
-    if slot == 0 { &PAIRS[20][..1] } else { &PAIRS[(slot + 20) as usize][..] }
+    if slot == 0 {
+        &PAIRS[20][..1]
+    } else {
+        &PAIRS[(slot + 20) as usize][..]
+    }
 }
 
 /// Transforms a complex-basis operator into the real basis: `conj(U) A U^T` (see `basis`).
@@ -174,7 +194,12 @@ pub fn green_real(r: [f64; 3], order: usize) -> Vec<f64> {
 mod tests {
     use super::*;
 
-    fn at(s: &[Complex64], order: usize, row: (usize, i32, usize), col: (usize, i32, usize)) -> Complex64 {
+    fn at(
+        s: &[Complex64],
+        order: usize,
+        row: (usize, i32, usize),
+        col: (usize, i32, usize),
+    ) -> Complex64 {
         let n = block_size(order);
         s[index(row.0, row.1, row.2) * n + index(col.0, col.1, col.2)]
     }
@@ -194,7 +219,12 @@ mod tests {
             ((2, -1, 1), (2, 1, 0), 0.0, 0.0),
             ((3, 2, 2), (2, 1, 1), 0.000224030153861, 0.000112015076930),
             ((2, 0, 2), (2, 0, 0), 0.012688614540466, 0.0),
-            ((1, 0, 2), (3, -2, 0), -0.014632942850905, -0.019510590467873),
+            (
+                (1, 0, 2),
+                (3, -2, 0),
+                -0.014632942850905,
+                -0.019510590467873,
+            ),
             ((3, -3, 0), (3, 3, 0), 0.000794626073261, 0.000298833736953),
             ((2, 2, 2), (3, 1, 2), -0.000770434536449, 0.001540869072898),
         ];
@@ -202,7 +232,10 @@ mod tests {
             let v = at(&s, 3, row, col);
             // The table prints 15 decimals: compare to 1e-12 of the element's size, as asked.
             let tol = 1e-12 * (re.abs().max(im.abs())).max(1e-3);
-            assert!((v.re - re).abs() <= tol && (v.im - im).abs() <= tol, "{row:?};{col:?}: {v} vs {re}+{im}i");
+            assert!(
+                (v.re - re).abs() <= tol && (v.im - im).abs() <= tol,
+                "{row:?};{col:?}: {v} vs {re}+{im}i"
+            );
         }
     }
 
@@ -220,7 +253,12 @@ mod tests {
 
     #[test]
     fn green_operator_is_hermitian_pairwise_and_real_in_the_real_basis() {
-        for (r, order) in [([0.7, -1.3, 2.1], 3usize), ([2.5, 0.0, 0.0], 4), ([0.0, 0.0, -3.0], 5), ([1.2, 1.1, -0.4], 6)] {
+        for (r, order) in [
+            ([0.7, -1.3, 2.1], 3usize),
+            ([2.5, 0.0, 0.0], 4),
+            ([0.0, 0.0, -3.0], 5),
+            ([1.2, 1.1, -0.4], 6),
+        ] {
             let n = block_size(order);
             let gij = green_complex(r, order);
             let gji = green_complex([-r[0], -r[1], -r[2]], order);

@@ -28,7 +28,11 @@ pub enum SolveError {
     #[error(
         "the multipole matrix would have dimension {dimension} ({gib:.1} GiB), above the {limit_gib} GiB this solver allows: use fewer particles or a lower order"
     )]
-    TooLarge { dimension: usize, gib: f64, limit_gib: f64 },
+    TooLarge {
+        dimension: usize,
+        gib: f64,
+        limit_gib: f64,
+    },
     #[error("the periodic cube edge must be a finite number >= 2 (units of b), got {0}")]
     BadBox(f64),
     #[error("the Ewald tolerance must lie in [1e-16, 1e-2], got {0}")]
@@ -37,7 +41,9 @@ pub enum SolveError {
         "particles {i} and {j} are hard spheres at contact (centre distance {distance}): their two-body (lubrication) friction is infinite"
     )]
     TouchingHardSpheres { i: usize, j: usize, distance: f64 },
-    #[error("the two-body correction was tabulated for order {table}, the solve is at order {order}")]
+    #[error(
+        "the two-body correction was tabulated for order {table}, the solve is at order {order}"
+    )]
     CorrectionOrder { table: usize, order: usize },
     #[error("the solve produced a non-finite {0}")]
     NonFinite(&'static str),
@@ -53,4 +59,3 @@ pub const MAX_ORDER: usize = 20; // the real-basis slots are tabulated up to |m|
 /// Overlap tolerance: centre distances down to `2 - OVERLAP_TOLERANCE` count as touching (the
 /// same number the configuration files are checked with, so every valid file solves).
 pub const OVERLAP_TOLERANCE: f64 = 1e-9;
-

@@ -29,17 +29,30 @@ pub fn double_factorial_odd(n: i64) -> f64 {
 /// couplings used here are within two of stretched (`J = j2 - j1 + {0, 1, 2}`), where the sum
 /// has at most three terms, so f64 loses nothing to cancellation.
 pub fn clebsch_gordan(j1: i64, m1: i64, j2: i64, m2: i64, jj: i64, mm: i64) -> f64 {
-    if m1 + m2 != mm || jj < (j1 - j2).abs() || jj > j1 + j2 || m1.abs() > j1 || m2.abs() > j2 || mm.abs() > jj {
+    if m1 + m2 != mm
+        || jj < (j1 - j2).abs()
+        || jj > j1 + j2
+        || m1.abs() > j1
+        || m2.abs() > j2
+        || mm.abs() > jj
+    {
         return 0.0;
     }
     let f = |n: i64| factorial(n as usize);
-    let pre = ((2 * jj + 1) as f64 * f(jj + j1 - j2) * f(jj - j1 + j2) * f(j1 + j2 - jj) / f(j1 + j2 + jj + 1)).sqrt()
+    let pre = ((2 * jj + 1) as f64 * f(jj + j1 - j2) * f(jj - j1 + j2) * f(j1 + j2 - jj)
+        / f(j1 + j2 + jj + 1))
+    .sqrt()
         * (f(jj + mm) * f(jj - mm) * f(j1 - m1) * f(j1 + m1) * f(j2 - m2) * f(j2 + m2)).sqrt();
     let kmin = 0.max(j2 - jj - m1).max(j1 - jj + m2);
     let kmax = (j1 + j2 - jj).min(j1 - m1).min(j2 + m2);
     let mut sum = 0.0;
     for k in kmin..=kmax {
-        let den = f(k) * f(j1 + j2 - jj - k) * f(j1 - m1 - k) * f(j2 + m2 - k) * f(jj - j2 + m1 + k) * f(jj - j1 - m2 + k);
+        let den = f(k)
+            * f(j1 + j2 - jj - k)
+            * f(j1 - m1 - k)
+            * f(j2 + m2 - k)
+            * f(jj - j2 + m1 + k)
+            * f(jj - j1 - m2 + k);
         sum += if k % 2 == 0 { 1.0 } else { -1.0 } / den;
     }
     pre * sum
@@ -50,7 +63,10 @@ pub fn solid_norms(nmax: usize) -> Vec<f64> {
     let mut out = vec![0.0; (nmax + 1) * (nmax + 1)];
     for n in 0..=nmax {
         for m in 0..=n {
-            out[n * n + n + m] = ((2 * n + 1) as f64 / (4.0 * std::f64::consts::PI) * factorial(n - m) / factorial(n + m)).sqrt();
+            out[n * n + n + m] = ((2 * n + 1) as f64 / (4.0 * std::f64::consts::PI)
+                * factorial(n - m)
+                / factorial(n + m))
+            .sqrt();
         }
     }
     out
@@ -83,7 +99,9 @@ pub fn solid_regular_into(x: [f64; 3], nmax: usize, norms: &[f64], out: &mut [Co
                 p_prev = p_cur;
                 p_cur = pmm * z * (2.0 * m as f64 + 1.0);
             } else if n > m + 1 {
-                let next = (p_cur * z * (2.0 * n as f64 - 1.0) - p_prev * r2 * ((n + m - 1) as f64)) / ((n - m) as f64);
+                let next = (p_cur * z * (2.0 * n as f64 - 1.0)
+                    - p_prev * r2 * ((n + m - 1) as f64))
+                    / ((n - m) as f64);
                 p_prev = p_cur;
                 p_cur = next;
             }
@@ -126,19 +144,62 @@ pub fn cg_terms(l: usize, rho: usize, lp: usize, sigma: usize) -> Vec<CgTerm> {
     let four_pi = 4.0 * std::f64::consts::PI;
     let s22 = (four_pi * factorial(2 * n0) / (factorial(2 * l + 1) * factorial(2 * lp))).sqrt();
     let re = |v: f64| Complex64::new(v, 0.0);
-    let s21 = || Complex64::new(0.0, -1.0 / (2.0 * lf) * (four_pi * factorial(2 * n0) / ((2 * l + 1) as f64 * (2 * n0 - 1) as f64 * factorial(2 * l - 1) * factorial(2 * lp - 1))).sqrt());
+    let s21 = || {
+        Complex64::new(
+            0.0,
+            -1.0 / (2.0 * lf)
+                * (four_pi * factorial(2 * n0)
+                    / ((2 * l + 1) as f64
+                        * (2 * n0 - 1) as f64
+                        * factorial(2 * l - 1)
+                        * factorial(2 * lp - 1)))
+                .sqrt(),
+        )
+    };
     match (rho, sigma) {
-        (2, 2) => vec![CgTerm { n: n0, kind: 1, s: re(s22) }],
-        (0, 0) => vec![CgTerm { n: n0, kind: 1, s: re(lpf / (lf + 1.0) * s22) }],
-        (1, 1) => vec![CgTerm { n: n0, kind: 1, s: re(-lpf / (lf + 1.0) * s22) }],
-        (2, 1) => vec![CgTerm { n: n0 - 1, kind: 1, s: s21() }],
-        (1, 0) => vec![CgTerm { n: n0 - 1, kind: 1, s: s21() / (lf + 1.0) }],
+        (2, 2) => vec![CgTerm {
+            n: n0,
+            kind: 1,
+            s: re(s22),
+        }],
+        (0, 0) => vec![CgTerm {
+            n: n0,
+            kind: 1,
+            s: re(lpf / (lf + 1.0) * s22),
+        }],
+        (1, 1) => vec![CgTerm {
+            n: n0,
+            kind: 1,
+            s: re(-lpf / (lf + 1.0) * s22),
+        }],
+        (2, 1) => vec![CgTerm {
+            n: n0 - 1,
+            kind: 1,
+            s: s21(),
+        }],
+        (1, 0) => vec![CgTerm {
+            n: n0 - 1,
+            kind: 1,
+            s: s21() / (lf + 1.0),
+        }],
         (2, 0) => {
             let sb = -lpf / (2.0 * (2 * n0 - 1) as f64) * s22;
             let cg = |n: usize| clebsch_gordan(l as i64, 0, n as i64, 0, lp as i64, 0);
             let on_axis = coaxial::element(l, 2, lp, 0, 0, 1.0).re;
-            let sh = (on_axis - sb * cg(n0) * ((2 * n0 + 1) as f64 / four_pi).sqrt()) / (cg(n0 - 2) * ((2 * n0 - 3) as f64 / four_pi).sqrt());
-            vec![CgTerm { n: n0, kind: 2, s: re(sb) }, CgTerm { n: n0 - 2, kind: 1, s: re(sh) }]
+            let sh = (on_axis - sb * cg(n0) * ((2 * n0 + 1) as f64 / four_pi).sqrt())
+                / (cg(n0 - 2) * ((2 * n0 - 3) as f64 / four_pi).sqrt());
+            vec![
+                CgTerm {
+                    n: n0,
+                    kind: 2,
+                    s: re(sb),
+                },
+                CgTerm {
+                    n: n0 - 2,
+                    kind: 1,
+                    s: re(sh),
+                },
+            ]
         }
         _ => vec![],
     }
@@ -156,14 +217,21 @@ impl Kernels {
         let harmonic = solid_irregular(r, nmax);
         let r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
         let biharmonic = harmonic.iter().map(|v| v * r2).collect();
-        Kernels { harmonic, biharmonic }
+        Kernels {
+            harmonic,
+            biharmonic,
+        }
     }
     fn get(&self, kind: u8, n: usize, m: i64) -> Complex64 {
         if m.unsigned_abs() as usize > n {
             return Complex64::new(0.0, 0.0);
         }
         let k = (n * n + n) as i64 + m;
-        if kind == 1 { self.harmonic[k as usize] } else { self.biharmonic[k as usize] }
+        if kind == 1 {
+            self.harmonic[k as usize]
+        } else {
+            self.biharmonic[k as usize]
+        }
     }
 }
 
@@ -190,11 +258,13 @@ impl CgPlan {
                                     if mm.unsigned_abs() as usize > t.n {
                                         continue;
                                     }
-                                    let cg = clebsch_gordan(l as i64, m, t.n as i64, mm, lp as i64, mp);
+                                    let cg =
+                                        clebsch_gordan(l as i64, m, t.n as i64, mm, lp as i64, mp);
                                     if cg == 0.0 {
                                         continue;
                                     }
-                                    let el = index(l, m as i32, rho) * n + index(lp, mp as i32, sigma);
+                                    let el =
+                                        index(l, m as i32, rho) * n + index(lp, mp as i32, sigma);
                                     let kidx = ((t.n * t.n + t.n) as i64 + mm) as u32;
                                     entries.push((el as u32, t.kind, kidx, t.s * cg));
                                 }
@@ -212,7 +282,11 @@ impl CgPlan {
         let n = block_size(self.order);
         let mut s = vec![Complex64::new(0.0, 0.0); n * n];
         for &(el, kind, kidx, c) in &self.entries {
-            let kv = if kind == 1 { k.harmonic[kidx as usize] } else { k.biharmonic[kidx as usize] };
+            let kv = if kind == 1 {
+                k.harmonic[kidx as usize]
+            } else {
+                k.biharmonic[kidx as usize]
+            };
             s[el as usize] += c * kv;
         }
         s
@@ -236,7 +310,8 @@ pub fn displacement_from_kernels(k: &Kernels, order: usize) -> Vec<Complex64> {
                         for mp in -(lp as i64)..=(lp as i64) {
                             let mut acc = Complex64::new(0.0, 0.0);
                             for t in &terms {
-                                let cg = clebsch_gordan(l as i64, m, t.n as i64, mp - m, lp as i64, mp);
+                                let cg =
+                                    clebsch_gordan(l as i64, m, t.n as i64, mp - m, lp as i64, mp);
                                 if cg != 0.0 {
                                     acc += t.s * cg * k.get(t.kind, t.n, mp - m);
                                 }
@@ -274,7 +349,9 @@ mod tests {
         assert!((clebsch_gordan(1, 0, 1, 0, 0, 0) + 1.0 / 3f64.sqrt()).abs() < 1e-15);
         // Orthogonality: sum_{m1} <j1 m1; j2 M-m1 | J M>^2 = 1.
         for (j1, j2, jj) in [(3i64, 7i64, 4i64), (5, 9, 6), (10, 20, 12)] {
-            let s: f64 = (-j1..=j1).map(|m1| clebsch_gordan(j1, m1, j2, 1 - m1, jj, 1).powi(2)).sum();
+            let s: f64 = (-j1..=j1)
+                .map(|m1| clebsch_gordan(j1, m1, j2, 1 - m1, jj, 1).powi(2))
+                .sum();
             assert!((s - 1.0).abs() < 1e-12, "{j1} {j2} {jj}: {s}");
         }
     }
@@ -293,7 +370,11 @@ mod tests {
     /// The Clebsch–Gordan form equals the rotation form (green-operator.md section 4).
     #[test]
     fn cg_form_equals_rotation_form_in_free_space() {
-        for (r, order) in [([1.0, 2.0, 2.0], 4usize), ([0.727, 1.729, 0.695], 6), ([-1.1, 0.4, -2.2], 5)] {
+        for (r, order) in [
+            ([1.0, 2.0, 2.0], 4usize),
+            ([0.727, 1.729, 0.695], 6),
+            ([-1.1, 0.4, -2.2], 5),
+        ] {
             let cg = displacement_from_kernels(&Kernels::free(r, 2 * order), order);
             let rot = displacement_rotated(r, order);
             let d = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
@@ -302,12 +383,18 @@ mod tests {
                 for lp in 1..=order {
                     for rho in 0..3 {
                         for sigma in 0..3 {
-                            let natural = d.powi(rho as i32 - sigma as i32 - l as i32 - lp as i32 - 1);
+                            let natural =
+                                d.powi(rho as i32 - sigma as i32 - l as i32 - lp as i32 - 1);
                             for m in -(l as i32)..=(l as i32) {
                                 for mp in -(lp as i32)..=(lp as i32) {
                                     let k = index(l, m, rho) * n + index(lp, mp, sigma);
                                     let err = (cg[k] - rot[k]).norm() / natural;
-                                    assert!(err < 1e-12, "R={r:?} ({l},{m},{rho};{lp},{mp},{sigma}): {} vs {}", cg[k], rot[k]);
+                                    assert!(
+                                        err < 1e-12,
+                                        "R={r:?} ({l},{m},{rho};{lp},{mp},{sigma}): {} vs {}",
+                                        cg[k],
+                                        rot[k]
+                                    );
                                 }
                             }
                         }

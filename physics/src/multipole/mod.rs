@@ -15,12 +15,12 @@
 pub mod basis;
 pub mod coaxial;
 pub mod coaxial_pair;
-pub mod error;
-pub mod pair;
-pub mod periodic;
 pub mod displacement;
+pub mod error;
 pub mod harmonics;
 pub mod observables;
+pub mod pair;
+pub mod periodic;
 pub(crate) mod scaling;
 pub mod solver;
 pub mod wigner;

@@ -36,6 +36,10 @@ pub fn transport(solution: &Solution, coefficients: &Coefficients, phi: Option<f
         dt: st / norm / coefficients.d0t_ratio(),
         dr: sr / norm / coefficients.d0r_ratio(),
         k: ct / norm / coefficients.d0t_ratio(),
-        eta: phi.and_then(|phi| solution.viscosity_per_particle.map(|nu| 1.0 + 2.5 * phi * nu)),
+        eta: phi.and_then(|phi| {
+            solution
+                .viscosity_per_particle
+                .map(|nu| 1.0 + 2.5 * phi * nu)
+        }),
     }
 }

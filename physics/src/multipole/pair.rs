@@ -26,19 +26,39 @@ pub struct PairFunctions {
 }
 
 /// Names in the order of [`PairFunctions::to_array`].
-pub const NAMES: [&str; 10] = ["x11a", "y11a", "y11b", "x11c", "y11c", "x12a", "y12a", "y12b", "x12c", "y12c"];
+pub const NAMES: [&str; 10] = [
+    "x11a", "y11a", "y11b", "x11c", "y11c", "x12a", "y12a", "y12b", "x12c", "y12c",
+];
 
 impl PairFunctions {
     pub fn to_array(&self) -> [f64; 10] {
-        [self.x11a, self.y11a, self.y11b, self.x11c, self.y11c, self.x12a, self.y12a, self.y12b, self.x12c, self.y12c]
+        [
+            self.x11a, self.y11a, self.y11b, self.x11c, self.y11c, self.x12a, self.y12a, self.y12b,
+            self.x12c, self.y12c,
+        ]
     }
     pub fn from_array(a: [f64; 10]) -> Self {
-        PairFunctions { x11a: a[0], y11a: a[1], y11b: a[2], x11c: a[3], y11c: a[4], x12a: a[5], y12a: a[6], y12b: a[7], x12c: a[8], y12c: a[9] }
+        PairFunctions {
+            x11a: a[0],
+            y11a: a[1],
+            y11b: a[2],
+            x11c: a[3],
+            y11c: a[4],
+            x12a: a[5],
+            y12a: a[6],
+            y12b: a[7],
+            x12c: a[8],
+            y12c: a[9],
+        }
     }
 }
 
 /// The pair functions at centre distance `s` (units of b) and multipole order `order`.
-pub fn pair_functions(coefficients: &Coefficients, s: f64, order: usize) -> Result<PairFunctions, SolveError> {
+pub fn pair_functions(
+    coefficients: &Coefficients,
+    s: f64,
+    order: usize,
+) -> Result<PairFunctions, SolveError> {
     functions_of(&CoaxialPair::solve(coefficients, s, order)?, order)
 }
 
@@ -74,7 +94,11 @@ pub fn aitken(f0: f64, f1: f64, f2: f64) -> f64 {
 
 /// The pair functions extrapolated in the order from `order - 2, order - 1, order` (Aitken,
 /// element by element), and the size of the extrapolation step as an error estimate.
-pub fn pair_functions_extrapolated(coefficients: &Coefficients, s: f64, order: usize) -> Result<(PairFunctions, f64), SolveError> {
+pub fn pair_functions_extrapolated(
+    coefficients: &Coefficients,
+    s: f64,
+    order: usize,
+) -> Result<(PairFunctions, f64), SolveError> {
     let lo = order.saturating_sub(2).max(1);
     let pair = CoaxialPair::solve(coefficients, s, order)?;
     let f0 = functions_of(&pair, lo)?.to_array();
@@ -136,11 +160,22 @@ pub fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
 /// Integrated in `u = 1/s` over (0, 1/2] (the integrands tend to constants as `u -> 0`) by
 /// Gauss–Legendre on panels graded towards contact; each point from the pair solve at `order`
 /// extrapolated by [`pair_functions_extrapolated`].
-pub fn virial(coefficients: &Coefficients, order: usize, points_per_panel: usize) -> Result<Virial, SolveError> {
+pub fn virial(
+    coefficients: &Coefficients,
+    order: usize,
+    points_per_panel: usize,
+) -> Result<Virial, SolveError> {
     let a10 = coefficients.orders[0].normalized().a_l0;
     let a11 = coefficients.orders[0].normalized().a_l1;
     let a12 = coefficients.orders[0].normalized().a_l2;
-    let panels = [(0.0, 0.25), (0.25, 0.4), (0.4, 0.46), (0.46, 0.49), (0.49, 0.499), (0.499, 0.5)];
+    let panels = [
+        (0.0, 0.25),
+        (0.25, 0.4),
+        (0.4, 0.46),
+        (0.46, 0.49),
+        (0.49, 0.499),
+        (0.499, 0.5),
+    ];
     let nodes = gauss_legendre(points_per_panel);
     let (mut it, mut ir, mut ik) = (0.0, 0.0, 0.0);
     for (ua, ub) in panels {
@@ -159,5 +194,9 @@ pub fn virial(coefficients: &Coefficients, order: usize, points_per_panel: usize
             ik += wu * jac * (t_self + t_pair);
         }
     }
-    Ok(Virial { lambda_t: it, lambda_r: ir, lambda_k: a12 - 6.0 * a10 + ik })
+    Ok(Virial {
+        lambda_t: it,
+        lambda_r: ir,
+        lambda_k: a12 - 6.0 * a10 + ik,
+    })
 }

@@ -17,7 +17,9 @@ use std::f64::consts::PI;
 use num_complex::Complex64;
 
 use super::basis::{block_size, index};
-use super::harmonics::{CgPlan, Kernels, double_factorial_odd, solid_norms, solid_regular, solid_regular_into};
+use super::harmonics::{
+    CgPlan, Kernels, double_factorial_odd, solid_norms, solid_regular, solid_regular_into,
+};
 
 /// Default relative tolerance of the lattice sums.
 pub const DEFAULT_TOLERANCE: f64 = 1e-10;
@@ -75,7 +77,11 @@ impl Ewald {
                     if !(a > 0 || (a == 0 && (b > 0 || (b == 0 && c > 0)))) {
                         continue;
                     }
-                    let k = [2.0 * PI * a as f64 / box_length, 2.0 * PI * b as f64 / box_length, 2.0 * PI * c as f64 / box_length];
+                    let k = [
+                        2.0 * PI * a as f64 / box_length,
+                        2.0 * PI * b as f64 / box_length,
+                        2.0 * PI * c as f64 / box_length,
+                    ];
                     let k2 = k[0] * k[0] + k[1] * k[1] + k[2] * k[2];
                     if k2 >= k_cut * k_cut {
                         continue;
@@ -90,7 +96,11 @@ impl Ewald {
                         let i_n = Complex64::new(0.0, 1.0).powu(nn as u32);
                         let h = (-1f64).powi(nn as i32) / double_factorial_odd(nn as i64);
                         let w1 = 4.0 * PI * h / volume * eq / k2;
-                        let g = if nn >= 1 { (-1f64).powi(nn as i32 - 1) / double_factorial_odd(nn as i64 - 1) } else { 0.0 };
+                        let g = if nn >= 1 {
+                            (-1f64).powi(nn as i32 - 1) / double_factorial_odd(nn as i64 - 1)
+                        } else {
+                            0.0
+                        };
                         let w2 = -8.0 * PI * g / volume * (1.0 + q + 2.0 * q * q) * eq / (k2 * k2);
                         for mm in 0..=(2 * nn) {
                             let idx = nn * nn + mm;
@@ -100,11 +110,24 @@ impl Ewald {
                             }
                         }
                     }
-                    waves.push(Wave { k, harmonic, biharmonic });
+                    waves.push(Wave {
+                        k,
+                        harmonic,
+                        biharmonic,
+                    });
                 }
             }
         }
-        Ewald { box_length, lambda, r_cut, k_cut, nmax, waves, plan: CgPlan::new(order), norms: solid_norms(nmax) }
+        Ewald {
+            box_length,
+            lambda,
+            r_cut,
+            k_cut,
+            nmax,
+            waves,
+            plan: CgPlan::new(order),
+            norms: solid_norms(nmax),
+        }
     }
 
     /// Number of reciprocal vectors summed (both halves of the space).
@@ -120,7 +143,12 @@ impl Ewald {
 
     /// As [`Ewald::kernels`], with the reciprocal-space part taken from a precomputed table
     /// (`Some((table, i, j))` for the pair `R_i - R_j`).
-    pub fn kernels_with(&self, r: [f64; 3], self_term: bool, table: Option<(&ReciprocalTable, usize, usize)>) -> Kernels {
+    pub fn kernels_with(
+        &self,
+        r: [f64; 3],
+        self_term: bool,
+        table: Option<(&ReciprocalTable, usize, usize)>,
+    ) -> Kernels {
         let lb = self.box_length;
         let nmax = self.nmax;
         let len = (nmax + 1) * (nmax + 1);
@@ -131,7 +159,9 @@ impl Ewald {
         let lam = self.lambda;
         let lam2 = lam * lam;
         let span = (self.r_cut / lb).ceil() as i64 + 1;
-        let inv_fact: Vec<f64> = (0..=nmax).map(|nn| 1.0 / double_factorial_odd(nn as i64)).collect();
+        let inv_fact: Vec<f64> = (0..=nmax)
+            .map(|nn| 1.0 / double_factorial_odd(nn as i64))
+            .collect();
         let mut bn = vec![0.0; nmax + 1];
         let mut phi = vec![Complex64::new(0.0, 0.0); len];
         for a in -span..=span {
@@ -140,7 +170,11 @@ impl Ewald {
                     if self_term && a == 0 && b == 0 && c == 0 {
                         continue;
                     }
-                    let x = [r0[0] + a as f64 * lb, r0[1] + b as f64 * lb, r0[2] + c as f64 * lb];
+                    let x = [
+                        r0[0] + a as f64 * lb,
+                        r0[1] + b as f64 * lb,
+                        r0[2] + c as f64 * lb,
+                    ];
                     let d2 = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
                     if d2 >= self.r_cut * self.r_cut {
                         continue;
@@ -153,7 +187,9 @@ impl Ewald {
                     let mut pw = 1.0;
                     for nn in 1..=nmax {
                         pw *= 2.0 * lam2;
-                        bn[nn] = ((2 * nn - 1) as f64 * bn[nn - 1] + pw * gauss / (lam * PI.sqrt())) / d2;
+                        bn[nn] = ((2 * nn - 1) as f64 * bn[nn - 1]
+                            + pw * gauss / (lam * PI.sqrt()))
+                            / d2;
                     }
                     solid_regular_into(x, nmax, &self.norms, &mut phi);
                     let mut pw2 = 1.0; // (2 lambda^2)^(N-1)
@@ -195,7 +231,10 @@ impl Ewald {
         if self_term {
             harmonic[0] -= y00 * 2.0 * lam / PI.sqrt();
         }
-        Kernels { harmonic, biharmonic }
+        Kernels {
+            harmonic,
+            biharmonic,
+        }
     }
 
     /// The reciprocal sums of every kernel for every particle pair at once, as dense matrix
@@ -208,8 +247,18 @@ impl Ewald {
         let np = positions.len();
         let nw = self.waves.len();
         let len = (self.nmax + 1) * (self.nmax + 1);
-        let c = Mat::<f64>::from_fn(np, nw, |i, k| (self.waves[k].k[0] * positions[i][0] + self.waves[k].k[1] * positions[i][1] + self.waves[k].k[2] * positions[i][2]).cos());
-        let sn = Mat::<f64>::from_fn(np, nw, |i, k| (self.waves[k].k[0] * positions[i][0] + self.waves[k].k[1] * positions[i][1] + self.waves[k].k[2] * positions[i][2]).sin());
+        let c = Mat::<f64>::from_fn(np, nw, |i, k| {
+            (self.waves[k].k[0] * positions[i][0]
+                + self.waves[k].k[1] * positions[i][1]
+                + self.waves[k].k[2] * positions[i][2])
+                .cos()
+        });
+        let sn = Mat::<f64>::from_fn(np, nw, |i, k| {
+            (self.waves[k].k[0] * positions[i][0]
+                + self.waves[k].k[1] * positions[i][1]
+                + self.waves[k].k[2] * positions[i][2])
+                .sin()
+        });
         let mut data = vec![Complex64::new(0.0, 0.0); 2 * len * np * np];
         for kind in 0..2usize {
             for nn in 0..=self.nmax {
@@ -217,19 +266,33 @@ impl Ewald {
                     continue;
                 }
                 for idx in nn * nn..(nn + 1) * (nn + 1) {
-                    let w = |k: usize| if kind == 0 { self.waves[k].harmonic[idx] } else { self.waves[k].biharmonic[idx] };
+                    let w = |k: usize| {
+                        if kind == 0 {
+                            self.waves[k].harmonic[idx]
+                        } else {
+                            self.waves[k].biharmonic[idx]
+                        }
+                    };
                     let mut out = [Mat::<f64>::zeros(np, np), Mat::<f64>::zeros(np, np)];
                     for (part, o) in out.iter_mut().enumerate() {
                         let wk = |k: usize| 2.0 * if part == 0 { w(k).re } else { w(k).im };
                         let cw = Mat::<f64>::from_fn(np, nw, |i, k| c[(i, k)] * wk(k));
                         let sw = Mat::<f64>::from_fn(np, nw, |i, k| sn[(i, k)] * wk(k));
-                        *o = if nn % 2 == 0 { &cw * c.transpose() + &sw * sn.transpose() } else { &sw * c.transpose() - &cw * sn.transpose() };
+                        *o = if nn % 2 == 0 {
+                            &cw * c.transpose() + &sw * sn.transpose()
+                        } else {
+                            &sw * c.transpose() - &cw * sn.transpose()
+                        };
                     }
                     for j in 0..np {
                         for i in 0..np {
                             let (re, im) = (out[0][(i, j)], out[1][(i, j)]);
                             // even N: w (2 cos) -> re + i im; odd N: 2i w sin -> i (re + i im).
-                            data[((j * np + i) * 2 + kind) * len + idx] = if nn % 2 == 0 { Complex64::new(re, im) } else { Complex64::new(-im, re) };
+                            data[((j * np + i) * 2 + kind) * len + idx] = if nn % 2 == 0 {
+                                Complex64::new(re, im)
+                            } else {
+                                Complex64::new(-im, re)
+                            };
                         }
                     }
                 }
@@ -238,12 +301,21 @@ impl Ewald {
         ReciprocalTable { np, len, data }
     }
 
-    fn add_reciprocal(&self, r: [f64; 3], harmonic: &mut [Complex64], biharmonic: &mut [Complex64]) {
+    fn add_reciprocal(
+        &self,
+        r: [f64; 3],
+        harmonic: &mut [Complex64],
+        biharmonic: &mut [Complex64],
+    ) {
         let nmax = self.nmax;
         for w in &self.waves {
             let (sin, cos) = (w.k[0] * r[0] + w.k[1] * r[1] + w.k[2] * r[2]).sin_cos();
             for nn in 0..=nmax {
-                let f = if nn % 2 == 0 { Complex64::new(2.0 * cos, 0.0) } else { Complex64::new(0.0, 2.0 * sin) };
+                let f = if nn % 2 == 0 {
+                    Complex64::new(2.0 * cos, 0.0)
+                } else {
+                    Complex64::new(0.0, 2.0 * sin)
+                };
                 for idx in nn * nn..(nn + 1) * (nn + 1) {
                     harmonic[idx] += w.harmonic[idx] * f;
                     biharmonic[idx] += w.biharmonic[idx] * f;
@@ -258,8 +330,17 @@ impl Ewald {
     }
 
     /// As [`Ewald::displacement`] with the reciprocal part from a [`ReciprocalTable`].
-    pub fn displacement_with(&self, r: [f64; 3], order: usize, self_term: bool, table: Option<(&ReciprocalTable, usize, usize)>) -> Vec<Complex64> {
-        assert_eq!(order, self.plan.order, "Ewald sums were set up for another order");
+    pub fn displacement_with(
+        &self,
+        r: [f64; 3],
+        order: usize,
+        self_term: bool,
+        table: Option<(&ReciprocalTable, usize, usize)>,
+    ) -> Vec<Complex64> {
+        assert_eq!(
+            order, self.plan.order,
+            "Ewald sums were set up for another order"
+        );
         let mut s = self.plan.apply(&self.kernels_with(r, self_term, table));
         add_constants(&mut s, order, self.box_length.powi(3));
         s
@@ -311,19 +392,50 @@ mod tests {
         let k = ew.kernels(r, false);
         let h = |n: usize, m: i64| k.harmonic[((n * n + n) as i64 + m) as usize];
         let b = |n: usize, m: i64| k.biharmonic[((n * n + n) as i64 + m) as usize];
-        assert!(close(h(0, 0), -0.014172958374303, 0.0, 1e-12), "{}", h(0, 0));
-        assert!(close(h(1, 1), -1.184727434084560, -0.546745947044473, 1e-12), "{}", h(1, 1));
-        assert!(close(h(2, -1), -4.430348353718845, 1.829918057734458, 1e-12), "{}", h(2, -1));
-        assert!(close(h(3, 2), -11.24430527439844, -9.44299003520579, 1e-12), "{}", h(3, 2));
-        assert!(close(b(2, 1), 0.532319425483817, 0.234527769011655, 1e-12), "{}", b(2, 1));
-        assert!(close(b(4, -3), -1.997773161554089, 5.611859882414081, 1e-12), "{}", b(4, -3));
+        assert!(
+            close(h(0, 0), -0.014172958374303, 0.0, 1e-12),
+            "{}",
+            h(0, 0)
+        );
+        assert!(
+            close(h(1, 1), -1.184727434084560, -0.546745947044473, 1e-12),
+            "{}",
+            h(1, 1)
+        );
+        assert!(
+            close(h(2, -1), -4.430348353718845, 1.829918057734458, 1e-12),
+            "{}",
+            h(2, -1)
+        );
+        assert!(
+            close(h(3, 2), -11.24430527439844, -9.44299003520579, 1e-12),
+            "{}",
+            h(3, 2)
+        );
+        assert!(
+            close(b(2, 1), 0.532319425483817, 0.234527769011655, 1e-12),
+            "{}",
+            b(2, 1)
+        );
+        assert!(
+            close(b(4, -3), -1.997773161554089, 5.611859882414081, 1e-12),
+            "{}",
+            b(4, -3)
+        );
         let s = ew.displacement(r, 3, false);
         let n = block_size(3);
-        let el = |a: (usize, i32, usize), c: (usize, i32, usize)| s[index(a.0, a.1, a.2) * n + index(c.0, c.1, c.2)];
+        let el = |a: (usize, i32, usize), c: (usize, i32, usize)| {
+            s[index(a.0, a.1, a.2) * n + index(c.0, c.1, c.2)]
+        };
         let cases: &[((usize, i32, usize), (usize, i32, usize), f64, f64)] = &[
             ((1, 0, 2), (1, 0, 0), -0.041770077625358, 0.0),
             ((1, 1, 2), (1, 1, 0), -0.029356790485836, 0.0),
-            ((1, -1, 2), (1, 1, 0), -0.387017170262322, -0.187344123427788),
+            (
+                (1, -1, 2),
+                (1, 1, 0),
+                -0.387017170262322,
+                -0.187344123427788,
+            ),
             ((2, 1, 2), (1, 0, 0), 0.739898563475298, -0.324242855121549),
             ((1, 0, 0), (1, 0, 0), 4.444867906363005, 0.0),
             ((1, 1, 1), (1, 0, 1), 6.082588510036938, -2.512361932655169),
@@ -347,7 +459,11 @@ mod tests {
         let k = ew.kernels([0.0; 3], true);
         let h = |n: usize, m: i64| k.harmonic[((n * n + n) as i64 + m) as usize];
         let b = |n: usize, m: i64| k.biharmonic[((n * n + n) as i64 + m) as usize];
-        assert!(close(h(0, 0), -0.800386841674635, 0.0, 1e-12), "{}", h(0, 0));
+        assert!(
+            close(h(0, 0), -0.800386841674635, 0.0, 1e-12),
+            "{}",
+            h(0, 0)
+        );
         assert!(close(h(4, 0), 2.630443676526332, 0.0, 1e-12), "{}", h(4, 0));
         assert!(close(h(4, 4), 1.571990768713509, 0.0, 1e-12), "{}", h(4, 4));
         assert!(close(h(6, 0), 0.583137369056285, 0.0, 1e-12), "{}", h(6, 0));
@@ -359,7 +475,9 @@ mod tests {
         }
         let s = ew.displacement([0.0; 3], 3, true);
         let n = block_size(3);
-        let el = |a: (usize, i32, usize), c: (usize, i32, usize)| s[index(a.0, a.1, a.2) * n + index(c.0, c.1, c.2)];
+        let el = |a: (usize, i32, usize), c: (usize, i32, usize)| {
+            s[index(a.0, a.1, a.2) * n + index(c.0, c.1, c.2)]
+        };
         let cases: &[((usize, i32, usize), (usize, i32, usize), f64)] = &[
             ((1, 0, 2), (1, 0, 0), -1.891531652987080),
             ((1, 1, 0), (1, 1, 0), 4.0 * PI / 3.0),
@@ -389,8 +507,16 @@ mod tests {
                 let r = [0, 1, 2].map(|a| pos[i][a] - pos[j][a]);
                 let a = ew.kernels(r, i == j);
                 let b = ew.kernels_with(r, i == j, Some((&t, i, j)));
-                for (u, v) in a.harmonic.iter().zip(&b.harmonic).chain(a.biharmonic.iter().zip(&b.biharmonic)) {
-                    assert!((u - v).norm() <= 1e-13 * (1.0 + u.norm()), "{i},{j}: {u} vs {v}");
+                for (u, v) in a
+                    .harmonic
+                    .iter()
+                    .zip(&b.harmonic)
+                    .chain(a.biharmonic.iter().zip(&b.biharmonic))
+                {
+                    assert!(
+                        (u - v).norm() <= 1e-13 * (1.0 + u.norm()),
+                        "{i},{j}: {u} vs {v}"
+                    );
                 }
             }
         }
@@ -402,12 +528,20 @@ mod tests {
         let lb = 5.3;
         let base = Ewald::new(lb, 4, 1e-12).displacement(r, 4, false);
         let selfb = Ewald::new(lb, 4, 1e-12).displacement([0.0; 3], 4, true);
-        let scale = base.iter().chain(&selfb).map(|v| v.norm()).fold(0.0, f64::max);
+        let scale = base
+            .iter()
+            .chain(&selfb)
+            .map(|v| v.norm())
+            .fold(0.0, f64::max);
         for factor in [0.25, 0.5, 2.0, 4.0] {
             let other = Ewald::with_splitting(lb, 4, 1e-12, factor).displacement(r, 4, false);
-            let other_self = Ewald::with_splitting(lb, 4, 1e-12, factor).displacement([0.0; 3], 4, true);
+            let other_self =
+                Ewald::with_splitting(lb, 4, 1e-12, factor).displacement([0.0; 3], 4, true);
             for (a, b) in base.iter().zip(&other).chain(selfb.iter().zip(&other_self)) {
-                assert!((a - b).norm() <= 1e-10 * scale, "factor {factor}: {a} vs {b}");
+                assert!(
+                    (a - b).norm() <= 1e-10 * scale,
+                    "factor {factor}: {a} vs {b}"
+                );
             }
         }
     }

@@ -18,7 +18,10 @@ pub(crate) struct SqrtBlock {
 }
 
 /// The square-root blocks of orders `1..=order`.
-pub(crate) fn sqrt_blocks(coefficients: &Coefficients, order: usize) -> Result<Vec<SqrtBlock>, SolveError> {
+pub(crate) fn sqrt_blocks(
+    coefficients: &Coefficients,
+    order: usize,
+) -> Result<Vec<SqrtBlock>, SolveError> {
     if coefficients.orders.len() < order {
         return Err(SolveError::MissingOrders(order));
     }
@@ -29,7 +32,12 @@ pub(crate) fn sqrt_blocks(coefficients: &Coefficients, order: usize) -> Result<V
             // sqrt of a 2x2 SPD matrix A: (A + sqrt(det) I) / sqrt(tr A + 2 sqrt(det)).
             let det = (z.z00 * z.z22 - z.z02 * z.z02).max(0.0).sqrt();
             let t = (z.z00 + z.z22 + 2.0 * det).sqrt();
-            SqrtBlock { s00: (z.z00 + det) / t, s02: z.z02 / t, s22: (z.z22 + det) / t, s11: z.z11.sqrt() }
+            SqrtBlock {
+                s00: (z.z00 + det) / t,
+                s02: z.z02 / t,
+                s22: (z.z22 + det) / t,
+                s11: z.z11.sqrt(),
+            }
         })
         .collect())
 }

@@ -19,18 +19,22 @@
 //! hard sphere in strain `E` has `S = -E` in these units).
 
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::cholesky::llt::factor::{LltRegularization, cholesky_in_place, cholesky_in_place_scratch};
-use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
+use faer::linalg::cholesky::llt::factor::{
+    LltRegularization, cholesky_in_place, cholesky_in_place_scratch,
+};
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
 use faer::{Mat, MatMut, MatRef, Par};
 use rayon::prelude::*;
 use tracing::info_span;
 
 use super::basis::{CARTESIAN_SLOTS, block_size, index, mobility_unit, q_tensors};
 use super::displacement::{green_from_displacement, green_real, to_real_basis};
+pub use super::error::{MAX_MATRIX_GIB, MAX_ORDER, OVERLAP_TOLERANCE, SolveError};
 use super::periodic::{Ewald, ReciprocalTable};
 use super::scaling::{SqrtBlock, apply_sqrt, sqrt_blocks};
 use crate::single_particle::Coefficients;
-pub use super::error::{MAX_MATRIX_GIB, MAX_ORDER, OVERLAP_TOLERANCE, SolveError};
 use crate::two_body::PairCorrection;
 
 /// Where the particles live: unbounded fluid, or a periodic cube (Hasimoto frame).
@@ -38,7 +42,10 @@ use crate::two_body::PairCorrection;
 pub enum Boundary {
     Unbounded,
     /// Cube edge in units of b, and the relative tolerance of the Ewald sums.
-    Periodic { box_length: f64, tolerance: f64 },
+    Periodic {
+        box_length: f64,
+        tolerance: f64,
+    },
 }
 
 /// The scaled Green operator `Z^(1/2) G Z^(1/2)` between and on particles.
@@ -56,7 +63,14 @@ impl Operator<'_> {
             None => green_real(r, self.order),
             Some(ew) => {
                 let table = self.reciprocal.as_ref().map(|t| (t, i, j));
-                to_real_basis(&green_from_displacement(&ew.displacement_with(r, self.order, false, table), self.order), self.order).0
+                to_real_basis(
+                    &green_from_displacement(
+                        &ew.displacement_with(r, self.order, false, table),
+                        self.order,
+                    ),
+                    self.order,
+                )
+                .0
             }
         };
         scale_block(g, self.sqrt, self.order)
@@ -64,7 +78,11 @@ impl Operator<'_> {
     /// `Z^(1/2) G(ii) Z^(1/2)` (zero in unbounded fluid), column-major.
     fn self_block(&self) -> Option<Vec<f64>> {
         let ew = self.ewald.as_ref()?;
-        let g = to_real_basis(&green_from_displacement(&ew.displacement([0.0; 3], self.order, true), self.order), self.order).0;
+        let g = to_real_basis(
+            &green_from_displacement(&ew.displacement([0.0; 3], self.order, true), self.order),
+            self.order,
+        )
+        .0;
         Some(scale_block(g, self.sqrt, self.order))
     }
     /// `R_i - R_j`, reduced to the minimum image in a periodic cube (the periodic operator
@@ -114,7 +132,10 @@ pub fn check_positions_in(positions: &[[f64; 3]], boundary: &Boundary) -> Result
     if positions.is_empty() {
         return Err(SolveError::Empty);
     }
-    if let Some(i) = positions.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
+    if let Some(i) = positions
+        .iter()
+        .position(|p| p.iter().any(|v| !v.is_finite()))
+    {
         return Err(SolveError::NonFinitePosition(i));
     }
     for i in 0..positions.len() {
@@ -125,7 +146,11 @@ pub fn check_positions_in(positions: &[[f64; 3]], boundary: &Boundary) -> Result
             }
             let dist = distance(d, [0.0; 3]);
             if dist < 2.0 - OVERLAP_TOLERANCE {
-                return Err(SolveError::Overlap { i: j, j: i, distance: dist });
+                return Err(SolveError::Overlap {
+                    i: j,
+                    j: i,
+                    distance: dist,
+                });
             }
         }
     }
@@ -216,7 +241,13 @@ impl Layout {
                 }
             }
         }
-        Layout { np, nb, base, width, section }
+        Layout {
+            np,
+            nb,
+            base,
+            width,
+            section,
+        }
     }
     fn n(&self) -> usize {
         self.np * self.nb
@@ -240,13 +271,22 @@ unsafe impl Sync for SharedMut {}
 
 /// Solves one configuration in unbounded fluid at multipole order `order`.
 /// `coefficients` must hold at least `order` orders of the particle's scattering coefficients.
-pub fn solve_unbounded(positions: &[[f64; 3]], coefficients: &Coefficients, order: usize) -> Result<Solution, SolveError> {
+pub fn solve_unbounded(
+    positions: &[[f64; 3]],
+    coefficients: &Coefficients,
+    order: usize,
+) -> Result<Solution, SolveError> {
     solve(positions, &Boundary::Unbounded, coefficients, order)
 }
 
 /// Solves one configuration at multipole order `order`, in unbounded fluid or in a periodic
 /// cube (all images, Hasimoto frame: velocities relative to the zero-volume-flux frame).
-pub fn solve(positions: &[[f64; 3]], boundary: &Boundary, coefficients: &Coefficients, order: usize) -> Result<Solution, SolveError> {
+pub fn solve(
+    positions: &[[f64; 3]],
+    boundary: &Boundary,
+    coefficients: &Coefficients,
+    order: usize,
+) -> Result<Solution, SolveError> {
     solve_corrected(positions, boundary, coefficients, order, None)
 }
 
@@ -285,8 +325,19 @@ pub struct GrandResistance {
 /// (unbounded fluid), ordered `(U1, Omega1, U2, Omega2, E1, E2)` (22 x 22), by the dense
 /// N-body solve: the reference that [`super::coaxial_pair`] (the fast route, used everywhere
 /// else) is tested and benchmarked against.
-pub fn dense_pair_grand_resistance(coefficients: &Coefficients, s: f64, order: usize) -> Result<Mat<f64>, SolveError> {
-    let sol = solve_with(&[[0.0; 3], [0.0, 0.0, s]], &Boundary::Unbounded, coefficients, order.max(2), None, true)?;
+pub fn dense_pair_grand_resistance(
+    coefficients: &Coefficients,
+    s: f64,
+    order: usize,
+) -> Result<Mat<f64>, SolveError> {
+    let sol = solve_with(
+        &[[0.0; 3], [0.0, 0.0, s]],
+        &Boundary::Unbounded,
+        coefficients,
+        order.max(2),
+        None,
+        true,
+    )?;
     let g = sol.grand.expect("requested");
     Ok(Mat::from_fn(22, 22, |i, j| match (i < 12, j < 12) {
         (true, true) => g.uu[(i, j)],
@@ -308,26 +359,45 @@ pub fn solve_with(
     correction: Option<&PairCorrection>,
     keep_grand: bool,
 ) -> Result<Solution, SolveError> {
-    let _span = info_span!("solve", n = positions.len(), order, two_body = correction.is_some()).entered();
+    let _span = info_span!(
+        "solve",
+        n = positions.len(),
+        order,
+        two_body = correction.is_some()
+    )
+    .entered();
     if order == 0 || order > MAX_ORDER {
-        return Err(SolveError::InvalidOrder { got: order, max: MAX_ORDER });
+        return Err(SolveError::InvalidOrder {
+            got: order,
+            max: MAX_ORDER,
+        });
     }
     if let Some(c) = correction
         && c.order() != order
     {
-        return Err(SolveError::CorrectionOrder { table: c.order(), order });
+        return Err(SolveError::CorrectionOrder {
+            table: c.order(),
+            order,
+        });
     }
     check_positions_in(positions, boundary)?;
     let dimension = positions.len() * block_size(order);
     let gib = (dimension as f64).powi(2) * 8.0 / f64::powi(1024.0, 3);
     if gib > MAX_MATRIX_GIB {
-        return Err(SolveError::TooLarge { dimension, gib, limit_gib: MAX_MATRIX_GIB });
+        return Err(SolveError::TooLarge {
+            dimension,
+            gib,
+            limit_gib: MAX_MATRIX_GIB,
+        });
     }
     let sqrt = sqrt_blocks(coefficients, order)?;
     let t_ewald = std::time::Instant::now();
     let ewald = match *boundary {
         Boundary::Unbounded => None,
-        Boundary::Periodic { box_length, tolerance } => {
+        Boundary::Periodic {
+            box_length,
+            tolerance,
+        } => {
             if !(1e-16..=1e-2).contains(&tolerance) {
                 return Err(SolveError::BadTolerance(tolerance));
             }
@@ -335,7 +405,12 @@ pub fn solve_with(
         }
     };
     let reciprocal = ewald.as_ref().map(|ew| ew.reciprocal_table(positions));
-    let op = Operator { sqrt: &sqrt, order, ewald, reciprocal };
+    let op = Operator {
+        sqrt: &sqrt,
+        order,
+        ewald,
+        reciprocal,
+    };
     let self_block = op.self_block();
     let seconds_ewald_setup = t_ewald.elapsed().as_secs_f64();
     let np = positions.len();
@@ -394,7 +469,14 @@ pub fn solve_with(
         let a = MatMut::from_column_major_slice_mut(&mut data, n, n);
         let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
         let stack = MemStack::new(&mut mem);
-        cholesky_in_place(a, LltRegularization::default(), par, stack, Default::default()).map_err(|e| SolveError::NotPositiveDefinite {
+        cholesky_in_place(
+            a,
+            LltRegularization::default(),
+            par,
+            stack,
+            Default::default(),
+        )
+        .map_err(|e| SolveError::NotPositiveDefinite {
             pivot: match e {
                 faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index } => index,
             },
@@ -415,7 +497,11 @@ pub fn solve_with(
     // Right-hand sides: the rigid motions live in the l = 1 rows (from `tail1` on), the strains
     // in the l <= 2 rows (from `tail2` on); `L^-1` of each needs only that trailing triangle.
     let tail1 = layout.start_of(1);
-    let tail2 = if order >= 2 { layout.start_of(2) } else { tail1 };
+    let tail2 = if order >= 2 {
+        layout.start_of(2)
+    } else {
+        tail1
+    };
     let (nt1, nt2) = (n - tail1, n - tail2);
     let unit = (4.0 * std::f64::consts::PI / 3.0).sqrt();
     let nr = 6 * np;
@@ -471,13 +557,19 @@ pub fn solve_with(
         solve_lower_triangular_in_place(l_tail2, e_full.as_mut(), par);
         let ue: Mat<f64> = y.transpose() * e_full.subrows(nt2 - nt1, nt1);
         let ee: Mat<f64> = e_full.transpose() * &e_full;
-        Some(GrandResistance { uu: friction.clone(), ue, ee })
+        Some(GrandResistance {
+            uu: friction.clone(),
+            ue,
+            ee,
+        })
     } else {
         None
     };
 
     // Mobility = friction^-1 (SPD): Cholesky of the 6N x 6N friction.
-    let fr_llt = friction.llt(faer::Side::Lower).map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
+    let fr_llt = friction
+        .llt(faer::Side::Lower)
+        .map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
     let mobility_uncorrected: Mat<f64> = faer::linalg::solvers::DenseSolveCore::inverse(&fr_llt);
     let q: Mat<f64> = &mobility_uncorrected * &coupling; // rigid velocities making particles force/torque free
     let (mobility_raw, corrected_pairs) = match correction {
@@ -485,11 +577,15 @@ pub fn solve_with(
         Some(c) => {
             let images = match *boundary {
                 Boundary::Unbounded => vec![[0.0; 3]],
-                Boundary::Periodic { box_length, .. } => crate::two_body::periodic_images(box_length, c.cutoff()),
+                Boundary::Periodic { box_length, .. } => {
+                    crate::two_body::periodic_images(box_length, c.cutoff())
+                }
             };
             let mut corrected = friction.clone();
             let count = crate::two_body::add_to_friction(c, positions, &images, &mut corrected)?;
-            let llt = corrected.llt(faer::Side::Lower).map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
+            let llt = corrected
+                .llt(faer::Side::Lower)
+                .map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
             (faer::linalg::solvers::DenseSolveCore::inverse(&llt), count)
         }
     };
@@ -514,9 +610,19 @@ pub fn solve_with(
     sol.as_mut().submatrix_mut(tail2, 0, nt2, 5).copy_from(&fwd);
     solve_upper_triangular_in_place(l_factor.transpose(), sol.as_mut(), par);
     let mut b_full = Mat::<f64>::zeros(n, 5);
-    b_full.as_mut().submatrix_mut(tail2, 0, nt2, 5).copy_from(&b_tail);
+    b_full
+        .as_mut()
+        .submatrix_mut(tail2, 0, nt2, 5)
+        .copy_from(&b_tail);
     let residual = if order >= 2 {
-        residual_of(positions, &op, self_block.as_deref(), &layout, &sol, &b_full)
+        residual_of(
+            positions,
+            &op,
+            self_block.as_deref(),
+            &layout,
+            &sol,
+            &b_full,
+        )
     } else {
         // No strain at L = 1: check the solve of all particles translating along x instead.
         let ones = Mat::<f64>::from_fn(nr, 1, |r_, _| if r_ % 6 == 0 { 1.0 } else { 0.0 });
@@ -539,7 +645,8 @@ pub fn solve_with(
                 for (kp, qt) in qs.iter().enumerate() {
                     let mk = v[index(2, kp as i32 - 2, 2)];
                     for c in 0..9 {
-                        s_out[c] += (4.0 * std::f64::consts::PI / 15.0) * mk * qt[c] / (20.0 * std::f64::consts::PI / 3.0);
+                        s_out[c] += (4.0 * std::f64::consts::PI / 15.0) * mk * qt[c]
+                            / (20.0 * std::f64::consts::PI / 3.0);
                     }
                 }
                 total += v[index(2, k as i32 - 2, 2)];
@@ -553,14 +660,19 @@ pub fn solve_with(
         // blocks: force- and torque-free particles, m = -(ee - ue^T uu^-1 ue) S.
         let images = match *boundary {
             Boundary::Unbounded => vec![[0.0; 3]],
-            Boundary::Periodic { box_length, .. } => crate::two_body::periodic_images(box_length, c.cutoff()),
+            Boundary::Periodic { box_length, .. } => {
+                crate::two_body::periodic_images(box_length, c.cutoff())
+            }
         };
         let (mut uu, mut ue, mut ee) = (g.uu.clone(), g.ue.clone(), g.ee.clone());
         crate::two_body::add_to_grand(c, positions, &images, &mut uu, &mut ue, &mut ee)?;
-        let llt = uu.llt(faer::Side::Lower).map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
+        let llt = uu
+            .llt(faer::Side::Lower)
+            .map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
         let sum = Mat::<f64>::from_fn(5 * np, 5, |r_, k| if r_ % 5 == k { 1.0 } else { 0.0 });
         let ue_s: Mat<f64> = &ue * &sum;
-        let schur_s: Mat<f64> = &ee * &sum - ue.transpose() * faer::linalg::solvers::Solve::solve(&llt, &ue_s);
+        let schur_s: Mat<f64> =
+            &ee * &sum - ue.transpose() * faer::linalg::solvers::Solve::solve(&llt, &ue_s);
         let mut trace = 0.0;
         for (k, per_strain) in stresslets.iter_mut().enumerate() {
             for (p, s_out) in per_strain.iter_mut().enumerate() {
@@ -568,7 +680,8 @@ pub fn solve_with(
                 for (kp, qt) in qs.iter().enumerate() {
                     let mk = -schur_s[(5 * p + kp, k)];
                     for c9 in 0..9 {
-                        s_out[c9] += (4.0 * std::f64::consts::PI / 15.0) * mk * qt[c9] / (20.0 * std::f64::consts::PI / 3.0);
+                        s_out[c9] += (4.0 * std::f64::consts::PI / 15.0) * mk * qt[c9]
+                            / (20.0 * std::f64::consts::PI / 3.0);
                     }
                 }
                 trace += schur_s[(5 * p + k, k)];
@@ -610,11 +723,24 @@ pub const RESIDUAL_SAMPLE: usize = 8;
 /// them for small N, evenly spaced ones otherwise), with `M` applied from freshly assembled
 /// pair blocks: the factored matrix has overwritten it, and this checks assembly and factor
 /// together at a cost of `8 N` pair blocks instead of `N^2 / 2`.
-fn residual_of(positions: &[[f64; 3]], op: &Operator<'_>, self_block: Option<&[f64]>, layout: &Layout, x: &Mat<f64>, b: &Mat<f64>) -> f64 {
+fn residual_of(
+    positions: &[[f64; 3]],
+    op: &Operator<'_>,
+    self_block: Option<&[f64]>,
+    layout: &Layout,
+    x: &Mat<f64>,
+    b: &Mat<f64>,
+) -> f64 {
     let np = positions.len();
     let nb = layout.nb;
     let ncols = x.ncols();
-    let sample: Vec<usize> = if np <= RESIDUAL_SAMPLE { (0..np).collect() } else { (0..RESIDUAL_SAMPLE).map(|k| k * np / RESIDUAL_SAMPLE).collect() };
+    let sample: Vec<usize> = if np <= RESIDUAL_SAMPLE {
+        (0..np).collect()
+    } else {
+        (0..RESIDUAL_SAMPLE)
+            .map(|k| k * np / RESIDUAL_SAMPLE)
+            .collect()
+    };
     let parts: Vec<(Vec<f64>, Vec<f64>)> = sample
         .par_iter()
         .map(|&i| {

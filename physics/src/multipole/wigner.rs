@@ -28,7 +28,11 @@ pub fn small_d(l: usize, beta: f64) -> Vec<f64> {
                     * binomial((li + mp) as usize, (k - m + mp) as usize)
                     * binomial((li - mp) as usize, k as usize))
                 .sqrt();
-                let sign = if (k - m + mp).rem_euclid(2) == 0 { 1.0 } else { -1.0 };
+                let sign = if (k - m + mp).rem_euclid(2) == 0 {
+                    1.0
+                } else {
+                    -1.0
+                };
                 sum += sign * coef * c.powi(2 * li - 2 * k + m - mp) * s.powi(2 * k - m + mp);
             }
             d[((mp + li) * n as i32 + (m + li)) as usize] = sum;
@@ -60,7 +64,13 @@ mod tests {
     #[test]
     fn small_d_is_orthogonal_up_to_l_12() {
         for l in [1usize, 2, 5, 8, 12] {
-            for &beta in &[0.0, 0.3, std::f64::consts::FRAC_PI_2, 2.5, std::f64::consts::PI] {
+            for &beta in &[
+                0.0,
+                0.3,
+                std::f64::consts::FRAC_PI_2,
+                2.5,
+                std::f64::consts::PI,
+            ] {
                 let d = small_d(l, beta);
                 let n = 2 * l + 1;
                 for a in 0..n {
