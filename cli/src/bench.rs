@@ -27,8 +27,9 @@ enum BenchKind {
         #[arg(long, default_value_t = 21)]
         repeat: usize,
     },
-    /// Per-configuration cost of the unbounded multipole solve: assembly, Cholesky and
-    /// projections, peak memory, and a bare faer Cholesky of the same dimension in the same run.
+    /// Per-configuration cost of the multipole solve (unbounded or periodic): assembly, the
+    /// box's Ewald tables, Cholesky and projections, peak memory, and a bare faer Cholesky of
+    /// the same dimension in the same run.
     Solve {
         /// Particle counts.
         #[arg(long, value_delimiter = ',', default_value = "2,64,256")]
@@ -47,6 +48,10 @@ enum BenchKind {
         /// Solve in the periodic cube of the configuration (Ewald sums) instead of unbounded fluid.
         #[arg(long)]
         periodic: bool,
+        /// Configurations per case (indices 0.., seed 1), as in one level of a plan: the times
+        /// are means over them, and the box's Ewald tables are built once and shared.
+        #[arg(long, default_value_t = 4)]
+        configs: usize,
     },
     /// Cost of the two-body tables: the exact table (order-40 pair solves on the grid) and the
     /// per-order corrections, by the dense N-body pair solve and by the coaxial one, in the
@@ -116,7 +121,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
             gamma,
             y,
             periodic,
-        } => bench_solve(&n, &orders, phi, gamma, y, periodic),
+            configs,
+        } => bench_solve(&n, &orders, phi, gamma, y, periodic, configs),
         BenchKind::TwoBody {
             models,
             orders,
@@ -175,22 +181,26 @@ fn bench_solve(
     gamma: f64,
     y: f64,
     periodic: bool,
+    configs: usize,
 ) -> Result<()> {
     use csm_physics::multipole::basis::block_size;
+    use csm_physics::multipole::periodic::DEFAULT_TOLERANCE;
+    use csm_physics::multipole::periodic_setup::{clear_setup_cache, setup_cache_stats};
     use csm_physics::multipole::solver::{Boundary, solve};
+    let configs = configs.max(1);
     let coefficients =
         CoreShell::new(gamma, y)?.coefficients(orders.iter().copied().max().unwrap_or(1).max(2))?;
     let kind = if periodic {
-        "periodic (Ewald, tolerance 1e-10)"
+        format!("periodic (Ewald, tolerance {DEFAULT_TOLERANCE:e})")
     } else {
-        "unbounded"
+        "unbounded".to_string()
     };
     println!(
-        "{kind} multipole solve, gamma = {gamma}, y = {y}, configurations from phi = {phi} (seed 1), {} threads",
+        "{kind} multipole solve, gamma = {gamma}, y = {y}, configurations 0..{configs} of phi = {phi} (seed 1), {} threads; seconds per configuration (means)",
         rayon::current_num_threads()
     );
     println!(
-        "{:>5} {:>2} {:>7} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>7} {:>9} {:>9} {:>14}",
+        "{:>5} {:>2} {:>7} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>7} {:>9} {:>10} {:>9} {:>14}",
         "N",
         "L",
         "dim",
@@ -202,42 +212,60 @@ fn bench_solve(
         "bare [s]",
         "ratio",
         "peak MiB",
+        "set-up MiB",
         "residual",
         "Dt/D0t(self)"
     );
     for &n in ns {
-        let generated = csm_configs::generate(1, 0, n, phi)?;
+        let generated: Vec<_> = (0..configs)
+            .map(|k| csm_configs::generate(1, k as u64, n, phi))
+            .collect::<Result<_, _>>()?;
         let boundary = if periodic {
             Boundary::Periodic {
-                box_length: generated.config.box_length,
-                tolerance: 1e-10,
+                box_length: generated[0].config.box_length,
+                tolerance: DEFAULT_TOLERANCE,
             }
         } else {
             Boundary::Unbounded
         };
-        let positions = generated.config.positions;
         for &order in orders {
             let dim = n * block_size(order);
+            clear_setup_cache();
             reset_peak_rss();
-            let sol = solve(&positions, &boundary, &coefficients, order)?;
+            let (mut assembly, mut setup, mut factor, mut project, mut bare) =
+                (0.0, 0.0, 0.0, 0.0, 0.0);
+            let mut residual = 0.0f64;
+            let mut self_t = 0.0;
+            for g in &generated {
+                let sol = solve(&g.config.positions, &boundary, &coefficients, order)?;
+                // The box tables are built by the first configuration and shared by the others:
+                // their cost is shown spread over the configurations, as in a level.
+                assembly += sol.seconds_assembly - sol.seconds_ewald_setup;
+                setup += sol.seconds_ewald_setup;
+                factor += sol.seconds_factor;
+                project += sol.seconds_projection;
+                residual = residual.max(sol.residual);
+                self_t +=
+                    csm_physics::multipole::observables::transport(&sol, &coefficients, None).dt;
+            }
             let peak = peak_rss_mib().unwrap_or(f64::NAN);
-            let total = sol.seconds_assembly + sol.seconds_factor + sol.seconds_projection;
-            let bare = bare_cholesky_seconds(dim);
-            let self_t =
-                csm_physics::multipole::observables::transport(&sol, &coefficients, None).dt;
+            let setup_mib = setup_cache_stats().bytes as f64 / f64::powi(1024.0, 2);
+            for _ in 0..configs {
+                bare += bare_cholesky_seconds(dim);
+            }
+            let k = configs as f64;
+            let (assembly, setup, factor, project, bare) =
+                (assembly / k, setup / k, factor / k, project / k, bare / k);
+            let total = assembly + setup + factor + project;
             println!(
-                "{n:>5} {order:>2} {dim:>7} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {total:>10.4} {bare:>10.4} {:>7.2} {peak:>9.0} {:>9.1e} {self_t:>14.8}",
-                sol.seconds_assembly,
-                sol.seconds_ewald_setup,
-                sol.seconds_factor,
-                sol.seconds_projection,
+                "{n:>5} {order:>2} {dim:>7} {assembly:>10.4} {setup:>10.4} {factor:>10.4} {project:>10.4} {total:>10.4} {bare:>10.4} {:>7.2} {peak:>9.0} {setup_mib:>10.2} {residual:>9.1e} {:>14.8}",
                 total / bare,
-                sol.residual
+                self_t / k,
             );
         }
     }
     println!(
-        "assemble includes ewald-set (Ewald tables and the self term); ratio = (assembly + Cholesky + projections) / bare Cholesky of the same dimension"
+        "assemble excludes ewald-set (the box's Ewald tables, built once per box and order and shared by every configuration, shown spread over the {configs}); ratio = (assemble + ewald-set + cholesky + project) / bare Cholesky of the same dimension; Dt/D0t(self) is the mean over the configurations"
     );
     Ok(())
 }

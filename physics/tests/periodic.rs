@@ -270,3 +270,46 @@ fn permeable_spheres_match_the_published_table_at_low_phi() {
         );
     }
 }
+
+/// The matrix buffers are reused between solves without clearing: a pooled buffer full of
+/// NaN (any garbage above the diagonal, or a missed element below it, would show) gives the
+/// same solution as a fresh one, periodic and unbounded.
+#[test]
+fn reused_matrix_buffers_leave_no_trace() {
+    use csm_physics::multipole::matrix_pool;
+    let generated = csm_configs::generate(5, 0, 27, 0.3).unwrap();
+    let c = CoreShell::new(0.9, 20.0).unwrap().coefficients(3).unwrap();
+    for boundary in [
+        Boundary::Periodic {
+            box_length: generated.config.box_length,
+            tolerance: 1e-10,
+        },
+        Boundary::Unbounded,
+    ] {
+        for order in [1, 2, 3] {
+            let fresh = solve(&generated.config.positions, &boundary, &c, order).unwrap();
+            for _ in 0..4 {
+                matrix_pool::give(matrix_pool::Kind::Matrix, vec![f64::NAN; 2_000_000]);
+                matrix_pool::give(matrix_pool::Kind::Rows, vec![f64::NAN; 500_000]);
+            }
+            let reused = solve(&generated.config.positions, &boundary, &c, order).unwrap();
+            let scale = fresh.mobility.iter().map(|v| v.abs()).fold(0.0, f64::max);
+            for (a, b) in fresh.mobility.iter().zip(&reused.mobility) {
+                assert!(
+                    (a - b).abs() <= 1e-14 * scale,
+                    "{boundary:?} L = {order}: {a} vs {b}"
+                );
+            }
+            assert_eq!(
+                fresh.viscosity_per_particle.is_some(),
+                reused.viscosity_per_particle.is_some()
+            );
+            if let (Some(a), Some(b)) =
+                (fresh.viscosity_per_particle, reused.viscosity_per_particle)
+            {
+                assert!((a - b).abs() <= 1e-14 * a.abs(), "{a} vs {b}");
+            }
+            assert!(reused.residual < 1e-12, "{}", reused.residual);
+        }
+    }
+}

@@ -83,6 +83,43 @@ pub fn solid_regular(x: [f64; 3], nmax: usize) -> Vec<Complex64> {
 /// [`solid_regular`] into a caller's buffer with precomputed [`solid_norms`] (the hot path of
 /// the lattice sums).
 pub fn solid_regular_into(x: [f64; 3], nmax: usize, norms: &[f64], out: &mut [Complex64]) {
+    solid_regular_half_into(x, nmax, norms, out);
+    // Phi_{N,-M} = (-1)^M conj(Phi_{NM}) for a real argument.
+    for n in 1..=nmax {
+        for m in 1..=n {
+            let sign = if m % 2 == 0 { 1.0 } else { -1.0 };
+            out[n * n + n - m] = out[n * n + n + m].conj() * sign;
+        }
+    }
+}
+
+/// The `M >= 0` half of [`solid_regular_into`] (the other half follows by symmetry and is left
+/// untouched).
+pub fn solid_regular_half_into(x: [f64; 3], nmax: usize, norms: &[f64], out: &mut [Complex64]) {
+    solid_regular_each(x, nmax, norms, |n, m, v| out[n * n + n + m] = v);
+}
+
+/// The `M >= 0` solid harmonics as real numbers in the layout of the lattice-sum coordinates:
+/// degree N from `N^2` on, `Re Phi_N0`, then `Re Phi_NM, Im Phi_NM` for `M = 1..N`.
+pub fn solid_regular_real_into(x: [f64; 3], nmax: usize, norms: &[f64], out: &mut [f64]) {
+    solid_regular_each(x, nmax, norms, |n, m, v| {
+        if m == 0 {
+            out[n * n] = v.re;
+        } else {
+            out[n * n + 2 * m - 1] = v.re;
+            out[n * n + 2 * m] = v.im;
+        }
+    });
+}
+
+/// The recurrences of the regular solid harmonics, handing each `Phi_NM`, `M >= 0`, to `emit`.
+#[inline(always)]
+fn solid_regular_each(
+    x: [f64; 3],
+    nmax: usize,
+    norms: &[f64],
+    mut emit: impl FnMut(usize, usize, Complex64),
+) {
     let (z, r2) = (x[2], x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
     let xy = Complex64::new(x[0], x[1]);
     // Unnormalized P_N^M solid: p(M,M) = (-1)^M (2M-1)!! (x+iy)^M,
@@ -105,12 +142,7 @@ pub fn solid_regular_into(x: [f64; 3], nmax: usize, norms: &[f64], out: &mut [Co
                 p_prev = p_cur;
                 p_cur = next;
             }
-            let v = p_cur * norms[n * n + n + m];
-            out[n * n + n + m] = v;
-            if m > 0 {
-                let sign = if m % 2 == 0 { 1.0 } else { -1.0 };
-                out[n * n + n - m] = v.conj() * sign;
-            }
+            emit(n, m, p_cur * norms[n * n + n + m]);
         }
     }
 }

@@ -1,4 +1,4 @@
-//! The force multipole method for N core-shell spheres in unbounded fluid
+//! The force multipole method for N core-shell spheres in unbounded fluid or a periodic cube
 //! (multipole-formalism.md sections 2 and 4; green-operator.md sections 1-4).
 //!
 //! Units b = 1, eta0 = 1. Per particle the unknowns are the force multipoles `m_{l m rho}`,
@@ -9,8 +9,12 @@
 //! * [`wigner`] — rotation matrices `D^l(phi, theta, 0)`.
 //! * [`displacement`] — `S(R)` for any direction (rotate, translate, rotate back) and the
 //!   Green operator `G(ij) = S(R_ij) P^-1 J` in the real basis.
+//! * [`harmonics`], [`periodic`] — the rotation-free (Clebsch–Gordan) form of `S(R)` and its
+//!   Ewald-summed lattice kernels, pair by pair (the reference).
+//! * [`periodic_setup`] — the periodic operator at assembly speed: box tables shared per
+//!   process, reciprocal sums of many pairs as matrix products, a sparse kernel-to-block map.
 //! * [`solver`] — the symmetrized system `I + Z0^(1/2) G Z0^(1/2)`, its Cholesky factor, and
-//!   the projections onto forces, torques and stresslets.
+//!   the projections onto forces, torques and stresslets; [`matrix_pool`] keeps its buffers.
 
 pub mod basis;
 pub mod coaxial;
@@ -18,9 +22,11 @@ pub mod coaxial_pair;
 pub mod displacement;
 pub mod error;
 pub mod harmonics;
+pub mod matrix_pool;
 pub mod observables;
 pub mod pair;
 pub mod periodic;
+pub mod periodic_setup;
 pub(crate) mod scaling;
 pub mod solver;
 pub mod wigner;

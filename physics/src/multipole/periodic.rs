@@ -24,20 +24,21 @@ use super::harmonics::{
 /// Default relative tolerance of the lattice sums.
 pub const DEFAULT_TOLERANCE: f64 = 1e-10;
 
-/// Splitting parameter in units of `sqrt(pi)/L_b`. The reciprocal sums of all pairs are one
-/// batch of matrix products ([`Ewald::reciprocal_table`]) and far cheaper per term than the
-/// real-space images of each pair, so the split leans towards reciprocal space: 1.6 cuts the
-/// images about four-fold for four times the wave vectors (measured with `csm bench solve
-/// --periodic`). The result does not depend on it (tested).
+/// Splitting parameter in units of `sqrt(pi)/L_b`. The reciprocal sums of all pairs are
+/// matrix products ([`super::periodic_setup`]) and far cheaper per term than the real-space
+/// images of each pair, so the split leans towards reciprocal space: 1.6 cuts the images
+/// about four-fold for four times the wave vectors (measured with `csm bench solve
+/// --periodic`). The result does not depend on it beyond the tolerance (tested); changing it
+/// changes the coefficients at the 1e-11 level, so it stays fixed.
 pub const DEFAULT_SPLITTING: f64 = 1.6;
 
 /// One reciprocal lattice vector of the half space (its partner `-k` is folded in through
 /// `Phi^+_{NM}(-ik) = (-1)^N Phi^+_{NM}(ik)`: the pair contributes `w (e + (-1)^N conj e)`, i.e.
 /// `2 w cos(k.R)` for even N and `2i w sin(k.R)` for odd N), with its box-only weights.
-struct Wave {
-    k: [f64; 3],
-    harmonic: Vec<Complex64>,
-    biharmonic: Vec<Complex64>,
+pub(super) struct Wave {
+    pub(super) k: [f64; 3],
+    pub(super) harmonic: Vec<Complex64>,
+    pub(super) biharmonic: Vec<Complex64>,
 }
 
 /// Ewald sums of the harmonic and biharmonic kernels for one cubic box and multipole order.
@@ -46,10 +47,10 @@ pub struct Ewald {
     pub lambda: f64,
     pub r_cut: f64,
     pub k_cut: f64,
-    nmax: usize,
-    waves: Vec<Wave>,
-    plan: CgPlan,
-    norms: Vec<f64>,
+    pub(super) nmax: usize,
+    pub(super) waves: Vec<Wave>,
+    pub(super) plan: CgPlan,
+    pub(super) norms: Vec<f64>,
 }
 
 impl Ewald {
@@ -136,19 +137,9 @@ impl Ewald {
     }
 
     /// The periodic kernels at separation `r` (any representative), or the self kernels
-    /// (`self_term`: `r` must be zero; the `n = 0` image is dropped).
+    /// (`self_term`: `r` must be zero; the `n = 0` image is dropped), pair by pair: the
+    /// reference for [`super::periodic_setup`], which evaluates many pairs at once.
     pub fn kernels(&self, r: [f64; 3], self_term: bool) -> Kernels {
-        self.kernels_with(r, self_term, None)
-    }
-
-    /// As [`Ewald::kernels`], with the reciprocal-space part taken from a precomputed table
-    /// (`Some((table, i, j))` for the pair `R_i - R_j`).
-    pub fn kernels_with(
-        &self,
-        r: [f64; 3],
-        self_term: bool,
-        table: Option<(&ReciprocalTable, usize, usize)>,
-    ) -> Kernels {
         let lb = self.box_length;
         let nmax = self.nmax;
         let len = (nmax + 1) * (nmax + 1);
@@ -216,14 +207,7 @@ impl Ewald {
             }
         }
         // Reciprocal space.
-        if let Some((t, i, j)) = table {
-            for idx in 0..len {
-                harmonic[idx] += t.get(0, idx, i, j);
-                biharmonic[idx] += t.get(1, idx, i, j);
-            }
-        } else {
-            self.add_reciprocal(r, &mut harmonic, &mut biharmonic);
-        }
+        self.add_reciprocal(r, &mut harmonic, &mut biharmonic);
         // Zero-mean background of the N = 0 harmonic kernel (and its self limit).
         let y00 = 1.0 / (4.0 * PI).sqrt();
         let volume = lb.powi(3);
@@ -235,70 +219,6 @@ impl Ewald {
             harmonic,
             biharmonic,
         }
-    }
-
-    /// The reciprocal sums of every kernel for every particle pair at once, as dense matrix
-    /// products: with `C_ik = cos(k.R_i)`, `S_ik = sin(k.R_i)` and the weights `w_k` of one
-    /// kernel, `sum_k 2 w_k cos(k.(R_i - R_j)) = 2 (C W C^T + S W S^T)_ij` (even N) and
-    /// `sum_k 2i w_k sin(k.(R_i - R_j)) = 2i (S W C^T - C W S^T)_ij` (odd N). Same numbers as the
-    /// pair-by-pair sum, at matrix-multiply speed.
-    pub fn reciprocal_table(&self, positions: &[[f64; 3]]) -> ReciprocalTable {
-        use faer::Mat;
-        let np = positions.len();
-        let nw = self.waves.len();
-        let len = (self.nmax + 1) * (self.nmax + 1);
-        let c = Mat::<f64>::from_fn(np, nw, |i, k| {
-            (self.waves[k].k[0] * positions[i][0]
-                + self.waves[k].k[1] * positions[i][1]
-                + self.waves[k].k[2] * positions[i][2])
-                .cos()
-        });
-        let sn = Mat::<f64>::from_fn(np, nw, |i, k| {
-            (self.waves[k].k[0] * positions[i][0]
-                + self.waves[k].k[1] * positions[i][1]
-                + self.waves[k].k[2] * positions[i][2])
-                .sin()
-        });
-        let mut data = vec![Complex64::new(0.0, 0.0); 2 * len * np * np];
-        for kind in 0..2usize {
-            for nn in 0..=self.nmax {
-                if kind == 1 && nn < 2 {
-                    continue;
-                }
-                for idx in nn * nn..(nn + 1) * (nn + 1) {
-                    let w = |k: usize| {
-                        if kind == 0 {
-                            self.waves[k].harmonic[idx]
-                        } else {
-                            self.waves[k].biharmonic[idx]
-                        }
-                    };
-                    let mut out = [Mat::<f64>::zeros(np, np), Mat::<f64>::zeros(np, np)];
-                    for (part, o) in out.iter_mut().enumerate() {
-                        let wk = |k: usize| 2.0 * if part == 0 { w(k).re } else { w(k).im };
-                        let cw = Mat::<f64>::from_fn(np, nw, |i, k| c[(i, k)] * wk(k));
-                        let sw = Mat::<f64>::from_fn(np, nw, |i, k| sn[(i, k)] * wk(k));
-                        *o = if nn % 2 == 0 {
-                            &cw * c.transpose() + &sw * sn.transpose()
-                        } else {
-                            &sw * c.transpose() - &cw * sn.transpose()
-                        };
-                    }
-                    for j in 0..np {
-                        for i in 0..np {
-                            let (re, im) = (out[0][(i, j)], out[1][(i, j)]);
-                            // even N: w (2 cos) -> re + i im; odd N: 2i w sin -> i (re + i im).
-                            data[((j * np + i) * 2 + kind) * len + idx] = if nn % 2 == 0 {
-                                Complex64::new(re, im)
-                            } else {
-                                Complex64::new(-im, re)
-                            };
-                        }
-                    }
-                }
-            }
-        }
-        ReciprocalTable { np, len, data }
     }
 
     fn add_reciprocal(
@@ -326,43 +246,18 @@ impl Ewald {
 
     /// `S^per(R)` (or `S^self` when `self_term`) in the complex basis, row-major.
     pub fn displacement(&self, r: [f64; 3], order: usize, self_term: bool) -> Vec<Complex64> {
-        self.displacement_with(r, order, self_term, None)
-    }
-
-    /// As [`Ewald::displacement`] with the reciprocal part from a [`ReciprocalTable`].
-    pub fn displacement_with(
-        &self,
-        r: [f64; 3],
-        order: usize,
-        self_term: bool,
-        table: Option<(&ReciprocalTable, usize, usize)>,
-    ) -> Vec<Complex64> {
         assert_eq!(
             order, self.plan.order,
             "Ewald sums were set up for another order"
         );
-        let mut s = self.plan.apply(&self.kernels_with(r, self_term, table));
+        let mut s = self.plan.apply(&self.kernels(r, self_term));
         add_constants(&mut s, order, self.box_length.powi(3));
         s
     }
 }
 
-/// Reciprocal-space kernel sums for every particle pair (see [`Ewald::reciprocal_table`]).
-pub struct ReciprocalTable {
-    np: usize,
-    len: usize,
-    data: Vec<Complex64>,
-}
-
-impl ReciprocalTable {
-    /// Laid out pair by pair, so one pair's kernels are contiguous.
-    fn get(&self, kind: usize, idx: usize, i: usize, j: usize) -> Complex64 {
-        self.data[((j * self.np + i) * 2 + kind) * self.len + idx]
-    }
-}
-
 /// The constant `C / V` of green-operator.md 5.2, diagonal in m, in four blocks.
-fn add_constants(s: &mut [Complex64], order: usize, volume: f64) {
+pub(super) fn add_constants(s: &mut [Complex64], order: usize, volume: f64) {
     let n = block_size(order);
     for m in -1..=1 {
         s[index(1, m, 2) * n + index(1, m, 2)] += 8.0 * PI / 3.0 / volume;
@@ -494,31 +389,6 @@ mod tests {
         for &(a, c, re) in cases {
             let v = el(a, c);
             assert!(close(v, re, 0.0, 1e-11), "{a:?};{c:?}: {v} vs {re}");
-        }
-    }
-
-    #[test]
-    fn reciprocal_table_equals_the_pairwise_sum() {
-        let pos = [[0.1, 0.2, 0.3], [2.9, -1.1, 0.4], [4.4, 3.3, -2.0]];
-        let ew = Ewald::new(6.0, 3, 1e-12);
-        let t = ew.reciprocal_table(&pos);
-        for i in 0..3 {
-            for j in 0..3 {
-                let r = [0, 1, 2].map(|a| pos[i][a] - pos[j][a]);
-                let a = ew.kernels(r, i == j);
-                let b = ew.kernels_with(r, i == j, Some((&t, i, j)));
-                for (u, v) in a
-                    .harmonic
-                    .iter()
-                    .zip(&b.harmonic)
-                    .chain(a.biharmonic.iter().zip(&b.biharmonic))
-                {
-                    assert!(
-                        (u - v).norm() <= 1e-13 * (1.0 + u.norm()),
-                        "{i},{j}: {u} vs {v}"
-                    );
-                }
-            }
         }
     }
 

@@ -1,4 +1,4 @@
-//! The N-body multipole solve in unbounded fluid (multipole-formalism.md 2.4, 5.4).
+//! The N-body multipole solve, in unbounded fluid or a periodic cube (multipole-formalism.md 2.4, 5.4).
 //!
 //! With `Z` the single-particle friction operator (block diagonal) and `G` the Green operator,
 //! the force multipoles answer the incident field by `m = Z^(1/2) M^-1 Z^(1/2) (c_rig - c_ext)`
@@ -27,12 +27,14 @@ use faer::linalg::triangular_solve::{
 };
 use faer::{Mat, MatMut, MatRef, Par};
 use rayon::prelude::*;
+use std::sync::Arc;
 use tracing::info_span;
 
 use super::basis::{CARTESIAN_SLOTS, block_size, index, mobility_unit, q_tensors};
-use super::displacement::{green_from_displacement, green_real, to_real_basis};
+use super::displacement::green_real;
 pub use super::error::{MAX_MATRIX_GIB, MAX_ORDER, OVERLAP_TOLERANCE, SolveError};
-use super::periodic::{Ewald, ReciprocalTable};
+use super::matrix_pool;
+use super::periodic_setup::{PairScratch, PeriodicSetup, Phases, SparsePlan, shared_setup};
 use super::scaling::{SqrtBlock, apply_sqrt, sqrt_blocks};
 use crate::single_particle::Coefficients;
 use crate::two_body::PairCorrection;
@@ -48,50 +50,58 @@ pub enum Boundary {
     },
 }
 
+/// Where the blocks of `Z^(1/2) G Z^(1/2)` come from.
+enum Green {
+    /// Free space: pair by pair, by rotation to the pair axis.
+    Unbounded,
+    /// The periodic cube: the shared box tables, the Clebsch–Gordan plan scaled by this
+    /// particle's `Z^(1/2)`, and this configuration's wave phases.
+    Periodic {
+        setup: Arc<PeriodicSetup>,
+        plan: SparsePlan,
+        phases: Phases,
+    },
+}
+
+/// Pairs per batch of the periodic assembly: enough for the reciprocal matrix products to run
+/// at speed, few enough for a batch's buffers to stay in cache and for the threads to share
+/// the work at small N.
+const PAIR_BATCH: usize = 32;
+
 /// The scaled Green operator `Z^(1/2) G Z^(1/2)` between and on particles.
 struct Operator<'a> {
     sqrt: &'a [SqrtBlock],
     order: usize,
-    ewald: Option<Ewald>,
-    reciprocal: Option<ReciprocalTable>,
+    green: Green,
 }
 
 impl Operator<'_> {
-    /// Block `(i, j)` for particles `i != j` at `r = R_i - R_j`, column-major `nb x nb`.
-    fn pair_block(&self, r: [f64; 3], i: usize, j: usize) -> Vec<f64> {
-        let g = match &self.ewald {
-            None => green_real(r, self.order),
-            Some(ew) => {
-                let table = self.reciprocal.as_ref().map(|t| (t, i, j));
-                to_real_basis(
-                    &green_from_displacement(
-                        &ew.displacement_with(r, self.order, false, table),
-                        self.order,
-                    ),
-                    self.order,
-                )
-                .0
-            }
-        };
-        scale_block(g, self.sqrt, self.order)
+    /// Block `(i, j)` for particles `i != j` at `r = R_i - R_j` in free space, column-major
+    /// `nb x nb`.
+    fn free_pair_block(&self, r: [f64; 3]) -> Vec<f64> {
+        scale_block(green_real(r, self.order), self.sqrt, self.order)
     }
     /// `Z^(1/2) G(ii) Z^(1/2)` (zero in unbounded fluid), column-major.
     fn self_block(&self) -> Option<Vec<f64>> {
-        let ew = self.ewald.as_ref()?;
-        let g = to_real_basis(
-            &green_from_displacement(&ew.displacement([0.0; 3], self.order, true), self.order),
-            self.order,
-        )
-        .0;
-        Some(scale_block(g, self.sqrt, self.order))
+        match &self.green {
+            Green::Unbounded => None,
+            Green::Periodic { setup, plan, .. } => {
+                let nb = block_size(self.order);
+                let mut out = vec![0.0; nb * nb];
+                plan.apply(setup.self_kernels(), &mut out);
+                Some(out)
+            }
+        }
     }
     /// `R_i - R_j`, reduced to the minimum image in a periodic cube (the periodic operator
     /// is periodic in R; the reduction keeps the real-space image sum centred).
     fn separation(&self, a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
         let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
-        match &self.ewald {
-            None => d,
-            Some(ew) => d.map(|v| v - ew.box_length * (v / ew.box_length).round()),
+        match &self.green {
+            Green::Unbounded => d,
+            Green::Periodic { setup, .. } => {
+                d.map(|v| v - setup.box_length * (v / setup.box_length).round())
+            }
         }
     }
 }
@@ -183,13 +193,16 @@ pub struct Solution {
     /// `eta_inf / eta0 = 1 + (5/2) phi nu`.
     /// `None` at order 1, which has no stresslet.
     pub viscosity_per_particle: Option<f64>,
-    /// Relative residual `|M x - b| / |b|` of the strain solves, with `M` re-assembled.
+    /// Relative residual `|M x - b| / |b|` of the strain solves, over the rows of a sample of
+    /// particles kept from before the factorization.
     pub residual: f64,
     /// `(max L_ii / min L_ii)^2`: a cheap lower bound on the condition number of `M`.
     pub condition_estimate: f64,
     /// Timings in seconds: assembly of `M`, Cholesky, projections.
     pub seconds_assembly: f64,
-    /// Part of the assembly: setting up the Ewald sums and the self term (periodic only).
+    /// Part of the assembly: fetching the box's Ewald tables (periodic only): their build
+    /// when this solve was the first of its box, order and tolerance in the process, next to
+    /// nothing when they were shared.
     pub seconds_ewald_setup: f64,
     pub seconds_factor: f64,
     pub seconds_projection: f64,
@@ -251,6 +264,17 @@ impl Layout {
     }
     fn n(&self) -> usize {
         self.np * self.nb
+    }
+    /// Column stride of the stored matrix: `n` rounded up to 8 mod 64 elements. A stride of a
+    /// multiple of 512 bytes maps the rows of a column block onto few cache sets; measured on
+    /// the 2-core machine, the padding makes the Cholesky of n = 1536 about 20 % faster (as
+    /// fast as faer's own padded matrices).
+    fn leading_dimension(&self) -> usize {
+        let mut ld = self.n().next_multiple_of(8);
+        while ld % 64 != 8 {
+            ld += 8;
+        }
+        ld
     }
     fn global(&self, p: usize, local: usize) -> usize {
         self.base[local] + p * self.width[local]
@@ -391,9 +415,10 @@ pub fn solve_with(
         });
     }
     let sqrt = sqrt_blocks(coefficients, order)?;
-    let t_ewald = std::time::Instant::now();
-    let ewald = match *boundary {
-        Boundary::Unbounded => None,
+    let t0 = std::time::Instant::now();
+    let mut seconds_ewald_setup = 0.0;
+    let green = match *boundary {
+        Boundary::Unbounded => Green::Unbounded,
         Boundary::Periodic {
             box_length,
             tolerance,
@@ -401,72 +426,40 @@ pub fn solve_with(
             if !(1e-16..=1e-2).contains(&tolerance) {
                 return Err(SolveError::BadTolerance(tolerance));
             }
-            Some(Ewald::new(box_length, order, tolerance))
+            let t_ewald = std::time::Instant::now();
+            let (setup, _built) = shared_setup(box_length, order, tolerance);
+            seconds_ewald_setup = t_ewald.elapsed().as_secs_f64();
+            let plan = setup.green_plan().scaled(&sqrt, order);
+            let phases = setup.phases(positions);
+            Green::Periodic {
+                setup,
+                plan,
+                phases,
+            }
         }
     };
-    let reciprocal = ewald.as_ref().map(|ew| ew.reciprocal_table(positions));
     let op = Operator {
         sqrt: &sqrt,
         order,
-        ewald,
-        reciprocal,
+        green,
     };
-    let self_block = op.self_block();
-    let seconds_ewald_setup = t_ewald.elapsed().as_secs_f64();
     let np = positions.len();
     let layout = Layout::new(np, order);
     let nb = layout.nb;
     let n = layout.n();
 
-    // Assembly of the lower triangle (column-major): unit diagonal, then every pair block once,
-    // each element stored at (max, min) of its global row and column (M is symmetric).
-    let t0 = std::time::Instant::now();
-    let mut data = vec![0.0f64; n * n];
-    for k in 0..n {
-        data[k * n + k] = 1.0;
-    }
-    if let Some(sb) = &self_block {
-        // I + Z^(1/2) G(ii) Z^(1/2), the same for every particle (lower triangle).
-        for p in 0..np {
-            for c in 0..nb {
-                let gc = layout.global(p, c);
-                for q in 0..nb {
-                    let gr = layout.global(p, q);
-                    if gr >= gc {
-                        data[gc * n + gr] += sb[c * nb + q];
-                    }
-                }
-            }
-        }
-    }
-    let ptr = SharedMut(data.as_mut_ptr());
-    (0..np).into_par_iter().for_each(|j| {
-        // Rebinding makes the closure capture the whole (Sync) wrapper rather than, by
-        // edition-2021+ precise capture, its raw-pointer field.
-        #[allow(clippy::redundant_locals)]
-        let ptr = ptr;
-        for i in j + 1..np {
-            let r = op.separation(positions[i], positions[j]);
-            let blk = op.pair_block(r, i, j); // column-major (i, j) block
-            for c in 0..nb {
-                let gc = layout.global(j, c);
-                for q in 0..nb {
-                    let gr = layout.global(i, q);
-                    let (row, col) = if gr >= gc { (gr, gc) } else { (gc, gr) };
-                    // SAFETY: (row, col) is in bounds, and the element belongs to the unordered
-                    // particle pair (i, j) alone, which only this iteration handles.
-                    unsafe { *ptr.0.add(col * n + row) = blk[c * nb + q] };
-                }
-            }
-        }
-    });
+    let ld = layout.leading_dimension();
+    let mut data = matrix_pool::take(matrix_pool::Kind::Matrix, ld * n);
+    // The rows the residual check needs, kept before the factor overwrites them.
+    let sample = residual_sample(np);
+    let sampled_rows = assemble(positions, &op, &layout, &sample, &mut data);
     let seconds_assembly = t0.elapsed().as_secs_f64();
 
     // Cholesky in place (lower triangle).
     let t1 = std::time::Instant::now();
     let par = Par::rayon(0);
     {
-        let a = MatMut::from_column_major_slice_mut(&mut data, n, n);
+        let a = MatMut::from_column_major_slice_with_stride_mut(&mut data, n, n, ld);
         let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
         let stack = MemStack::new(&mut mem);
         cholesky_in_place(
@@ -485,7 +478,7 @@ pub fn solve_with(
     let seconds_factor = t1.elapsed().as_secs_f64();
 
     let t2 = std::time::Instant::now();
-    let l_factor = MatRef::from_column_major_slice(&data, n, n);
+    let l_factor = MatRef::from_column_major_slice_with_stride(&data, n, n, ld);
     let (mut lmin, mut lmax) = (f64::INFINITY, 0.0f64);
     for k in 0..n {
         let v = l_factor[(k, k)];
@@ -536,14 +529,26 @@ pub fn solve_with(
     }
     let l_tail1 = l_factor.submatrix(tail1, tail1, nt1, nt1);
     let l_tail2 = l_factor.submatrix(tail2, tail2, nt2, nt2);
-    let mut y = x.clone();
-    solve_lower_triangular_in_place(l_tail1, y.as_mut(), par);
     let mut ye = e.clone();
     solve_lower_triangular_in_place(l_tail2, ye.as_mut(), par);
-    let friction: Mat<f64> = y.transpose() * &y; // force/torque on the fluid per unit velocity
-    let coupling: Mat<f64> = y.transpose() * ye.subrows(nt2 - nt1, nt1);
+    let ye_tail = ye.subrows(nt2 - nt1, nt1);
+    // The friction is X^T S1^-1 X, with S1 = L1 L1^T the Schur complement of M onto the
+    // l = 1 unknowns; its inverse, the mobility, is a Schur complement of S1 itself.
+    let mobility_uncorrected = rigid_mobility(l_tail1, &x, np, par)?;
+    // X^T L1^-T of the strain fields: coupling = X^T S1^-1 (L1 ye_tail).
+    let mut z = ye_tail.to_owned();
+    solve_upper_triangular_in_place(l_tail1.transpose(), z.as_mut(), par);
+    let coupling: Mat<f64> = x.transpose() * &z;
     let stresslet_correction = correction.filter(|c| c.has_stresslet() && order >= 2);
-    let grand = if (keep_grand || stresslet_correction.is_some()) && order >= 2 {
+    let need_grand = (keep_grand || stresslet_correction.is_some()) && order >= 2;
+    // The friction itself (force and torque on the fluid per unit velocity) only where the
+    // pair corrections are added to it or the grand resistance is kept.
+    let friction = if need_grand || correction.is_some() {
+        Some(inverse_spd(&mobility_uncorrected)?)
+    } else {
+        None
+    };
+    let grand = if need_grand {
         // Strain k on particle p alone: column 5p + k.
         let mut e_full = Mat::<f64>::zeros(nt2, 5 * np);
         for p in 0..np {
@@ -555,10 +560,14 @@ pub fn solve_with(
             }
         }
         solve_lower_triangular_in_place(l_tail2, e_full.as_mut(), par);
-        let ue: Mat<f64> = y.transpose() * e_full.subrows(nt2 - nt1, nt1);
+        let mut ze = e_full.subrows(nt2 - nt1, nt1).to_owned();
+        solve_upper_triangular_in_place(l_tail1.transpose(), ze.as_mut(), par);
+        let ue: Mat<f64> = x.transpose() * &ze;
         let ee: Mat<f64> = e_full.transpose() * &e_full;
         Some(GrandResistance {
-            uu: friction.clone(),
+            uu: friction
+                .clone()
+                .expect("computed with the grand resistance"),
             ue,
             ee,
         })
@@ -566,12 +575,8 @@ pub fn solve_with(
         None
     };
 
-    // Mobility = friction^-1 (SPD): Cholesky of the 6N x 6N friction.
-    let fr_llt = friction
-        .llt(faer::Side::Lower)
-        .map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
-    let mobility_uncorrected: Mat<f64> = faer::linalg::solvers::DenseSolveCore::inverse(&fr_llt);
-    let q: Mat<f64> = &mobility_uncorrected * &coupling; // rigid velocities making particles force/torque free
+    // Rigid velocities that make the particles force- and torque-free in the strains.
+    let q: Mat<f64> = &mobility_uncorrected * &coupling;
     let (mobility_raw, corrected_pairs) = match correction {
         None => (mobility_uncorrected, 0),
         Some(c) => {
@@ -581,12 +586,9 @@ pub fn solve_with(
                     crate::two_body::periodic_images(box_length, c.cutoff())
                 }
             };
-            let mut corrected = friction.clone();
+            let mut corrected = friction.clone().expect("computed with a correction");
             let count = crate::two_body::add_to_friction(c, positions, &images, &mut corrected)?;
-            let llt = corrected
-                .llt(faer::Side::Lower)
-                .map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
-            (faer::linalg::solvers::DenseSolveCore::inverse(&llt), count)
+            (inverse_spd(&corrected)?, count)
         }
     };
     let mut mobility = vec![0.0; nr * nr];
@@ -604,9 +606,15 @@ pub fn solve_with(
         let mut rows = b_tail.as_mut().subrows_mut(nt2 - nt1, nt1);
         rows += &xq;
     }
+    // Forward: L2^-1 b_tail = -ye + [0; L1^-1 X q], as X q lives in the l = 1 rows alone.
     let mut sol = Mat::<f64>::zeros(n, 5);
-    let mut fwd = b_tail.clone();
-    solve_lower_triangular_in_place(l_tail2, fwd.as_mut(), par);
+    let mut fwd: Mat<f64> = -&ye;
+    {
+        let mut yq: Mat<f64> = &x * &q;
+        solve_lower_triangular_in_place(l_tail1, yq.as_mut(), par);
+        let mut rows = fwd.as_mut().subrows_mut(nt2 - nt1, nt1);
+        rows += &yq;
+    }
     sol.as_mut().submatrix_mut(tail2, 0, nt2, 5).copy_from(&fwd);
     solve_upper_triangular_in_place(l_factor.transpose(), sol.as_mut(), par);
     let mut b_full = Mat::<f64>::zeros(n, 5);
@@ -615,14 +623,7 @@ pub fn solve_with(
         .submatrix_mut(tail2, 0, nt2, 5)
         .copy_from(&b_tail);
     let residual = if order >= 2 {
-        residual_of(
-            positions,
-            &op,
-            self_block.as_deref(),
-            &layout,
-            &sol,
-            &b_full,
-        )
+        residual_of(&sampled_rows, &sample, &layout, &sol, &b_full)
     } else {
         // No strain at L = 1: check the solve of all particles translating along x instead.
         let ones = Mat::<f64>::from_fn(nr, 1, |r_, _| if r_ % 6 == 0 { 1.0 } else { 0.0 });
@@ -630,7 +631,7 @@ pub fn solve_with(
         let mut x1 = b1.clone();
         solve_lower_triangular_in_place(l_tail1, x1.as_mut(), par);
         solve_upper_triangular_in_place(l_tail1.transpose(), x1.as_mut(), par);
-        residual_of(positions, &op, self_block.as_deref(), &layout, &x1, &b1)
+        residual_of(&sampled_rows, &sample, &layout, &x1, &b1)
     };
 
     // Stresslets: m = Z^(1/2) x; S_f = (4pi/15) sum_k m_{2k2} Q_k, in units of (20/3) pi.
@@ -691,6 +692,8 @@ pub fn solve_with(
     }
     let strains = qs.map(|q| q.map(|v| 2.0 * v));
     let seconds_projection = t2.elapsed().as_secs_f64();
+    matrix_pool::give(matrix_pool::Kind::Matrix, data);
+    matrix_pool::give(matrix_pool::Kind::Rows, sampled_rows);
 
     if mobility.iter().any(|v| !v.is_finite()) {
         return Err(SolveError::NonFinite("mobility"));
@@ -707,7 +710,7 @@ pub fn solve_with(
         viscosity_per_particle,
         residual,
         condition_estimate,
-        seconds_assembly: seconds_assembly + seconds_ewald_setup,
+        seconds_assembly,
         seconds_ewald_setup,
         seconds_factor,
         seconds_projection,
@@ -716,78 +719,262 @@ pub fn solve_with(
     })
 }
 
+/// The inverse of a symmetric positive definite matrix, by Cholesky.
+fn inverse_spd(a: &Mat<f64>) -> Result<Mat<f64>, SolveError> {
+    let llt = a
+        .llt(faer::Side::Lower)
+        .map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
+    Ok(faer::linalg::solvers::DenseSolveCore::inverse(&llt))
+}
+
+/// The rigid-body mobility `(X^T S1^-1 X)^-1` from the factor `L1` of `S1` (the Schur
+/// complement of `M` onto the l = 1 unknowns, ordered particle, slot, rho) and the rigid
+/// motions `X` (columns `6p + k`: `U_k`, `6p + 3 + k`: `Omega_k` of particle p).
+///
+/// In each (particle, slot) triple the rigid motions span two directions, `U = (a0, 0, a2)`
+/// and `Omega = (0, b1, 0)`, which `C = (a2, 0, -a0)` completes to a basis `T`. With
+/// `B = T^-1 S1 T^-T`, `X^T S1^-1 X` is the rigid block of `B^-1`, whose inverse is the Schur
+/// complement `B_RR - B_RC B_CC^-1 B_CR`: a 3N x 3N factorization instead of a 9N-row
+/// triangular solve, a product and a 6N x 6N inversion.
+fn rigid_mobility(
+    l1: MatRef<'_, f64>,
+    x: &Mat<f64>,
+    np: usize,
+    par: Par,
+) -> Result<Mat<f64>, SolveError> {
+    use faer::linalg::matmul::triangular::{BlockStructure, matmul};
+    let nt = l1.nrows();
+    debug_assert_eq!(nt, 9 * np);
+    let mut s1 = Mat::<f64>::zeros(nt, nt);
+    matmul(
+        s1.as_mut(),
+        BlockStructure::TriangularLower,
+        faer::Accum::Replace,
+        l1,
+        BlockStructure::TriangularLower,
+        l1.transpose(),
+        BlockStructure::TriangularUpper,
+        1.0,
+        par,
+    );
+    // Row of the (particle, slot, rho) unknown in the l = 1 section.
+    let row = |p: usize, k: usize, rho: usize| 9 * p + 3 * (CARTESIAN_SLOTS[k] + 1) as usize + rho;
+    // The basis of one triple, the same for all (particle, slot): read off X.
+    let (a0, a2, b1) = (
+        x[(row(0, 0, 0), 0)],
+        x[(row(0, 0, 2), 0)],
+        x[(row(0, 0, 1), 3)],
+    );
+    let norm = a0 * a0 + a2 * a2;
+    if !(norm > 0.0 && b1 != 0.0) {
+        return Err(SolveError::NonFinite("rigid-motion basis"));
+    }
+    // T^-1 = [[a0, 0, a2] / norm, [0, 1 / b1, 0], [a2, 0, -a0] / norm].
+    let ti = [
+        [a0 / norm, 0.0, a2 / norm],
+        [0.0, 1.0 / b1, 0.0],
+        [a2 / norm, 0.0, -a0 / norm],
+    ];
+    // B = T^-1 S1 T^-T triple by triple, from the lower triangle of S1, sorted straight into
+    // its rigid and complement blocks.
+    let (nr, nc) = (6 * np, 3 * np);
+    let mut b_rr = Mat::<f64>::zeros(nr, nr);
+    let mut b_cr = Mat::<f64>::zeros(nc, nr);
+    let mut b_cc = Mat::<f64>::zeros(nc, nc);
+    // Triple g = 3p + slot + 1 holds Cartesian direction cart[slot + 1] of particle p; its
+    // three roles are U (rigid 6p + k), Omega (rigid 6p + 3 + k) and C (complement 3p + k).
+    let mut cart = [0usize; 3];
+    for (k, &slot) in CARTESIAN_SLOTS.iter().enumerate() {
+        cart[(slot + 1) as usize] = k;
+    }
+    let roles = |g: usize| {
+        let (p, k) = (g / 3, cart[g % 3]);
+        (6 * p + k, 6 * p + 3 + k, 3 * p + k)
+    };
+    let ng = nt / 3;
+    for h in 0..ng {
+        let cols = [
+            s1.col_as_slice(3 * h),
+            s1.col_as_slice(3 * h + 1),
+            s1.col_as_slice(3 * h + 2),
+        ];
+        let (hu, ho, hc) = roles(h);
+        for g in h..ng {
+            let mut blk = [[0.0; 3]; 3];
+            for (i, row) in blk.iter_mut().enumerate() {
+                for (j, v) in row.iter_mut().enumerate() {
+                    // In a diagonal triple the upper elements come from the lower ones.
+                    *v = if g == h && i < j {
+                        cols[i][3 * g + j]
+                    } else {
+                        cols[j][3 * g + i]
+                    };
+                }
+            }
+            // T^-1 blk T^-T.
+            let mut tmp = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    tmp[i][j] = ti[i][0] * blk[0][j] + ti[i][1] * blk[1][j] + ti[i][2] * blk[2][j];
+                }
+            }
+            let mut bb = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    bb[i][j] = tmp[i][0] * ti[j][0] + tmp[i][1] * ti[j][1] + tmp[i][2] * ti[j][2];
+                }
+            }
+            let (gu, go, gc) = roles(g);
+            let (gr, hr) = ([gu, go], [hu, ho]);
+            for i in 0..2 {
+                for j in 0..2 {
+                    b_rr[(gr[i], hr[j])] = bb[i][j];
+                    b_rr[(hr[j], gr[i])] = bb[i][j];
+                }
+                b_cr[(gc, hr[i])] = bb[2][i];
+                b_cr[(hc, gr[i])] = bb[i][2];
+            }
+            b_cc[(gc, hc)] = bb[2][2];
+            b_cc[(hc, gc)] = bb[2][2];
+        }
+    }
+    let llt = b_cc
+        .llt(faer::Side::Lower)
+        .map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
+    let w: Mat<f64> = faer::linalg::solvers::Solve::solve(&llt, &b_cr);
+    Ok(&b_rr - b_cr.transpose() * &w)
+}
+
 /// Most particles whose rows enter the residual; beyond this they are sampled evenly.
 pub const RESIDUAL_SAMPLE: usize = 8;
 
-/// `max_k |M x_k - b_k| / |b_k|` over the rows of up to [`RESIDUAL_SAMPLE`] particles (all of
-/// them for small N, evenly spaced ones otherwise), with `M` applied from freshly assembled
-/// pair blocks: the factored matrix has overwritten it, and this checks assembly and factor
-/// together at a cost of `8 N` pair blocks instead of `N^2 / 2`.
-fn residual_of(
-    positions: &[[f64; 3]],
-    op: &Operator<'_>,
-    self_block: Option<&[f64]>,
-    layout: &Layout,
-    x: &Mat<f64>,
-    b: &Mat<f64>,
-) -> f64 {
-    let np = positions.len();
-    let nb = layout.nb;
-    let ncols = x.ncols();
-    let sample: Vec<usize> = if np <= RESIDUAL_SAMPLE {
+/// The particles whose rows enter the residual: all of them for small N, evenly spaced ones
+/// otherwise.
+fn residual_sample(np: usize) -> Vec<usize> {
+    if np <= RESIDUAL_SAMPLE {
         (0..np).collect()
     } else {
         (0..RESIDUAL_SAMPLE)
             .map(|k| k * np / RESIDUAL_SAMPLE)
             .collect()
+    }
+}
+
+/// Assembles `M = I + Z^(1/2) G Z^(1/2)` into `data`: every element of the lower triangle,
+/// column-major, each at (max, min) of its global row and column (M is symmetric; the upper
+/// triangle is left as it was). Returns the full rows of the `sample` particles, one per
+/// unknown of each (column-major, `sample.len() nb x n`, from [`matrix_pool`]).
+fn assemble(
+    positions: &[[f64; 3]],
+    op: &Operator<'_>,
+    layout: &Layout,
+    sample: &[usize],
+    data: &mut [f64],
+) -> Vec<f64> {
+    let (np, nb, n) = (layout.np, layout.nb, layout.n());
+    let ld = layout.leading_dimension();
+    let ns = sample.len() * nb;
+    // Every element is written below: a pooled buffer needs no clearing.
+    let mut rows = matrix_pool::take(matrix_pool::Kind::Rows, ns * n);
+    let mut slot = vec![usize::MAX; np];
+    for (s, &p) in sample.iter().enumerate() {
+        slot[p] = s;
+    }
+    let ptr = SharedMut(data.as_mut_ptr());
+    let rows_ptr = SharedMut(rows.as_mut_ptr());
+    let rows_stride = ns;
+    // Writes the column-major block (i, j) of M (i == j: the particle's diagonal block).
+    let write = |i: usize, j: usize, blk: Option<&[f64]>| {
+        #[allow(clippy::redundant_locals)]
+        let (ptr, rows_ptr) = (ptr, rows_ptr);
+        let (si, sj) = (slot[i], slot[j]);
+        for c in 0..nb {
+            let gc = layout.global(j, c);
+            for q in 0..nb {
+                let gr = layout.global(i, q);
+                let mut v = blk.map_or(0.0, |b| b[c * nb + q]);
+                if gr == gc {
+                    v += 1.0;
+                }
+                // SAFETY: the indices are in bounds; an element of M belongs to one unordered
+                // particle pair, and a sampled row element (row of one particle, column of
+                // another) to one ordered pair, each handled by one task alone. In a
+                // diagonal block only the lower half is written to M.
+                unsafe {
+                    if gr >= gc {
+                        *ptr.0.add(gc * ld + gr) = v;
+                    } else if i != j {
+                        *ptr.0.add(gr * ld + gc) = v;
+                    }
+                    if si != usize::MAX {
+                        *rows_ptr.0.add(gc * rows_stride + si * nb + q) = v;
+                    }
+                    if sj != usize::MAX && i != j {
+                        *rows_ptr.0.add(gr * rows_stride + sj * nb + c) = v;
+                    }
+                }
+            }
+        }
     };
-    let parts: Vec<(Vec<f64>, Vec<f64>)> = sample
-        .par_iter()
-        .map(|&i| {
-            let mut num = vec![0.0; ncols];
-            let mut den = vec![0.0; ncols];
-            let mut acc = vec![0.0; nb * ncols];
-            for c in 0..ncols {
-                for q in 0..nb {
-                    acc[c * nb + q] = x[(layout.global(i, q), c)];
-                }
+    let self_block = op.self_block();
+    (0..np)
+        .into_par_iter()
+        .for_each(|p| write(p, p, self_block.as_deref()));
+    match &op.green {
+        Green::Unbounded => (0..np).into_par_iter().for_each(|j| {
+            for i in j + 1..np {
+                let r = op.separation(positions[i], positions[j]);
+                write(i, j, Some(&op.free_pair_block(r)));
             }
-            for j in 0..np {
-                let owned;
-                let blk: &[f64] = if j == i {
-                    match self_block {
-                        Some(sb) => sb,
-                        None => continue,
+        }),
+        Green::Periodic {
+            setup,
+            plan,
+            phases,
+        } => {
+            let pairs: Vec<(usize, usize)> = (0..np)
+                .flat_map(|j| (j + 1..np).map(move |i| (i, j)))
+                .collect();
+            pairs.par_chunks(PAIR_BATCH).for_each_init(
+                || {
+                    (
+                        PairScratch::default(),
+                        Mat::<f64>::zeros(0, 0),
+                        vec![0.0; nb * nb],
+                    )
+                },
+                |(scratch, kernels, blk), batch| {
+                    let seps: Vec<[f64; 3]> = batch
+                        .iter()
+                        .map(|&(i, j)| op.separation(positions[i], positions[j]))
+                        .collect();
+                    setup.pair_kernels(phases, batch, &seps, scratch, kernels);
+                    for (p, &(i, j)) in batch.iter().enumerate() {
+                        plan.apply(kernels.col_as_slice(p), blk);
+                        write(i, j, Some(blk));
                     }
-                } else {
-                    owned = op.pair_block(op.separation(positions[i], positions[j]), i, j);
-                    &owned
-                };
-                for c in 0..ncols {
-                    for col in 0..nb {
-                        let xv = x[(layout.global(j, col), c)];
-                        if xv != 0.0 {
-                            for q in 0..nb {
-                                acc[c * nb + q] += blk[col * nb + q] * xv;
-                            }
-                        }
-                    }
-                }
-            }
-            for c in 0..ncols {
-                for q in 0..nb {
-                    let bv = b[(layout.global(i, q), c)];
-                    num[c] += (acc[c * nb + q] - bv).powi(2);
-                    den[c] += bv * bv;
-                }
-            }
-            (num, den)
-        })
-        .collect();
+                },
+            );
+        }
+    }
+    rows
+}
+
+/// `max_k |M x_k - b_k| / |b_k|` over the rows of the sampled particles ([`residual_sample`]),
+/// with those rows of `M` kept from before the factorization: this checks the factor and the
+/// solves against the matrix that was assembled, at the cost of a thin product.
+fn residual_of(rows: &[f64], sample: &[usize], layout: &Layout, x: &Mat<f64>, b: &Mat<f64>) -> f64 {
+    let nb = layout.nb;
+    let rows = MatRef::from_column_major_slice(rows, sample.len() * nb, layout.n());
+    let prod: Mat<f64> = rows * x;
     let mut worst = 0.0f64;
-    for c in 0..ncols {
-        let num: f64 = parts.iter().map(|p| p.0[c]).sum();
-        let den: f64 = parts.iter().map(|p| p.1[c]).sum();
+    for c in 0..x.ncols() {
+        let (mut num, mut den) = (0.0, 0.0);
+        for r in 0..prod.nrows() {
+            let bv = b[(layout.global(sample[r / nb], r % nb), c)];
+            num += (prod[(r, c)] - bv).powi(2);
+            den += bv * bv;
+        }
         if den > 0.0 {
             worst = worst.max((num / den).sqrt());
         }
