@@ -309,6 +309,12 @@ impl CgPlan {
         CgPlan { order, entries }
     }
 
+    /// Every term: (element `row * n + col` of `S`, kind 1 harmonic or 2 biharmonic, kernel
+    /// index `N^2 + N + M`, coefficient).
+    pub fn entries(&self) -> &[(u32, u8, u32, Complex64)] {
+        &self.entries
+    }
+
     /// The displacement matrix (complex basis, row-major) from kernel values.
     pub fn apply(&self, k: &Kernels) -> Vec<Complex64> {
         let n = block_size(self.order);

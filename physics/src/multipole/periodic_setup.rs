@@ -27,8 +27,7 @@ use std::time::Instant;
 use faer::{Accum, Mat, Par};
 use num_complex::Complex64;
 
-use super::basis::block_size;
-use super::displacement::{green_from_displacement, to_real_basis};
+use super::basis::{bar, block_size, index, pairing, real_map};
 use super::harmonics::{Kernels, double_factorial_odd, solid_regular_real_into};
 use super::periodic::{Ewald, add_constants};
 use super::scaling::SqrtBlock;
@@ -233,42 +232,114 @@ fn scaling_partners(sqrt: &[SqrtBlock], order: usize) -> Vec<[Option<(usize, f64
 }
 
 /// The plan of the unscaled real block `G` (the displacement's constant `C / V` included) from
-/// the kernel coordinates, tabulated by pushing unit vectors through the reference chain.
+/// the kernel coordinates, composed term by term from the Clebsch–Gordan plan: a term
+/// `c K_{NM}` of `S[row, col_S]` lands in `G = S P^-1 J` at column `col` with
+/// `col_S = (l', m', bar sigma)`, divided by `P_{l' bar sigma}`, and the real basis spreads it
+/// over the slots `(+-m, +-m')` with the weights of `conj(U) G U^T`; `K_{N,-M}` is
+/// `(-1)^M conj K_{NM}`. The cost is a few operations per term, so the plan of any order is
+/// built in milliseconds (tested against the unit-vector images of the reference chain).
 fn green_plan(ewald: &Ewald, coords: &KernelCoords, order: usize, volume: f64) -> SparsePlan {
     let nb = block_size(order);
+    // (l, m, rho) of each local index.
+    let mut lmr = Vec::with_capacity(nb);
+    for l in 1..=order {
+        for m in -(l as i32)..=(l as i32) {
+            for rho in 0..3 {
+                lmr.push((l, m, rho));
+            }
+        }
+    }
     let mut per_element: Vec<Vec<(u16, f64)>> = vec![Vec::new(); nb * nb];
-    let mut unit = vec![0.0; coords.count];
-    for k in 0..=coords.count {
-        let s = if k < coords.count {
-            unit[k] = 1.0;
-            let s = ewald.plan.apply(&coords.to_kernels(&unit));
-            unit[k] = 0.0;
-            s
-        } else {
-            let mut s = vec![Complex64::new(0.0, 0.0); nb * nb];
-            add_constants(&mut s, order, volume);
-            s
-        };
-        let (g, imag) = to_real_basis(&green_from_displacement(&s, order), order);
-        let scale = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        debug_assert!(imag <= 1e-12 * scale.max(1.0), "real basis: {imag}");
-        for q in 0..nb {
-            for c in 0..nb {
-                let v = g[q * nb + c];
-                // Exact zeros come out as rounding of cancelling +-m terms.
-                if v.abs() > 1e-14 * scale {
-                    per_element[c * nb + q].push((k as u16, v));
+    // Adds z * (a + i b) to the real element (q, c) for every slot pair fed by the complex
+    // element (row, col): `z` the complex weight, `re`/`im` the coordinates of a and b.
+    let mut spread = |row: usize, col: usize, z: Complex64, re: usize, im: Option<(usize, f64)>| {
+        let (l, m, rho) = lmr[row];
+        let (lp, mp, sigma) = lmr[col];
+        let slots = |m: i32| if m == 0 { vec![0] } else { vec![m, -m] };
+        for slot in slots(m) {
+            let q = index(l, slot, rho);
+            let u = real_map(slot, m).conj();
+            for slot_p in slots(mp) {
+                let c = index(lp, slot_p, sigma);
+                let w = u * z * real_map(slot_p, mp);
+                let list = &mut per_element[c * nb + q];
+                list.push((re as u16, w.re));
+                if let Some((k, sign)) = im {
+                    // Re(w (a + i s b)) = w.re a - s w.im b.
+                    list.push((k as u16, -sign * w.im));
                 }
             }
         }
+    };
+    // G[row, col] = S[row, src(col)] / P: column col_S of S feeds column col = (l', m', bar).
+    let g_column = |col_s: usize| {
+        let (lp, mp, rho_s) = lmr[col_s];
+        let sigma = bar(rho_s);
+        (index(lp, mp, sigma), pairing(lp, rho_s))
+    };
+    for &(el, kind, kidx, coef) in ewald.plan.entries() {
+        let (row, col_s) = (el as usize / nb, el as usize % nb);
+        let (col, p) = g_column(col_s);
+        let n = (kidx as f64).sqrt() as usize;
+        let n = if (n + 1) * (n + 1) <= kidx as usize {
+            n + 1
+        } else {
+            n
+        };
+        let mm = kidx as i64 - (n * n + n) as i64;
+        let kind = (kind - 1) as usize;
+        let am = mm.unsigned_abs() as usize;
+        let re = coords.at(kind, n, am, 0);
+        let z = coef / p;
+        if mm >= 0 {
+            let im = (am > 0).then(|| (coords.at(kind, n, am, 1), 1.0));
+            spread(row, col, z, re, im);
+        } else {
+            // K_{N,-|M|} = (-1)^M (a - i b).
+            let sign = if am.is_multiple_of(2) { 1.0 } else { -1.0 };
+            spread(
+                row,
+                col,
+                z * sign,
+                re,
+                Some((coords.at(kind, n, am, 1), -1.0)),
+            );
+        }
+    }
+    let mut constants = vec![Complex64::new(0.0, 0.0); nb * nb];
+    add_constants(&mut constants, order, volume);
+    for (el, v) in constants.iter().enumerate() {
+        if *v != Complex64::new(0.0, 0.0) {
+            let (col, p) = g_column(el % nb);
+            spread(el / nb, col, v / p, coords.count, None);
+        }
+    }
+    // Merge the terms of each element and coordinate; what cancels to rounding (the +-m pairs)
+    // is dropped relative to the coordinate's largest coefficient.
+    let mut scale = vec![0.0f64; coords.count + 1];
+    for list in per_element.iter_mut() {
+        list.sort_by_key(|t| t.0);
+        let mut merged: Vec<(u16, f64)> = Vec::with_capacity(list.len());
+        for &(k, v) in list.iter() {
+            match merged.last_mut() {
+                Some(last) if last.0 == k => last.1 += v,
+                _ => merged.push((k, v)),
+            }
+        }
+        for &(k, v) in &merged {
+            scale[k as usize] = scale[k as usize].max(v.abs());
+        }
+        *list = merged;
     }
     let mut start = Vec::with_capacity(nb * nb + 1);
     let (mut coord, mut coef) = (Vec::new(), Vec::new());
     start.push(0u32);
     for list in per_element {
         for (k, v) in list {
-            coord.push(k);
-            coef.push(v);
+            if v.abs() > 1e-14 * scale[k as usize] {
+                coord.push(k);
+                coef.push(v);
+            }
         }
         start.push(coord.len() as u32);
     }
@@ -720,6 +791,7 @@ pub fn clear_setup_cache() {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::multipole::displacement::{green_from_displacement, to_real_basis};
     use crate::multipole::scaling::{apply_sqrt, sqrt_blocks};
     use crate::single_particle::CoreShell;
 
@@ -841,6 +913,44 @@ mod tests {
                     "order {order}: block {}",
                     rel(&reference, &blk)
                 );
+            }
+        }
+    }
+
+    /// Every coordinate of the composed plan against the reference chain applied to that
+    /// unit kernel vector (and the constant alone).
+    #[test]
+    fn composed_plan_equals_the_reference_chain_coordinate_by_coordinate() {
+        for order in 1..=4 {
+            let lb = 5.7;
+            let ew = Ewald::new(lb, order, 1e-10);
+            let coords = KernelCoords::new(2 * order);
+            let plan = green_plan(&ew, &coords, order, lb.powi(3));
+            let nb = block_size(order);
+            let mut unit = vec![0.0; coords.count + 1];
+            let mut blk = vec![0.0; nb * nb];
+            for k in 0..=coords.count {
+                unit[k] = 1.0;
+                plan.apply(&unit, &mut blk);
+                let s = if k < coords.count {
+                    ew.plan.apply(&coords.to_kernels(&unit[..coords.count]))
+                } else {
+                    let mut s = vec![Complex64::new(0.0, 0.0); nb * nb];
+                    add_constants(&mut s, order, lb.powi(3));
+                    s
+                };
+                unit[k] = 0.0;
+                let (g, _) = to_real_basis(&green_from_displacement(&s, order), order);
+                let scale = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                for q in 0..nb {
+                    for c in 0..nb {
+                        let (want, got) = (g[q * nb + c], blk[c * nb + q]);
+                        assert!(
+                            (want - got).abs() <= 1e-13 * scale,
+                            "order {order}, coordinate {k}, ({q}, {c}): {got} vs {want}"
+                        );
+                    }
+                }
             }
         }
     }
