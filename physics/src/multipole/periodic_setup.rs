@@ -15,8 +15,9 @@
 //! * **The rest is a fixed sparse linear map.** From the kernels to the scaled real block
 //!   `Z0^(1/2) G Z0^(1/2)` the chain (Clebsch–Gordan sums, `G = S P^-1 J`, the real basis, the
 //!   scaling, the constant `C / V`) is linear with a few non-zeros per element, so it is
-//!   tabulated once ([`SparsePlan`]) by pushing unit kernel vectors through that chain, and the
-//!   scaling folded in once per solve.
+//!   tabulated once ([`SparsePlan`]), composed term by term from the Clebsch–Gordan plan
+//!   (tested against the chain applied to every unit kernel vector), and the scaling folded
+//!   in once per solve.
 //!
 //! The real-space images are the same images, summed in the same order, as [`Ewald::kernels`];
 //! results agree with the pair-by-pair reference to rounding (tested).
