@@ -125,7 +125,7 @@ pub fn green_from_displacement(s: &[Complex64], order: usize) -> Vec<Complex64> 
 }
 
 /// The complex `m` values a real slot combines: `{slot, -slot}`, or just `{0}`.
-fn slot_partners(slot: i32) -> &'static [i32] {
+pub(crate) fn slot_partners(slot: i32) -> &'static [i32] {
     const PAIRS: [[i32; 2]; 41] = {
         let mut p = [[0; 2]; 41];
         let mut k = 0;

@@ -94,10 +94,6 @@ impl Pool {
             p.pop();
         }
     }
-
-    fn bytes(&self) -> usize {
-        self.lock().iter().map(bytes).sum()
-    }
 }
 
 /// A buffer of `len` elements: a pooled one when one is large enough (its contents are
@@ -109,11 +105,6 @@ pub fn take(kind: Kind, len: usize) -> Vec<f64> {
 /// Returns a buffer to its pool; the smallest give way when the pool is full.
 pub fn give(kind: Kind, buffer: Vec<f64>) {
     POOLS[kind as usize].give(buffer)
-}
-
-/// Memory both pools hold now, in bytes.
-pub fn pooled_bytes() -> usize {
-    POOLS.iter().map(Pool::bytes).sum()
 }
 
 #[cfg(test)]
@@ -143,7 +134,7 @@ mod tests {
             "smaller buffers are dropped when none fits"
         );
         pool.give(big);
-        assert_eq!(pool.bytes(), 5000 * 8);
+        assert_eq!(pool.lock().iter().map(bytes).sum::<usize>(), 5000 * 8);
         for _ in 0..10 {
             pool.give(vec![0.0; 10]);
         }

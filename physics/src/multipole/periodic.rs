@@ -51,6 +51,8 @@ pub struct Ewald {
     pub(super) waves: Vec<Wave>,
     pub(super) plan: CgPlan,
     pub(super) norms: Vec<f64>,
+    /// `1 / (2N-1)!!` for `N <= nmax`.
+    pub(super) inv_fact: Vec<f64>,
 }
 
 impl Ewald {
@@ -128,6 +130,9 @@ impl Ewald {
             waves,
             plan: CgPlan::new(order),
             norms: solid_norms(nmax),
+            inv_fact: (0..=nmax)
+                .map(|nn| 1.0 / double_factorial_odd(nn as i64))
+                .collect(),
         }
     }
 
@@ -150,10 +155,7 @@ impl Ewald {
         let lam = self.lambda;
         let lam2 = lam * lam;
         let span = (self.r_cut / lb).ceil() as i64 + 1;
-        let inv_fact: Vec<f64> = (0..=nmax)
-            .map(|nn| 1.0 / double_factorial_odd(nn as i64))
-            .collect();
-        let mut bn = vec![0.0; nmax + 1];
+        let mut factors = ImageFactors::new(nmax);
         let mut phi = vec![Complex64::new(0.0, 0.0); len];
         for a in -span..=span {
             for b in -span..=span {
@@ -170,31 +172,10 @@ impl Ewald {
                     if d2 >= self.r_cut * self.r_cut {
                         continue;
                     }
-                    let d = d2.sqrt();
-                    // Smith's functions: B_0 = erfc(lambda r)/r,
-                    // B_n = [(2n-1) B_{n-1} + (2 lambda^2)^n e^{-lambda^2 r^2} / (lambda sqrt(pi))] / r^2.
-                    let gauss = (-lam2 * d2).exp();
-                    bn[0] = libm::erfc(lam * d) / d;
-                    let mut pw = 1.0;
-                    for nn in 1..=nmax {
-                        pw *= 2.0 * lam2;
-                        bn[nn] = ((2 * nn - 1) as f64 * bn[nn - 1]
-                            + pw * gauss / (lam * PI.sqrt()))
-                            / d2;
-                    }
+                    image_factors(d2, (-lam2 * d2).exp(), lam, &self.inv_fact, &mut factors);
                     solid_regular_into(x, nmax, &self.norms, &mut phi);
-                    let mut pw2 = 1.0; // (2 lambda^2)^(N-1)
                     for nn in 0..=nmax {
-                        let f1 = bn[nn] * inv_fact[nn];
-                        let f2 = if nn >= 2 {
-                            pw2 *= 2.0 * lam2;
-                            (bn[nn - 1] - 2.0 * lam / PI.sqrt() * pw2 * gauss) * inv_fact[nn - 1]
-                        } else {
-                            if nn == 1 {
-                                pw2 = 1.0;
-                            }
-                            0.0
-                        };
+                        let (f1, f2) = (factors.f1[nn], factors.f2[nn]);
                         for mm in 0..=(2 * nn) {
                             let idx = nn * nn + mm;
                             harmonic[idx] += phi[idx] * f1;
@@ -253,6 +234,64 @@ impl Ewald {
         let mut s = self.plan.apply(&self.kernels(r, self_term));
         add_constants(&mut s, order, self.box_length.powi(3));
         s
+    }
+}
+
+/// The radial factors of one real-space image, per kernel degree N (buffers reused by the
+/// caller).
+pub(super) struct ImageFactors {
+    bn: Vec<f64>,
+    /// Multiplies the harmonic kernel of degree N.
+    pub(super) f1: Vec<f64>,
+    /// Multiplies the biharmonic kernel of degree N (zero for N < 2).
+    pub(super) f2: Vec<f64>,
+}
+
+impl ImageFactors {
+    pub(super) fn new(nmax: usize) -> Self {
+        ImageFactors {
+            bn: vec![0.0; nmax + 1],
+            f1: vec![0.0; nmax + 1],
+            f2: vec![0.0; nmax + 1],
+        }
+    }
+}
+
+/// The factors of the image at squared distance `d2`, with `gauss = exp(-lambda^2 d2)` however
+/// the caller obtained it. Smith's functions `B_0 = erfc(lambda r)/r`,
+/// `B_n = [(2n-1) B_{n-1} + (2 lambda^2)^n gauss / (lambda sqrt(pi))] / r^2` give
+/// `f1_N = B_N / (2N-1)!!` and, for `N >= 2`,
+/// `f2_N = (B_{N-1} - 2 lambda / sqrt(pi) (2 lambda^2)^(N-1) gauss) / (2N-3)!!`.
+pub(super) fn image_factors(
+    d2: f64,
+    gauss: f64,
+    lambda: f64,
+    inv_fact: &[f64],
+    out: &mut ImageFactors,
+) {
+    let nmax = out.bn.len() - 1;
+    let lam2 = lambda * lambda;
+    let sqrt_pi = PI.sqrt();
+    let d = d2.sqrt();
+    let inv_d2 = 1.0 / d2;
+    let bn = &mut out.bn;
+    bn[0] = libm::erfc(lambda * d) / d;
+    let g = gauss / (lambda * sqrt_pi);
+    let mut pw = 1.0;
+    for nn in 1..=nmax {
+        pw *= 2.0 * lam2;
+        bn[nn] = ((2 * nn - 1) as f64 * bn[nn - 1] + pw * g) * inv_d2;
+    }
+    let g2 = 2.0 * lambda / sqrt_pi * gauss;
+    let mut pw2 = 1.0; // (2 lambda^2)^(N-1)
+    for nn in 0..=nmax {
+        out.f1[nn] = bn[nn] * inv_fact[nn];
+        out.f2[nn] = if nn >= 2 {
+            pw2 *= 2.0 * lam2;
+            (bn[nn - 1] - pw2 * g2) * inv_fact[nn - 1]
+        } else {
+            0.0
+        };
     }
 }
 

@@ -23,15 +23,15 @@
 //! results agree with the pair-by-pair reference to rounding (tested).
 
 use std::sync::{Arc, Mutex, OnceLock};
-use std::time::Instant;
 
 use faer::{Accum, Mat, Par};
 use num_complex::Complex64;
 
 use super::basis::{bar, block_size, index, pairing, real_map};
-use super::harmonics::{Kernels, double_factorial_odd, solid_regular_real_into};
-use super::periodic::{Ewald, add_constants};
-use super::scaling::SqrtBlock;
+use super::displacement::slot_partners;
+use super::harmonics::{Kernels, solid_regular_real_into};
+use super::periodic::{Ewald, ImageFactors, add_constants, image_factors};
+use super::scaling::{SqrtBlock, sqrt_partners};
 
 /// The real coordinates of the harmonic (kind 0) and biharmonic (kind 1) kernels up to degree
 /// `nmax`: `Re K_{N0}`, then `Re K_{NM}, Im K_{NM}` for `M = 1..N`. Even degrees come first,
@@ -155,11 +155,6 @@ impl SparsePlan {
         }
     }
 
-    /// Stored non-zeros.
-    pub fn nonzeros(&self) -> usize {
-        self.coef.len()
-    }
-
     fn bytes(&self) -> usize {
         self.start.len() * 4 + self.coord.len() * 2 + self.coef.len() * 8
     }
@@ -169,7 +164,7 @@ impl SparsePlan {
     /// `rho = 0, 2` slots of one `(l, m)`.
     pub(crate) fn scaled(&self, sqrt: &[SqrtBlock], order: usize) -> SparsePlan {
         let nb = self.nb;
-        let partners = scaling_partners(sqrt, order);
+        let partners = sqrt_partners(sqrt, order);
         let width = self
             .coord
             .iter()
@@ -218,20 +213,6 @@ impl SparsePlan {
     }
 }
 
-/// For each local slot `q`, the slots `q'` with `Z^(1/2)_{q q'} != 0` and those values.
-fn scaling_partners(sqrt: &[SqrtBlock], order: usize) -> Vec<[Option<(usize, f64)>; 2]> {
-    let mut out = Vec::with_capacity(block_size(order));
-    for (l, b) in sqrt.iter().enumerate().take(order) {
-        for _m in 0..2 * (l + 1) + 1 {
-            let base = out.len();
-            out.push([Some((base, b.s00)), Some((base + 2, b.s02))]);
-            out.push([Some((base + 1, b.s11)), None]);
-            out.push([Some((base, b.s02)), Some((base + 2, b.s22))]);
-        }
-    }
-    out
-}
-
 /// The plan of the unscaled real block `G` (the displacement's constant `C / V` included) from
 /// the kernel coordinates, composed term by term from the Clebsch–Gordan plan: a term
 /// `c K_{NM}` of `S[row, col_S]` lands in `G = S P^-1 J` at column `col` with
@@ -256,11 +237,11 @@ fn green_plan(ewald: &Ewald, coords: &KernelCoords, order: usize, volume: f64) -
     let mut spread = |row: usize, col: usize, z: Complex64, re: usize, im: Option<(usize, f64)>| {
         let (l, m, rho) = lmr[row];
         let (lp, mp, sigma) = lmr[col];
-        let slots = |m: i32| if m == 0 { vec![0] } else { vec![m, -m] };
-        for slot in slots(m) {
+        // The slots fed by m are the m values a slot combines: {m, -m}, or {0}.
+        for &slot in slot_partners(m) {
             let q = index(l, slot, rho);
             let u = real_map(slot, m).conj();
-            for slot_p in slots(mp) {
+            for &slot_p in slot_partners(mp) {
                 let c = index(lp, slot_p, sigma);
                 let w = u * z * real_map(slot_p, mp);
                 let list = &mut per_element[c * nb + q];
@@ -379,14 +360,11 @@ pub struct PeriodicSetup {
     /// Kernel coordinates of the self term, with the trailing constant 1.
     self_kernels: Vec<f64>,
     plan: SparsePlan,
-    /// Seconds it took to build.
-    pub seconds_built: f64,
 }
 
 impl PeriodicSetup {
     /// Builds the tables (the splitting of [`super::periodic::DEFAULT_SPLITTING`]).
     pub fn new(box_length: f64, order: usize, tolerance: f64) -> Self {
-        let t = Instant::now();
         let ewald = Ewald::new(box_length, order, tolerance);
         let nmax = ewald.nmax;
         let coords = KernelCoords::new(nmax);
@@ -447,9 +425,6 @@ impl PeriodicSetup {
         let mut self_kernels = coords.from_kernels(&ewald.kernels([0.0; 3], true));
         self_kernels.push(1.0);
         let plan = green_plan(&ewald, &coords, order, volume);
-        let inv_fact = (0..=nmax)
-            .map(|nn| 1.0 / double_factorial_odd(nn as i64))
-            .collect();
         PeriodicSetup {
             box_length,
             order,
@@ -460,7 +435,7 @@ impl PeriodicSetup {
             images,
             span: span as usize,
             norms: ewald.norms.clone(),
-            inv_fact,
+            inv_fact: ewald.inv_fact.clone(),
             waves: ewald.waves.iter().map(|w| w.k).collect(),
             w_even_t,
             w_odd_t,
@@ -468,7 +443,6 @@ impl PeriodicSetup {
             self_kernels,
             plan,
             coords,
-            seconds_built: t.elapsed().as_secs_f64(),
         }
     }
 
@@ -479,11 +453,6 @@ impl PeriodicSetup {
             + self.images.len() * std::mem::size_of::<Image>()
             + self.plan.bytes()
             + self.self_kernels.len() * 8
-    }
-
-    /// Wave vectors summed (both halves of the space).
-    pub fn wave_count(&self) -> usize {
-        2 * self.waves.len()
     }
 
     /// The plan of the unscaled block `G` (constant included).
@@ -583,11 +552,10 @@ impl PeriodicSetup {
         let r0 = r.map(|v| v - lb * (v / lb).round());
         let lam = self.lambda;
         let lam2 = lam * lam;
-        let sqrt_pi = std::f64::consts::PI.sqrt();
         let nmax = self.nmax;
         let rc2 = self.r_cut * self.r_cut;
         let span = self.span;
-        let (bn, phi, axes) = (&mut scratch.bn, &mut scratch.phi, &mut scratch.axes);
+        let (factors, phi, axes) = (&mut scratch.factors, &mut scratch.phi, &mut scratch.axes);
         axes.resize(3 * (2 * span + 1), 0.0);
         for a in 0..3 {
             let step = (-2.0 * lam2 * r0[a] * lb).exp();
@@ -608,40 +576,27 @@ impl PeriodicSetup {
             if d2 >= rc2 {
                 continue;
             }
-            let d = d2.sqrt();
-            let inv_d2 = 1.0 / d2;
             let gauss = g0
                 * axes[img.cell[0]]
                 * axes[w + img.cell[1]]
                 * axes[2 * w + img.cell[2]]
                 * img.gauss;
-            bn[0] = libm::erfc(lam * d) / d;
-            let mut pw = 1.0;
-            let g = gauss / (lam * sqrt_pi);
-            for nn in 1..=nmax {
-                pw *= 2.0 * lam2;
-                bn[nn] = ((2 * nn - 1) as f64 * bn[nn - 1] + pw * g) * inv_d2;
-            }
+            image_factors(d2, gauss, lam, &self.inv_fact, factors);
             solid_regular_real_into(x, nmax, &self.norms, phi);
-            let mut pw2 = 1.0; // (2 lambda^2)^(N-1)
-            let g2 = 2.0 * lam / sqrt_pi * gauss;
             for nn in 0..=nmax {
-                let f1 = bn[nn] * self.inv_fact[nn];
                 let width = 2 * nn + 1;
                 let ph = &phi[nn * nn..nn * nn + width];
+                let f1 = factors.f1[nn];
                 let oh = h[nn];
                 for (o, p) in out[oh..oh + width].iter_mut().zip(ph) {
                     *o += p * f1;
                 }
                 if nn >= 2 {
-                    pw2 *= 2.0 * lam2;
-                    let f2 = (bn[nn - 1] - pw2 * g2) * self.inv_fact[nn - 1];
+                    let f2 = factors.f2[nn];
                     let ob = b[nn];
                     for (o, p) in out[ob..ob + width].iter_mut().zip(ph) {
                         *o += p * f2;
                     }
-                } else if nn == 1 {
-                    pw2 = 1.0;
                 }
             }
         }
@@ -668,7 +623,7 @@ pub struct Phases {
 pub struct PairScratch {
     p_cos: Mat<f64>,
     p_sin: Mat<f64>,
-    bn: Vec<f64>,
+    factors: ImageFactors,
     phi: Vec<f64>,
     axes: Vec<f64>,
 }
@@ -678,7 +633,7 @@ impl Default for PairScratch {
         PairScratch {
             p_cos: Mat::zeros(0, 0),
             p_sin: Mat::zeros(0, 0),
-            bn: Vec::new(),
+            factors: ImageFactors::new(0),
             phi: Vec::new(),
             axes: Vec::new(),
         }
@@ -691,7 +646,9 @@ impl PairScratch {
             self.p_cos = Mat::zeros(nw, np);
             self.p_sin = Mat::zeros(nw, np);
         }
-        self.bn.resize(nmax + 1, 0.0);
+        if self.factors.f1.len() != nmax + 1 {
+            self.factors = ImageFactors::new(nmax);
+        }
         self.phi.resize((nmax + 1) * (nmax + 1), 0.0);
     }
 }
@@ -796,13 +753,15 @@ mod tests {
     use crate::multipole::scaling::{apply_sqrt, sqrt_blocks};
     use crate::single_particle::CoreShell;
 
-    /// Largest `|a - b|` relative to the largest `|a|`.
-    fn rel(a: &[f64], b: &[f64]) -> f64 {
-        let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        a.iter()
-            .zip(b)
+    /// Asserts that the largest `|want - got|` is below 1e-13 of the largest `|want|`.
+    fn assert_close(want: &[f64], got: &[f64], what: impl std::fmt::Display) {
+        let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let rel = want
+            .iter()
+            .zip(got)
             .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
-            / scale
+            / scale;
+        assert!(rel < 1e-13, "{what}: {rel:.1e}");
     }
 
     /// `Z^(1/2) G Z^(1/2)` of the reference chain, column-major.
@@ -899,21 +858,13 @@ mod tests {
                 let mut want = setup.coords.from_kernels(&ew.kernels(*r, false));
                 want.push(1.0);
                 let got = out.col_as_slice(p);
-                assert!(
-                    rel(&want, got) < 1e-13,
-                    "order {order}, pair {p}: {}",
-                    rel(&want, got)
-                );
+                assert_close(&want, got, format!("order {order}, pair {p}"));
                 // And the blocks: the plan against the reference chain, unscaled.
                 let nb = block_size(order);
                 let mut blk = vec![0.0; nb * nb];
                 setup.green_plan().apply(got, &mut blk);
                 let reference = reference_block(&ew, *r, order, false, None);
-                assert!(
-                    rel(&reference, &blk) < 1e-13,
-                    "order {order}: block {}",
-                    rel(&reference, &blk)
-                );
+                assert_close(&reference, &blk, format!("order {order}: block"));
             }
         }
     }
@@ -973,21 +924,13 @@ mod tests {
                 let mut blk = vec![0.0; nb * nb];
                 plan.apply(setup.self_kernels(), &mut blk);
                 let reference = reference_block(&ew, [0.0; 3], order, true, Some(&sqrt));
-                assert!(
-                    rel(&reference, &blk) < 1e-13,
-                    "{gamma} {y} {order}: self {}",
-                    rel(&reference, &blk)
-                );
+                assert_close(&reference, &blk, format!("{gamma} {y} {order}: self"));
                 let r = [1.3, -2.2, 0.7];
                 let mut k = setup.coords.from_kernels(&ew.kernels(r, false));
                 k.push(1.0);
                 plan.apply(&k, &mut blk);
                 let reference = reference_block(&ew, r, order, false, Some(&sqrt));
-                assert!(
-                    rel(&reference, &blk) < 1e-13,
-                    "{gamma} {y} {order}: pair {}",
-                    rel(&reference, &blk)
-                );
+                assert_close(&reference, &blk, format!("{gamma} {y} {order}: pair"));
             }
         }
     }

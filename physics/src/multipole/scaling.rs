@@ -55,3 +55,19 @@ pub(crate) fn apply_sqrt(v: &mut [f64], s: &[SqrtBlock], order: usize) {
         }
     }
 }
+
+/// For each slot `q` of one particle's block, the slots `q'` with `Z^(1/2)_{q q'} != 0` and
+/// those values: the matrix that [`apply_sqrt`] applies, as a sparse list.
+pub(crate) fn sqrt_partners(s: &[SqrtBlock], order: usize) -> Vec<[Option<(usize, f64)>; 2]> {
+    let mut out = vec![[None; 2]; super::basis::block_size(order)];
+    for l in 1..=order {
+        let b = s[l - 1];
+        for m in -(l as i32)..=(l as i32) {
+            let (i0, i1, i2) = (index(l, m, 0), index(l, m, 1), index(l, m, 2));
+            out[i0] = [Some((i0, b.s00)), Some((i2, b.s02))];
+            out[i1] = [Some((i1, b.s11)), None];
+            out[i2] = [Some((i0, b.s02)), Some((i2, b.s22))];
+        }
+    }
+    out
+}
