@@ -49,7 +49,7 @@ enum BenchKind {
         #[arg(long)]
         periodic: bool,
         /// Configurations per case (indices 0.., seed 1), as in one level of a plan: the times
-        /// are means over them, and the box's Ewald tables are built once and shared.
+        /// are medians over them, and the box's Ewald tables are built once and shared.
         #[arg(long, default_value_t = 4)]
         configs: usize,
     },
@@ -144,19 +144,24 @@ fn reset_peak_rss() {
     let _ = std::fs::write("/proc/self/clear_refs", "5");
 }
 
-fn bare_cholesky_seconds(dim: usize) -> f64 {
+/// Seconds of a bare faer Cholesky of dimension `a.nrows()`, refilled in place with a
+/// diagonally dominant symmetric matrix (positive definite, the size and layout of M): the
+/// same buffer for every call, so that the baseline pays no first touch of fresh memory.
+fn bare_cholesky_seconds(a: &mut faer::Mat<f64>) -> f64 {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::cholesky::llt::factor::{
         LltRegularization, cholesky_in_place, cholesky_in_place_scratch,
     };
-    // A diagonally dominant symmetric matrix: positive definite, same size and layout as M.
-    let mut a = faer::Mat::<f64>::from_fn(dim, dim, |i, j| {
-        if i == j {
-            dim as f64
-        } else {
-            (((i * 7 + j * 13) % 17) as f64 - 8.0) / 17.0
+    let dim = a.nrows();
+    for j in 0..dim {
+        for (i, v) in a.col_as_slice_mut(j).iter_mut().enumerate() {
+            *v = if i == j {
+                dim as f64
+            } else {
+                (((i * 7 + j * 13) % 17) as f64 - 8.0) / 17.0
+            };
         }
-    });
+    }
     let par = faer::Par::rayon(0);
     let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(
         dim,
@@ -196,7 +201,7 @@ fn bench_solve(
         "unbounded".to_string()
     };
     println!(
-        "{kind} multipole solve, gamma = {gamma}, y = {y}, configurations 0..{configs} of phi = {phi} (seed 1), {} threads; seconds per configuration (means)",
+        "{kind} multipole solve, gamma = {gamma}, y = {y}, configurations 0..{configs} of phi = {phi} (seed 1), {} threads; seconds per configuration (medians)",
         rayon::current_num_threads()
     );
     println!(
@@ -232,40 +237,49 @@ fn bench_solve(
             let dim = n * block_size(order);
             clear_setup_cache();
             reset_peak_rss();
-            let (mut assembly, mut setup, mut factor, mut project, mut bare) =
-                (0.0, 0.0, 0.0, 0.0, 0.0);
+            // Each configuration's solve is followed by a bare Cholesky of the same dimension,
+            // so that the two see the same machine; the columns are medians over the
+            // configurations (a noisy neighbour on a shared machine moves means, not medians).
+            let (mut assembly, mut factor, mut project, mut bare) =
+                (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            let mut setup = 0.0;
+            let mut bare_matrix = faer::Mat::<f64>::zeros(dim, dim);
             let mut residual = 0.0f64;
             let mut self_t = 0.0;
             for g in &generated {
                 let sol = solve(&g.config.positions, &boundary, &coefficients, order)?;
                 // The box tables are built by the first configuration and shared by the others:
                 // their cost is shown spread over the configurations, as in a level.
-                assembly += sol.seconds_assembly - sol.seconds_ewald_setup;
+                assembly.push(sol.seconds_assembly - sol.seconds_ewald_setup);
                 setup += sol.seconds_ewald_setup;
-                factor += sol.seconds_factor;
-                project += sol.seconds_projection;
+                factor.push(sol.seconds_factor);
+                project.push(sol.seconds_projection);
                 residual = residual.max(sol.residual);
                 self_t +=
                     csm_physics::multipole::observables::transport(&sol, &coefficients, None).dt;
+                bare.push(bare_cholesky_seconds(&mut bare_matrix));
             }
-            let peak = peak_rss_mib().unwrap_or(f64::NAN);
+            // The baseline's matrix stays resident beside the solves: not the solve's memory.
+            let peak =
+                peak_rss_mib().unwrap_or(f64::NAN) - (dim * dim * 8) as f64 / f64::powi(1024.0, 2);
             let setup_mib = setup_cache_stats().bytes as f64 / f64::powi(1024.0, 2);
-            for _ in 0..configs {
-                bare += bare_cholesky_seconds(dim);
-            }
             let k = configs as f64;
-            let (assembly, setup, factor, project, bare) =
-                (assembly / k, setup / k, factor / k, project / k, bare / k);
-            let total = assembly + setup + factor + project;
+            let setup = setup / k;
+            let totals: Vec<f64> = (0..configs)
+                .map(|c| assembly[c] + setup + factor[c] + project[c])
+                .collect();
+            let ratios: Vec<f64> = (0..configs).map(|c| totals[c] / bare[c]).collect();
+            let (assembly, factor, project) =
+                (median(&assembly), median(&factor), median(&project));
+            let (total, bare, ratio) = (median(&totals), median(&bare), median(&ratios));
             println!(
-                "{n:>5} {order:>2} {dim:>7} {assembly:>10.4} {setup:>10.4} {factor:>10.4} {project:>10.4} {total:>10.4} {bare:>10.4} {:>7.2} {peak:>9.0} {setup_mib:>10.2} {residual:>9.1e} {:>14.8}",
-                total / bare,
+                "{n:>5} {order:>2} {dim:>7} {assembly:>10.4} {setup:>10.4} {factor:>10.4} {project:>10.4} {total:>10.4} {bare:>10.4} {ratio:>7.2} {peak:>9.0} {setup_mib:>10.2} {residual:>9.1e} {:>14.8}",
                 self_t / k,
             );
         }
     }
     println!(
-        "assemble excludes ewald-set (the box's Ewald tables, built once per box and order and shared by every configuration, shown spread over the {configs}); ratio = (assemble + ewald-set + cholesky + project) / bare Cholesky of the same dimension; Dt/D0t(self) is the mean over the configurations"
+        "medians over the configurations; assemble excludes ewald-set (the box's Ewald tables, built once per box and order and shared by every configuration, shown spread over the {configs}); ratio = median over the configurations of (assemble + ewald-set + cholesky + project) / bare Cholesky of the same dimension run just after it; Dt/D0t(self) is the mean over the configurations"
     );
     Ok(())
 }
@@ -395,4 +409,19 @@ fn bench_two_body(models: &[String], orders: &[usize], dense: bool) -> Result<()
         "ratio = dense / coaxial; the order-1 correction is coaxial in both rows (it needs no strain problem); \"table\" rows include the corrections; warm = read back from disk (checked)"
     );
     Ok(())
+}
+
+/// Median of a non-empty sample (NaN for an empty one).
+fn median(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let m = s.len() / 2;
+    if s.len() % 2 == 1 {
+        s[m]
+    } else {
+        0.5 * (s[m - 1] + s[m])
+    }
 }

@@ -79,6 +79,7 @@ enum Command {
 }
 
 fn main() {
+    csm_physics::multipole::matrix_pool::retain_freed_memory();
     let cli = Cli::parse();
     if let Some(dir) = cli.cache_dir {
         csm_worker::pair_cache::set_cache_dir(Some(dir));

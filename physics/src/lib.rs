@@ -7,9 +7,11 @@
 //!   single-particle friction operator Z0 — the only place the particle model enters.
 //! * [`units`]: conversion of the dimensionless results to SI units.
 //!
-//! [`real`] and [`bessel`] are the numerical substrate of the single-particle layer.
+//! [`real`] and [`bessel`] are the numerical substrate of the single-particle layer, [`erfcx`]
+//! of the real-space Ewald sums.
 
 pub mod bessel;
+pub mod erfcx;
 pub mod extrapolation;
 pub mod lubrication;
 pub mod multipole;

@@ -21,6 +21,7 @@ struct Args {
 }
 
 fn main() -> anyhow::Result<()> {
+    csm_physics::multipole::matrix_pool::retain_freed_memory();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),

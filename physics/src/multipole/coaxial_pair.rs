@@ -72,7 +72,7 @@ fn partners(slot: i32) -> &'static [i32] {
 
 /// `Z0^(1/2)` of order `l` as a 3 x 3 matrix over `rho`.
 fn sqrt_matrix(b: &SqrtBlock) -> [[f64; 3]; 3] {
-    [[b.s00, 0.0, b.s02], [0.0, b.s11, 0.0], [b.s02, 0.0, b.s22]]
+    [[b.s00, 0.0, b.s02], [0.0, b.s11, 0.0], [b.s20, 0.0, b.s22]]
 }
 
 impl CoaxialPair {

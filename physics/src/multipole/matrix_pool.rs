@@ -12,6 +12,21 @@
 
 use std::sync::{Mutex, MutexGuard};
 
+/// Asks the C allocator (glibc) to keep freed memory for reuse instead of returning it to the
+/// system: blocks up to 16 MiB come from the heap rather than fresh mappings, and the heap is
+/// trimmed only above 64 MiB free. The projections of a solve allocate a few megabytes of
+/// temporaries; in fresh pages those cost about 1 ms per configuration at N = 64, L = 2 (a
+/// fifth of the projections). Call once at the start of a process that solves many
+/// configurations (the binaries do); elsewhere, and with other allocators, it does nothing.
+pub fn retain_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets allocator parameters; it is called before any solve runs.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 16 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 64 << 20);
+    }
+}
+
 /// Most memory each pool keeps between solves.
 pub const POOL_BYTES: usize = 2 << 30;
 

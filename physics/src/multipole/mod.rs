@@ -12,7 +12,8 @@
 //! * [`harmonics`], [`periodic`] — the rotation-free (Clebsch–Gordan) form of `S(R)` and its
 //!   Ewald-summed lattice kernels, pair by pair (the reference).
 //! * [`periodic_setup`] — the periodic operator at assembly speed: box tables shared per
-//!   process, reciprocal sums of many pairs as matrix products, a sparse kernel-to-block map.
+//!   process, reciprocal sums of many pairs as matrix products, a sparse kernel-to-block map;
+//!   [`real_space`] its image sums, vectorized over the images of a pair.
 //! * [`solver`] — the symmetrized system `I + Z0^(1/2) G Z0^(1/2)`, its Cholesky factor, and
 //!   the projections onto forces, torques and stresslets; [`matrix_pool`] keeps its buffers.
 
@@ -27,6 +28,7 @@ pub mod observables;
 pub mod pair;
 pub mod periodic;
 pub mod periodic_setup;
+mod real_space;
 pub(crate) mod scaling;
 pub mod solver;
 pub mod wigner;

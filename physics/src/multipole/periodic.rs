@@ -37,6 +37,8 @@ pub const DEFAULT_SPLITTING: f64 = 1.6;
 /// `2 w cos(k.R)` for even N and `2i w sin(k.R)` for odd N), with its box-only weights.
 pub(super) struct Wave {
     pub(super) k: [f64; 3],
+    /// `k = 2 pi cell / L`.
+    pub(super) cell: [i32; 3],
     pub(super) harmonic: Vec<Complex64>,
     pub(super) biharmonic: Vec<Complex64>,
 }
@@ -115,6 +117,7 @@ impl Ewald {
                     }
                     waves.push(Wave {
                         k,
+                        cell: [a as i32, b as i32, c as i32],
                         harmonic,
                         biharmonic,
                     });

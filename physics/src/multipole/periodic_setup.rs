@@ -29,8 +29,9 @@ use num_complex::Complex64;
 
 use super::basis::{bar, block_size, index, pairing, real_map};
 use super::displacement::slot_partners;
-use super::harmonics::{Kernels, solid_regular_real_into};
-use super::periodic::{Ewald, ImageFactors, add_constants, image_factors};
+use super::harmonics::Kernels;
+use super::periodic::{Ewald, add_constants};
+use super::real_space::{ImageBatch, RealSpaceTables};
 use super::scaling::{SqrtBlock, sqrt_partners};
 
 /// The real coordinates of the harmonic (kind 0) and biharmonic (kind 1) kernels up to degree
@@ -152,6 +153,43 @@ impl SparsePlan {
                 acc += self.coef[t] * k[self.coord[t] as usize];
             }
             *o = acc;
+        }
+    }
+
+    /// [`SparsePlan::apply`] for `count` pairs at once: `k[c * stride + p]` is coordinate `c` of
+    /// pair `p`, and block element `e` of pair `p` goes to `out[e * stride + p]`. The inner loop
+    /// runs over the pairs, so it is vectorized; each element sums its terms in the same order
+    /// as [`SparsePlan::apply`] (the same bits).
+    pub fn apply_batch(&self, k: &[f64], stride: usize, count: usize, out: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2 (checked just above).
+                unsafe { self.apply_batch_avx2(k, stride, count, out) };
+                return;
+            }
+        }
+        self.apply_batch_body(k, stride, count, out);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn apply_batch_avx2(&self, k: &[f64], stride: usize, count: usize, out: &mut [f64]) {
+        self.apply_batch_body(k, stride, count, out);
+    }
+
+    #[inline(always)]
+    fn apply_batch_body(&self, k: &[f64], stride: usize, count: usize, out: &mut [f64]) {
+        for e in 0..self.nb * self.nb {
+            let row = &mut out[e * stride..e * stride + count];
+            row.fill(0.0);
+            for t in self.start[e] as usize..self.start[e + 1] as usize {
+                let c = self.coef[t];
+                let at = self.coord[t] as usize * stride;
+                for (o, v) in row.iter_mut().zip(&k[at..at + count]) {
+                    *o += c * v;
+                }
+            }
         }
     }
 
@@ -350,8 +388,11 @@ pub struct PeriodicSetup {
     norms: Vec<f64>,
     inv_fact: Vec<f64>,
     coords: KernelCoords,
-    /// Half-space wave vectors.
+    /// Half-space wave vectors, and their indices `2 pi n / L` offset by `wave_span` (so in
+    /// `0..=2 wave_span` along each axis).
     waves: Vec<[f64; 3]>,
+    wave_cells: Vec<[usize; 3]>,
+    wave_span: usize,
     /// `W^T` of the even-degree and odd-degree coordinates: `(n_even x waves)`, `(n_odd x waves)`.
     w_even_t: Mat<f64>,
     w_odd_t: Mat<f64>,
@@ -390,6 +431,13 @@ impl PeriodicSetup {
             }
         }
         let nw = ewald.waves.len();
+        let wave_span = ewald
+            .waves
+            .iter()
+            .flat_map(|w| w.cell)
+            .map(|v| v.unsigned_abs() as usize)
+            .max()
+            .unwrap_or(0);
         let n_odd = coords.count - coords.n_even;
         let mut w_even_t = Mat::<f64>::zeros(coords.n_even, nw);
         let mut w_odd_t = Mat::<f64>::zeros(n_odd, nw);
@@ -437,6 +485,12 @@ impl PeriodicSetup {
             norms: ewald.norms.clone(),
             inv_fact: ewald.inv_fact.clone(),
             waves: ewald.waves.iter().map(|w| w.k).collect(),
+            wave_cells: ewald
+                .waves
+                .iter()
+                .map(|w| w.cell.map(|v| (v + wave_span as i32) as usize))
+                .collect(),
+            wave_span,
             w_even_t,
             w_odd_t,
             background,
@@ -472,16 +526,33 @@ impl PeriodicSetup {
 
     /// `cos k.R_i`, `sin k.R_i` of every particle and half-space wave vector.
     pub fn phases(&self, positions: &[[f64; 3]]) -> Phases {
+        use rayon::prelude::*;
         let nw = self.waves.len();
+        let span = self.wave_span;
         let mut cos = vec![0.0; positions.len() * nw];
         let mut sin = vec![0.0; positions.len() * nw];
-        for (i, p) in positions.iter().enumerate() {
-            for (w, k) in self.waves.iter().enumerate() {
-                let (s, c) = (k[0] * p[0] + k[1] * p[1] + k[2] * p[2]).sin_cos();
-                cos[i * nw + w] = c;
-                sin[i * nw + w] = s;
-            }
-        }
+        let step = 2.0 * std::f64::consts::PI / self.box_length;
+        cos.par_chunks_mut(nw.max(1))
+            .zip(sin.par_chunks_mut(nw.max(1)))
+            .zip(positions.par_iter())
+            .for_each(|((cos, sin), p)| {
+                // exp(i k.R) = prod over axes of exp(i 2 pi n_a R_a / L): 3 (2 span + 1) sines
+                // and cosines per particle instead of one per wave vector.
+                let mut axes = vec![Complex64::new(0.0, 0.0); 3 * (2 * span + 1)];
+                for (a, row) in axes.chunks_exact_mut(2 * span + 1).enumerate() {
+                    for (k, z) in row.iter_mut().enumerate() {
+                        let n = k as f64 - span as f64;
+                        let (s, c) = (step * n * p[a]).sin_cos();
+                        *z = Complex64::new(c, s);
+                    }
+                }
+                let w = 2 * span + 1;
+                for (cell, (c, s)) in self.wave_cells.iter().zip(cos.iter_mut().zip(sin)) {
+                    let z = axes[cell[0]] * axes[w + cell[1]] * axes[2 * w + cell[2]];
+                    *c = z.re;
+                    *s = z.im;
+                }
+            });
         Phases { nw, cos, sin }
     }
 
@@ -499,7 +570,7 @@ impl PeriodicSetup {
         let nw = phases.nw;
         let np = pairs.len();
         let width = self.kernel_width();
-        scratch.resize(nw, np, self.nmax);
+        scratch.resize(nw, np);
         for (p, &(i, j)) in pairs.iter().enumerate() {
             let (ci, si) = (
                 &phases.cos[i * nw..(i + 1) * nw],
@@ -552,10 +623,9 @@ impl PeriodicSetup {
         let r0 = r.map(|v| v - lb * (v / lb).round());
         let lam = self.lambda;
         let lam2 = lam * lam;
-        let nmax = self.nmax;
         let rc2 = self.r_cut * self.r_cut;
         let span = self.span;
-        let (factors, phi, axes) = (&mut scratch.factors, &mut scratch.phi, &mut scratch.axes);
+        let axes = &mut scratch.axes;
         axes.resize(3 * (2 * span + 1), 0.0);
         for a in 0..3 {
             let step = (-2.0 * lam2 * r0[a] * lb).exp();
@@ -568,38 +638,27 @@ impl PeriodicSetup {
         }
         let g0 = (-lam2 * (r0[0] * r0[0] + r0[1] * r0[1] + r0[2] * r0[2])).exp();
         let w = 2 * span + 1;
-        let (h, b) = (&self.coords.offsets[0], &self.coords.offsets[1]);
+        let batch = &mut scratch.images;
+        batch.start(self.images.len());
         for img in &self.images {
             let n = img.n;
             let x = [r0[0] + n[0], r0[1] + n[1], r0[2] + n[2]];
             let d2 = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
-            if d2 >= rc2 {
-                continue;
-            }
             let gauss = g0
                 * axes[img.cell[0]]
                 * axes[w + img.cell[1]]
                 * axes[2 * w + img.cell[2]]
                 * img.gauss;
-            image_factors(d2, gauss, lam, &self.inv_fact, factors);
-            solid_regular_real_into(x, nmax, &self.norms, phi);
-            for nn in 0..=nmax {
-                let width = 2 * nn + 1;
-                let ph = &phi[nn * nn..nn * nn + width];
-                let f1 = factors.f1[nn];
-                let oh = h[nn];
-                for (o, p) in out[oh..oh + width].iter_mut().zip(ph) {
-                    *o += p * f1;
-                }
-                if nn >= 2 {
-                    let f2 = factors.f2[nn];
-                    let ob = b[nn];
-                    for (o, p) in out[ob..ob + width].iter_mut().zip(ph) {
-                        *o += p * f2;
-                    }
-                }
-            }
+            batch.push_if(x, d2, gauss, d2 < rc2);
         }
+        let tables = RealSpaceTables {
+            lambda: lam,
+            nmax: self.nmax,
+            norms: &self.norms,
+            inv_fact: &self.inv_fact,
+            offsets: [&self.coords.offsets[0], &self.coords.offsets[1]],
+        };
+        batch.add_to(&tables, out);
     }
 }
 
@@ -623,8 +682,7 @@ pub struct Phases {
 pub struct PairScratch {
     p_cos: Mat<f64>,
     p_sin: Mat<f64>,
-    factors: ImageFactors,
-    phi: Vec<f64>,
+    images: ImageBatch,
     axes: Vec<f64>,
 }
 
@@ -633,23 +691,18 @@ impl Default for PairScratch {
         PairScratch {
             p_cos: Mat::zeros(0, 0),
             p_sin: Mat::zeros(0, 0),
-            factors: ImageFactors::new(0),
-            phi: Vec::new(),
+            images: ImageBatch::default(),
             axes: Vec::new(),
         }
     }
 }
 
 impl PairScratch {
-    fn resize(&mut self, nw: usize, np: usize, nmax: usize) {
+    fn resize(&mut self, nw: usize, np: usize) {
         if self.p_cos.nrows() != nw || self.p_cos.ncols() < np {
             self.p_cos = Mat::zeros(nw, np);
             self.p_sin = Mat::zeros(nw, np);
         }
-        if self.factors.f1.len() != nmax + 1 {
-            self.factors = ImageFactors::new(nmax);
-        }
-        self.phi.resize((nmax + 1) * (nmax + 1), 0.0);
     }
 }
 
@@ -903,6 +956,33 @@ mod tests {
                         );
                     }
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn the_batched_plan_gives_the_bits_of_the_pair_by_pair_plan() {
+        let coefficients = CoreShell::new(0.9, 20.0).unwrap().coefficients(3).unwrap();
+        let sqrt =
+            crate::multipole::scaling::rigid_motion_basis(&sqrt_blocks(&coefficients, 3).unwrap())
+                .unwrap();
+        let setup = PeriodicSetup::new(6.7, 3, 1e-10);
+        let plan = setup.green_plan().scaled(&sqrt, 3);
+        let (width, nb, stride, count) = (setup.kernel_width(), block_size(3), 8, 5);
+        let mut k = vec![0.0; width * stride];
+        for c in 0..width {
+            for p in 0..count {
+                k[c * stride + p] = ((c * 31 + p * 17) % 23) as f64 / 7.0 - 1.5;
+            }
+        }
+        let mut batched = vec![0.0; nb * nb * stride];
+        plan.apply_batch(&k, stride, count, &mut batched);
+        for p in 0..count {
+            let kp: Vec<f64> = (0..width).map(|c| k[c * stride + p]).collect();
+            let mut one = vec![0.0; nb * nb];
+            plan.apply(&kp, &mut one);
+            for (e, v) in one.iter().enumerate() {
+                assert_eq!(v.to_bits(), batched[e * stride + p].to_bits());
             }
         }
     }

@@ -3,13 +3,15 @@
 //! With `Z` the single-particle friction operator (block diagonal) and `G` the Green operator,
 //! the force multipoles answer the incident field by `m = Z^(1/2) M^-1 Z^(1/2) (c_rig - c_ext)`
 //! with the symmetric positive definite `M = I + Z^(1/2) G Z^(1/2)` (unit diagonal). `M` is
-//! assembled (lower triangle only) in the real basis, factored in place by Cholesky
-//! (`M = L L^T`), and every projection needs only `L^-1` applied to a few right-hand sides:
+//! assembled (lower triangle only) in the real basis, with the order-1 unknowns turned so that
+//! every rigid motion is one unknown (`scaling::rigid_motion_basis`, an orthogonal change of
+//! variables), and factored in place by Cholesky (`M = L L^T`), bordered by the strain fields:
 //!
-//! * rigid motions: `X` holds `Z^(1/2) c` for unit `U` and `Omega` of each particle, and the
-//!   friction (force and torque exerted on the fluid per unit velocity) is `(L^-1 X)^T (L^-1 X)`;
+//! * rigid motions: ordered last, so the trailing `6N x 6N` block `L_R` of the factor gives the
+//!   mobility directly, `mu ~ L_R L_R^T` (the friction `X^T M^-1 X` is its inverse);
 //! * an imposed strain (5 unit strains `E_k = 2 Q_k`, `c_{2k2} = 1` on every particle): the
-//!   force- and torque-free velocities follow from the friction, then one full solve per strain
+//!   Cholesky of `[[M, E], [E^T, D]]` leaves `L^-1 E` in its last rows, the force- and
+//!   torque-free velocities follow from the mobility, then one backward solve per strain
 //!   gives every particle's stresslet.
 //!
 //! Normalization of the outputs: the mobility `mu = zeta^-1` in units of `1/(6 pi eta0 b)`
@@ -35,7 +37,7 @@ use super::displacement::green_real;
 pub use super::error::{MAX_MATRIX_GIB, MAX_ORDER, OVERLAP_TOLERANCE, SolveError};
 use super::matrix_pool;
 use super::periodic_setup::{PairScratch, PeriodicSetup, Phases, SparsePlan, shared_setup};
-use super::scaling::{SqrtBlock, apply_sqrt, sqrt_blocks};
+use super::scaling::{SqrtBlock, apply_sqrt, rigid_motion_basis, sqrt_blocks};
 use crate::single_particle::Coefficients;
 use crate::two_body::PairCorrection;
 
@@ -220,19 +222,29 @@ impl Solution {
 }
 
 /// Global ordering of the unknowns: orders descending (`l = L` first, `l = 1` last), then
-/// particle, then `(m, rho)`. With the rigid-motion unknowns (l = 1) last and the strain ones
-/// (l = 2) just before, their right-hand sides live in the trailing rows, so `L^-1` applied to
-/// them only needs the trailing triangle of the factor (the Schur complement onto l <= 2):
-/// the projections cost almost nothing next to the Cholesky.
+/// particle, then `(m, rho)`; except that order 1, in the turned basis of
+/// `rigid_motion_basis`, holds first the 3N complement unknowns (`rho = 0`, particle `p`,
+/// Cartesian `k`: row `3p + k` of the section) and then the 6N rigid motions (`U_k` at
+/// `3N + 6p + k`, `Omega_k` at `3N + 6p + 3 + k`). With the rigid motions last, the trailing
+/// `6N x 6N` block `L_R` of the factor gives the mobility itself: `X^T M^-1 X` is the rigid
+/// block of `M^-1`, which is `(L_R L_R^T)^-1`. With the strain unknowns (l = 2) just before
+/// order 1, the strains' right-hand sides live in the trailing rows, so `L^-1` applied to them
+/// only needs the trailing triangle of the factor.
 struct Layout {
     np: usize,
     nb: usize,
-    /// For each local index (particle-major layout of `basis::index`): its global offset
-    /// minus `p * width(l)`, and `width(l) = 3 (2l + 1)`.
+    /// For each local index (particle-major layout of `basis::index`): its global row is
+    /// `base + p * width`.
     base: Vec<usize>,
     width: Vec<usize>,
-    /// First global row of section l (index l; entry 0 unused) and of the l <= 2 tail.
+    /// First global row of the run of rows the local index belongs to (the rows
+    /// `base + p * width` of all particles).
+    run: Vec<usize>,
+    /// First global row of section l (index l; entry 0 unused).
     section: Vec<usize>,
+    /// Rows stored after the `n` unknowns: the strain fields (5 at order >= 2), which the
+    /// Cholesky of the bordered matrix turns into `L^-1 E`.
+    border: usize,
 }
 
 impl Layout {
@@ -244,13 +256,27 @@ impl Layout {
             section[l] = offset;
             offset += np * 3 * (2 * l + 1);
         }
-        let (mut base, mut width) = (vec![0; nb], vec![0; nb]);
+        let mut cartesian = [0usize; 3];
+        for (k, &slot) in CARTESIAN_SLOTS.iter().enumerate() {
+            cartesian[(slot + 1) as usize] = k;
+        }
+        let (mut base, mut width, mut run) = (vec![0; nb], vec![0; nb], vec![0; nb]);
         for l in 1..=order {
             for m in -(l as i32)..=(l as i32) {
                 for rho in 0..3 {
                     let local = index(l, m, rho);
-                    base[local] = section[l] + (local - 3 * (l * l - 1));
-                    width[local] = 3 * (2 * l + 1);
+                    (base[local], width[local], run[local]) = if l == 1 {
+                        let k = cartesian[(m + 1) as usize];
+                        let rigid = section[1] + 3 * np;
+                        match rho {
+                            0 => (section[1] + k, 3, section[1]),
+                            1 => (rigid + 3 + k, 6, rigid),
+                            _ => (rigid + k, 6, rigid),
+                        }
+                    } else {
+                        let offset = local - 3 * (l * l - 1);
+                        (section[l] + offset, 3 * (2 * l + 1), section[l])
+                    };
                 }
             }
         }
@@ -259,18 +285,47 @@ impl Layout {
             nb,
             base,
             width,
+            run,
             section,
+            border: if order >= 2 { 5 } else { 0 },
         }
+    }
+    /// Where element `e = c nb + q` of the block of particles `i > j` is stored in the lower
+    /// triangle of a matrix with column stride `ld`: at `a + i bi + j bj` for `[a, bi, bj]`.
+    /// Within one run of rows `i > j` puts it below the diagonal; across runs the later run
+    /// holds the larger rows, whatever the particles.
+    fn pair_destinations(&self, ld: usize) -> Vec<[usize; 3]> {
+        let nb = self.nb;
+        let mut out = Vec::with_capacity(nb * nb);
+        for c in 0..nb {
+            for q in 0..nb {
+                let (bq, wq, bc, wc) = (self.base[q], self.width[q], self.base[c], self.width[c]);
+                out.push(if self.run[q] >= self.run[c] {
+                    [bc * ld + bq, wq, wc * ld]
+                } else {
+                    [bq * ld + bc, wq * ld, wc]
+                });
+            }
+        }
+        out
+    }
+    /// First global row of the rigid motions (`n - 6N`).
+    fn rigid_start(&self) -> usize {
+        self.section[1] + 3 * self.np
     }
     fn n(&self) -> usize {
         self.np * self.nb
+    }
+    /// Rows (and columns) of the stored matrix: the unknowns and the border.
+    fn stored(&self) -> usize {
+        self.n() + self.border
     }
     /// Column stride of the stored matrix: `n` rounded up to 8 mod 64 elements. A stride of a
     /// multiple of 512 bytes maps the rows of a column block onto few cache sets; measured on
     /// the 2-core machine, the padding makes the Cholesky of n = 1536 about 20 % faster (as
     /// fast as faer's own padded matrices).
     fn leading_dimension(&self) -> usize {
-        let mut ld = self.n().next_multiple_of(8);
+        let mut ld = self.stored().next_multiple_of(8);
         while ld % 64 != 8 {
             ld += 8;
         }
@@ -383,6 +438,34 @@ pub fn solve_with(
     correction: Option<&PairCorrection>,
     keep_grand: bool,
 ) -> Result<Solution, SolveError> {
+    // Run on a thread of the rayon pool, the caller sleeping meanwhile: a caller outside the
+    // pool is one thread more than the cores, and after each parallel step the pool's threads
+    // spin for a while, so the sequential steps (the projections) would share a core with
+    // them (measured on 2 cores: the thin triangular solves of N = 27, L = 2 took 3 ms instead
+    // of 0.2 ms in every other solve). Inside the pool this runs in place.
+    let parent = tracing::Span::current();
+    rayon::scope(|_| {
+        parent.in_scope(|| {
+            solve_in_pool(
+                positions,
+                boundary,
+                coefficients,
+                order,
+                correction,
+                keep_grand,
+            )
+        })
+    })
+}
+
+fn solve_in_pool(
+    positions: &[[f64; 3]],
+    boundary: &Boundary,
+    coefficients: &Coefficients,
+    order: usize,
+    correction: Option<&PairCorrection>,
+    keep_grand: bool,
+) -> Result<Solution, SolveError> {
     let _span = info_span!(
         "solve",
         n = positions.len(),
@@ -414,7 +497,7 @@ pub fn solve_with(
             limit_gib: MAX_MATRIX_GIB,
         });
     }
-    let sqrt = sqrt_blocks(coefficients, order)?;
+    let sqrt = rigid_motion_basis(&sqrt_blocks(coefficients, order)?)?;
     let t0 = std::time::Instant::now();
     let mut seconds_ewald_setup = 0.0;
     let green = match *boundary {
@@ -449,18 +532,55 @@ pub fn solve_with(
     let n = layout.n();
 
     let ld = layout.leading_dimension();
-    let mut data = matrix_pool::take(matrix_pool::Kind::Matrix, ld * n);
+    let stored = layout.stored();
+    let mut data = matrix_pool::take(matrix_pool::Kind::Matrix, ld * stored);
     // The rows the residual check needs, kept before the factor overwrites them.
     let sample = residual_sample(np);
     let sampled_rows = assemble(positions, &op, &layout, &sample, &mut data);
     let seconds_assembly = t0.elapsed().as_secs_f64();
 
-    // Cholesky in place (lower triangle).
+    // The strain fields `E` (c_{2k2} = 1 on every particle, strain k in column k) live in the
+    // l = 2 rows, from `tail2` on.
+    let rigid = layout.rigid_start();
+    let tail2 = if order >= 2 {
+        layout.start_of(2)
+    } else {
+        rigid
+    };
+    let nt2 = n - tail2;
+    let mut e = Mat::<f64>::zeros(nt2, 5);
+    let mut block = vec![0.0; nb];
+    let scatter = |block: &[f64], p: usize, out: &mut Mat<f64>, col: usize, tail: usize| {
+        for (q, v) in block.iter().enumerate() {
+            if *v != 0.0 {
+                out[(layout.global(p, q) - tail, col)] = *v;
+            }
+        }
+    };
+    if order >= 2 {
+        for p in 0..np {
+            for k in 0..5 {
+                block.iter_mut().for_each(|v| *v = 0.0);
+                block[index(2, k as i32 - 2, 2)] = 1.0;
+                apply_sqrt(&mut block, &sqrt, order);
+                scatter(&block, p, &mut e, k, tail2);
+            }
+        }
+        write_border(&mut data, &layout, &e, tail2);
+    }
+
+    // Cholesky in place (lower triangle) of M bordered by E: `[[M, E], [E^T, D]] =
+    // [[L, 0], [(L^-1 E)^T, *]] [[L, 0], [(L^-1 E)^T, *]]^T`, so the factor's last rows are
+    // `(L^-1 E)^T`, for 5 more rows of factorization instead of a triangular solve.
     let t1 = std::time::Instant::now();
     let par = Par::rayon(0);
     {
-        let a = MatMut::from_column_major_slice_with_stride_mut(&mut data, n, n, ld);
-        let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
+        let a = MatMut::from_column_major_slice_with_stride_mut(&mut data, stored, stored, ld);
+        let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(
+            stored,
+            par,
+            Default::default(),
+        ));
         let stack = MemStack::new(&mut mem);
         cholesky_in_place(
             a,
@@ -478,7 +598,8 @@ pub fn solve_with(
     let seconds_factor = t1.elapsed().as_secs_f64();
 
     let t2 = std::time::Instant::now();
-    let l_factor = MatRef::from_column_major_slice_with_stride(&data, n, n, ld);
+    let l_all = MatRef::from_column_major_slice_with_stride(&data, stored, stored, ld);
+    let l_factor = l_all.submatrix(0, 0, n, n);
     let (mut lmin, mut lmax) = (f64::INFINITY, 0.0f64);
     for k in 0..n {
         let v = l_factor[(k, k)];
@@ -486,59 +607,61 @@ pub fn solve_with(
         lmax = lmax.max(v);
     }
     let condition_estimate = (lmax / lmin).powi(2);
-
-    // Right-hand sides: the rigid motions live in the l = 1 rows (from `tail1` on), the strains
-    // in the l <= 2 rows (from `tail2` on); `L^-1` of each needs only that trailing triangle.
-    let tail1 = layout.start_of(1);
-    let tail2 = if order >= 2 {
-        layout.start_of(2)
+    let ye: Mat<f64> = if order >= 2 {
+        l_all.submatrix(n, tail2, 5, nt2).transpose().to_owned()
     } else {
-        tail1
+        Mat::zeros(nt2, 5)
     };
-    let (nt1, nt2) = (n - tail1, n - tail2);
-    let unit = (4.0 * std::f64::consts::PI / 3.0).sqrt();
+
+    // The rigid motions are the last 6N unknowns, one unknown each: `X = [0; Lambda]` with
+    // `Lambda` diagonal (`Z^(1/2) c` of a unit U or Omega, turned).
     let nr = 6 * np;
-    let mut x = Mat::<f64>::zeros(nt1, nr);
-    let mut e = Mat::<f64>::zeros(nt2, 5);
-    let mut block = vec![0.0; nb];
-    let scatter = |block: &[f64], p: usize, out: &mut Mat<f64>, col: usize, tail: usize| {
-        for (q, v) in block.iter().enumerate() {
-            if *v != 0.0 {
-                out[(layout.global(p, q) - tail, col)] = *v;
-            }
-        }
-    };
-    for p in 0..np {
-        for (k, &slot) in CARTESIAN_SLOTS.iter().enumerate() {
-            for (col, rho, val) in [(6 * p + k, 2usize, unit), (6 * p + 3 + k, 1usize, -unit)] {
-                // U_k = 1: c_{1k2} = sqrt(4pi/3); Omega_k = 1: c_{1k1} = -sqrt(4pi/3).
-                block.iter_mut().for_each(|v| *v = 0.0);
-                block[index(1, slot, rho)] = val;
-                apply_sqrt(&mut block, &sqrt, order);
-                scatter(&block, p, &mut x, col, tail1);
-            }
-        }
-        if order >= 2 {
-            for k in 0..5 {
-                block.iter_mut().for_each(|v| *v = 0.0);
-                block[index(2, k as i32 - 2, 2)] = 1.0; // c_{2k2} = 1 on every particle
-                apply_sqrt(&mut block, &sqrt, order);
-                scatter(&block, p, &mut e, k, tail2);
-            }
-        }
-    }
-    let l_tail1 = l_factor.submatrix(tail1, tail1, nt1, nt1);
+    // faer's triangular solves with a few right-hand sides run faster on one thread (measured
+    // at n = 1536, 5 columns: 0.77 ms against 1.16 ms on two).
+    let thin = Par::Seq;
+    let (lambda_u, lambda_o) = rigid_motion_scales(&sqrt, order);
+    let lambda = |r: usize| if r % 6 < 3 { lambda_u } else { lambda_o };
+    let l_rigid = l_factor.submatrix(rigid, rigid, nr, nr);
     let l_tail2 = l_factor.submatrix(tail2, tail2, nt2, nt2);
-    let mut ye = e.clone();
-    solve_lower_triangular_in_place(l_tail2, ye.as_mut(), par);
-    let ye_tail = ye.subrows(nt2 - nt1, nt1);
-    // The friction is X^T S1^-1 X, with S1 = L1 L1^T the Schur complement of M onto the
-    // l = 1 unknowns; its inverse, the mobility, is a Schur complement of S1 itself.
-    let mobility_uncorrected = rigid_mobility(l_tail1, &x, np, par)?;
-    // X^T L1^-T of the strain fields: coupling = X^T S1^-1 (L1 ye_tail).
-    let mut z = ye_tail.to_owned();
-    solve_upper_triangular_in_place(l_tail1.transpose(), z.as_mut(), par);
-    let coupling: Mat<f64> = x.transpose() * &z;
+    // The friction is X^T M^-1 X = Lambda (L_R L_R^T)^-1 Lambda; its inverse, the mobility,
+    // is a triangular product.
+    let mobility_uncorrected = {
+        use faer::linalg::matmul::triangular::{BlockStructure, matmul};
+        let mut m = Mat::<f64>::zeros(nr, nr);
+        matmul(
+            m.as_mut(),
+            BlockStructure::TriangularLower,
+            faer::Accum::Replace,
+            l_rigid,
+            BlockStructure::TriangularLower,
+            l_rigid.transpose(),
+            BlockStructure::TriangularUpper,
+            1.0,
+            par,
+        );
+        // Only the lower triangle is formed (the product is symmetric).
+        let inv: Vec<f64> = (0..nr).map(|r_| 1.0 / lambda(r_)).collect();
+        for c in 0..nr {
+            let col = m.col_as_slice_mut(c);
+            for r_ in c..nr {
+                col[r_] *= inv[r_] * inv[c];
+            }
+        }
+        for c in 0..nr {
+            for r_ in 0..c {
+                m[(r_, c)] = m[(c, r_)];
+            }
+        }
+        m
+    };
+    // X^T M^-1 of the strain fields: Lambda L_R^-T (L^-1 e)_R.
+    let rigid_rows = |m: &Mat<f64>| -> Mat<f64> {
+        let mut z = m.subrows(nt2 - nr, nr).to_owned();
+        let par = if m.ncols() > 5 { par } else { thin };
+        solve_upper_triangular_in_place(l_rigid.transpose(), z.as_mut(), par);
+        Mat::<f64>::from_fn(nr, m.ncols(), |r_, c| lambda(r_) * z[(r_, c)])
+    };
+    let coupling = rigid_rows(&ye);
     let stresslet_correction = correction.filter(|c| c.has_stresslet() && order >= 2);
     let need_grand = (keep_grand || stresslet_correction.is_some()) && order >= 2;
     // The friction itself (force and torque on the fluid per unit velocity) only where the
@@ -560,9 +683,7 @@ pub fn solve_with(
             }
         }
         solve_lower_triangular_in_place(l_tail2, e_full.as_mut(), par);
-        let mut ze = e_full.subrows(nt2 - nt1, nt1).to_owned();
-        solve_upper_triangular_in_place(l_tail1.transpose(), ze.as_mut(), par);
-        let ue: Mat<f64> = x.transpose() * &ze;
+        let ue = rigid_rows(&e_full);
         let ee: Mat<f64> = e_full.transpose() * &e_full;
         Some(GrandResistance {
             uu: friction
@@ -576,7 +697,15 @@ pub fn solve_with(
     };
 
     // Rigid velocities that make the particles force- and torque-free in the strains.
-    let q: Mat<f64> = &mobility_uncorrected * &coupling;
+    let mut q = Mat::<f64>::zeros(nr, 5);
+    faer::linalg::matmul::matmul(
+        q.as_mut(),
+        faer::Accum::Replace,
+        mobility_uncorrected.as_ref(),
+        coupling.as_ref(),
+        1.0,
+        thin,
+    );
     let (mobility_raw, corrected_pairs) = match correction {
         None => (mobility_uncorrected, 0),
         Some(c) => {
@@ -591,50 +720,69 @@ pub fn solve_with(
             (inverse_spd(&corrected)?, count)
         }
     };
+    let unit: [Vec<f64>; 2] = [0, 3].map(|c| (0..nr).map(|r_| mobility_unit(r_, c)).collect());
     let mut mobility = vec![0.0; nr * nr];
-    for r_ in 0..nr {
+    if corrected_pairs == 0 && correction.is_none() {
+        // Mirrored when it was formed: column c is row c, copied contiguously.
+        for (c, row) in mobility.chunks_exact_mut(nr).enumerate() {
+            let unit = &unit[usize::from(c % 6 >= 3)];
+            for ((v, m), u) in row.iter_mut().zip(mobility_raw.col_as_slice(c)).zip(unit) {
+                *v = m * u;
+            }
+        }
+    } else {
         for c in 0..nr {
-            mobility[r_ * nr + c] = mobility_raw[(r_, c)] * mobility_unit(r_, c);
+            let unit = &unit[usize::from(c % 6 >= 3)];
+            for (r_, (m, u)) in mobility_raw.col_as_slice(c).iter().zip(unit).enumerate() {
+                mobility[r_ * nr + c] = m * u;
+            }
         }
     }
 
-    // Full solves of the strain problems, M m~ = Z^(1/2)(c_rig(q) - c_ext): forward on the
-    // l <= 2 tail (the right-hand side lives there), backward over everything.
-    let mut b_tail: Mat<f64> = -&e;
-    {
-        let xq: Mat<f64> = &x * &q;
-        let mut rows = b_tail.as_mut().subrows_mut(nt2 - nt1, nt1);
-        rows += &xq;
-    }
-    // Forward: L2^-1 b_tail = -ye + [0; L1^-1 X q], as X q lives in the l = 1 rows alone.
-    let mut sol = Mat::<f64>::zeros(n, 5);
-    let mut fwd: Mat<f64> = -&ye;
-    {
-        let mut yq: Mat<f64> = &x * &q;
-        solve_lower_triangular_in_place(l_tail1, yq.as_mut(), par);
-        let mut rows = fwd.as_mut().subrows_mut(nt2 - nt1, nt1);
-        rows += &yq;
-    }
-    sol.as_mut().submatrix_mut(tail2, 0, nt2, 5).copy_from(&fwd);
-    solve_upper_triangular_in_place(l_factor.transpose(), sol.as_mut(), par);
+    // Full solves of the strain problems, M m~ = Z^(1/2)(c_rig(q) - c_ext) = X q - e: forward
+    // L^-1 (X q - e) = [0; L_R^-1 Lambda q] - ye, as X q lives in the rigid rows alone; then
+    // backward over everything.
+    let lq = Mat::<f64>::from_fn(nr, 5, |r_, c| lambda(r_) * q[(r_, c)]);
     let mut b_full = Mat::<f64>::zeros(n, 5);
-    b_full
-        .as_mut()
-        .submatrix_mut(tail2, 0, nt2, 5)
-        .copy_from(&b_tail);
+    {
+        let mut rows = b_full.as_mut().submatrix_mut(tail2, 0, nt2, 5);
+        rows -= &e;
+        let mut rows = b_full.as_mut().submatrix_mut(rigid, 0, nr, 5);
+        rows += &lq;
+    }
+    // Stored row-major (as the transpose of a 5 x n matrix): faer's solve with L^T (row-major
+    // itself) is then a column-major solve, measured 0.58 ms against 1.10 ms at n = 1536.
+    let mut sol_t = Mat::<f64>::zeros(5, n);
+    {
+        let mut sol = sol_t.as_mut().transpose_mut();
+        let mut yq = lq.clone();
+        solve_lower_triangular_in_place(l_rigid, yq.as_mut(), thin);
+        let mut rows = sol.as_mut().submatrix_mut(tail2, 0, nt2, 5);
+        rows -= &ye;
+        let mut rows = sol.as_mut().submatrix_mut(rigid, 0, nr, 5);
+        rows += &yq;
+        solve_upper_triangular_in_place(l_factor.transpose(), sol, thin);
+    }
+    let sol = sol_t.transpose();
     let residual = if order >= 2 {
-        residual_of(&sampled_rows, &sample, &layout, &sol, &b_full)
+        residual_of(&sampled_rows, &sample, &layout, sol, b_full.as_ref())
     } else {
         // No strain at L = 1: check the solve of all particles translating along x instead.
-        let ones = Mat::<f64>::from_fn(nr, 1, |r_, _| if r_ % 6 == 0 { 1.0 } else { 0.0 });
-        let b1: Mat<f64> = &x * &ones;
+        let b1 = Mat::<f64>::from_fn(n, 1, |r_, _| {
+            if r_ >= rigid && (r_ - rigid).is_multiple_of(6) {
+                lambda_u
+            } else {
+                0.0
+            }
+        });
         let mut x1 = b1.clone();
-        solve_lower_triangular_in_place(l_tail1, x1.as_mut(), par);
-        solve_upper_triangular_in_place(l_tail1.transpose(), x1.as_mut(), par);
-        residual_of(&sampled_rows, &sample, &layout, &x1, &b1)
+        solve_lower_triangular_in_place(l_factor, x1.as_mut(), thin);
+        solve_upper_triangular_in_place(l_factor.transpose(), x1.as_mut(), thin);
+        residual_of(&sampled_rows, &sample, &layout, x1.as_ref(), b1.as_ref())
     };
 
     // Stresslets: m = Z^(1/2) x; S_f = (4pi/15) sum_k m_{2k2} Q_k, in units of (20/3) pi.
+    // Only the l = 2 entries are read, where the turned Z^(1/2) is Z^(1/2) itself.
     let qs = q_tensors();
     let mut stresslets = vec![vec![[0.0; 9]; np]; 5];
     let mut total = 0.0;
@@ -727,122 +875,50 @@ fn inverse_spd(a: &Mat<f64>) -> Result<Mat<f64>, SolveError> {
     Ok(faer::linalg::solvers::DenseSolveCore::inverse(&llt))
 }
 
-/// The rigid-body mobility `(X^T S1^-1 X)^-1` from the factor `L1` of `S1` (the Schur
-/// complement of `M` onto the l = 1 unknowns, ordered particle, slot, rho) and the rigid
-/// motions `X` (columns `6p + k`: `U_k`, `6p + 3 + k`: `Omega_k` of particle p).
-///
-/// In each (particle, slot) triple the rigid motions span two directions, `U = (a0, 0, a2)`
-/// and `Omega = (0, b1, 0)`, which `C = (a2, 0, -a0)` completes to a basis `T`. With
-/// `B = T^-1 S1 T^-T`, `X^T S1^-1 X` is the rigid block of `B^-1`, whose inverse is the Schur
-/// complement `B_RR - B_RC B_CC^-1 B_CR`: a 3N x 3N factorization instead of a 9N-row
-/// triangular solve, a product and a 6N x 6N inversion.
-fn rigid_mobility(
-    l1: MatRef<'_, f64>,
-    x: &Mat<f64>,
-    np: usize,
-    par: Par,
-) -> Result<Mat<f64>, SolveError> {
-    use faer::linalg::matmul::triangular::{BlockStructure, matmul};
-    let nt = l1.nrows();
-    debug_assert_eq!(nt, 9 * np);
-    let mut s1 = Mat::<f64>::zeros(nt, nt);
-    matmul(
-        s1.as_mut(),
-        BlockStructure::TriangularLower,
-        faer::Accum::Replace,
-        l1,
-        BlockStructure::TriangularLower,
-        l1.transpose(),
-        BlockStructure::TriangularUpper,
-        1.0,
-        par,
-    );
-    // Row of the (particle, slot, rho) unknown in the l = 1 section.
-    let row = |p: usize, k: usize, rho: usize| 9 * p + 3 * (CARTESIAN_SLOTS[k] + 1) as usize + rho;
-    // The basis of one triple, the same for all (particle, slot): read off X.
-    let (a0, a2, b1) = (
-        x[(row(0, 0, 0), 0)],
-        x[(row(0, 0, 2), 0)],
-        x[(row(0, 0, 1), 3)],
-    );
-    let norm = a0 * a0 + a2 * a2;
-    if !(norm > 0.0 && b1 != 0.0) {
-        return Err(SolveError::NonFinite("rigid-motion basis"));
+/// Writes the border of the stored matrix: rows `n..n + 5` hold `E^T` (zero outside the
+/// l = 2 rows of `E`, which start at `tail2`), and the corner `D = delta I`, with `delta`
+/// 1e10 times `|E|^2`: the corner of the factor is `D - E^T M^-1 E`, positive unless the
+/// smallest eigenvalue of `M` is below 1e-10 (a matrix no solve can be trusted with; the
+/// Cholesky then reports a pivot at or beyond `n`).
+fn write_border(data: &mut [f64], layout: &Layout, e: &Mat<f64>, tail2: usize) {
+    let (n, ld, border) = (layout.n(), layout.leading_dimension(), layout.border);
+    for c in 0..n {
+        data[c * ld + n..c * ld + n + border].fill(0.0);
     }
-    // T^-1 = [[a0, 0, a2] / norm, [0, 1 / b1, 0], [a2, 0, -a0] / norm].
-    let ti = [
-        [a0 / norm, 0.0, a2 / norm],
-        [0.0, 1.0 / b1, 0.0],
-        [a2 / norm, 0.0, -a0 / norm],
-    ];
-    // B = T^-1 S1 T^-T triple by triple, from the lower triangle of S1, sorted straight into
-    // its rigid and complement blocks.
-    let (nr, nc) = (6 * np, 3 * np);
-    let mut b_rr = Mat::<f64>::zeros(nr, nr);
-    let mut b_cr = Mat::<f64>::zeros(nc, nr);
-    let mut b_cc = Mat::<f64>::zeros(nc, nc);
-    // Triple g = 3p + slot + 1 holds Cartesian direction cart[slot + 1] of particle p; its
-    // three roles are U (rigid 6p + k), Omega (rigid 6p + 3 + k) and C (complement 3p + k).
-    let mut cart = [0usize; 3];
-    for (k, &slot) in CARTESIAN_SLOTS.iter().enumerate() {
-        cart[(slot + 1) as usize] = k;
-    }
-    let roles = |g: usize| {
-        let (p, k) = (g / 3, cart[g % 3]);
-        (6 * p + k, 6 * p + 3 + k, 3 * p + k)
-    };
-    let ng = nt / 3;
-    for h in 0..ng {
-        let cols = [
-            s1.col_as_slice(3 * h),
-            s1.col_as_slice(3 * h + 1),
-            s1.col_as_slice(3 * h + 2),
-        ];
-        let (hu, ho, hc) = roles(h);
-        for g in h..ng {
-            let mut blk = [[0.0; 3]; 3];
-            for (i, row) in blk.iter_mut().enumerate() {
-                for (j, v) in row.iter_mut().enumerate() {
-                    // In a diagonal triple the upper elements come from the lower ones.
-                    *v = if g == h && i < j {
-                        cols[i][3 * g + j]
-                    } else {
-                        cols[j][3 * g + i]
-                    };
-                }
-            }
-            // T^-1 blk T^-T.
-            let mut tmp = [[0.0; 3]; 3];
-            for i in 0..3 {
-                for j in 0..3 {
-                    tmp[i][j] = ti[i][0] * blk[0][j] + ti[i][1] * blk[1][j] + ti[i][2] * blk[2][j];
-                }
-            }
-            let mut bb = [[0.0; 3]; 3];
-            for i in 0..3 {
-                for j in 0..3 {
-                    bb[i][j] = tmp[i][0] * ti[j][0] + tmp[i][1] * ti[j][1] + tmp[i][2] * ti[j][2];
-                }
-            }
-            let (gu, go, gc) = roles(g);
-            let (gr, hr) = ([gu, go], [hu, ho]);
-            for i in 0..2 {
-                for j in 0..2 {
-                    b_rr[(gr[i], hr[j])] = bb[i][j];
-                    b_rr[(hr[j], gr[i])] = bb[i][j];
-                }
-                b_cr[(gc, hr[i])] = bb[2][i];
-                b_cr[(hc, gr[i])] = bb[i][2];
-            }
-            b_cc[(gc, hc)] = bb[2][2];
-            b_cc[(hc, gc)] = bb[2][2];
+    let mut norm2 = 0.0;
+    for k in 0..border {
+        for (r, v) in e.col_as_slice(k).iter().enumerate() {
+            data[(tail2 + r) * ld + n + k] = *v;
+            norm2 += v * v;
         }
     }
-    let llt = b_cc
-        .llt(faer::Side::Lower)
-        .map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
-    let w: Mat<f64> = faer::linalg::solvers::Solve::solve(&llt, &b_cr);
-    Ok(&b_rr - b_cr.transpose() * &w)
+    let delta = 1e10 * norm2.max(f64::MIN_POSITIVE);
+    for k in 0..border {
+        let col = &mut data[(n + k) * ld + n..(n + k) * ld + n + border];
+        col.fill(0.0);
+        col[k] = delta;
+    }
+}
+
+/// The diagonal of `Lambda` (the turned `Z^(1/2) c` of a unit translation, `c_{1m2}`
+/// = sqrt(4 pi / 3), and of a unit rotation, `c_{1m1} = -sqrt(4 pi / 3)`): the same for every
+/// particle and direction.
+fn rigid_motion_scales(sqrt: &[SqrtBlock], order: usize) -> (f64, f64) {
+    let unit = (4.0 * std::f64::consts::PI / 3.0).sqrt();
+    let nb = block_size(order);
+    let along = |rho: usize, val: f64| {
+        let mut block = vec![0.0; nb];
+        block[index(1, 0, rho)] = val;
+        apply_sqrt(&mut block, sqrt, order);
+        debug_assert!(
+            block
+                .iter()
+                .enumerate()
+                .all(|(q, v)| q == index(1, 0, rho) || *v == 0.0)
+        );
+        block[index(1, 0, rho)]
+    };
+    (along(2, unit), along(1, -unit))
 }
 
 /// Most particles whose rows enter the residual; beyond this they are sampled evenly.
@@ -917,10 +993,9 @@ fn assemble(
         }
     };
     let self_block = op.self_block();
-    (0..np)
-        .into_par_iter()
-        .for_each(|p| write(p, p, self_block.as_deref()));
-    match &op.green {
+    // The diagonal blocks on this thread while the pool starts on the pairs.
+    let diagonal = || (0..np).for_each(|p| write(p, p, self_block.as_deref()));
+    let pairs = || match &op.green {
         Green::Unbounded => (0..np).into_par_iter().for_each(|j| {
             for i in j + 1..np {
                 let r = op.separation(positions[i], positions[j]);
@@ -935,35 +1010,84 @@ fn assemble(
             let pairs: Vec<(usize, usize)> = (0..np)
                 .flat_map(|j| (j + 1..np).map(move |i| (i, j)))
                 .collect();
+            let dest = layout.pair_destinations(ld);
+            let width = setup.kernel_width();
             pairs.par_chunks(PAIR_BATCH).for_each_init(
                 || {
                     (
                         PairScratch::default(),
                         Mat::<f64>::zeros(0, 0),
-                        vec![0.0; nb * nb],
+                        vec![0.0; width * PAIR_BATCH],
+                        vec![0.0; nb * nb * PAIR_BATCH],
                     )
                 },
-                |(scratch, kernels, blk), batch| {
+                |(scratch, kernels, kt, blocks), batch| {
                     let seps: Vec<[f64; 3]> = batch
                         .iter()
                         .map(|&(i, j)| op.separation(positions[i], positions[j]))
                         .collect();
                     setup.pair_kernels(phases, batch, &seps, scratch, kernels);
+                    let count = batch.len();
+                    for p in 0..count {
+                        for (c, v) in kernels.col_as_slice(p).iter().enumerate() {
+                            kt[c * PAIR_BATCH + p] = *v;
+                        }
+                    }
+                    plan.apply_batch(kt, PAIR_BATCH, count, blocks);
+                    #[allow(clippy::redundant_locals)]
+                    let ptr = ptr;
+                    for (e, &[a, bi, bj]) in dest.iter().enumerate() {
+                        let row = &blocks[e * PAIR_BATCH..e * PAIR_BATCH + count];
+                        for (&(i, j), v) in batch.iter().zip(row) {
+                            // SAFETY: in bounds; each element of the lower triangle belongs
+                            // to one unordered particle pair, handled by this task alone.
+                            unsafe { *ptr.0.add(a + i * bi + j * bj) = *v };
+                        }
+                    }
+                    // The rows of the sampled particles.
+                    #[allow(clippy::redundant_locals)]
+                    let rows_ptr = rows_ptr;
                     for (p, &(i, j)) in batch.iter().enumerate() {
-                        plan.apply(kernels.col_as_slice(p), blk);
-                        write(i, j, Some(blk));
+                        let (si, sj) = (slot[i], slot[j]);
+                        if si == usize::MAX && sj == usize::MAX {
+                            continue;
+                        }
+                        for c in 0..nb {
+                            let gc = layout.global(j, c);
+                            for q in 0..nb {
+                                let v = blocks[(c * nb + q) * PAIR_BATCH + p];
+                                // SAFETY: in bounds; a kept row element (row of one particle,
+                                // column of another) belongs to one ordered pair alone.
+                                unsafe {
+                                    if si != usize::MAX {
+                                        *rows_ptr.0.add(gc * rows_stride + si * nb + q) = v;
+                                    }
+                                    if sj != usize::MAX {
+                                        let gr = layout.global(i, q);
+                                        *rows_ptr.0.add(gr * rows_stride + sj * nb + c) = v;
+                                    }
+                                }
+                            }
+                        }
                     }
                 },
             );
         }
-    }
+    };
+    rayon::join(diagonal, pairs);
     rows
 }
 
 /// `max_k |M x_k - b_k| / |b_k|` over the rows of the sampled particles ([`residual_sample`]),
 /// with those rows of `M` kept from before the factorization: this checks the factor and the
 /// solves against the matrix that was assembled, at the cost of a thin product.
-fn residual_of(rows: &[f64], sample: &[usize], layout: &Layout, x: &Mat<f64>, b: &Mat<f64>) -> f64 {
+fn residual_of(
+    rows: &[f64],
+    sample: &[usize],
+    layout: &Layout,
+    x: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+) -> f64 {
     let nb = layout.nb;
     let rows = MatRef::from_column_major_slice(rows, sample.len() * nb, layout.n());
     let prod: Mat<f64> = rows * x;
@@ -980,4 +1104,49 @@ fn residual_of(rows: &[f64], sample: &[usize], layout: &Layout, x: &Mat<f64>, b:
         }
     }
     worst
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_layout_numbers_every_unknown_once_and_the_pair_table_finds_the_lower_triangle() {
+        for (np, order) in [(1, 1), (3, 1), (4, 2), (5, 3)] {
+            let layout = Layout::new(np, order);
+            let (n, nb) = (layout.n(), layout.nb);
+            let mut seen = vec![false; n];
+            for p in 0..np {
+                for q in 0..nb {
+                    let g = layout.global(p, q);
+                    assert!(!seen[g], "row {g} twice");
+                    seen[g] = true;
+                }
+            }
+            assert!(seen.iter().all(|s| *s));
+            // Rigid motions last: U_k of particle p at rigid + 6p + k (rho = 2), Omega_k at
+            // rigid + 6p + 3 + k (rho = 1).
+            for p in 0..np {
+                for (k, &slot) in CARTESIAN_SLOTS.iter().enumerate() {
+                    let r = layout.rigid_start();
+                    assert_eq!(layout.global(p, index(1, slot, 2)), r + 6 * p + k);
+                    assert_eq!(layout.global(p, index(1, slot, 1)), r + 6 * p + 3 + k);
+                }
+            }
+            let ld = layout.leading_dimension();
+            let dest = layout.pair_destinations(ld);
+            for i in 0..np {
+                for j in 0..i {
+                    for c in 0..nb {
+                        for q in 0..nb {
+                            let (gr, gc) = (layout.global(i, q), layout.global(j, c));
+                            let want = gr.max(gc) + gr.min(gc) * ld;
+                            let [a, bi, bj] = dest[c * nb + q];
+                            assert_eq!(a + i * bi + j * bj, want);
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
