@@ -1,5 +1,6 @@
-//! The fast periodic assembly (shared Ewald tables, reciprocal sums as matrix products, the
-//! sparse Clebsch–Gordan plan, the Schur-complement mobility) changes no result: `csm solve`
+//! The fast periodic solve (shared Ewald tables, reciprocal sums as matrix products, the
+//! sparse Clebsch–Gordan plan, vectorized real-space sums with the tabulated erfcx, the
+//! turned rigid-motion basis and the bordered Cholesky) changes no result: `csm solve`
 //! reproduces, to 1e-12 relative, what the pair-by-pair code printed before it
 //! (`tests/data/periodic-solve-reference.json`, from commit 0aee3b5), for hard spheres,
 //! core-shell and permeable particles at orders 1-4, with and without the two-body
