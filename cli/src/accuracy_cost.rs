@@ -23,6 +23,9 @@ use csm_worker::series::{Particle, solve_orders};
 use crate::figures::{Axes, Series, chart};
 use crate::reproduce::{Point, QUANTITIES, published};
 
+/// Per coefficient: the points `(x, y, error)` of one chart line.
+type ChartSeries = BTreeMap<&'static str, Vec<(f64, f64, f64)>>;
+
 #[derive(Args, Debug)]
 pub struct AccuracyCostArgs {
     /// State points as gamma:y:phi (y may be inf), comma separated.
@@ -210,8 +213,7 @@ pub fn run(args: AccuracyCostArgs) -> Result<()> {
         best[0] += fs(args.n);
         best[2] += fs(args.n) * s0;
         let key = Point::new(if y.is_infinite() { 10.0 } else { y }, gamma, phi);
-        let mut chart_series: BTreeMap<usize, BTreeMap<&'static str, Vec<(f64, f64, f64)>>> =
-            BTreeMap::new();
+        let mut chart_series: BTreeMap<usize, ChartSeries> = BTreeMap::new();
         for l in &levels {
             let cpu = l.cpu.iter().sum::<f64>() / l.cpu.len() as f64;
             for (q, name) in QUANTITIES.iter().enumerate() {

@@ -130,7 +130,7 @@ pub fn run_structure(args: StructureArgs) -> anyhow::Result<()> {
             args.files[0].display()
         );
     }
-    if !(l > 0.0) {
+    if l.is_nan() || l <= 0.0 {
         anyhow::bail!(
             "{}: unbounded fluid (L = 0); g(r) and S(k) need a periodic box",
             args.files[0].display()

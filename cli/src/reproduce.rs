@@ -240,14 +240,14 @@ pub fn run_point(
             if k < scheme.series_configs {
                 orders.extend(&series_orders);
             }
-            Ok(solve_orders(
+            solve_orders(
                 &generated.config,
                 particle,
                 &orders,
                 two_body,
                 scheme.tolerance,
             )
-            .with_context(|| format!("solving configuration {k}"))?)
+            .with_context(|| format!("solving configuration {k}"))
         })
         .collect();
     let mut base: [Stats; 4] = Default::default();
@@ -298,7 +298,7 @@ pub fn run_point(
         let s: Vec<(usize, Stats)> = series_orders
             .iter()
             .zip(&series)
-            .map(|(&l, st)| (l, st[q].clone()))
+            .map(|(&l, st)| (l, st[q]))
             .collect();
         extrapolate_in_order(&base[q], &s)
             .with_context(|| format!("too few configurations to estimate {}", QUANTITIES[q]))
@@ -454,13 +454,13 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
             } else {
                 (p.gamma_milli, p.y_milli)
             };
-            if !particles.contains_key(&key) {
+            if let std::collections::hash_map::Entry::Vacant(slot) = particles.entry(key) {
                 let (g, y) = if p.is_hard_sphere() {
                     (1.0, f64::INFINITY)
                 } else {
                     (p.gamma(), p.y())
                 };
-                particles.insert(key, Particle::new(g, y, 20)?);
+                slot.insert(Particle::new(g, y, 20)?);
             }
             let r = run_point(
                 &particles[&key],

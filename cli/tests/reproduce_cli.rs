@@ -69,7 +69,8 @@ fn reproduce_writes_the_table_and_figures_and_resumes() {
     let configs = std::fs::read_to_string(out.join("configurations.csv")).unwrap();
     assert_eq!(
         configs.lines().count(),
-        1 + 4 + 2 * 1,
+        // The header, 4 configurations at the base order, 1 with the 2 higher orders.
+        1 + 4 + 2,
         "one row per configuration and order:\n{configs}"
     );
     for q in ["Dt", "Dr", "K", "eta"] {

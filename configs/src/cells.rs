@@ -23,7 +23,7 @@ impl Cells {
     /// edge 2 per side (the caller then compares all pairs).
     pub(crate) fn build(positions: &[[f64; 3]], l: f64) -> Option<Cells> {
         let by_contact = (l / 2.0).floor();
-        if !(by_contact >= 3.0) {
+        if by_contact.is_nan() || by_contact < 3.0 {
             return None;
         }
         // More cells than about 2 per sphere only costs memory (dilute, huge boxes).

@@ -62,7 +62,7 @@ pub fn check_request(n: usize, phi: f64) -> Result<Vec<String>, ConfigError> {
     if !(phi > 0.0 && phi <= PHI_MAX) {
         return Err(ConfigError::PhiOutOfRange { phi, max: PHI_MAX });
     }
-    if n < 1 || n > MAX_GENERATE_N {
+    if !(1..=MAX_GENERATE_N).contains(&n) {
         return Err(ConfigError::CountOutOfRange {
             n,
             max: MAX_GENERATE_N,

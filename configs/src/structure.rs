@@ -187,6 +187,8 @@ fn invert3(m: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
         return None;
     }
     let mut r = [[0.0; 3]; 3];
+    // The cofactor indices are arithmetic on i and j.
+    #[allow(clippy::needless_range_loop)]
     for i in 0..3 {
         for j in 0..3 {
             let (i1, i2) = ((j + 1) % 3, (j + 2) % 3);
@@ -232,7 +234,7 @@ impl StructureFactor {
             ));
         }
         let n_max = (k_max * l / (2.0 * PI)).floor();
-        if !(n_max >= 1.0 && n_max <= 64.0) {
+        if !(1.0..=64.0).contains(&n_max) {
             return Err(ConfigError::Structure(format!(
                 "k_max = {k_max} gives {n_max} wavevectors per axis in a box of edge {l}; need 1 to 64"
             )));

@@ -125,6 +125,8 @@ fn contact_value_pressure_and_s0_phi_045() {
 /// validation-data.md §7, PY g(r) at phi = 0.10, r in units of sigma = 2b.
 #[test]
 fn pair_correlation_matches_percus_yevick_at_phi_010() {
+    // Published g(r) values (1.0472 is a table entry, not pi / 3).
+    #[allow(clippy::approx_constant)]
     let table = [
         (1.05, 1.2632),
         (1.1, 1.2318),

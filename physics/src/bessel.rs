@@ -120,7 +120,7 @@ fn iota_polynomial<T: Real>(n: usize, z: &T) -> T {
         acc = acc * minus_inv_z.clone() + coeff;
     }
     let rn = reverse_bessel_all(n, z).pop().expect("n+1 entries");
-    let sign = if n % 2 == 0 { 1.0 } else { -1.0 };
+    let sign = if n.is_multiple_of(2) { 1.0 } else { -1.0 };
     let tail = T::num(c, sign) * rn * (-(T::num(c, 2.0) * z.clone())).exp();
     z.powu(n as u32) * acc - tail
 }

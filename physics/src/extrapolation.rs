@@ -88,7 +88,11 @@ pub fn extrapolate_by_difference(low: &Stats, difference: &Stats) -> Option<Esti
 /// (weighted by `1/se^2`), needs three or more orders. The systematic estimate is the change of
 /// `X_inf` when the lowest order is dropped (zero with exactly two points left to fit).
 pub fn extrapolate_in_inverse_order(points: &[(usize, f64, f64)], p: f64) -> Option<Estimate> {
-    if points.len() < 2 || points.iter().any(|&(l, _, se)| l == 0 || !(se > 0.0)) {
+    if points.len() < 2
+        || points
+            .iter()
+            .any(|&(l, _, se)| l == 0 || se.is_nan() || se <= 0.0)
+    {
         return None;
     }
     let fit = |pts: &[(usize, f64, f64)]| -> Option<(f64, f64)> {

@@ -5,6 +5,13 @@
 //!
 //! * [`single_particle`]: the exact scattering coefficients `A_l0, A_l1, A_l2, B_l2` and the
 //!   single-particle friction operator Z0 — the only place the particle model enters.
+//! * [`multipole`]: the N-body force multipole method in unbounded fluid or a periodic cube
+//!   (Ewald sums), two spheres on a common axis, and the projections onto mobilities and
+//!   stresslets.
+//! * [`lubrication`] and [`two_body`]: the exact two-sphere resistance functions and the
+//!   two-body correction built from them.
+//! * [`extrapolation`] and [`precision`]: statistics over configurations, extrapolation in
+//!   the multipole order, and the finite-size terms.
 //! * [`units`]: conversion of the dimensionless results to SI units.
 //!
 //! [`real`] and [`bessel`] are the numerical substrate of the single-particle layer, [`erfcx`]

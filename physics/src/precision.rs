@@ -95,6 +95,7 @@ pub struct Extrapolated {
 /// Adds the finite-size terms to L-extrapolated estimates at `n` particles. The terms use
 /// `eta` (or 1 + 2.5 phi [A_20] when no stresslet is available) and `a10_normalized =
 /// A_10/A_10^hs`; their uncertainty from that of `eta` is added to the systematic error.
+#[allow(clippy::too_many_arguments)] // one input per coefficient and its inputs
 pub fn with_finite_size(
     dt: Estimate,
     dr: Estimate,

@@ -373,6 +373,7 @@ fn multipole_resistance_is_the_inverse_of_the_mobility() {
         let r = f.friction_matrix(d).unwrap();
         let scale = csm_physics::multipole::basis::mobility_unit;
         let mut worst = 0.0f64;
+        #[allow(clippy::needless_range_loop)]
         for i in 0..12 {
             for j in 0..12 {
                 let rm: f64 = (0..12)

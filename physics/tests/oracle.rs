@@ -528,6 +528,7 @@ fn f64_and_multiprecision_branches_agree_across_every_switch() {
             for &g in &gammas {
                 let f = eval_f64(g, y, l).pop().unwrap();
                 let m = eval_mp(g, y, l, 320).pop().unwrap();
+                #[allow(clippy::needless_range_loop)]
                 for k in 0..4 {
                     let (u, v) = (values(&f)[k], values(&m)[k]);
                     assert!(

@@ -350,7 +350,7 @@ fn grand_resistance_is_consistent_and_rotates() {
         [-0.2, 0.9, -0.1],
         [0.0, 0.0, -1.0],
     ] {
-        let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as f64;
+        let norm: f64 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
         let unit = d.map(|v: f64| v / norm.sqrt());
         let direct = solve_with(
             &[[0.0; 3], unit.map(|v| v * s)],

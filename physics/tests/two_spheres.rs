@@ -84,6 +84,7 @@ fn one_sphere_reproduces_the_single_particle_coefficients() {
             );
             // The stresslet of a hard sphere in strain E is -E (units of (20/3) pi eta b^3).
             let s = &sol.stresslets[0][0];
+            #[allow(clippy::needless_range_loop)]
             for e in 0..9 {
                 assert!(
                     (s[e] + sol.strains[0][e] * 2.5 * nu / 2.5).abs() < 1e-13,

@@ -23,6 +23,33 @@ use crate::error::ApiError;
 use crate::result::build_result;
 use crate::time::rfc3339;
 
+/// `jobs` columns: spec, status, error, created_at, started_at, finished_at.
+type JobRow = (
+    String,
+    String,
+    Option<String>,
+    i64,
+    Option<i64>,
+    Option<i64>,
+);
+/// `levels` columns: n, ord, two_body, configs, done, stats, residual_max, solve_seconds.
+type LevelRow = (i64, i64, bool, i64, i64, String, Option<f64>, f64);
+/// `batches` columns: id, level, first_index, count, status, attempts, failures, host,
+/// last_error.
+type BatchRow = (
+    i64,
+    i64,
+    i64,
+    i64,
+    String,
+    i64,
+    i64,
+    Option<String>,
+    Option<String>,
+);
+/// `config_results` columns: idx, dt, dr, k, eta, nu, residual, condition_estimate, seconds.
+type ConfigRow = (i64, f64, f64, f64, Option<f64>, Option<f64>, f64, f64, f64);
+
 /// A batch that fails or expires this many times fails its job.
 pub const MAX_FAILURES: i64 = 3;
 
@@ -521,14 +548,14 @@ impl Store {
     /// The full view of one job (status, progress, per-level results, provenance).
     pub async fn job(&self, job_id: i64) -> Result<Option<JobView>, ApiError> {
         let mut tx = self.pool.begin().await?;
-        let row: Option<(String, String, Option<String>, i64, Option<i64>, Option<i64>)> =
+        let row: Option<JobRow> =
             sqlx::query_as("SELECT spec, status, error, created_at, started_at, finished_at FROM jobs WHERE id = ?1").bind(job_id).fetch_optional(&mut *tx).await?;
         let Some((spec, status, error, created, started, finished)) = row else {
             return Ok(None);
         };
         let spec = parse_spec(&spec)?;
         let status = status_of(&status)?;
-        let levels: Vec<(i64, i64, bool, i64, i64, String, Option<f64>, f64)> =
+        let levels: Vec<LevelRow> =
             sqlx::query_as("SELECT n, ord, two_body, configs, done, stats, residual_max, solve_seconds FROM levels WHERE job_id = ?1 ORDER BY level")
                 .bind(job_id)
                 .fetch_all(&mut *tx)
@@ -643,7 +670,7 @@ impl Store {
         if exists.is_none() {
             return Ok(None);
         }
-        let rows: Vec<(i64, i64, i64, i64, String, i64, i64, Option<String>, Option<String>)> = sqlx::query_as(
+        let rows: Vec<BatchRow> = sqlx::query_as(
             "SELECT id, level, first_index, count, status, attempts, failures, COALESCE(host, worker), last_error FROM batches WHERE job_id = ?1 ORDER BY id",
         )
         .bind(job_id)
@@ -676,7 +703,7 @@ impl Store {
         job_id: i64,
         level: usize,
     ) -> Result<Vec<ConfigObservables>, ApiError> {
-        let rows: Vec<(i64, f64, f64, f64, Option<f64>, Option<f64>, f64, f64, f64)> = sqlx::query_as(
+        let rows: Vec<ConfigRow> = sqlx::query_as(
             "SELECT idx, dt, dr, k, eta, nu, residual, condition_estimate, seconds FROM config_results WHERE job_id = ?1 AND level = ?2 ORDER BY idx",
         )
         .bind(job_id)

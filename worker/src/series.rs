@@ -84,7 +84,8 @@ impl Particle {
 /// worker solves batch after batch of the same job, and the per-order corrections outlive a
 /// batch. Kept for the life of the process (a few particle models at most).
 pub fn shared_particle(gamma: f64, y: f64, max_order: usize) -> Result<Arc<Particle>, SeriesError> {
-    static CACHE: OnceLock<Mutex<HashMap<(u64, u64, usize), Arc<Particle>>>> = OnceLock::new();
+    type Cache = Mutex<HashMap<(u64, u64, usize), Arc<Particle>>>;
+    static CACHE: OnceLock<Cache> = OnceLock::new();
     let key = (gamma.to_bits(), y.to_bits(), max_order.max(2));
     let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
     // Held while the coefficients are computed (milliseconds), so that concurrent batches

@@ -208,7 +208,8 @@ mod tests {
     #[test]
     fn free_space_test_vectors() {
         let s = displacement_complex([1.0, 2.0, 2.0], 3);
-        let cases: &[((usize, i32, usize), (usize, i32, usize), f64, f64)] = &[
+        type Case = ((usize, i32, usize), (usize, i32, usize), f64, f64);
+        let cases: &[Case] = &[
             ((1, 0, 2), (1, 0, 0), 0.240740740740741, 0.0),
             ((1, 1, 2), (1, 1, 0), 0.212962962962963, 0.0),
             ((1, -1, 2), (1, 1, 0), 0.027777777777778, -0.037037037037037),

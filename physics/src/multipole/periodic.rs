@@ -335,7 +335,7 @@ mod tests {
             h(0, 0)
         );
         assert!(
-            close(h(1, 1), -1.184727434084560, -0.546745947044473, 1e-12),
+            close(h(1, 1), -1.18472743408456, -0.546745947044473, 1e-12),
             "{}",
             h(1, 1)
         );
@@ -364,7 +364,8 @@ mod tests {
         let el = |a: (usize, i32, usize), c: (usize, i32, usize)| {
             s[index(a.0, a.1, a.2) * n + index(c.0, c.1, c.2)]
         };
-        let cases: &[((usize, i32, usize), (usize, i32, usize), f64, f64)] = &[
+        type Case = ((usize, i32, usize), (usize, i32, usize), f64, f64);
+        let cases: &[Case] = &[
             ((1, 0, 2), (1, 0, 0), -0.041770077625358, 0.0),
             ((1, 1, 2), (1, 1, 0), -0.029356790485836, 0.0),
             (
@@ -415,8 +416,9 @@ mod tests {
         let el = |a: (usize, i32, usize), c: (usize, i32, usize)| {
             s[index(a.0, a.1, a.2) * n + index(c.0, c.1, c.2)]
         };
-        let cases: &[((usize, i32, usize), (usize, i32, usize), f64)] = &[
-            ((1, 0, 2), (1, 0, 0), -1.891531652987080),
+        type Case = ((usize, i32, usize), (usize, i32, usize), f64);
+        let cases: &[Case] = &[
+            ((1, 0, 2), (1, 0, 0), -1.89153165298708),
             ((1, 1, 0), (1, 1, 0), 4.0 * PI / 3.0),
             ((1, -1, 1), (1, -1, 1), -4.0 * PI / 3.0),
             ((1, 0, 2), (1, 0, 2), 8.0 * PI / 3.0),
