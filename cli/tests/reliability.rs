@@ -278,3 +278,57 @@ fn tokens_never_reach_the_logs() {
         );
     }
 }
+
+/// A panic in the solver is caught by the worker and reported at once as the batch's failure:
+/// with a ten-minute lease, the job fails after three attempts within a minute, its error
+/// naming the panic, and the worker keeps running.
+#[test]
+fn a_solver_panic_fails_the_batch_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("panic.sqlite");
+    let mut cmd = Command::new(CSM);
+    cmd.args([
+        "serve",
+        "--listen",
+        "127.0.0.1:0",
+        "--lease-seconds",
+        "600",
+        "--db",
+    ])
+    .arg(&db)
+    .env("RUST_LOG", "warn")
+    .stdout(Stdio::null())
+    .stderr(Stdio::piped());
+    let mut child = cmd.spawn().expect("csm serve starts");
+    let stderr = child.stderr.take().unwrap();
+    let _server = Proc(child);
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(url) = line.split("listening on ").nth(1) {
+                let _ = tx.send(url.trim().to_string());
+            }
+        }
+    });
+    let url = rx.recv_timeout(Duration::from_secs(30)).unwrap();
+    let client = Client::new(&url, None);
+    let id = client.submit(&request(2)).unwrap().id;
+    let mut worker = Proc(
+        Command::new(CSM)
+            .args(["work", "--server", &url, "--threads", "1"])
+            .env("CSM_WORKER_DEBUG_PANIC", "21:0")
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let job = until("the job to fail", Duration::from_secs(60), || {
+        client.job(id).ok().filter(|j| j.status.is_terminal())
+    });
+    assert_eq!(job.status, JobStatus::Failed);
+    let error = job.error.unwrap_or_default();
+    assert!(error.contains("panicked"), "{error}");
+    assert!(
+        worker.0.try_wait().unwrap().is_none(),
+        "the worker kept running"
+    );
+}

@@ -582,7 +582,9 @@ async fn fail(
     let id = parse_id(path, "batch")?;
     let ApiJson(b) = body?;
     let error: String = b.error.chars().take(2000).collect();
-    s.store.fail(id, &b.token, &error, now_ms()).await?;
+    if s.store.fail(id, &b.token, &error, now_ms()).await? {
+        s.metrics.batches_failed.fetch_add(1, Ordering::Relaxed);
+    }
     tracing::info_span!("batch", batch_id = id)
         .in_scope(|| tracing::warn!(error = %error, "batch failed"));
     Ok(axum::Json(serde_json::json!({ "recorded": true })).into_response())
@@ -660,7 +662,7 @@ async fn metrics(State(s): State<AppState>) -> Result<Response, ApiError> {
         ),
         (
             "csm_batches_failed_total",
-            "Batches failed for good (3 failures or expiries) by the upkeep since start-up.",
+            "Batches failed for good (3 failures or expiries, reported by workers or found by the upkeep) since start-up.",
             &m.batches_failed,
         ),
         (

@@ -340,14 +340,15 @@ impl Store {
         }
     }
 
-    /// Records a failure of a leased batch: re-queued, or failed with its job at the third.
+    /// Records a failure of a leased batch: re-queued, or failed with its job at the third
+    /// (then `true`).
     pub async fn fail(
         &self,
         batch_id: i64,
         token: &str,
         error: &str,
         now: i64,
-    ) -> Result<(), ApiError> {
+    ) -> Result<bool, ApiError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let row: Option<(i64, String)> = sqlx::query_as(
             "UPDATE batches SET failures = failures + 1, last_error = ?3, token = NULL, deadline = NULL,
@@ -364,7 +365,8 @@ impl Store {
             drop(tx);
             return Err(self.not_current(batch_id).await);
         };
-        if status == "failed" {
+        let for_good = status == "failed";
+        if for_good {
             fail_job(
                 &mut tx,
                 job_id,
@@ -374,7 +376,7 @@ impl Store {
             .await?;
         }
         tx.commit().await?;
-        Ok(())
+        Ok(for_good)
     }
 
     /// Re-queues every lease past its deadline (counting an expiry as a failure).

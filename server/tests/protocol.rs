@@ -463,6 +463,10 @@ async fn three_failures_fail_the_job_and_cancel_stops_leases() {
     let (_, batches) = app.get(&format!("/v1/jobs/{id}/batches")).await;
     assert_eq!(batches[0]["status"], "failed");
     assert_eq!(batches[0]["failures"], 3);
+    // Failed for good by a worker's report, not by the upkeep: counted all the same.
+    let (_, m) = app.get("/metrics").await;
+    let m = m.as_str().unwrap();
+    assert!(m.contains("csm_batches_failed_total 1"), "{m}");
     // A failed job may be submitted again (a new job); cancel it while a lease is out.
     let (s, b) = app.post("/v1/jobs", job(2, 1)).await;
     assert_eq!(s, StatusCode::CREATED);

@@ -49,6 +49,10 @@ pub enum SolveFailure {
     Preparation(series::SeriesError),
     #[error("configuration {index}: the solve gave a non-finite {what}")]
     NonFinite { index: u64, what: &'static str },
+    /// A panic in the solver, caught so that the batch is reported failed at once (not found
+    /// at lease expiry) and the worker goes on with other batches.
+    #[error("configuration {index}: the solver panicked: {message}")]
+    Panic { index: u64, message: String },
 }
 
 /// What a level needs to solve its configurations.
@@ -256,6 +260,9 @@ pub struct WorkerOptions {
     /// test hook for fault tests, `CSM_WORKER_DEBUG_POISON=SEED:INDEX`, standing in for a
     /// solver that crashes on one configuration).
     pub debug_poison: Option<(u64, u64)>,
+    /// A configuration `(seed, index)` whose solve panics (a test hook,
+    /// `CSM_WORKER_DEBUG_PANIC=SEED:INDEX`, standing in for a solver bug).
+    pub debug_panic: Option<(u64, u64)>,
     /// Where to record how long each granted lease request took (load tests); `None`: not
     /// recorded.
     pub lease_latencies: Option<Arc<std::sync::Mutex<Vec<Duration>>>>,
@@ -280,12 +287,24 @@ impl WorkerOptions {
             debug_poison: std::env::var("CSM_WORKER_DEBUG_POISON")
                 .ok()
                 .and_then(|v| parse_poison(&v)),
+            debug_panic: std::env::var("CSM_WORKER_DEBUG_PANIC")
+                .ok()
+                .and_then(|v| parse_poison(&v)),
             lease_latencies: None,
         }
     }
 }
 
-/// `SEED:INDEX` of `CSM_WORKER_DEBUG_POISON`.
+/// The message of a caught panic (its payload is a `&str` or a `String` for `panic!`).
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "(no message)".to_string())
+}
+
+/// `SEED:INDEX` of `CSM_WORKER_DEBUG_POISON` and `CSM_WORKER_DEBUG_PANIC`.
 fn parse_poison(v: &str) -> Option<(u64, u64)> {
     let (seed, index) = v.split_once(':')?;
     Some((seed.trim().parse().ok()?, index.trim().parse().ok()?))
@@ -504,7 +523,18 @@ fn run_batch(
                     );
                     std::process::abort();
                 }
-                configs.push(level.solve_configuration(&coefficients, index)?);
+                let debug_panic = options.debug_panic == Some((lease.seed, index));
+                let solved = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    if debug_panic {
+                        panic!("poisoned configuration (CSM_WORKER_DEBUG_PANIC)");
+                    }
+                    level.solve_configuration(&coefficients, index)
+                }))
+                .map_err(|payload| SolveFailure::Panic {
+                    index,
+                    message: panic_message(payload.as_ref()),
+                })?;
+                configs.push(solved?);
             }
             Ok(Some(configs))
         })();

@@ -22,11 +22,15 @@ struct Args {
 
 fn main() -> anyhow::Result<()> {
     csm_physics::multipole::matrix_pool::retain_freed_memory();
+    // Colours only on a terminal and without NO_COLOR, so that log files stay plain text.
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr())
+        && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(ansi)
         .init();
     let args = Args::parse();
     let server = args
