@@ -78,9 +78,24 @@ enum Command {
     Fuzz(fuzz::FuzzArgs),
 }
 
+/// Ends the process quietly when its output pipe is closed (`csm run --json | head`), as Unix
+/// tools do: the default action of SIGPIPE, which Rust's runtime ignores (so that `println!`
+/// panics instead). Not for the long-running server and worker, whose logs must never end them;
+/// sockets are unaffected either way (their writes do not raise SIGPIPE).
+fn end_quietly_on_closed_pipe() {
+    #[cfg(unix)]
+    // SAFETY: resetting a signal's disposition at start-up, before any other thread runs.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() {
     csm_physics::multipole::matrix_pool::retain_freed_memory();
     let cli = Cli::parse();
+    if !matches!(cli.command, Command::Serve(_) | Command::Work(_)) {
+        end_quietly_on_closed_pipe();
+    }
     if let Some(dir) = cli.cache_dir {
         csm_worker::pair_cache::set_cache_dir(Some(dir));
     }

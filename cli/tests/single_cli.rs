@@ -290,3 +290,23 @@ fn solve_reads_a_configuration_and_reports_observables() {
     assert_eq!(v["Dt"], v["K"]); // one particle per cell: self = collective
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A closed output pipe (`csm single ... | head -c 1`) ends the command quietly: no panic
+/// message, not the panic exit status.
+#[test]
+fn a_closed_pipe_ends_quietly() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_csm"))
+        .args([
+            "single", "--gamma", "0.9", "--y", "10", "--lmax", "100", "--json",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("csm runs");
+    // Close the reading end before the coefficients are computed and written.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert_ne!(out.status.code(), Some(101), "{err}");
+}
