@@ -175,22 +175,30 @@ impl Store {
     }
 
     /// Stores a new job, or returns the live (or succeeded) job with the same spec:
-    /// `(id, status, created)`.
+    /// `(id, status, created)`. The batch size is not part of a job's identity: it changes how
+    /// the work is cut, not the numbers (configuration k is a function of the seed and k).
     pub async fn submit(
         &self,
         spec: &JobSpec,
         now: i64,
     ) -> Result<(i64, JobStatus, bool), ApiError> {
-        let key =
-            serde_json::to_string(spec).map_err(|e| ApiError::invalid("spec", e.to_string()))?;
+        let json = |s: &JobSpec| {
+            serde_json::to_string(s).map_err(|e| ApiError::invalid("spec", e.to_string()))
+        };
+        let stored = json(spec)?;
+        let key = json(&JobSpec {
+            batch_size: 0,
+            ..spec.clone()
+        })?;
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let existing: Option<(i64, String)> =
             sqlx::query_as("SELECT id, status FROM jobs WHERE dedup_key = ?1 AND status NOT IN ('failed', 'canceled')").bind(&key).fetch_optional(&mut *tx).await?;
         if let Some((id, status)) = existing {
             return Ok((id, status_of(&status)?, false));
         }
-        let (id,): (i64,) = sqlx::query_as("INSERT INTO jobs (dedup_key, spec, status, created_at) VALUES (?1, ?1, 'queued', ?2) RETURNING id")
+        let (id,): (i64,) = sqlx::query_as("INSERT INTO jobs (dedup_key, spec, status, created_at) VALUES (?1, ?2, 'queued', ?3) RETURNING id")
             .bind(&key)
+            .bind(&stored)
             .bind(now)
             .fetch_one(&mut *tx)
             .await?;

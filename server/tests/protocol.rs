@@ -206,6 +206,13 @@ async fn submit_dedups_and_lists() {
         (b["id"].clone(), b["deduplicated"].clone()),
         (a["id"].clone(), json!(true))
     );
+    // Another batch size cuts the same work differently: the same job.
+    let (s, b) = app.post("/v1/jobs", job(4, 3)).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(
+        (b["id"].clone(), b["deduplicated"].clone()),
+        (a["id"].clone(), json!(true))
+    );
     let (s, c) = app.post("/v1/jobs", json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "plan": [{ "n": 8, "order": 2, "configs": 4 }], "batch_size": 2, "seed": 8 })).await;
     assert_eq!(s, StatusCode::CREATED);
     assert_ne!(c["id"], a["id"]);

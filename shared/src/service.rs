@@ -101,8 +101,8 @@ pub struct JobRequest {
     pub batch_size: Option<u32>,
 }
 
-/// The normalized job as stored: what the result depends on. Two requests with the same
-/// `JobSpec` are the same job.
+/// The normalized job as stored: what the result depends on, and how the work is cut into
+/// batches. Two requests whose `JobSpec`s differ at most in `batch_size` are the same job.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct JobSpec {
