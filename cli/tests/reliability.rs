@@ -116,14 +116,22 @@ impl Drop for Proc {
 fn serve(
     db: &std::path::Path,
     listen: &str,
+    lease_seconds: &str,
     envs: &[(&str, &str)],
 ) -> (Proc, String, mpsc::Receiver<String>) {
     let mut cmd = Command::new(CSM);
-    cmd.args(["serve", "--listen", listen, "--lease-seconds", "2", "--db"])
-        .arg(db)
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped());
+    cmd.args([
+        "serve",
+        "--listen",
+        listen,
+        "--lease-seconds",
+        lease_seconds,
+        "--db",
+    ])
+    .arg(db)
+    .env("RUST_LOG", "warn")
+    .stdout(Stdio::null())
+    .stderr(Stdio::piped());
     for (k, v) in envs {
         cmd.env(k, v);
     }
@@ -167,7 +175,7 @@ fn request(configs: u32) -> JobRequest {
 fn serve_resumes_a_job_from_an_online_backup() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("live.sqlite");
-    let (server, url, _) = serve(&db, "127.0.0.1:0", &[]);
+    let (server, url, _) = serve(&db, "127.0.0.1:0", "2", &[]);
     let client = Client::new(&url, None);
     let id = client.submit(&request(12)).unwrap().id;
     let worker = Proc(
@@ -198,7 +206,7 @@ fn serve_resumes_a_job_from_an_online_backup() {
     drop(worker);
     drop(server);
     // A new server on the copy has the job and finishes it.
-    let (_server, url, _) = serve(&backup, "127.0.0.1:0", &[]);
+    let (_server, url, _) = serve(&backup, "127.0.0.1:0", "2", &[]);
     let client = Client::new(&url, None);
     let resumed = client.job(id).unwrap();
     assert!(
@@ -231,6 +239,7 @@ fn tokens_never_reach_the_logs() {
     let (server, url, lines) = serve(
         &dir.path().join("jobs.sqlite"),
         "127.0.0.1:0",
+        "2",
         &[
             ("RUST_LOG", "trace"),
             ("CSM_CLIENT_TOKEN", client_token),
@@ -286,31 +295,7 @@ fn tokens_never_reach_the_logs() {
 fn a_solver_panic_fails_the_batch_at_once() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("panic.sqlite");
-    let mut cmd = Command::new(CSM);
-    cmd.args([
-        "serve",
-        "--listen",
-        "127.0.0.1:0",
-        "--lease-seconds",
-        "600",
-        "--db",
-    ])
-    .arg(&db)
-    .env("RUST_LOG", "warn")
-    .stdout(Stdio::null())
-    .stderr(Stdio::piped());
-    let mut child = cmd.spawn().expect("csm serve starts");
-    let stderr = child.stderr.take().unwrap();
-    let _server = Proc(child);
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if let Some(url) = line.split("listening on ").nth(1) {
-                let _ = tx.send(url.trim().to_string());
-            }
-        }
-    });
-    let url = rx.recv_timeout(Duration::from_secs(30)).unwrap();
+    let (_server, url, _) = serve(&db, "127.0.0.1:0", "600", &[]);
     let client = Client::new(&url, None);
     let id = client.submit(&request(2)).unwrap().id;
     let mut worker = Proc(

@@ -388,9 +388,8 @@ pub struct PeriodicSetup {
     norms: Vec<f64>,
     inv_fact: Vec<f64>,
     coords: KernelCoords,
-    /// Half-space wave vectors, and their indices `2 pi n / L` offset by `wave_span` (so in
+    /// Half-space wave vectors `2 pi n / L` as their indices `n` offset by `wave_span` (so in
     /// `0..=2 wave_span` along each axis).
-    waves: Vec<[f64; 3]>,
     wave_cells: Vec<[usize; 3]>,
     wave_span: usize,
     /// `W^T` of the even-degree and odd-degree coordinates: `(n_even x waves)`, `(n_odd x waves)`.
@@ -484,7 +483,6 @@ impl PeriodicSetup {
             span: span as usize,
             norms: ewald.norms.clone(),
             inv_fact: ewald.inv_fact.clone(),
-            waves: ewald.waves.iter().map(|w| w.k).collect(),
             wave_cells: ewald
                 .waves
                 .iter()
@@ -502,8 +500,9 @@ impl PeriodicSetup {
 
     /// Memory held, in bytes.
     pub fn bytes(&self) -> usize {
-        let mats = (self.w_even_t.nrows() + self.w_odd_t.nrows()) * self.waves.len() * 8;
-        mats + self.waves.len() * 24
+        let nw = self.wave_cells.len();
+        let mats = (self.w_even_t.nrows() + self.w_odd_t.nrows()) * nw * 8;
+        mats + nw * 24
             + self.images.len() * std::mem::size_of::<Image>()
             + self.plan.bytes()
             + self.self_kernels.len() * 8
@@ -527,7 +526,7 @@ impl PeriodicSetup {
     /// `cos k.R_i`, `sin k.R_i` of every particle and half-space wave vector.
     pub fn phases(&self, positions: &[[f64; 3]]) -> Phases {
         use rayon::prelude::*;
-        let nw = self.waves.len();
+        let nw = self.wave_cells.len();
         let span = self.wave_span;
         let mut cos = vec![0.0; positions.len() * nw];
         let mut sin = vec![0.0; positions.len() * nw];

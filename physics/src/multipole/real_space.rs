@@ -9,9 +9,10 @@
 //! run time. Both paths do the same operations in the same order (no fused multiply-adds, the
 //! sums over images in `LANES` fixed partial sums), so they give the same bits.
 //!
-//! `erfc(lambda r)` comes from [`crate::erfcx`] and the Gaussian the caller already has.
+//! `erfc(lambda r)` comes from [`crate::erfcx::erfc_with_gaussian`] and the Gaussian the
+//! caller already has.
 
-use crate::erfcx::erfcx;
+use crate::erfcx::erfc_with_gaussian;
 
 /// Images per partial sum: the sums over images run in this many interleaved accumulators.
 const LANES: usize = 4;
@@ -136,7 +137,7 @@ impl ImageBatch {
         let mut rows = self.work.chunks_exact_mut(len);
         let mut row = || rows.next().expect("work rows");
         let (inv_d2, g1, g2, b_prev, b_cur) = (row(), row(), row(), row(), row());
-        let (dist, arg, scaled) = (row(), row(), row());
+        let (dist, arg, erfc) = (row(), row(), row());
         let (pre, pim, cre, cim, prev_re, prev_im) = (row(), row(), row(), row(), row(), row());
 
         // Smith's functions B_0 = erfc(lambda r) / r, B_n = [(2n-1) B_{n-1}
@@ -149,27 +150,16 @@ impl ImageBatch {
             arg[i] = lam * dist[i];
         }
         // erfc(lambda r) = erfcx(lambda r) exp(-lambda^2 r^2); the images inside the cutoff
-        // have lambda r < xi + 1 <= 7.1, inside the table, but any that is not gets libm's.
-        let mut inside = true;
+        // have lambda r < xi + 1 <= 7.1, inside the table (libm's beyond it).
         for i in 0..len {
-            match erfcx(arg[i]) {
-                Some(v) => scaled[i] = v,
-                None => inside = false,
-            }
+            erfc[i] = erfc_with_gaussian(arg[i], gauss[i]);
         }
         for i in 0..len {
             inv_d2[i] = 1.0 / d2[i];
-            // B_0 = erfc / r = erfcx gauss r / r^2.
-            b_cur[i] = scaled[i] * gauss[i] * dist[i] * inv_d2[i];
+            // B_0 = erfc / r = erfc r / r^2.
+            b_cur[i] = erfc[i] * dist[i] * inv_d2[i];
             g1[i] = gauss[i] * inv_lam_sqrt_pi;
             g2[i] = 2.0 * lam / sqrt_pi * gauss[i];
-        }
-        if !inside {
-            for i in 0..len {
-                if erfcx(arg[i]).is_none() {
-                    b_cur[i] = libm::erfc(arg[i]) / dist[i];
-                }
-            }
         }
         {
             let f = &mut f1[..len];

@@ -616,7 +616,7 @@ fn solve_in_pool(
     // The rigid motions are the last 6N unknowns, one unknown each: `X = [0; Lambda]` with
     // `Lambda` diagonal (`Z^(1/2) c` of a unit U or Omega, turned).
     let nr = 6 * np;
-    // faer's triangular solves with a few right-hand sides run faster on one thread (measured
+    // faer's triangular solves with a few right-hand sides run faster on one thread (about
     // at n = 1536, 5 columns: 0.77 ms against 1.16 ms on two).
     let thin = Par::Seq;
     let (lambda_u, lambda_o) = rigid_motion_scales(&sqrt, order);
@@ -722,8 +722,9 @@ fn solve_in_pool(
     };
     let unit: [Vec<f64>; 2] = [0, 3].map(|c| (0..nr).map(|r_| mobility_unit(r_, c)).collect());
     let mut mobility = vec![0.0; nr * nr];
-    if corrected_pairs == 0 && correction.is_none() {
-        // Mirrored when it was formed: column c is row c, copied contiguously.
+    if correction.is_none() {
+        // Mirrored when it was formed: column c is row c, copied contiguously (about
+        // 0.3 ms faster at N = 64 than the strided copy below, measured).
         for (c, row) in mobility.chunks_exact_mut(nr).enumerate() {
             let unit = &unit[usize::from(c % 6 >= 3)];
             for ((v, m), u) in row.iter_mut().zip(mobility_raw.col_as_slice(c)).zip(unit) {
@@ -959,38 +960,64 @@ fn assemble(
     let ptr = SharedMut(data.as_mut_ptr());
     let rows_ptr = SharedMut(rows.as_mut_ptr());
     let rows_stride = ns;
-    // Writes the column-major block (i, j) of M (i == j: the particle's diagonal block).
+    // Writes the kept rows of block (i, j) of M, whose element (q, c) off the identity is
+    // `src[(c nb + q) stride]`: row q of particle i (if sampled) against the columns of
+    // particle j, and, off the diagonal, row c of particle j (if sampled) against those of i.
+    let write_rows = |i: usize, j: usize, src: &[f64], stride: usize| {
+        #[allow(clippy::redundant_locals)]
+        let rows_ptr = rows_ptr;
+        let (si, sj) = (slot[i], slot[j]);
+        let value = |c: usize, q: usize| {
+            let v = src[(c * nb + q) * stride];
+            if i == j && c == q { v + 1.0 } else { v }
+        };
+        // SAFETY (both): in bounds; a kept row element (row of one particle, column of
+        // another) belongs to one ordered pair, handled by one task alone.
+        if si != usize::MAX {
+            for c in 0..nb {
+                let at = layout.global(j, c) * rows_stride + si * nb;
+                for q in 0..nb {
+                    unsafe { *rows_ptr.0.add(at + q) = value(c, q) };
+                }
+            }
+        }
+        if sj != usize::MAX && i != j {
+            for c in 0..nb {
+                for q in 0..nb {
+                    let at = layout.global(i, q) * rows_stride + sj * nb + c;
+                    unsafe { *rows_ptr.0.add(at) = value(c, q) };
+                }
+            }
+        }
+    };
+    let zero_block = vec![0.0; nb * nb];
+    // Writes the column-major block (i, j) of M (i == j: the particle's diagonal block, which
+    // adds the identity); `None`: a zero block.
     let write = |i: usize, j: usize, blk: Option<&[f64]>| {
         #[allow(clippy::redundant_locals)]
-        let (ptr, rows_ptr) = (ptr, rows_ptr);
-        let (si, sj) = (slot[i], slot[j]);
+        let ptr = ptr;
+        let blk = blk.unwrap_or(&zero_block);
         for c in 0..nb {
             let gc = layout.global(j, c);
             for q in 0..nb {
                 let gr = layout.global(i, q);
-                let mut v = blk.map_or(0.0, |b| b[c * nb + q]);
+                let mut v = blk[c * nb + q];
                 if gr == gc {
                     v += 1.0;
                 }
                 // SAFETY: the indices are in bounds; an element of M belongs to one unordered
-                // particle pair, and a sampled row element (row of one particle, column of
-                // another) to one ordered pair, each handled by one task alone. In a
-                // diagonal block only the lower half is written to M.
+                // particle pair, handled by one task alone. In a diagonal block only the lower
+                // half is written.
                 unsafe {
                     if gr >= gc {
                         *ptr.0.add(gc * ld + gr) = v;
                     } else if i != j {
                         *ptr.0.add(gr * ld + gc) = v;
                     }
-                    if si != usize::MAX {
-                        *rows_ptr.0.add(gc * rows_stride + si * nb + q) = v;
-                    }
-                    if sj != usize::MAX && i != j {
-                        *rows_ptr.0.add(gr * rows_stride + sj * nb + c) = v;
-                    }
                 }
             }
         }
+        write_rows(i, j, blk, 1);
     };
     let self_block = op.self_block();
     // The diagonal blocks on this thread while the pool starts on the pairs.
@@ -1045,30 +1072,8 @@ fn assemble(
                         }
                     }
                     // The rows of the sampled particles.
-                    #[allow(clippy::redundant_locals)]
-                    let rows_ptr = rows_ptr;
                     for (p, &(i, j)) in batch.iter().enumerate() {
-                        let (si, sj) = (slot[i], slot[j]);
-                        if si == usize::MAX && sj == usize::MAX {
-                            continue;
-                        }
-                        for c in 0..nb {
-                            let gc = layout.global(j, c);
-                            for q in 0..nb {
-                                let v = blocks[(c * nb + q) * PAIR_BATCH + p];
-                                // SAFETY: in bounds; a kept row element (row of one particle,
-                                // column of another) belongs to one ordered pair alone.
-                                unsafe {
-                                    if si != usize::MAX {
-                                        *rows_ptr.0.add(gc * rows_stride + si * nb + q) = v;
-                                    }
-                                    if sj != usize::MAX {
-                                        let gr = layout.global(i, q);
-                                        *rows_ptr.0.add(gr * rows_stride + sj * nb + c) = v;
-                                    }
-                                }
-                            }
-                        }
+                        write_rows(i, j, &blocks[p..], PAIR_BATCH);
                     }
                 },
             );
