@@ -6,7 +6,8 @@ use std::time::Duration;
 
 use csm_shared::service::{
     ApiErrorBody, BatchPhase, FailPost, HeartbeatBody, HeartbeatResponse, JobList, JobRequest,
-    JobView, Lease, LeaseRequest, ResultAck, ResultPost, SubmitResponse, TokenBody,
+    JobView, Lease, LeaseRequest, LevelConfigs, Recorded, Released, ResultAck, ResultPost,
+    SubmitResponse, TokenBody, WorkerList,
 };
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -187,12 +188,7 @@ impl Client {
         )
     }
 
-    pub fn fail(
-        &self,
-        batch_id: i64,
-        token: &str,
-        error: &str,
-    ) -> Result<serde_json::Value, ClientError> {
+    pub fn fail(&self, batch_id: i64, token: &str, error: &str) -> Result<Recorded, ClientError> {
         self.call(
             "POST",
             &format!("/v1/batches/{batch_id}/fail"),
@@ -203,7 +199,7 @@ impl Client {
         )
     }
 
-    pub fn release(&self, batch_id: i64, token: &str) -> Result<serde_json::Value, ClientError> {
+    pub fn release(&self, batch_id: i64, token: &str) -> Result<Released, ClientError> {
         self.call(
             "POST",
             &format!("/v1/batches/{batch_id}/release"),
@@ -223,6 +219,14 @@ impl Client {
 
     pub fn jobs(&self, query: &str) -> Result<JobList, ClientError> {
         self.call::<(), _>("GET", &format!("/v1/jobs{query}"), None)
+    }
+
+    pub fn workers(&self) -> Result<WorkerList, ClientError> {
+        self.call::<(), _>("GET", "/v1/workers", None)
+    }
+
+    pub fn level_configs(&self, id: i64, level: u32) -> Result<LevelConfigs, ClientError> {
+        self.call::<(), _>("GET", &format!("/v1/jobs/{id}/configs?level={level}"), None)
     }
 
     pub fn cancel(&self, id: i64) -> Result<JobView, ClientError> {

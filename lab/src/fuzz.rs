@@ -287,6 +287,33 @@ impl Gen<'_> {
     }
 }
 
+/// Rewrites OpenAPI 3.1's nullable form `"type": [T, "null"]` as `oneOf: [{type: T, ...},
+/// {type: null}]`, the one form of alternatives the generator and checker read.
+fn nullable_as_one_of(v: &mut Value) {
+    match v {
+        Value::Object(map) => {
+            if let Some(Value::Array(types)) = map.get("type").cloned() {
+                let mut single = map.clone();
+                single.remove("description");
+                let mut alts: Vec<Value> = Vec::new();
+                for t in types {
+                    if t == "null" {
+                        alts.push(json!({ "type": "null" }));
+                    } else {
+                        single.insert("type".into(), t);
+                        alts.push(Value::Object(single.clone()));
+                    }
+                }
+                map.retain(|k, _| k == "description");
+                map.insert("oneOf".into(), Value::Array(alts));
+            }
+            map.values_mut().for_each(nullable_as_one_of);
+        }
+        Value::Array(items) => items.iter_mut().for_each(nullable_as_one_of),
+        _ => {}
+    }
+}
+
 /// Whether `value` matches `schema` (types, required and closed properties, items, enums);
 /// the first mismatch found.
 fn check(doc: &Value, schema: &Value, value: &Value, at: &str) -> Result<(), String> {
@@ -820,7 +847,8 @@ fn fuzz(args: &FuzzArgs) -> Result<FuzzReport> {
     let (_, text) = anon
         .raw("GET", "/v1/openapi.json", None)
         .context("reading the OpenAPI document")?;
-    let doc: Value = serde_json::from_str(&text).context("parsing the OpenAPI document")?;
+    let mut doc: Value = serde_json::from_str(&text).context("parsing the OpenAPI document")?;
+    nullable_as_one_of(&mut doc);
     let ops = operations(&doc);
     if ops.is_empty() {
         bail!("the document lists no operations");

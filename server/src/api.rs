@@ -3,8 +3,8 @@
 //! and path ids are parsed by hand for the same reason.
 
 use std::collections::HashMap;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 
 use axum::Router;
 use axum::body::Bytes;
@@ -15,8 +15,10 @@ use axum::middleware::{self, Next};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
 use csm_shared::service::{
-    Estimate, FailPost, HeartbeatBody, HeartbeatResponse, JobRequest, JobStatus, JobView, Lease,
-    LeaseRequest, ResultPost, SiValues, SingleParticleAnswer, SubmitResponse, TokenBody,
+    ApiErrorBody, BatchView, Estimate, FailPost, Health, HeartbeatBody, HeartbeatResponse, JobList,
+    JobRequest, JobStatus, JobView, Lease, LeaseRequest, LevelConfigs, Recorded, Released,
+    ResultAck, ResultPost, SiValues, SingleParticleAnswer, SubmitResponse, TokenBody, WorkerList,
+    WorkerSeen,
 };
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -53,8 +55,22 @@ pub struct AppState {
     pub store: Store,
     pub config: Arc<ServerConfig>,
     pub metrics: Arc<Metrics>,
+    workers: Arc<Mutex<HashMap<String, Heard>>>,
     started_ms: i64,
 }
+
+/// When a worker last called, and the batch it held then.
+#[derive(Clone, Copy)]
+struct Heard {
+    at_ms: i64,
+    batch: Option<(i64, i64)>,
+}
+
+/// How far back `GET /v1/workers` looks.
+pub const WORKER_WINDOW_MS: i64 = 60_000;
+
+/// Workers not heard from for this long are forgotten (bounds the table).
+const WORKER_FORGET_MS: i64 = 10 * WORKER_WINDOW_MS;
 
 impl AppState {
     pub fn new(store: Store, config: Arc<ServerConfig>) -> AppState {
@@ -62,8 +78,53 @@ impl AppState {
             store,
             config,
             metrics: Arc::new(Metrics::default()),
+            workers: Arc::default(),
             started_ms: now_ms(),
         }
+    }
+
+    /// Records a lease request: the worker is idle (`None`) or holds `(batch, job)`.
+    fn heard_from(&self, worker: &str, batch: Option<(i64, i64)>) {
+        let now = now_ms();
+        let mut w = self.workers.lock().unwrap_or_else(|p| p.into_inner());
+        w.retain(|_, h| now - h.at_ms < WORKER_FORGET_MS);
+        w.insert(worker.to_string(), Heard { at_ms: now, batch });
+    }
+
+    /// Records a call about a leased batch by whichever worker holds it; `done`: the batch
+    /// leaves that worker (result, failure, release).
+    fn heard_about(&self, batch_id: i64, done: bool) {
+        let now = now_ms();
+        let mut w = self.workers.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(h) = w
+            .values_mut()
+            .find(|h| h.batch.is_some_and(|(b, _)| b == batch_id))
+        {
+            h.at_ms = now;
+            if done {
+                h.batch = None;
+            }
+        }
+    }
+
+    /// The workers heard from in the last `WORKER_WINDOW_MS`, most recent first.
+    fn workers_seen(&self) -> Vec<WorkerSeen> {
+        let now = now_ms();
+        let w = self.workers.lock().unwrap_or_else(|p| p.into_inner());
+        let mut seen: Vec<(&String, &Heard)> = w
+            .iter()
+            .filter(|(_, h)| now - h.at_ms < WORKER_WINDOW_MS)
+            .collect();
+        seen.sort_by_key(|(name, h)| (std::cmp::Reverse(h.at_ms), (*name).clone()));
+        seen.into_iter()
+            .map(|(name, h)| WorkerSeen {
+                worker: name.clone(),
+                last_seen: rfc3339(h.at_ms),
+                seconds_ago: (now - h.at_ms).max(0) as f64 / 1000.0,
+                batch_id: h.batch.map(|(b, _)| b),
+                job_id: h.batch.map(|(_, j)| j),
+            })
+            .collect()
     }
 
     fn lease_ms(&self) -> i64 {
@@ -96,6 +157,8 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/jobs/{id}", get(get_job))
         .route("/v1/jobs/{id}/cancel", post(cancel_job))
         .route("/v1/jobs/{id}/batches", get(job_batches))
+        .route("/v1/jobs/{id}/configs", get(job_configs))
+        .route("/v1/workers", get(workers))
         .route("/v1/single-particle", get(single_particle))
         .route("/metrics", get(metrics))
         .route_layer(middleware::from_fn_with_state(state.clone(), client_auth));
@@ -510,11 +573,24 @@ async fn method_not_allowed() -> ApiError {
     ApiError::MethodNotAllowed
 }
 
-async fn healthz() -> impl IntoResponse {
-    axum::Json(serde_json::json!({ "status": "ok", "code_version": csm_shared::CODE_VERSION }))
+/// Liveness.
+///
+/// Answers without a token whenever the server runs.
+#[utoipa::path(get, path = "/healthz", operation_id = "healthz", tag = "service", security(()),
+    responses((status = 200, description = "The server runs.", body = Health)))]
+pub(crate) async fn healthz() -> impl IntoResponse {
+    axum::Json(Health {
+        status: "ok".into(),
+        code_version: csm_shared::CODE_VERSION.into(),
+    })
 }
 
-async fn openapi() -> impl IntoResponse {
+/// This document.
+///
+/// The OpenAPI 3.1 description of every operation, generated from the wire types.
+#[utoipa::path(get, path = "/v1/openapi.json", operation_id = "openapi", tag = "service", security(()),
+    responses((status = 200, description = "The OpenAPI document.", content_type = "application/json", body = Object)))]
+pub(crate) async fn openapi() -> impl IntoResponse {
     (
         [(header::CONTENT_TYPE, "application/json")],
         crate::openapi::document(),
@@ -525,7 +601,25 @@ async fn page() -> Html<&'static str> {
     Html(crate::page::PAGE)
 }
 
-async fn submit(
+/// Submit a job.
+///
+/// One particle model (`gamma`, `y`) at one volume fraction `phi`, with an accuracy
+/// `target` (the server chooses the plan) or an explicit `plan` of levels. A request
+/// identical to an existing job's (same parameters, plan and seed; `batch_size` aside)
+/// returns that job with `deduplicated: true` and status 200 instead of 201. Workers then
+/// lease its batches; poll `GET /v1/jobs/{id}` until the status is final (`succeeded`,
+/// `failed` or `canceled`).
+#[utoipa::path(post, path = "/v1/jobs", operation_id = "submitJob", tag = "jobs", security(("clientToken" = [])),
+    request_body(content = JobRequest, description = "The parameter set and a target or a plan.",
+        example = json!({"gamma": 0.9, "y": 10, "phi": 0.25, "target": 0.02})),
+    responses(
+        (status = 201, description = "Created; `Location` is the job's path.", body = SubmitResponse),
+        (status = 200, description = "An identical job existed and is returned.", body = SubmitResponse),
+        (status = 400, description = "Malformed body, unknown field, or a value of the wrong type; `field` names it.", body = ApiErrorBody),
+        (status = 401, description = "Missing or wrong client token.", body = ApiErrorBody),
+        (status = 413, description = "Body larger than 1 MiB.", body = ApiErrorBody),
+        (status = 422, description = "A value out of its range, or a plan the service cannot run; `field` names it.", body = ApiErrorBody)))]
+pub(crate) async fn submit(
     State(s): State<AppState>,
     body: Result<ApiJson<JobRequest>, ApiError>,
 ) -> Result<Response, ApiError> {
@@ -561,7 +655,24 @@ async fn submit(
     Ok((code, [(header::LOCATION, location)], axum::Json(body)).into_response())
 }
 
-async fn get_job(
+/// Read a job.
+///
+/// Its status, normalized request, progress, per-level averages so far and, once
+/// succeeded, the coefficients with their errors. With `b_m`, `eta0_pa_s` and
+/// `temperature_k` (all three), `si` adds the diffusion coefficients in SI units.
+#[utoipa::path(get, path = "/v1/jobs/{id}", operation_id = "getJob", tag = "jobs", security(("clientToken" = [])),
+    params(
+        ("id" = i64, Path, description = "The job's id.", minimum = 1),
+        ("b_m" = Option<f64>, Query, description = "Outer radius b of the particle, m (with eta0_pa_s and temperature_k: SI values in `si`).", exclusive_minimum = 0),
+        ("eta0_pa_s" = Option<f64>, Query, description = "Solvent viscosity eta0, Pa s.", exclusive_minimum = 0),
+        ("temperature_k" = Option<f64>, Query, description = "Temperature, K.", exclusive_minimum = 0)),
+    responses(
+        (status = 200, description = "The job.", body = JobView),
+        (status = 400, description = "A query parameter is malformed, repeated or unknown, or only some SI parameters were given.", body = ApiErrorBody),
+        (status = 401, description = "Missing or wrong client token.", body = ApiErrorBody),
+        (status = 404, description = "No such job.", body = ApiErrorBody),
+        (status = 422, description = "An SI parameter is not a positive number, or the three give values beyond double precision.", body = ApiErrorBody)))]
+pub(crate) async fn get_job(
     State(s): State<AppState>,
     path: Result<Path<String>, PathRejection>,
     q: Params,
@@ -638,6 +749,27 @@ fn si_values(job: &JobView, [b, eta0, temperature]: [f64; 3]) -> Result<SiValues
         finite_size: e.finite_size.map(|s| s * by),
     };
     let coefficients = job.result.coefficients.as_ref();
+    // Extreme inputs (b_m = 5e-324 cubes to zero) would give infinite values, which JSON
+    // cannot carry: refused rather than written as null.
+    let finite = |e: &Estimate| {
+        e.value.is_finite()
+            && [e.stderr, e.systematic, e.finite_size]
+                .iter()
+                .all(|x| x.is_none_or(f64::is_finite))
+    };
+    let representable = d0t.is_finite()
+        && d0r.is_finite()
+        && d0t > 0.0
+        && d0r > 0.0
+        && coefficients.is_none_or(|c| finite(&scale(&c.dt, d0t)) && finite(&scale(&c.dr, d0r)));
+    if !representable {
+        return Err(ApiError::invalid(
+            "b_m",
+            format!(
+                "b_m = {b}, eta0_pa_s = {eta0} and temperature_k = {temperature} give diffusion coefficients beyond the range of double precision; give them in SI units (e.g. b_m = 1e-7, eta0_pa_s = 1e-3, temperature_k = 298.15)"
+            ),
+        ));
+    }
     Ok(SiValues {
         b_m: b,
         eta0_pa_s: eta0,
@@ -649,7 +781,17 @@ fn si_values(job: &JobView, [b, eta0, temperature]: [f64; 3]) -> Result<SiValues
     })
 }
 
-async fn job_batches(
+/// List a job's batches.
+///
+/// Every batch of the job with its lease history: which worker holds or held it, attempts,
+/// failures and the last error.
+#[utoipa::path(get, path = "/v1/jobs/{id}/batches", operation_id = "jobBatches", tag = "jobs", security(("clientToken" = [])),
+    params(("id" = i64, Path, description = "The job's id.", minimum = 1)),
+    responses(
+        (status = 200, description = "The batches, in id order.", body = Vec<BatchView>),
+        (status = 401, description = "Missing or wrong client token.", body = ApiErrorBody),
+        (status = 404, description = "No such job.", body = ApiErrorBody)))]
+pub(crate) async fn job_batches(
     State(s): State<AppState>,
     path: Result<Path<String>, PathRejection>,
 ) -> Result<Response, ApiError> {
@@ -660,7 +802,75 @@ async fn job_batches(
     }
 }
 
-async fn list_jobs(State(s): State<AppState>, q: Params) -> Result<Response, ApiError> {
+/// Read one level's configurations.
+///
+/// The stored per-configuration values of a level of the job's plan, in index order, as
+/// merged so far: for running means, histograms or a re-analysis of one's own. On an
+/// order-difference level the values are the per-configuration differences.
+#[utoipa::path(get, path = "/v1/jobs/{id}/configs", operation_id = "jobConfigs", tag = "jobs", security(("clientToken" = [])),
+    params(
+        ("id" = i64, Path, description = "The job's id.", minimum = 1),
+        ("level" = Option<u32>, Query, description = "Index of the level in the job's plan (default 0, the first).", minimum = 0)),
+    responses(
+        (status = 200, description = "The level's merged configurations.", body = LevelConfigs),
+        (status = 400, description = "A query parameter is repeated or unknown.", body = ApiErrorBody),
+        (status = 401, description = "Missing or wrong client token.", body = ApiErrorBody),
+        (status = 404, description = "No such job.", body = ApiErrorBody),
+        (status = 422, description = "`level` is not an index of the job's plan.", body = ApiErrorBody)))]
+pub(crate) async fn job_configs(
+    State(s): State<AppState>,
+    path: Result<Path<String>, PathRejection>,
+    q: Params,
+) -> Result<Response, ApiError> {
+    let id = parse_id(path, "job")?;
+    let map = params(q, &["level"])?;
+    let level = match map.get("level") {
+        None => 0,
+        Some(v) => v.parse::<u32>().map_err(|_| {
+            ApiError::invalid(
+                "level",
+                format!("level must be a non-negative integer, got {v:?}"),
+            )
+        })?,
+    };
+    match s.store.level_configs(id, level).await? {
+        Some(c) => Ok(axum::Json(c).into_response()),
+        None => Err(ApiError::NotFound(format!("no job {id}"))),
+    }
+}
+
+/// List the workers seen.
+///
+/// The workers that called this server in the last minute (a lease request, heartbeat,
+/// result, failure or release), and the batch each holds. Kept in the server's memory.
+#[utoipa::path(get, path = "/v1/workers", operation_id = "listWorkers", tag = "jobs", security(("clientToken" = [])),
+    responses(
+        (status = 200, description = "The workers, most recently seen first.", body = WorkerList),
+        (status = 401, description = "Missing or wrong client token.", body = ApiErrorBody)))]
+pub(crate) async fn workers(State(s): State<AppState>, q: Params) -> Result<Response, ApiError> {
+    params(q, &[])?;
+    Ok(axum::Json(WorkerList {
+        window_seconds: (WORKER_WINDOW_MS / 1000) as u64,
+        workers: s.workers_seen(),
+    })
+    .into_response())
+}
+
+/// List jobs.
+///
+/// One page of jobs, newest first, optionally of some statuses only; `next` is the `from`
+/// of the next page.
+#[utoipa::path(get, path = "/v1/jobs", operation_id = "listJobs", tag = "jobs", security(("clientToken" = [])),
+    params(
+        ("status" = Option<String>, Query, description = "Comma-separated statuses to keep (queued, running, succeeded, failed, canceled); all when absent."),
+        ("limit" = Option<u32>, Query, description = "Jobs per page, 1 to 100 (default 20).", minimum = 1, maximum = 100),
+        ("from" = Option<i64>, Query, description = "Highest job id of the page (newest first); the previous page's `next`.", minimum = 1)),
+    responses(
+        (status = 200, description = "One page of jobs.", body = JobList),
+        (status = 400, description = "A query parameter is malformed, repeated or unknown.", body = ApiErrorBody),
+        (status = 401, description = "Missing or wrong client token.", body = ApiErrorBody),
+        (status = 422, description = "An unknown status, or limit or from out of range.", body = ApiErrorBody)))]
+pub(crate) async fn list_jobs(State(s): State<AppState>, q: Params) -> Result<Response, ApiError> {
     let map = params(q, &["status", "limit", "from"])?;
     let mut statuses = Vec::new();
     if let Some(list) = map.get("status") {
@@ -690,7 +900,18 @@ async fn list_jobs(State(s): State<AppState>, q: Params) -> Result<Response, Api
     Ok(axum::Json(s.store.jobs(&statuses, limit, from).await?).into_response())
 }
 
-async fn cancel_job(
+/// Cancel a job.
+///
+/// A queued or running job stops: no batch is leased any more, results still in flight
+/// are refused, and the per-level averages merged so far stay readable.
+#[utoipa::path(post, path = "/v1/jobs/{id}/cancel", operation_id = "cancelJob", tag = "jobs", security(("clientToken" = [])),
+    params(("id" = i64, Path, description = "The job's id.", minimum = 1)),
+    responses(
+        (status = 200, description = "The canceled job.", body = JobView),
+        (status = 401, description = "Missing or wrong client token.", body = ApiErrorBody),
+        (status = 404, description = "No such job.", body = ApiErrorBody),
+        (status = 409, description = "The job is already final.", body = ApiErrorBody)))]
+pub(crate) async fn cancel_job(
     State(s): State<AppState>,
     path: Result<Path<String>, PathRejection>,
 ) -> Result<Response, ApiError> {
@@ -706,7 +927,21 @@ async fn cancel_job(
     }
 }
 
-async fn single_particle(q: Params) -> Result<Response, ApiError> {
+/// Describe the isolated particle.
+///
+/// The isolated core-shell particle's translational and rotational diffusion coefficients
+/// relative to a hard sphere of radius b, and its intrinsic viscosity: the dilute limits
+/// that the coefficients of a job are normalized by.
+#[utoipa::path(get, path = "/v1/single-particle", operation_id = "singleParticle", tag = "jobs", security(("clientToken" = [])),
+    params(
+        ("gamma" = f64, Query, description = "gamma = a/b in [0, 1].", minimum = 0, maximum = 1),
+        ("y" = String, Query, description = "y = kappa b: a number >= 0, or inf for an impermeable shell.")),
+    responses(
+        (status = 200, description = "The isolated particle.", body = SingleParticleAnswer),
+        (status = 400, description = "A parameter is missing, repeated or unknown.", body = ApiErrorBody),
+        (status = 401, description = "Missing or wrong client token.", body = ApiErrorBody),
+        (status = 422, description = "A parameter is not a number or out of range, or the particle has no finite mobility (gamma = 0 with y = 0).", body = ApiErrorBody)))]
+pub(crate) async fn single_particle(q: Params) -> Result<Response, ApiError> {
     let map = params(q, &["gamma", "y"])?;
     let gamma = number(&map, "gamma")?.ok_or_else(|| ApiError::BadRequest {
         code: "missing_field",
@@ -760,7 +995,21 @@ async fn single_particle(q: Params) -> Result<Response, ApiError> {
     Ok(axum::Json(answer).into_response())
 }
 
-async fn lease(
+/// Lease a batch (workers).
+///
+/// The next pending batch of the oldest job with work, for `lease_seconds` from now;
+/// heartbeats extend the lease, and an expired lease is re-queued (three failures or
+/// expiries fail the batch and its job). 204: nothing to do, ask again later.
+#[utoipa::path(post, path = "/v1/batches/lease", operation_id = "leaseBatch", tag = "workers", security(("workerToken" = [])),
+    request_body(content = LeaseRequest, description = "Who asks."),
+    responses(
+        (status = 200, description = "A batch to solve.", body = Lease),
+        (status = 204, description = "Nothing to do."),
+        (status = 400, description = "Malformed body or unknown field.", body = ApiErrorBody),
+        (status = 401, description = "Missing or wrong worker token.", body = ApiErrorBody),
+        (status = 413, description = "Body larger than 1 MiB.", body = ApiErrorBody),
+        (status = 422, description = "`worker` is empty or longer than 256 bytes.", body = ApiErrorBody)))]
+pub(crate) async fn lease(
     State(s): State<AppState>,
     body: Result<ApiJson<LeaseRequest>, ApiError>,
 ) -> Result<Response, ApiError> {
@@ -772,8 +1021,10 @@ async fn lease(
         ));
     }
     let Some(l) = s.store.lease(&req.worker, now_ms(), s.lease_ms()).await? else {
+        s.heard_from(&req.worker, None);
         return Ok(StatusCode::NO_CONTENT.into_response());
     };
+    s.heard_from(&req.worker, Some((l.batch_id, l.job_id)));
     s.metrics.batches_leased.fetch_add(1, Ordering::Relaxed);
     let level = l.spec.plan[l.level];
     tracing::info_span!("batch", batch_id = l.batch_id, job_id = l.job_id)
@@ -802,7 +1053,20 @@ async fn lease(
     Ok(axum::Json(lease).into_response())
 }
 
-async fn heartbeat(
+/// Extend a lease (workers).
+///
+/// Keeps the lease alive for another `lease_seconds` and records what the worker is doing.
+#[utoipa::path(post, path = "/v1/batches/{id}/heartbeat", operation_id = "heartbeat", tag = "workers", security(("workerToken" = [])),
+    params(("id" = i64, Path, description = "The batch's id.", minimum = 1)),
+    request_body(content = HeartbeatBody, description = "The lease token and the worker's phase."),
+    responses(
+        (status = 200, description = "Lease extended.", body = HeartbeatResponse),
+        (status = 400, description = "Malformed body or unknown field.", body = ApiErrorBody),
+        (status = 401, description = "Missing or wrong worker token.", body = ApiErrorBody),
+        (status = 404, description = "No such batch.", body = ApiErrorBody),
+        (status = 409, description = "The lease is no longer this token's.", body = ApiErrorBody),
+        (status = 413, description = "Body larger than 1 MiB.", body = ApiErrorBody)))]
+pub(crate) async fn heartbeat(
     State(s): State<AppState>,
     path: Result<Path<String>, PathRejection>,
     body: Result<ApiJson<HeartbeatBody>, ApiError>,
@@ -819,6 +1083,7 @@ async fn heartbeat(
             b.phase.map(|p| p.as_str()),
         )
         .await?;
+    s.heard_about(id, false);
     Ok(axum::Json(HeartbeatResponse {
         deadline: rfc3339(deadline),
         lease_seconds: s.config.lease.as_secs(),
@@ -826,7 +1091,20 @@ async fn heartbeat(
     .into_response())
 }
 
-async fn release(
+/// Give a batch back (workers).
+///
+/// The batch is pending again at once, without counting a failure (a worker shutting down).
+#[utoipa::path(post, path = "/v1/batches/{id}/release", operation_id = "releaseBatch", tag = "workers", security(("workerToken" = [])),
+    params(("id" = i64, Path, description = "The batch's id.", minimum = 1)),
+    request_body(content = TokenBody, description = "The lease token."),
+    responses(
+        (status = 200, description = "Batch re-queued.", body = Released),
+        (status = 400, description = "Malformed body or unknown field.", body = ApiErrorBody),
+        (status = 401, description = "Missing or wrong worker token.", body = ApiErrorBody),
+        (status = 404, description = "No such batch.", body = ApiErrorBody),
+        (status = 409, description = "The lease is no longer this token's.", body = ApiErrorBody),
+        (status = 413, description = "Body larger than 1 MiB.", body = ApiErrorBody)))]
+pub(crate) async fn release(
     State(s): State<AppState>,
     path: Result<Path<String>, PathRejection>,
     body: Result<ApiJson<TokenBody>, ApiError>,
@@ -835,10 +1113,25 @@ async fn release(
     let ApiJson(b) = body?;
     s.store.release(id, &b.token).await?;
     tracing::info_span!("batch", batch_id = id).in_scope(|| tracing::info!("batch released"));
-    Ok(axum::Json(serde_json::json!({ "released": true })).into_response())
+    s.heard_about(id, true);
+    Ok(axum::Json(Released { released: true }).into_response())
 }
 
-async fn fail(
+/// Report a failed batch (workers).
+///
+/// Counts one failure of the batch and re-queues it; the third fails the batch for good and
+/// its job with it.
+#[utoipa::path(post, path = "/v1/batches/{id}/fail", operation_id = "failBatch", tag = "workers", security(("workerToken" = [])),
+    params(("id" = i64, Path, description = "The batch's id.", minimum = 1)),
+    request_body(content = FailPost, description = "The lease token and what went wrong."),
+    responses(
+        (status = 200, description = "Failure recorded.", body = Recorded),
+        (status = 400, description = "Malformed body or unknown field.", body = ApiErrorBody),
+        (status = 401, description = "Missing or wrong worker token.", body = ApiErrorBody),
+        (status = 404, description = "No such batch.", body = ApiErrorBody),
+        (status = 409, description = "The lease is no longer this token's.", body = ApiErrorBody),
+        (status = 413, description = "Body larger than 1 MiB.", body = ApiErrorBody)))]
+pub(crate) async fn fail(
     State(s): State<AppState>,
     path: Result<Path<String>, PathRejection>,
     body: Result<ApiJson<FailPost>, ApiError>,
@@ -851,16 +1144,34 @@ async fn fail(
     }
     tracing::info_span!("batch", batch_id = id)
         .in_scope(|| tracing::warn!(error = %error, "batch failed"));
-    Ok(axum::Json(serde_json::json!({ "recorded": true })).into_response())
+    s.heard_about(id, true);
+    Ok(axum::Json(Recorded { recorded: true }).into_response())
 }
 
-async fn post_result(
+/// Post a batch's result (workers).
+///
+/// Every configuration's values and their partial sums; the server checks the sums against
+/// the values and merges them exactly into the level's averages. A repeat of an accepted
+/// post is harmless (`duplicate: true`).
+#[utoipa::path(post, path = "/v1/batches/{id}/result", operation_id = "postResult", tag = "workers", security(("workerToken" = [])),
+    params(("id" = i64, Path, description = "The batch's id.", minimum = 1)),
+    request_body(content = ResultPost, description = "The batch's configurations and partial sums."),
+    responses(
+        (status = 200, description = "Merged, or a harmless repeat.", body = ResultAck),
+        (status = 400, description = "Malformed body or unknown field.", body = ApiErrorBody),
+        (status = 401, description = "Missing or wrong worker token.", body = ApiErrorBody),
+        (status = 404, description = "No such batch.", body = ApiErrorBody),
+        (status = 409, description = "The lease is no longer this token's.", body = ApiErrorBody),
+        (status = 413, description = "Body larger than 1 MiB.", body = ApiErrorBody),
+        (status = 422, description = "The values do not match the batch or their sums.", body = ApiErrorBody)))]
+pub(crate) async fn post_result(
     State(s): State<AppState>,
     path: Result<Path<String>, PathRejection>,
     body: Result<ApiJson<ResultPost>, ApiError>,
 ) -> Result<Response, ApiError> {
     let id = parse_id(path, "batch")?;
     let ApiJson(post) = body?;
+    s.heard_about(id, true);
     let span = tracing::info_span!("batch", batch_id = id);
     let ack = s
         .store
@@ -887,7 +1198,15 @@ async fn post_result(
     Ok(axum::Json(ack?).into_response())
 }
 
-async fn metrics(State(s): State<AppState>) -> Result<Response, ApiError> {
+/// Service metrics.
+///
+/// Jobs and batches by status, leases, expiries, failures, results and configurations per
+/// second, in the Prometheus text format.
+#[utoipa::path(get, path = "/metrics", operation_id = "metrics", tag = "service", security(("clientToken" = [])),
+    responses(
+        (status = 200, description = "Prometheus text format.", content_type = "text/plain", body = String),
+        (status = 401, description = "Missing or wrong client token.", body = ApiErrorBody)))]
+pub(crate) async fn metrics(State(s): State<AppState>) -> Result<Response, ApiError> {
     use std::fmt::Write;
     let now = now_ms();
     let window_ms = 60_000.min((now - s.started_ms).max(1000));

@@ -1,7 +1,10 @@
-//! The plain web page at `/`: the jobs with their plan, progress and results, refreshed every
-//! few seconds. The page itself holds no data and is served without a token; it reads
-//! `/v1/jobs` with the client token typed into it, kept in the browser's session storage for
-//! that tab (shown as "in use" after a reload; "forget" drops it).
+//! The plain web page at `/`: the jobs with their plan, progress and results, the workers seen
+//! in the last minute, and per job (on a click, or `/#job=ID`) its levels and a plot of the
+//! base level's running means, all refreshed every few seconds. The page itself holds no data
+//! and is served without a token; it reads `/v1/jobs`, `/v1/workers` and
+//! `/v1/jobs/{id}/configs` with the client token typed into it, kept in the browser's session
+//! storage for that tab (shown as "in use" after a reload; "forget" drops it). No external
+//! script, style or font: the plots are inline SVG.
 
 pub const PAGE: &str = r##"<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>csm jobs</title>
@@ -11,6 +14,8 @@ table{border-collapse:collapse;width:100%}td,th{border-bottom:1px solid #ddd;pad
 .bar{background:#eee;width:160px;height:12px;display:inline-block}.fill{background:#4a8;height:12px}
 .status-failed{color:#b22}.status-succeeded{color:#282}.status-canceled{color:#888}.small{font-size:85%;color:#666}.warn{color:#a60}
 pre{background:#f6f6f6;padding:8px;max-height:30em;overflow:auto}
+#detail{border-top:2px solid #4a8;margin-top:1.5em;padding-top:.5em}.plots svg{margin:0 12px 12px 0;border:1px solid #ddd;background:#fff}
+.axis{font-size:10px;fill:#555}.band{fill:#4a8;fill-opacity:.25}.mean{fill:none;stroke:#286;stroke-width:1.5}
 </style></head><body>
 <h1>csm jobs</h1>
 <p class="small">Short-time transport coefficients of core-shell suspensions: each value is relative to the isolated particle
@@ -20,9 +25,10 @@ and the finite-size term included (fs). Fields: <a href="/v1/openapi.json">/v1/o
 <button id="use" onclick="saveToken()">use</button> <button onclick="forgetToken()">forget</button> <span id="tokenstate"></span>
 (kept in this tab's session storage)</p>
 <p id="msg"></p>
+<p id="workers" class="small"></p>
 <table><thead><tr><th>id</th><th>status</th><th>particle</th><th>plan</th><th>progress</th><th>Dt/D0t</th><th>Dr/D0r</th><th>K</th><th>eta/eta0</th><th></th></tr></thead>
 <tbody id="jobs"></tbody></table>
-<pre id="detail" hidden></pre>
+<div id="detail" hidden></div>
 <script>
 function token(){return sessionStorage.getItem('csmToken');}
 function headers(){const t=token();return t?{'Authorization':'Bearer '+t}:{};}
@@ -42,16 +48,80 @@ function plan(j){
   return j.spec.plan.map(l=>'N '+l.n+', L '+l.order+(l.reference_order!=null?'&minus;'+l.reference_order:'')+', '+l.configs+(l.two_body?', 2b':'')).join('<br>')+
     '<div class="small">seed '+j.spec.seed+(j.spec.target!=null?', target '+j.spec.target:'')+'</div>';
 }
-function times(j){return '<div class="small">submitted '+esc(j.created_at)+(j.finished_at?'<br>finished '+esc(j.finished_at):'')+'</div>';}
+function times(j){return '<div class="small">submitted '+esc(j.created_at)+(j.started_at?'<br>started '+esc(j.started_at):'')+(j.finished_at?'<br>finished '+esc(j.finished_at):'')+'</div>';}
 function partial(j){
   // Running or canceled: the base level's running means, so far.
   const l=j.result.levels[0];if(!l||!l.dt)return ['','','',''];
   const s=x=>x?'<span class="small">so far</span> '+num(x.mean,5)+(x.stderr!=null?' &plusmn; '+num(x.stderr,5):''):'';
   return [s(l.dt),s(l.dr),s(l.k),s(l.eta)];
 }
-async function show(id){
-  const r=await fetch('/v1/jobs/'+id,{headers:headers()});const d=document.getElementById('detail');
-  d.hidden=false;d.textContent=r.ok?JSON.stringify(await r.json(),null,1):'GET /v1/jobs/'+id+': '+r.status;
+let selected=null;
+function running(xs){
+  // Welford's running mean and standard error of the mean, in index order.
+  let n=0,mean=0,m2=0;const out=[];
+  for(const x of xs){n++;const d=x-mean;mean+=d/n;m2+=d*(x-mean);out.push({n:n,mean:mean,se:n>1?Math.sqrt(m2/(n-1)/n):0});}
+  return out;
+}
+function plot(name,pts){
+  const W=280,H=170,L=58,R=10,T=20,B=28;
+  if(pts.length===0)return '';
+  let lo=Infinity,hi=-Infinity;for(const p of pts){lo=Math.min(lo,p.mean-p.se);hi=Math.max(hi,p.mean+p.se);}
+  if(hi-lo<1e-12){hi+=1e-6;lo-=1e-6;}
+  const pad=(hi-lo)*0.08;lo-=pad;hi+=pad;
+  const n=pts.length,x=i=>L+(n>1?(W-L-R)*(i/(n-1)):(W-L-R)/2),y=v=>T+(H-T-B)*(hi-v)/(hi-lo);
+  const up=pts.map((p,i)=>x(i).toFixed(1)+','+y(p.mean+p.se).toFixed(1));
+  const down=pts.map((p,i)=>x(i).toFixed(1)+','+y(p.mean-p.se).toFixed(1)).reverse();
+  const line=pts.map((p,i)=>(i?'L':'M')+x(i).toFixed(1)+','+y(p.mean).toFixed(1)).join('');
+  const last=pts[n-1];
+  return '<svg class="plot" data-name="'+name+'" data-count="'+n+'" width="'+W+'" height="'+H+'" viewBox="0 0 '+W+' '+H+'" role="img" aria-label="'+name+' running mean">'+
+    '<text x="'+L+'" y="13" font-size="12">'+name+': '+last.mean.toFixed(5)+(n>1?' &plusmn; '+last.se.toFixed(5):'')+'</text>'+
+    '<polygon class="band" points="'+up.concat(down).join(' ')+'"/><path class="mean" d="'+line+'"/>'+
+    '<line x1="'+L+'" y1="'+T+'" x2="'+L+'" y2="'+(H-B)+'" stroke="#999"/><line x1="'+L+'" y1="'+(H-B)+'" x2="'+(W-R)+'" y2="'+(H-B)+'" stroke="#999"/>'+
+    '<text class="axis" x="'+(L-4)+'" y="'+(T+4)+'" text-anchor="end">'+hi.toPrecision(4)+'</text>'+
+    '<text class="axis" x="'+(L-4)+'" y="'+(H-B)+'" text-anchor="end">'+lo.toPrecision(4)+'</text>'+
+    '<text class="axis" x="'+L+'" y="'+(H-B+12)+'">1</text><text class="axis" x="'+(W-R)+'" y="'+(H-B+12)+'" text-anchor="end">'+n+'</text>'+
+    '<text class="axis" x="'+((L+W-R)/2)+'" y="'+(H-4)+'" text-anchor="middle">configurations done</text></svg>';
+}
+function summary(x){return x?num(x.mean,5)+(x.stderr!=null?' &plusmn; '+num(x.stderr,5):''):'';}
+function levels(j){
+  const rows=j.result.levels.map((l,i)=>{
+    const s=l.level,diff=s.reference_order!=null;
+    return '<tr><td>'+i+'</td><td>N '+s.n+', L '+s.order+(diff?' &minus; L '+s.reference_order+' (difference)':'')+(s.two_body?', two-body':'')+'</td>'+
+      '<td>'+l.configs+'/'+s.configs+'</td><td>'+summary(l.dt)+'</td><td>'+summary(l.dr)+'</td><td>'+summary(l.k)+'</td><td>'+summary(l.eta)+'</td>'+
+      '<td>'+(l.residual_max!=null?Number(l.residual_max).toExponential(1):'')+'</td><td>'+num(l.solve_seconds,2)+'</td></tr>';
+  }).join('');
+  return '<table class="levels"><thead><tr><th>level</th><th>theory</th><th>configs</th><th>Dt/D0t</th><th>Dr/D0r</th><th>K</th><th>eta/eta0</th><th>max residual</th><th>solve s</th></tr></thead><tbody>'+rows+'</tbody></table>'+
+    '<p class="small">Level averages are of the finite periodic system (no finite-size term); a difference level averages X(L) &minus; X(reference L) per configuration.</p>';
+}
+async function show(id){selected=id;history.replaceState(null,'','#job='+id);await detail();}
+async function detail(){
+  if(selected==null)return;
+  const d=document.getElementById('detail');const id=selected;
+  const r=await fetch('/v1/jobs/'+id,{headers:headers()});
+  if(!r.ok){d.hidden=false;d.textContent='GET /v1/jobs/'+id+': '+r.status;return;}
+  const j=await r.json();
+  let plots='';
+  const c=await fetch('/v1/jobs/'+id+'/configs?level=0',{headers:headers()});
+  if(c.ok){
+    const cs=(await c.json()).configs;
+    const keys=[['dt','Dt/D0t'],['dr','Dr/D0r'],['k','K'],['eta','eta_inf/eta0']];
+    for(const [k,name] of keys){const xs=cs.map(v=>v[k]).filter(v=>v!=null);if(xs.length)plots+=plot(name,running(xs));}
+  }
+  d.hidden=false;
+  d.innerHTML='<h2>job '+id+' <span class="status-'+j.status+'">'+j.status+'</span> <a class="small" href="/v1/jobs/'+id+'">JSON</a> '+
+    '<a class="small" href="/v1/jobs/'+id+'/batches">batches</a> <a class="small" href="#" onclick="closeDetail();return false">close</a></h2>'+
+    levels(j)+'<h3>Base level: running mean &plusmn; standard error against configurations done</h3><div class="plots">'+
+    (plots||'<span class="small">no configuration merged yet</span>')+'</div>'+
+    '<details><summary>JSON</summary><pre>'+esc(JSON.stringify(j,null,1))+'</pre></details>';
+}
+function closeDetail(){selected=null;history.replaceState(null,'','#');document.getElementById('detail').hidden=true;}
+async function workers(){
+  const r=await fetch('/v1/workers',{headers:headers()});const el=document.getElementById('workers');
+  if(!r.ok){el.textContent='';return;}
+  const w=await r.json();
+  el.innerHTML=w.workers.length?'Workers seen in the last '+w.window_seconds+' s: '+w.workers.length+' &mdash; '+
+    w.workers.map(x=>esc(x.worker)+(x.batch_id!=null?' (job '+x.job_id+', batch '+x.batch_id+')':' (idle)')).join(', '):
+    'No worker seen in the last '+w.window_seconds+' s: jobs wait until one runs (<code>csm work --server URL</code>).';
 }
 async function cancelJob(id){
   const r=await fetch('/v1/jobs/'+id+'/cancel',{method:'POST',headers:Object.assign({'content-type':'application/json'},headers()),body:'{}'});
@@ -77,8 +147,11 @@ async function load(){
     document.getElementById('msg').textContent='';
     const list=await r.json();
     document.getElementById('jobs').innerHTML=list.results.map(row).join('');
+    await workers();
+    await detail();
   }catch(e){document.getElementById('msg').textContent=String(e);}
 }
+const m=location.hash.match(/^#job=(\d+)$/);if(m)selected=Number(m[1]);
 showToken();load();setInterval(load,3000);
 </script></body></html>
 "##;

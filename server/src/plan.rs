@@ -6,6 +6,8 @@ use csm_shared::service::{JobRequest, JobSpec, LevelSpec};
 
 use crate::error::ApiError;
 
+/// Fewest particles of a level (a periodic cube of one particle has no pair to average).
+pub const MIN_N: u32 = 2;
 /// Largest particle count of a level.
 pub const MAX_N: u32 = csm_physics::precision::MAX_PARTICLES as u32;
 /// Highest multipole order of a level.
@@ -17,6 +19,8 @@ pub const MAX_DIMENSION: u64 = 16_384;
 pub const MAX_CONFIGS: u32 = 100_000;
 /// Most levels in a plan.
 pub const MAX_LEVELS: usize = 16;
+/// Most configurations of one batch.
+pub const MAX_BATCH_SIZE: u32 = 1000;
 /// Most batches a job may have.
 pub const MAX_BATCHES: u64 = 100_000;
 /// Accepted accuracy targets (relative standard error).
@@ -163,11 +167,11 @@ pub fn normalize(req: &JobRequest) -> Result<JobSpec, ApiError> {
     let mut total_configs = 0u64;
     for (i, level) in plan.iter().enumerate() {
         let f = |name: &str| format!("plan[{i}].{name}");
-        if !(2..=MAX_N).contains(&level.n) {
+        if !(MIN_N..=MAX_N).contains(&level.n) {
             return Err(ApiError::invalid(
                 f("n"),
                 format!(
-                    "the particle count must lie in 2..={MAX_N}, got {}",
+                    "the particle count must lie in {MIN_N}..={MAX_N}, got {}",
                     level.n
                 ),
             ));
@@ -256,10 +260,10 @@ pub fn normalize(req: &JobRequest) -> Result<JobSpec, ApiError> {
         ));
     }
     let batch_size = match req.batch_size {
-        Some(b) if !(1..=1000).contains(&b) => {
+        Some(b) if !(1..=MAX_BATCH_SIZE).contains(&b) => {
             return Err(ApiError::invalid(
                 "batch_size",
-                format!("batch_size must lie in 1..=1000, got {b}"),
+                format!("batch_size must lie in 1..={MAX_BATCH_SIZE}, got {b}"),
             ));
         }
         Some(b) => b,

@@ -11,8 +11,8 @@ use std::path::Path;
 use std::time::Duration;
 
 use csm_shared::service::{
-    BatchView, ConfigObservables, JobList, JobResult, JobSpec, JobStatus, JobView, LevelProgress,
-    LevelResult, Partial, Progress, ResultAck, ResultPost, Summary,
+    BatchView, ConfigObservables, JobList, JobResult, JobSpec, JobStatus, JobView, LevelConfigs,
+    LevelProgress, LevelResult, Partial, Progress, ResultAck, ResultPost, Summary,
 };
 use sqlx::sqlite::{
     SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
@@ -781,6 +781,44 @@ impl Store {
             return Ok(None);
         }
         Ok(Some(rows.into_iter().map(config_observables).collect()))
+    }
+
+    /// The stored values of level `level`'s merged configurations, in index order (`None`
+    /// when there is no such job; an error naming the range when the level is not in its plan).
+    pub async fn level_configs(
+        &self,
+        job_id: i64,
+        level: u32,
+    ) -> Result<Option<LevelConfigs>, ApiError> {
+        let spec: Option<(String,)> = sqlx::query_as("SELECT spec FROM jobs WHERE id = ?1")
+            .bind(job_id)
+            .fetch_optional(&self.pool)
+            .await?;
+        let Some((spec,)) = spec else {
+            return Ok(None);
+        };
+        let spec = parse_spec(&spec)?;
+        let Some(level_spec) = spec.plan.get(level as usize).copied() else {
+            return Err(ApiError::invalid(
+                "level",
+                format!(
+                    "job {job_id} has levels 0 to {}, not {level}",
+                    spec.plan.len() - 1
+                ),
+            ));
+        };
+        let rows: Vec<ConfigRow> = sqlx::query_as(
+            "SELECT idx, dt, dr, k, eta, nu, residual, condition_estimate, seconds FROM config_results WHERE job_id = ?1 AND level = ?2 ORDER BY idx",
+        )
+        .bind(job_id)
+        .bind(level as i64)
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(Some(LevelConfigs {
+            level,
+            spec: level_spec,
+            configs: rows.into_iter().map(config_observables).collect(),
+        }))
     }
 
     /// Counts for `/metrics`: jobs by status, batches by status, configurations finished since

@@ -542,6 +542,8 @@ async fn results_are_merged_once_and_stale_posts_refused() {
         ("b_m=1e-7&eta0_pa_s=1e-3", 400, "temperature_k"),
         ("b_m=-1&eta0_pa_s=1e-3&temperature_k=300", 422, "b_m"),
         ("b_m=1e-7&eta0_pa_s=x&temperature_k=300", 422, "eta0_pa_s"),
+        // Found by schemathesis: b^3 underflows to 0 and D0r would be infinite (JSON null).
+        ("b_m=5e-324&eta0_pa_s=5e-324&temperature_k=1.0", 422, "b_m"),
     ] {
         let (s, v) = app.get(&format!("/v1/jobs/{id}?{query}")).await;
         assert_eq!(

@@ -10,6 +10,7 @@
 
 pub mod args;
 pub mod extended_f64;
+pub mod schema;
 pub mod service;
 pub mod single_particle;
 pub mod solve;

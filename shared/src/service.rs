@@ -11,10 +11,11 @@
 
 use csm_physics::extrapolation::Stats;
 use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 
-/// Status of a job. `queued -> running -> succeeded | failed`; `canceled` from either of the
-/// first two.
-#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+/// Status of a job: `queued -> running -> succeeded | failed`, and `canceled` from either of
+/// the first two. `succeeded`, `failed` and `canceled` are final: such a job changes no more.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[serde(rename_all = "lowercase")]
 pub enum JobStatus {
     Queued,
@@ -58,11 +59,16 @@ impl JobStatus {
 
 /// One level of theory: `configs` equilibrium configurations of `n` particles solved at
 /// multipole order `order`, with or without two-body (lubrication) corrections.
-#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct LevelSpec {
+    /// Particles in the periodic cube (the box side follows from `n` and `phi`).
     pub n: u32,
+    /// Multipole order L of the force multipole expansion (1: forces and torques only; 2 and
+    /// above carry stresslets, needed for `eta`).
     pub order: u32,
+    /// Equilibrium hard-sphere configurations averaged over (configuration k of the level is
+    /// the job's stream `seed`, index k).
     pub configs: u32,
     /// Two-body (lubrication) corrections of the rigid-body friction (Dt, Dr, K).
     #[serde(default)]
@@ -72,6 +78,7 @@ pub struct LevelSpec {
     /// `X(order) - X(reference_order)` (the order series of the precision scheme; the level
     /// with `order = reference_order`, the same `n` and `two_body` is its base).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub reference_order: Option<u32>,
 }
 
@@ -116,54 +123,76 @@ impl LevelSpec {
     }
 }
 
-/// `POST /v1/jobs`: a parameter set and either an accuracy `target` or an explicit `plan`.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+/// `POST /v1/jobs`: one core-shell particle model at one volume fraction, and either an
+/// accuracy `target` or an explicit `plan` (exactly one of the two).
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({"gamma": 0.9, "y": 10, "phi": 0.25, "target": 0.02}))]
 pub struct JobRequest {
-    /// a/b in [0, 1].
+    /// gamma = a/b, the rigid core's radius over the particle's outer radius, in [0, 1]
+    /// (0: uniformly permeable sphere; 1: hard sphere).
+    #[schema(minimum = 0, maximum = 1)]
     pub gamma: f64,
-    /// kappa b in [0, inf] (`"inf"`: impermeable shell).
+    /// y = kappa b, the outer radius over the shell's hydrodynamic penetration depth
+    /// 1/kappa (Brinkman), in [0, inf]; the string `"inf"` is an impermeable shell.
     #[serde(with = "crate::extended_f64")]
+    #[schema(schema_with = crate::schema::y)]
     pub y: f64,
-    /// Volume fraction in (0, 0.55].
+    /// Volume fraction of the particles at their outer radius b: (4 pi / 3) b^3 times their
+    /// number density.
     pub phi: f64,
-    /// Relative standard error aimed at (the server chooses the plan; see the README).
+    /// Relative standard error aimed at for every coefficient; the server chooses the plan.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub target: Option<f64>,
-    /// Explicit levels of theory (instead of `target`).
+    /// Explicit levels of theory (instead of `target`); see `LevelSpec`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub plan: Option<Vec<LevelSpec>>,
-    /// Seed of the configuration streams (default 1): configuration k of a level is
-    /// `csm_configs::generate(seed, k, n, phi)`.
+    /// Seed of the configuration streams: configuration k of every level is the
+    /// equilibrium hard-sphere configuration of stream (`seed`, k).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub seed: Option<u64>,
-    /// Configurations per batch (default: chosen from the cost of one configuration).
+    /// Configurations per leased batch (default: chosen from the cost of one configuration).
+    /// Does not change the result: requests that differ only here are the same job.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub batch_size: Option<u32>,
 }
 
 /// The normalized job as stored: what the result depends on, and how the work is cut into
 /// batches. Two requests whose `JobSpec`s differ at most in `batch_size` are the same job.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct JobSpec {
+    /// gamma = a/b, as requested.
     pub gamma: f64,
+    /// y = kappa b, as requested (`"inf"`: impermeable shell).
     #[serde(with = "crate::extended_f64")]
+    #[schema(schema_with = crate::schema::y)]
     pub y: f64,
+    /// Volume fraction at the outer radius b, as requested.
     pub phi: f64,
+    /// Seed of the configuration streams (the default when the request gave none).
     pub seed: u64,
-    /// The accuracy target the plan was derived from, if any.
+    /// The accuracy target the plan was derived from (`null` for an explicit plan).
     pub target: Option<f64>,
+    /// The levels of theory run, in order: the request's plan, or the plan derived from
+    /// `target`.
     pub plan: Vec<LevelSpec>,
+    /// Configurations per leased batch.
     pub batch_size: u32,
-    /// Relative tolerance of the Ewald sums.
+    /// Relative tolerance of the Ewald sums of the periodic Green's function.
     pub ewald_tolerance: f64,
 }
 
 /// Answer of `POST /v1/jobs` (201 when created, 200 when an identical job existed).
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct SubmitResponse {
+    /// The job's id.
     pub id: i64,
+    /// The job's status now.
     pub status: JobStatus,
     /// True when an identical job (same parameters, plan and seed) already existed and is
     /// returned instead of a new one.
@@ -173,17 +202,22 @@ pub struct SubmitResponse {
 }
 
 /// Configurations done of one level (of `level.configs`).
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct LevelProgress {
     /// The level as the job's plan states it.
     pub level: LevelSpec,
+    /// Configurations merged, of `level.configs`.
     pub done: u64,
 }
 
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+/// How far a job is: configurations merged over all levels.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct Progress {
+    /// Configurations merged, all levels together.
     pub done: u64,
+    /// Configurations of the whole plan.
     pub total: u64,
+    /// The same per level, in plan order.
     pub levels: Vec<LevelProgress>,
     /// Leased batches whose worker is still preparing (building or reading the two-body
     /// tables): work under way that `done` does not show yet.
@@ -191,16 +225,25 @@ pub struct Progress {
     pub preparing: u64,
 }
 
-/// `GET /v1/jobs/{id}`.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+/// `GET /v1/jobs/{id}`: a job, its progress and its result so far.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct JobView {
+    /// The job's id.
     pub id: i64,
+    /// Where the job is; `succeeded`, `failed` and `canceled` are final.
     pub status: JobStatus,
+    /// What was asked, normalized: parameters, seed, target and the plan run.
     pub spec: JobSpec,
-    /// RFC 3339 UTC timestamps.
+    /// When the job was submitted (RFC 3339, UTC).
+    #[schema(format = DateTime)]
     pub created_at: String,
+    /// When the first batch was leased (RFC 3339, UTC; `null` while queued).
+    #[schema(format = DateTime)]
     pub started_at: Option<String>,
+    /// When the job reached a final status (RFC 3339, UTC; `null` before).
+    #[schema(format = DateTime)]
     pub finished_at: Option<String>,
+    /// Configurations merged so far.
     pub progress: Progress,
     /// Per-level averages so far; the coefficients once the job has succeeded.
     pub result: JobResult,
@@ -209,6 +252,7 @@ pub struct JobView {
     /// The coefficients in SI units, when the request gave `b_m`, `eta0_pa_s` and
     /// `temperature_k` (query parameters of `GET /v1/jobs/{id}`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub si: Option<SiValues>,
 }
 
@@ -216,46 +260,65 @@ pub struct JobView {
 /// solvent of viscosity `eta0_pa_s` at `temperature_k`: the isolated particle's `D0t`, `D0r`
 /// (`kT/(4 pi eta0 A_10 b)`, `kT/(8 pi eta0 A_11 b^3)`) and the suspension's `Dt = (Dt/D0t) D0t`,
 /// `Dr = (Dr/D0r) D0r` with their errors scaled alike (`null` until the job has succeeded).
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct SiValues {
+    /// Outer radius b of the particle, m (as given).
     pub b_m: f64,
+    /// Solvent viscosity eta0, Pa s (as given).
     pub eta0_pa_s: f64,
+    /// Temperature, K (as given).
     pub temperature_k: f64,
+    /// The isolated particle's translational diffusion coefficient D0t, m^2/s.
     pub d0t_m2_per_s: f64,
+    /// The isolated particle's rotational diffusion coefficient D0r, 1/s.
     pub d0r_per_s: f64,
+    /// The suspension's short-time translational self-diffusion coefficient Dt, m^2/s.
     pub dt_m2_per_s: Option<Estimate>,
+    /// The suspension's short-time rotational self-diffusion coefficient Dr, 1/s.
     pub dr_per_s: Option<Estimate>,
 }
+
 /// `GET /v1/jobs`: one page, newest first; `next` is the `from` of the next page.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct JobList {
+    /// The jobs of this page, newest first.
     pub results: Vec<JobView>,
+    /// Largest page size asked for.
     pub limit: u32,
+    /// The `from` of this page (the highest id it may hold; `null`: from the newest).
     pub from: Option<i64>,
+    /// The `from` of the next page (`null`: this is the last).
     pub next: Option<i64>,
+    /// Jobs matching the status filter, all pages together.
     pub total: u64,
 }
 
-/// A value with its standard error.
-#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+/// A coefficient with its errors. The total error is `sqrt(stderr^2 + systematic^2)`.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq)]
 pub struct Estimate {
+    /// The best estimate, finite-size term included.
     pub value: f64,
     /// Standard error of the mean (`null` from a single configuration).
     pub stderr: Option<f64>,
     /// Estimated systematic error of the extrapolation (truncation in L beyond the highest
     /// order, uncertainty of the finite-size term); `null` when not extrapolated.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub systematic: Option<f64>,
     /// The finite-size term included in `value` (Dt and K only: Ladd's law at the base
     /// level's N; its uncertainty is part of `systematic`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub finite_size: Option<f64>,
 }
 
-/// Statistics of one observable over the configurations of a level.
-#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+/// Statistics of one observable over the configurations of a level (for an order-difference
+/// level, of the per-configuration difference to its reference order).
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq)]
 pub struct Summary {
+    /// Configurations averaged.
     pub count: u64,
+    /// Mean over the configurations (a difference, on an order-difference level).
     pub mean: f64,
     /// Sample standard deviation over configurations (`null` below two).
     pub std_dev: Option<f64>,
@@ -275,17 +338,23 @@ impl Summary {
 }
 
 /// Raw averages of one level of theory.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct LevelResult {
     /// The level as the job's plan states it; for an order-difference level
     /// (`reference_order` set) the averages are of `X(order) - X(reference_order)`.
     pub level: LevelSpec,
     /// Configurations merged so far.
     pub configs: u64,
+    /// Dt/D0t of the finite periodic system (no finite-size term), or its order difference
+    /// (`null` before the first configuration).
     pub dt: Option<Summary>,
+    /// Dr/D0r, or its order difference (`null` before the first configuration).
     pub dr: Option<Summary>,
+    /// Sedimentation coefficient K = U/U0 of the finite periodic system, or its order
+    /// difference (`null` before the first configuration).
     pub k: Option<Summary>,
-    /// `null` at order 1 (no stresslets).
+    /// eta_inf/eta0, or its order difference (`null` at order 1, which has no stresslets, and
+    /// before the first configuration).
     pub eta: Option<Summary>,
     /// Largest solve residual seen.
     pub residual_max: Option<f64>,
@@ -293,26 +362,41 @@ pub struct LevelResult {
     pub solve_seconds: f64,
 }
 
-/// The four coefficients: `Dt/D0t`, `Dr/D0r`, `K`, `eta_inf/eta0`.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+/// The four short-time transport coefficients, each relative to its dilute limit.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[schema(example = json!({
+    "dt": {"value": 0.6793, "stderr": 0.0012, "systematic": 0.0021, "finite_size": 0.0581},
+    "dr": {"value": 0.8989, "stderr": 0.0004, "systematic": 0.0006},
+    "k": {"value": 0.2434, "stderr": 0.0037, "systematic": 0.0030, "finite_size": 0.0377},
+    "eta": {"value": 1.718, "stderr": 0.002, "systematic": 0.004}
+}))]
 pub struct Coefficients {
+    /// Dt/D0t: short-time translational self-diffusion coefficient over that of the
+    /// isolated core-shell particle, D0t (see `/v1/single-particle` for D0t itself).
     pub dt: Estimate,
+    /// Dr/D0r: short-time rotational self-diffusion coefficient over the isolated
+    /// core-shell particle's D0r.
     pub dr: Estimate,
+    /// K = U/U0: sedimentation velocity of the suspension over that of one isolated
+    /// core-shell particle under the same force (velocities relative to zero volume flux).
     pub k: Estimate,
+    /// eta_inf/eta0: high-frequency (short-time) shear viscosity over the solvent's
+    /// (`null` when the plan has no level at order 2 or above).
     pub eta: Option<Estimate>,
 }
 
 /// How the coefficients were obtained from the levels.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct Extrapolation {
     /// True when the coefficients were extrapolated in L (from order-difference levels);
     /// false: the averages of `from_level` as they are, except for the finite-size term of Dt
     /// and K, which every result carries (`Estimate::finite_size`).
     pub extrapolated: bool,
-    /// The scheme (`csm_physics::precision::METHOD`) or `"none"`.
+    /// The scheme used (a sentence), or `"none"`.
     pub method: String,
-    /// Index into `levels` of the level the coefficients come from.
+    /// Index into `levels` of the base level the coefficients come from.
     pub from_level: usize,
+    /// What was done, in words.
     pub note: String,
     /// What makes these numbers less trustworthy than their error bars say (for example a
     /// finite-size term at an N below the range where Ladd's law was checked).
@@ -321,9 +405,11 @@ pub struct Extrapolation {
 }
 
 /// Where a result comes from.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct Provenance {
+    /// Version of the code that computed the result.
     pub code_version: String,
+    /// Seed of the configuration streams.
     pub seed: u64,
     /// How configuration k of a level is made.
     pub configurations: String,
@@ -331,86 +417,164 @@ pub struct Provenance {
     pub counts: Vec<u64>,
     /// Hosts of the workers whose results were merged.
     pub worker_hosts: Vec<String>,
+    /// Relative tolerance of the Ewald sums.
     pub ewald_tolerance: f64,
 }
 
 /// Result of a job: per-level averages always; coefficients once the plan is complete.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct JobResult {
+    /// True when every level of the plan is merged and `coefficients` is final.
     pub complete: bool,
+    /// The coefficients (`null` until the plan is complete).
     pub coefficients: Option<Coefficients>,
+    /// How the coefficients were obtained (`null` until the plan is complete).
     pub extrapolation: Option<Extrapolation>,
+    /// Raw averages per level of the plan, in plan order, also while the job runs.
     pub levels: Vec<LevelResult>,
+    /// Where the result comes from.
     pub provenance: Provenance,
 }
 
 /// A batch as listed by `GET /v1/jobs/{id}/batches`.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct BatchView {
+    /// The batch's id.
     pub id: i64,
+    /// Index of its level in the job's plan.
     pub level: u32,
+    /// Its first configuration index.
     pub first_index: u64,
+    /// Configurations in the batch.
     pub count: u32,
     /// `pending`, `leased`, `done`, `failed` or `canceled`.
+    #[schema(schema_with = crate::schema::batch_status)]
     pub status: String,
     /// Leases handed out.
     pub attempts: u32,
     /// Failures and expiries counted (3 fail the batch).
     pub failures: u32,
+    /// Who holds or last held the lease.
     pub worker: Option<String>,
+    /// The last failure reported or recorded.
     pub last_error: Option<String>,
+}
+
+/// `GET /v1/jobs/{id}/configs?level=`: the stored values of one level's merged
+/// configurations, in index order (for an order-difference level, the values at its `order`
+/// are not kept: the values are the per-configuration differences the level averages).
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+pub struct LevelConfigs {
+    /// Index of the level in the job's plan.
+    pub level: u32,
+    /// The level as the job's plan states it.
+    pub spec: LevelSpec,
+    /// The merged configurations, in index order.
+    pub configs: Vec<ConfigObservables>,
+}
+
+/// `GET /v1/workers`: the workers this server heard from in the last `window_seconds`.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+pub struct WorkerList {
+    /// Length of the window, seconds.
+    pub window_seconds: u64,
+    /// The workers, most recently seen first (kept by this server process: a restart
+    /// forgets them until they call again).
+    pub workers: Vec<WorkerSeen>,
+}
+
+/// One worker, as last heard from.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+pub struct WorkerSeen {
+    /// The worker's name (host name and process id), as it leases.
+    pub worker: String,
+    /// When it last called: a lease request, heartbeat, result, failure or release
+    /// (RFC 3339, UTC).
+    #[schema(format = DateTime)]
+    pub last_seen: String,
+    /// Seconds since then.
+    pub seconds_ago: f64,
+    /// The batch it holds (`null`: idle, asking for work).
+    pub batch_id: Option<i64>,
+    /// The job of that batch.
+    pub job_id: Option<i64>,
+}
+
+/// `GET /healthz`.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+pub struct Health {
+    /// Always `ok` when the server answers.
+    pub status: String,
+    /// Version of the server's code.
+    pub code_version: String,
 }
 
 // ---------------------------------------------------------------------------------------------
 // Worker protocol.
 
 /// `POST /v1/batches/lease`.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct LeaseRequest {
-    /// Who asks (host name and process id), recorded with the lease.
+    /// Who asks (host name and process id), recorded with the lease; 1 to 256 bytes.
+    #[schema(min_length = 1, max_length = 256)]
     pub worker: String,
 }
 
 /// A leased batch: configurations `first_index .. first_index + count` of one level. Valid
 /// while `token` is current: until `deadline` unless heartbeats extend it.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct Lease {
+    /// The batch's id.
     pub batch_id: i64,
+    /// Proof of the lease, sent back with every heartbeat, result and failure.
     pub token: String,
+    /// Seconds a lease lasts from its last heartbeat.
     pub lease_seconds: u64,
-    /// RFC 3339 UTC.
+    /// When the lease expires without a heartbeat (RFC 3339, UTC).
+    #[schema(format = DateTime)]
     pub deadline: String,
     /// Which lease of this batch this is (1 = first).
     pub attempt: u32,
+    /// The job the batch belongs to.
     pub job_id: i64,
+    /// gamma = a/b.
     pub gamma: f64,
+    /// y = kappa b (`"inf"`: impermeable shell).
     #[serde(with = "crate::extended_f64")]
+    #[schema(schema_with = crate::schema::y)]
     pub y: f64,
+    /// Volume fraction at the outer radius.
     pub phi: f64,
+    /// Seed of the configuration streams.
     pub seed: u64,
     /// The level this batch belongs to, as the job's plan states it.
     pub level: LevelSpec,
+    /// First configuration index of the batch.
     pub first_index: u64,
+    /// Configurations in the batch.
     pub count: u32,
+    /// Relative tolerance of the Ewald sums.
     pub ewald_tolerance: f64,
     /// For an order-difference level: the values at `level.reference_order` of this batch's
     /// configurations, in index order, when the job's base level (same `n` and `two_body`,
     /// `order = reference_order`) has merged them already. The worker then solves each
     /// configuration at `level.order` alone instead of solving the base order again.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub reference: Option<Vec<ConfigObservables>>,
 }
 
 /// `POST /v1/batches/{id}/release`.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TokenBody {
+    /// The lease token.
     pub token: String,
 }
 
 /// What a worker is doing with a leased batch.
-#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum BatchPhase {
     /// Building or reading the two-body tables before the first solve.
@@ -430,34 +594,52 @@ impl BatchPhase {
 
 /// `POST /v1/batches/{id}/heartbeat`: the lease token, and optionally the worker's phase
 /// (kept until the next heartbeat that names one).
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct HeartbeatBody {
+    /// The lease token.
     pub token: String,
+    /// What the worker is doing now.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
     pub phase: Option<BatchPhase>,
 }
 
 /// Answer of a heartbeat: the new deadline.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct HeartbeatResponse {
+    /// The new expiry of the lease (RFC 3339, UTC).
+    #[schema(format = DateTime)]
     pub deadline: String,
+    /// Seconds a lease lasts from its last heartbeat.
     pub lease_seconds: u64,
 }
 
 /// The observables of one configuration (as `csm solve` reports them).
-#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ConfigObservables {
+    /// Configuration index in the job's stream.
     pub index: u64,
+    /// Dt/D0t of this configuration: the mean self-mobility trace over the isolated
+    /// particle's mobility.
     pub dt: f64,
+    /// Dr/D0r of this configuration.
     pub dr: f64,
+    /// K of this configuration.
     pub k: f64,
-    /// `null` at order 1.
+    /// eta_inf/eta0 of this configuration (`null` at order 1).
     pub eta: Option<f64>,
+    /// Stresslet response nu per particle in an imposed strain, in units of an isolated hard
+    /// sphere of radius b (`eta = 1 + (5/2) phi nu`; `null` at order 1).
     pub nu: Option<f64>,
+    /// Relative residual of the linear solve.
+    #[schema(minimum = 0)]
     pub residual: f64,
+    /// Estimated condition number of the system matrix.
     pub condition_estimate: f64,
+    /// Solver wall seconds for this configuration.
+    #[schema(minimum = 0)]
     pub seconds: f64,
 }
 
@@ -474,11 +656,14 @@ impl ConfigObservables {
 }
 
 /// Running statistics `(count, mean, m2)`, `m2 = sum (x - mean)^2`.
-#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Default)]
 #[serde(deny_unknown_fields)]
 pub struct Welford {
+    /// Values summarized.
     pub count: u64,
+    /// Their mean.
     pub mean: f64,
+    /// Sum of squared deviations from the mean.
     pub m2: f64,
 }
 
@@ -536,13 +721,16 @@ impl Welford {
 }
 
 /// Partial sums of one batch, per observable.
-#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Default)]
 #[serde(deny_unknown_fields)]
 pub struct Partial {
+    /// Statistics of `dt` over the batch.
     pub dt: Welford,
+    /// Statistics of `dr` over the batch.
     pub dr: Welford,
+    /// Statistics of `k` over the batch.
     pub k: Welford,
-    /// `null` at order 1.
+    /// Statistics of `eta` over the batch (`null` at order 1).
     pub eta: Option<Welford>,
 }
 
@@ -581,35 +769,58 @@ impl Partial {
 
 /// `POST /v1/batches/{id}/result`: the observables of every configuration of the batch, in
 /// index order, and their partial sums (checked by the server against the values).
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ResultPost {
+    /// The lease token.
     pub token: String,
-    /// Host that computed the batch (recorded in the provenance).
+    /// Host that computed the batch (recorded in the provenance); 1 to 256 bytes.
+    #[schema(min_length = 1, max_length = 256)]
     pub host: String,
+    /// Every configuration of the batch, in index order.
     pub configs: Vec<ConfigObservables>,
+    /// Their partial sums.
     pub partial: Partial,
 }
 
 /// Answer of a result post.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct ResultAck {
     /// True when this post was merged; false for a harmless repeat of an accepted post.
     pub accepted: bool,
+    /// True for a repeat of a post already merged.
     pub duplicate: bool,
+    /// The job's status after the post.
     pub job_status: JobStatus,
 }
 
 /// `POST /v1/batches/{id}/fail`.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct FailPost {
+    /// The lease token.
     pub token: String,
+    /// What went wrong (kept to 2000 characters).
     pub error: String,
 }
 
+/// Answer of `POST /v1/batches/{id}/release`.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+pub struct Released {
+    /// True: the batch is pending again.
+    pub released: bool,
+}
+
+/// Answer of `POST /v1/batches/{id}/fail`.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+pub struct Recorded {
+    /// True: the failure is recorded (the third fails the batch for good, and its job).
+    pub recorded: bool,
+}
+
 /// Every 4xx and 5xx answer.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[schema(as = ApiError)]
 pub struct ApiErrorBody {
     /// Stable machine-readable code (`invalid_value`, `unknown_field`, `malformed_json`,
     /// `not_found`, `stale_lease`, `unauthorized`, `not_available`, ...).
@@ -620,15 +831,23 @@ pub struct ApiErrorBody {
     pub field: Option<String>,
 }
 
-/// `GET /v1/single-particle?gamma=&y=`.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+/// `GET /v1/single-particle?gamma=&y=`: the isolated core-shell particle.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct SingleParticleAnswer {
+    /// gamma = a/b, as asked.
     pub gamma: f64,
+    /// y = kappa b, as asked (`"inf"`: impermeable shell).
     #[serde(with = "crate::extended_f64")]
+    #[schema(schema_with = crate::schema::y)]
     pub y: f64,
+    /// D0t over the Stokes–Einstein value kT/(6 pi eta0 b) of a hard sphere of radius b.
     pub d0t_ratio: f64,
+    /// D0r over the value kT/(8 pi eta0 b^3) of a hard sphere of radius b.
     pub d0r_ratio: f64,
+    /// Intrinsic viscosity [eta] of the particle (Einstein's 5/2 for a hard sphere): the
+    /// dilute viscosity is eta0 (1 + [eta] phi).
     pub intrinsic_viscosity: f64,
+    /// Version of the code that answered.
     pub code_version: String,
 }
 

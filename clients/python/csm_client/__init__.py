@@ -111,6 +111,16 @@ class Client:
             query["status"] = status if isinstance(status, str) else ",".join(status)
         return self._call("GET", "/v1/jobs", query=query)
 
+    def configs(self, job, level=0):
+        """The stored per-configuration values of one level of the job's plan, in index order
+        (``{"level", "spec", "configs": [{"index", "dt", "dr", "k", "eta", "nu", ...}]}``;
+        on an order-difference level, the per-configuration differences)."""
+        return self._call("GET", f"/v1/jobs/{int(job)}/configs", query={"level": int(level)})
+
+    def workers(self):
+        """The workers the server heard from in the last minute, and the batch each holds."""
+        return self._call("GET", "/v1/workers")
+
     def cancel(self, job):
         return self._call("POST", f"/v1/jobs/{int(job)}/cancel", {})
 

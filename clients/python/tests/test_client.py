@@ -80,6 +80,11 @@ class AgainstARealServer(unittest.TestCase):
         with self.assertRaises(CsmError) as e:
             self.client.job(job, si={"b_m": 1e-7})
         self.assertEqual((e.exception.status, e.exception.field), (400, "eta0_pa_s"))
+        # The per-configuration values average to the level's mean; the worker was seen.
+        configs = self.client.configs(job)["configs"]
+        self.assertEqual([c["index"] for c in configs], list(range(len(configs))))
+        self.assertAlmostEqual(sum(c["dr"] for c in configs) / len(configs), level["dr"]["mean"], places=12)
+        self.assertGreaterEqual(len(self.client.workers()["workers"]), 1)
         # The same request again is the same job.
         self.assertEqual(self.client.submit(gamma=0.9, y=10, phi=0.2, plan=PLAN, seed=3), job)
 

@@ -1,0 +1,249 @@
+//! The web page in a real headless browser (Debian's Chromium, installed by `.ci/run`) against
+//! a live `csm serve` with one finished job and one running job: the rendered DOM shows the
+//! finished job's values, the running job's partial means, the workers seen, the per-level
+//! table and one running-mean plot per coefficient; a screenshot is saved as an artifact
+//! (`$CSM_ARTIFACT_DIR/page.png`, default the target directory's `tmp/`).
+//!
+//! Without a browser on PATH the test is skipped with a note, except under
+//! `CSM_REQUIRE_TOOLS=1` (set by `.ci/run`), where it fails.
+
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+mod common;
+use common::until;
+use csm_client::Client;
+use csm_shared::service::{JobRequest, JobStatus, JobView, LevelSpec};
+
+const CSM: &str = env!("CARGO_BIN_EXE_csm");
+
+/// A child process killed when dropped.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn browser() -> Option<&'static str> {
+    ["chromium", "chromium-browser", "google-chrome"]
+        .into_iter()
+        .find(|b| {
+            Command::new(b)
+                .arg("--version")
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success())
+        })
+}
+
+fn serve(db: &std::path::Path) -> (Proc, String) {
+    let mut child = Command::new(CSM)
+        .args([
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--lease-seconds",
+            "600",
+            "--db",
+        ])
+        .arg(db)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("csm serve starts");
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(url) = line.split("listening on ").nth(1) {
+                let _ = tx.send(url.trim().to_string());
+            }
+        }
+    });
+    let url = rx
+        .recv_timeout(Duration::from_secs(30))
+        .expect("the server says where it listens");
+    (Proc(child), url)
+}
+
+fn worker(url: &str) -> Proc {
+    Proc(
+        Command::new(CSM)
+            .args(["work", "--server", url, "--threads", "1"])
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("csm work starts"),
+    )
+}
+
+fn plan(levels: &[(u32, u32, u32, Option<u32>)], seed: u64) -> JobRequest {
+    JobRequest {
+        gamma: 0.9,
+        y: 10.0,
+        phi: 0.2,
+        target: None,
+        plan: Some(
+            levels
+                .iter()
+                .map(|&(n, order, configs, reference_order)| LevelSpec {
+                    n,
+                    order,
+                    configs,
+                    two_body: false,
+                    reference_order,
+                })
+                .collect(),
+        ),
+        seed: Some(seed),
+        batch_size: Some(2),
+    }
+}
+
+/// The DOM after the page's scripts ran (`--dump-dom`), or a screenshot.
+fn chromium(browser: &str, url: &str, extra: &[String]) -> String {
+    let profile = tempfile::tempdir().unwrap();
+    let out = Command::new(browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--hide-scrollbars",
+            "--no-first-run",
+            "--virtual-time-budget=8000",
+        ])
+        .arg(format!("--user-data-dir={}", profile.path().display()))
+        .args(extra)
+        .arg(url)
+        .output()
+        .expect("the browser runs");
+    assert!(
+        out.status.success(),
+        "{browser} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn five(v: f64) -> String {
+    format!("{v:.5}")
+}
+
+#[test]
+fn the_page_renders_jobs_levels_workers_and_plots_in_a_real_browser() {
+    let Some(browser) = browser() else {
+        assert!(
+            std::env::var("CSM_REQUIRE_TOOLS").is_err(),
+            "a headless browser is required (apt-get install chromium)"
+        );
+        eprintln!("skipped: no chromium on PATH (apt-get install chromium)");
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let (_server, url) = serve(&dir.path().join("jobs.sqlite"));
+    let client = Client::new(&url, None);
+
+    // A finished job: a base level and an order difference.
+    let done_id = client
+        .submit(&plan(&[(8, 2, 6, None), (8, 3, 4, Some(2))], 3))
+        .unwrap()
+        .id;
+    let w = worker(&url);
+    let done: JobView = until("the first job to finish", Duration::from_secs(120), || {
+        client.job(done_id).ok().filter(|j| j.status.is_terminal())
+    });
+    assert_eq!(done.status, JobStatus::Succeeded, "{:?}", done.error);
+    drop(w);
+
+    // A running job: the worker is stopped after a few batches, one lease left open.
+    let running_id = client.submit(&plan(&[(27, 2, 400, None)], 4)).unwrap().id;
+    let w = worker(&url);
+    until(
+        "the second job to make progress",
+        Duration::from_secs(120),
+        || client.job(running_id).ok().filter(|j| j.progress.done >= 4),
+    );
+    drop(w);
+    let running = client.job(running_id).unwrap();
+    assert_eq!(running.status, JobStatus::Running);
+    assert!(running.progress.done < running.progress.total);
+
+    let dom = chromium(
+        browser,
+        &format!("{url}/#job={done_id}"),
+        &["--dump-dom".into()],
+    );
+    let c = done.result.coefficients.as_ref().expect("coefficients");
+    for (name, e) in [("dt", &c.dt), ("dr", &c.dr), ("k", &c.k)] {
+        assert!(
+            dom.contains(&five(e.value)) && dom.contains(&five(e.stderr.unwrap())),
+            "the page does not show {name} = {} ± {:?}:\n{dom}",
+            e.value,
+            e.stderr
+        );
+        assert!(
+            dom.contains(&five(e.systematic.unwrap())),
+            "{name}'s systematic error"
+        );
+    }
+    assert!(
+        dom.contains("succeeded") && dom.contains("running"),
+        "statuses"
+    );
+    assert!(dom.contains("so far"), "the running job's partial means");
+    let base = running.result.levels[0].dt.unwrap();
+    assert!(
+        dom.contains(&five(base.mean)),
+        "the running job's Dt so far"
+    );
+    assert!(
+        dom.contains("Workers seen in the last 60 s: "),
+        "workers:\n{dom}"
+    );
+    // The detail of the finished job: its levels and four running-mean plots over its base
+    // level's six configurations.
+    assert!(dom.contains("(difference)"), "the per-level table");
+    for name in ["Dt/D0t", "Dr/D0r", "K", "eta_inf/eta0"] {
+        assert!(
+            dom.contains(&format!(
+                "<svg class=\"plot\" data-name=\"{name}\" data-count=\"6\""
+            )),
+            "no plot of {name} over 6 configurations"
+        );
+    }
+    assert!(
+        dom.contains("<polygon class=\"band\""),
+        "the standard-error band"
+    );
+
+    let artifacts = std::env::var_os("CSM_ARTIFACT_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_TARGET_TMPDIR")));
+    std::fs::create_dir_all(&artifacts).unwrap();
+    let shot = artifacts.join("page.png");
+    let _ = std::fs::remove_file(&shot);
+    chromium(
+        browser,
+        &format!("{url}/#job={running_id}"),
+        &[
+            "--window-size=1300,1500".into(),
+            format!("--screenshot={}", shot.display()),
+        ],
+    );
+    let png = std::fs::read(&shot).expect("the screenshot is written");
+    assert!(
+        png.starts_with(b"\x89PNG") && png.len() > 10_000,
+        "{} bytes",
+        png.len()
+    );
+    eprintln!("screenshot: {}", shot.display());
+}
