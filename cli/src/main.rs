@@ -6,6 +6,7 @@ mod accuracy_cost;
 mod bench;
 mod cache_cmd;
 mod configs_cmd;
+mod coverage;
 mod figures;
 mod reproduce;
 mod service_cmd;
@@ -52,6 +53,8 @@ enum Command {
     Reproduce(reproduce::ReproduceArgs),
     /// Accuracy against cost of each level of theory (order, two-body, N) at a few state points: CSV and log-log SVG.
     AccuracyCost(accuracy_cost::AccuracyCostArgs),
+    /// Coverage of the reported standard errors: the scheme on many independent seeds, chi-squared of their scatter.
+    Coverage(coverage::CoverageArgs),
     /// Job-store maintenance: `csm db backup DEST`.
     Db(service_cmd::DbArgs),
     /// The stored two-body tables: `csm cache list`, `csm cache clear`, `csm cache build --gamma G --y Y`.
@@ -104,6 +107,7 @@ fn main() {
         Command::FiniteSize(args) => study::run(args),
         Command::Reproduce(args) => reproduce::run(args),
         Command::AccuracyCost(args) => accuracy_cost::run(args),
+        Command::Coverage(args) => coverage::run(args),
         Command::Db(args) => service_cmd::run_db(args),
         Command::Bench(args) => bench::run(args),
         Command::Run(args) => service_cmd::run_run(args),

@@ -434,6 +434,7 @@ fn summ(s: &Option<Summary>) -> String {
             stderr: s.stderr,
             systematic: None,
             finite_size: None,
+            dof: None,
         }),
         None => "-".to_string(),
     }

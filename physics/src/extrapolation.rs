@@ -63,6 +63,57 @@ impl Stats {
     }
 }
 
+/// Count, means and co-moment `c = sum (x - mean_x)(y - mean_y)` of a sample of pairs: the
+/// covariance of two observables of the same configurations, merged exactly like [`Stats`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CoStats {
+    pub count: u64,
+    pub mean_x: f64,
+    pub mean_y: f64,
+    pub c: f64,
+}
+
+impl CoStats {
+    /// Adds one pair (the co-moment form of Welford's update).
+    pub fn push(&mut self, x: f64, y: f64) {
+        self.count += 1;
+        let dx = x - self.mean_x;
+        self.mean_x += dx / self.count as f64;
+        self.mean_y += (y - self.mean_y) / self.count as f64;
+        self.c += dx * (y - self.mean_y);
+    }
+
+    /// The co-moment of the union of two samples (Chan et al.'s pairwise formula).
+    pub fn merge(&self, other: &CoStats) -> CoStats {
+        if self.count == 0 {
+            return *other;
+        }
+        if other.count == 0 {
+            return *self;
+        }
+        let n = self.count + other.count;
+        let w = self.count as f64 * other.count as f64 / n as f64;
+        let dx = other.mean_x - self.mean_x;
+        let dy = other.mean_y - self.mean_y;
+        CoStats {
+            count: n,
+            mean_x: self.mean_x + dx * other.count as f64 / n as f64,
+            mean_y: self.mean_y + dy * other.count as f64 / n as f64,
+            c: self.c + other.c + dx * dy * w,
+        }
+    }
+
+    /// Sample covariance (`n - 1` in the denominator); `None` below two pairs.
+    pub fn covariance(&self) -> Option<f64> {
+        (self.count >= 2).then(|| self.c / (self.count - 1) as f64)
+    }
+
+    /// Covariance of the two sample means, `cov / n`; `None` below two pairs.
+    pub fn covariance_of_means(&self) -> Option<f64> {
+        self.covariance().map(|c| c / self.count as f64)
+    }
+}
+
 /// A value with its statistical standard error and an estimate of the systematic error of
 /// the extrapolation that produced it.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -70,6 +121,26 @@ pub struct Estimate {
     pub value: f64,
     pub standard_error: f64,
     pub systematic: f64,
+    /// Effective degrees of freedom of `standard_error` (Welch–Satterthwaite over the sample
+    /// variances it is made of; infinite for an exact value): `value ± t(dof) standard_error`
+    /// is the interval with the coverage of the normal one.
+    pub dof: f64,
+}
+
+/// Welch–Satterthwaite: the effective degrees of freedom of a sum of independent variance
+/// estimates `(variance, dof)`; infinite when the sum is zero.
+pub fn welch_satterthwaite(parts: &[(f64, f64)]) -> f64 {
+    let total: f64 = parts.iter().map(|(v, _)| v).sum();
+    let denominator: f64 = parts
+        .iter()
+        .filter(|(v, _)| *v > 0.0)
+        .map(|(v, d)| v * v / d)
+        .sum();
+    if total > 0.0 && denominator > 0.0 {
+        total * total / denominator
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// The Ladd-type finite-size correction to add to `Dt(N)` (Ladd 1990; Hasimoto's constant):
@@ -105,6 +176,33 @@ pub fn finite_size_terms(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn co_moments_merge_to_the_two_pass_covariance() {
+        let xs: Vec<f64> = (0..41).map(|k| ((k * 7919) % 101) as f64 / 13.0).collect();
+        let ys: Vec<f64> = (0..41)
+            .map(|k| 0.3 * xs[k] + ((k * 104_729) % 37) as f64 / 7.0)
+            .collect();
+        let of = |r: std::ops::Range<usize>| {
+            let mut c = CoStats::default();
+            r.for_each(|k| c.push(xs[k], ys[k]));
+            c
+        };
+        let (mx, my) = (xs.iter().sum::<f64>() / 41.0, ys.iter().sum::<f64>() / 41.0);
+        let two_pass = xs
+            .iter()
+            .zip(&ys)
+            .map(|(x, y)| (x - mx) * (y - my))
+            .sum::<f64>()
+            / 40.0;
+        for split in [0usize, 1, 17, 40, 41] {
+            let m = of(0..split).merge(&of(split..41));
+            assert_eq!(m.count, 41);
+            assert!((m.covariance().unwrap() - two_pass).abs() < 1e-12 * two_pass.abs());
+            assert!((m.mean_x - mx).abs() < 1e-13 && (m.mean_y - my).abs() < 1e-13);
+        }
+        assert!(of(0..1).covariance().is_none());
+    }
 
     #[test]
     fn merging_equals_the_pooled_sample_whatever_the_split() {

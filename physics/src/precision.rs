@@ -27,7 +27,9 @@
 
 use std::ops::RangeInclusive;
 
-use crate::extrapolation::{Estimate, FiniteSize, Stats, finite_size_terms};
+use crate::extrapolation::{
+    CoStats, Estimate, FiniteSize, Stats, finite_size_terms, welch_satterthwaite,
+};
 use crate::single_particle::Coefficients;
 
 /// Ratio of the last two order steps below which the tail is taken as geometric.
@@ -215,18 +217,65 @@ pub struct Tally {
     pub base: Observables<Stats>,
     /// `(L, stats of X(L) - X(L_b))` for `L = L_b + 1 ..= L_h`, in increasing order.
     pub series: Vec<(usize, Observables<Stats>)>,
+    /// Per series level, the co-moments of `(X(L_b), X(L) - X(L_b))` over its configurations
+    /// (a subset of the base level's): the base mean and the difference mean share those
+    /// configurations, so their errors are correlated. `None`: not known (taken as zero).
+    pub series_covariance: Vec<Option<Observables<CoStats>>>,
+    /// Co-moments of `(Dt, eta)` and `(K, eta)` over the base level's configurations: the
+    /// finite-size terms are functions of the same configurations' `eta`, so their
+    /// statistical error is correlated with that of Dt and K (`None` without stresslets).
+    pub finite_size_covariance: Option<FiniteSizeCovariance>,
+}
+
+/// Empty co-moments of the four observables (`eta` only with stresslets).
+fn co_moments(stresslets: bool) -> Observables<CoStats> {
+    Observables {
+        dt: CoStats::default(),
+        dr: CoStats::default(),
+        k: CoStats::default(),
+        eta: stresslets.then(CoStats::default),
+    }
+}
+
+/// The co-moments that the statistical error of the finite-size terms needs.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FiniteSizeCovariance {
+    pub dt_eta: CoStats,
+    pub k_eta: CoStats,
+}
+
+impl FiniteSizeCovariance {
+    fn push(&mut self, v: &Observables<f64>) {
+        if let Some(eta) = v.eta {
+            self.dt_eta.push(v.dt, eta);
+            self.k_eta.push(v.k, eta);
+        }
+    }
+
+    pub fn merge(&self, other: &FiniteSizeCovariance) -> FiniteSizeCovariance {
+        FiniteSizeCovariance {
+            dt_eta: self.dt_eta.merge(&other.dt_eta),
+            k_eta: self.k_eta.merge(&other.k_eta),
+        }
+    }
 }
 
 impl Tally {
     /// Empty statistics for a base order and its series orders.
     pub fn new(base_order: usize, series_orders: impl IntoIterator<Item = usize>) -> Tally {
         let stresslets = has_stresslets(base_order);
+        let series: Vec<(usize, Observables<Stats>)> = series_orders
+            .into_iter()
+            .map(|l| (l, Observables::empty(stresslets && has_stresslets(l))))
+            .collect();
         Tally {
             base: Observables::empty(stresslets),
-            series: series_orders
-                .into_iter()
-                .map(|l| (l, Observables::empty(stresslets && has_stresslets(l))))
+            series_covariance: series
+                .iter()
+                .map(|(_, o)| Some(co_moments(o.eta.is_some())))
                 .collect(),
+            series,
+            finite_size_covariance: stresslets.then(FiniteSizeCovariance::default),
         }
     }
 
@@ -243,8 +292,25 @@ impl Tally {
             ));
         }
         self.base.push(base)?;
-        for ((_, stats), v) in self.series.iter_mut().zip(higher) {
-            stats.push(&v.difference(base))?;
+        if let Some(c) = &mut self.finite_size_covariance {
+            c.push(base);
+        }
+        for (((_, stats), co), v) in self
+            .series
+            .iter_mut()
+            .zip(&mut self.series_covariance)
+            .zip(higher)
+        {
+            let d = v.difference(base);
+            stats.push(&d)?;
+            if let Some(co) = co {
+                co.dt.push(base.dt, d.dt);
+                co.dr.push(base.dr, d.dr);
+                co.k.push(base.k, d.k);
+                if let (Some(c), Some(b), Some(e)) = (&mut co.eta, base.eta, d.eta) {
+                    c.push(b, e);
+                }
+            }
         }
         Ok(())
     }
@@ -259,6 +325,23 @@ impl Tally {
                 .zip(&other.series)
                 .map(|((l, a), (_, b))| (*l, a.merge(b)))
                 .collect(),
+            series_covariance: self
+                .series_covariance
+                .iter()
+                .zip(&other.series_covariance)
+                .map(|(a, b)| {
+                    a.as_ref().zip(b.as_ref()).map(|(a, b)| Observables {
+                        dt: a.dt.merge(&b.dt),
+                        dr: a.dr.merge(&b.dr),
+                        k: a.k.merge(&b.k),
+                        eta: a.eta.zip(b.eta).map(|(x, y)| x.merge(&y)),
+                    })
+                })
+                .collect(),
+            finite_size_covariance: self
+                .finite_size_covariance
+                .zip(other.finite_size_covariance)
+                .map(|(a, b)| a.merge(&b)),
         }
     }
 
@@ -272,11 +355,17 @@ impl Tally {
         n: usize,
     ) -> Result<Extrapolated, PrecisionError> {
         let always = |e: Option<Estimate>| e.ok_or(PrecisionError::Mismatch("no statistics"));
-        let dt = always(self.estimate("Dt", |o| Some(o.dt))?)?;
-        let dr = always(self.estimate("Dr", |o| Some(o.dr))?)?;
-        let k = always(self.estimate("K", |o| Some(o.k))?)?;
-        let eta = self.estimate("eta", |o| o.eta)?;
-        let e = with_finite_size(Observables { dt, dr, k, eta }, coefficients, phi, n);
+        let dt = always(self.estimate("Dt", |o| Some(o.dt), |o| Some(o.dt))?)?;
+        let dr = always(self.estimate("Dr", |o| Some(o.dr), |o| Some(o.dr))?)?;
+        let k = always(self.estimate("K", |o| Some(o.k), |o| Some(o.k))?)?;
+        let eta = self.estimate("eta", |o| o.eta, |o| o.eta)?;
+        let e = with_finite_size(
+            Observables { dt, dr, k, eta },
+            self.finite_size_covariance.as_ref(),
+            coefficients,
+            phi,
+            n,
+        );
         for (name, v) in e.estimates().named() {
             if !v.value.is_finite() {
                 return Err(PrecisionError::NonFinite(name));
@@ -290,6 +379,7 @@ impl Tally {
         &self,
         name: &'static str,
         pick: fn(&Observables<Stats>) -> Option<Stats>,
+        pick_co: fn(&Observables<CoStats>) -> Option<CoStats>,
     ) -> Result<Option<Estimate>, PrecisionError> {
         let Some(base) = pick(&self.base) else {
             return Ok(None);
@@ -303,7 +393,17 @@ impl Tally {
                     .ok_or(PrecisionError::MissingSeries(name))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        extrapolate_in_order(&base, &series)
+        // Cov(mean of X(L_b) over the base level, mean of D over the last series level): the
+        // series configurations are among the base level's, so it is cov(X, D) / N_base.
+        let covariance = self
+            .series_covariance
+            .last()
+            .copied()
+            .flatten()
+            .and_then(|o| pick_co(&o))
+            .and_then(|c| c.covariance())
+            .map_or(0.0, |c| c / base.count as f64);
+        extrapolate_in_order(&base, &series, covariance)
             .map(Some)
             .ok_or(PrecisionError::TooFewConfigurations(name))
     }
@@ -314,8 +414,15 @@ impl Tally {
 pub type OrderSeries = [(usize, Stats)];
 
 /// The L-extrapolated estimate of one observable, or `None` when a level has fewer than two
-/// configurations.
-pub fn extrapolate_in_order(base: &Stats, series: &OrderSeries) -> Option<Estimate> {
+/// configurations. `covariance`: that of the base mean and the last series level's mean
+/// (they share configurations), part of the standard error of their sum. The geometric
+/// tail's own statistical error is not propagated (it is a fraction of the last step, whose
+/// size is counted in the systematic error).
+pub fn extrapolate_in_order(
+    base: &Stats,
+    series: &OrderSeries,
+    covariance: f64,
+) -> Option<Estimate> {
     let se_base = base.standard_error()?;
     let Some((_, last)) = series.last() else {
         // No order series: the base level as it is, with no claim on the truncation error.
@@ -323,6 +430,7 @@ pub fn extrapolate_in_order(base: &Stats, series: &OrderSeries) -> Option<Estima
             value: base.mean,
             standard_error: se_base,
             systematic: f64::INFINITY,
+            dof: (base.count - 1) as f64,
         });
     };
     let se_diff = last.standard_error()?;
@@ -353,8 +461,14 @@ pub fn extrapolate_in_order(base: &Stats, series: &OrderSeries) -> Option<Estima
     };
     Some(Estimate {
         value: base.mean + last.mean + tail,
-        standard_error: se_base.hypot(se_diff),
+        standard_error: (se_base.powi(2) + se_diff.powi(2) + 2.0 * covariance)
+            .max(0.0)
+            .sqrt(),
         systematic,
+        dof: welch_satterthwaite(&[
+            (se_base.powi(2), (base.count - 1) as f64),
+            (se_diff.powi(2), (last.count - 1) as f64),
+        ]),
     })
 }
 
@@ -377,6 +491,7 @@ impl Extrapolated {
             value,
             standard_error: 0.0,
             systematic: 0.0,
+            dof: f64::INFINITY,
         };
         Extrapolated {
             dt: e,
@@ -398,11 +513,17 @@ impl Extrapolated {
     }
 }
 
-/// Adds the finite-size terms to L-extrapolated estimates at `n` particles. The terms use the
-/// estimate of `eta` (or the dilute `1 + [eta] phi` when there is none); their uncertainty
-/// from that of `eta` (50 % with the dilute value) is added to the systematic error.
+/// Adds the finite-size terms to L-extrapolated estimates at `n` particles. A term is
+/// `A / eta` with `eta` the estimate of the same configurations (or the dilute
+/// `1 + [eta] phi` when there is none). Its statistical error enters the standard error by
+/// the delta method, `g = d term / d eta = -term / eta`:
+/// `se^2 = se_X^2 + g^2 se_eta^2 + 2 g cov(mean X, mean eta)`, the covariance from the base
+/// level's co-moments (the order-difference levels' share of it is left out; without
+/// co-moments it is taken as zero). The systematic error of `eta` (50 % of the term with the
+/// dilute value) goes into the systematic error.
 fn with_finite_size(
     e: Observables<Estimate>,
+    covariance: Option<&FiniteSizeCovariance>,
     coefficients: &Coefficients,
     phi: f64,
     n: usize,
@@ -414,18 +535,27 @@ fn with_finite_size(
         dt: dt_term,
         k: k_term,
     } = finite_size_terms(coefficients, phi, n, eta_value);
-    let eta_rel = e
-        .eta
-        .map_or(0.5, |e| (e.standard_error + e.systematic) / e.value);
-    let shift = |e: Estimate, t: f64| Estimate {
-        value: e.value + t,
-        standard_error: e.standard_error,
-        systematic: e.systematic + t.abs() * eta_rel,
+    let (eta_se, eta_dof, eta_systematic_rel) = e.eta.map_or((0.0, f64::INFINITY, 0.5), |e| {
+        (e.standard_error, e.dof, e.systematic / e.value)
+    });
+    let shift = |e: Estimate, term: f64, co: Option<&CoStats>| {
+        let g = -term / eta_value;
+        let cov = co.and_then(CoStats::covariance_of_means).unwrap_or(0.0);
+        let variance = e.standard_error.powi(2) + (g * eta_se).powi(2) + 2.0 * g * cov;
+        Estimate {
+            value: e.value + term,
+            standard_error: variance.max(0.0).sqrt(),
+            systematic: e.systematic + term.abs() * eta_systematic_rel,
+            dof: welch_satterthwaite(&[
+                (e.standard_error.powi(2), e.dof),
+                ((g * eta_se).powi(2), eta_dof),
+            ]),
+        }
     };
     Extrapolated {
-        dt: shift(e.dt, dt_term),
+        dt: shift(e.dt, dt_term, covariance.map(|c| &c.dt_eta)),
         dr: e.dr,
-        k: shift(e.k, k_term),
+        k: shift(e.k, k_term, covariance.map(|c| &c.k_eta)),
         eta: e.eta,
         dt_finite_size: dt_term,
         k_finite_size: k_term,
@@ -450,7 +580,7 @@ mod tests {
         let series: Vec<(usize, Stats)> = (4..=5)
             .map(|l| (l, stats(&[x(l, 1e-6) - x(3, 0.0), x(l, -1e-6) - x(3, 0.0)])))
             .collect();
-        let e = extrapolate_in_order(&base, &series).unwrap();
+        let e = extrapolate_in_order(&base, &series, 0.0).unwrap();
         assert!((e.value - x_inf).abs() < 1e-9, "{e:?}");
         assert!((e.systematic - c * q.powi(5)).abs() < 1e-9);
     }
@@ -460,12 +590,12 @@ mod tests {
     fn non_geometric_steps_are_not_extrapolated() {
         let base = stats(&[1.0, 1.1]);
         let series = vec![(4, stats(&[0.01, 0.0101])), (5, stats(&[0.005, 0.0051]))]; // steps 0.01005, -0.005
-        let e = extrapolate_in_order(&base, &series).unwrap();
+        let e = extrapolate_in_order(&base, &series, 0.0).unwrap();
         assert!((e.value - (1.05 + 0.00505)).abs() < 1e-12);
         assert!((e.systematic - 0.005).abs() < 1e-12);
-        let none = extrapolate_in_order(&base, &[]).unwrap();
+        let none = extrapolate_in_order(&base, &[], 0.0).unwrap();
         assert_eq!(none.systematic, f64::INFINITY);
-        assert!(extrapolate_in_order(&stats(&[1.0]), &series).is_none());
+        assert!(extrapolate_in_order(&stats(&[1.0]), &series, 0.0).is_none());
     }
 
     fn hard_spheres() -> Coefficients {
@@ -482,6 +612,7 @@ mod tests {
             value: v,
             standard_error: 0.0,
             systematic: 0.0,
+            dof: f64::INFINITY,
         };
         let estimates = Observables {
             dt: e(0.42),
@@ -489,7 +620,7 @@ mod tests {
             k: e(0.18),
             eta: Some(e(2.17)),
         };
-        let r = with_finite_size(estimates, &hard_spheres(), 0.25, 64);
+        let r = with_finite_size(estimates, None, &hard_spheres(), 0.25, 64);
         let want = 1.7601 * (0.25f64 / 64.0).cbrt() / 2.17;
         let s0 = csm_configs::theory::s0_carnahan_starling(0.25);
         assert!((r.dt.value - 0.42 - want).abs() < 1e-12);
@@ -502,6 +633,7 @@ mod tests {
                 eta: None,
                 ..estimates
             },
+            None,
             &hard_spheres(),
             0.25,
             64,

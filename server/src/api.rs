@@ -747,6 +747,7 @@ fn si_values(job: &JobView, [b, eta0, temperature]: [f64; 3]) -> Result<SiValues
         stderr: e.stderr.map(|s| s * by),
         systematic: e.systematic.map(|s| s * by),
         finite_size: e.finite_size.map(|s| s * by),
+        dof: e.dof,
     };
     let coefficients = job.result.coefficients.as_ref();
     // Extreme inputs (b_m = 5e-324 cubes to zero) would give infinite values, which JSON

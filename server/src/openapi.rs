@@ -54,7 +54,7 @@ offending field."
         JobView, SiValues, JobList, Estimate, Summary, LevelResult, Coefficients, Extrapolation,
         Provenance, JobResult, BatchView, LevelConfigs, WorkerList, WorkerSeen, Health,
         LeaseRequest, Lease, TokenBody, BatchPhase, HeartbeatBody, HeartbeatResponse,
-        ConfigObservables, Welford, Partial, ResultPost, ResultAck, FailPost, Released, Recorded,
+        ConfigObservables, Welford, Comoment, Partial, ResultPost, ResultAck, FailPost, Released, Recorded,
         ApiErrorBody, SingleParticleAnswer
     )),
     modifiers(&Tokens),

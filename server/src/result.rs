@@ -8,8 +8,10 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 
-use csm_physics::extrapolation::Stats;
-use csm_physics::precision::{METHOD, MIN_RELIABLE_FINITE_SIZE_N, Observables, Tally};
+use csm_physics::extrapolation::{CoStats, Stats};
+use csm_physics::precision::{
+    FiniteSizeCovariance, METHOD, MIN_RELIABLE_FINITE_SIZE_N, Observables, Tally,
+};
 use csm_physics::single_particle::Coefficients as ParticleCoefficients;
 use csm_shared::service::{
     Coefficients, Estimate, Extrapolation, JobResult, JobSpec, LevelResult, Partial, Provenance,
@@ -49,6 +51,7 @@ fn wire(e: csm_physics::extrapolation::Estimate, finite_size: Option<f64>) -> Es
         stderr: Some(e.standard_error),
         systematic: e.systematic.is_finite().then_some(e.systematic),
         finite_size,
+        dof: e.dof.is_finite().then_some(e.dof),
     }
 }
 
@@ -77,6 +80,7 @@ fn extrapolate(
     coefficients: &ParticleCoefficients,
     levels: &[LevelResult],
     partials: &[Partial],
+    series_covariance: &[Option<Observables<CoStats>>],
     b: usize,
 ) -> Result<Extrapolated, String> {
     let series = series_of(levels, b);
@@ -87,6 +91,16 @@ fn extrapolate(
             .iter()
             .map(|&i| (levels[i].level.order as usize, observables(&partials[i])))
             .collect(),
+        series_covariance: series
+            .iter()
+            .map(|&i| series_covariance.get(i).copied().flatten())
+            .collect(),
+        finite_size_covariance: partials[b].dt_eta.zip(partials[b].k_eta).map(|(dt, k)| {
+            FiniteSizeCovariance {
+                dt_eta: dt.into(),
+                k_eta: k.into(),
+            }
+        }),
     };
     let e = tally
         .finish(coefficients, spec.phi, base.level.n as usize)
@@ -164,6 +178,7 @@ pub fn build_result(
     complete: bool,
     levels: Vec<LevelResult>,
     partials: &[Partial],
+    series_covariance: &[Option<Observables<CoStats>>],
     worker_hosts: Vec<String>,
 ) -> JobResult {
     let provenance = Provenance {
@@ -176,7 +191,7 @@ pub fn build_result(
     };
     let (coefficients, extrapolation) = match (complete, base_level(&levels)) {
         (true, Some(b)) => match particle_coefficients(spec.gamma, spec.y)
-            .and_then(|c| extrapolate(spec, &c, &levels, partials, b))
+            .and_then(|c| extrapolate(spec, &c, &levels, partials, series_covariance, b))
         {
             Ok(x) => (
                 Some(x.coefficients),
@@ -244,13 +259,15 @@ mod tests {
             dr: w,
             k: w,
             eta: Some(w),
+            dt_eta: None,
+            k_eta: None,
         };
         (view, partial)
     }
 
     fn result(complete: bool, levels: Vec<(LevelResult, Partial)>) -> JobResult {
         let (views, partials): (Vec<_>, Vec<_>) = levels.into_iter().unzip();
-        build_result(&spec(vec![]), complete, views, &partials, vec![])
+        build_result(&spec(vec![]), complete, views, &partials, &[], vec![])
     }
 
     fn spec(plan: Vec<LevelSpec>) -> JobSpec {

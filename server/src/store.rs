@@ -10,6 +10,8 @@
 use std::path::Path;
 use std::time::Duration;
 
+use csm_physics::extrapolation::CoStats;
+use csm_physics::precision::Observables;
 use csm_shared::service::{
     BatchView, ConfigObservables, JobList, JobResult, JobSpec, JobStatus, JobView, LevelConfigs,
     LevelProgress, LevelResult, Partial, Progress, ResultAck, ResultPost, Summary,
@@ -622,11 +624,18 @@ impl Store {
             Some(text) => serde_json::from_str(&text)
                 .map_err(|e| ApiError::Corrupt(format!("job {job_id}: stored result: {e}")))?,
             None => {
+                let complete = status == JobStatus::Succeeded;
+                let covariance = if complete {
+                    self.series_covariance(job_id, &spec).await?
+                } else {
+                    Vec::new()
+                };
                 let result = build_result(
                     &spec,
-                    status == JobStatus::Succeeded,
+                    complete,
                     results,
                     &partials,
+                    &covariance,
                     hosts.into_iter().map(|h| h.0).collect(),
                 );
                 if status.is_terminal() {
@@ -781,6 +790,50 @@ impl Store {
             return Ok(None);
         }
         Ok(Some(rows.into_iter().map(config_observables).collect()))
+    }
+
+    /// Per level of the plan, for an order-difference level with its base in the plan: the
+    /// co-moments of `(X(base order), X(order) - X(base order))` over the configurations both
+    /// levels have merged (the precision scheme's covariance of the two means); `None` for
+    /// the other levels.
+    async fn series_covariance(
+        &self,
+        job_id: i64,
+        spec: &JobSpec,
+    ) -> Result<Vec<Option<Observables<CoStats>>>, ApiError> {
+        let mut out = Vec::with_capacity(spec.plan.len());
+        for (this, level) in spec.plan.iter().enumerate() {
+            let Some(base) = spec.plan.iter().position(|b| b.is_base_of(level)) else {
+                out.push(None);
+                continue;
+            };
+            type Pair = (f64, f64, f64, Option<f64>, f64, f64, f64, Option<f64>);
+            let rows: Vec<Pair> = sqlx::query_as(
+                "SELECT b.dt, b.dr, b.k, b.eta, d.dt, d.dr, d.k, d.eta FROM config_results d JOIN config_results b ON b.job_id = d.job_id AND b.idx = d.idx AND b.level = ?2 WHERE d.job_id = ?1 AND d.level = ?3 ORDER BY d.idx",
+            )
+            .bind(job_id)
+            .bind(base as i64)
+            .bind(this as i64)
+            .fetch_all(&self.pool)
+            .await?;
+            let stresslets = rows.iter().all(|r| r.3.is_some() && r.7.is_some());
+            let mut co = Observables {
+                dt: CoStats::default(),
+                dr: CoStats::default(),
+                k: CoStats::default(),
+                eta: stresslets.then(CoStats::default),
+            };
+            for (bdt, bdr, bk, beta, ddt, ddr, dk, deta) in rows {
+                co.dt.push(bdt, ddt);
+                co.dr.push(bdr, ddr);
+                co.k.push(bk, dk);
+                if let (Some(c), Some(b), Some(d)) = (&mut co.eta, beta, deta) {
+                    c.push(b, d);
+                }
+            }
+            out.push(Some(co));
+        }
+        Ok(out)
     }
 
     /// The stored values of level `level`'s merged configurations, in index order (`None`

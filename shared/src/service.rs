@@ -9,7 +9,7 @@
 //! deviations from the mean), merged exactly by Chan's formula: merging the partial sums of
 //! any split of a sample gives the statistics of the whole sample up to rounding.
 
-use csm_physics::extrapolation::Stats;
+use csm_physics::extrapolation::{CoStats, Stats};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -310,6 +310,13 @@ pub struct Estimate {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub finite_size: Option<f64>,
+    /// Effective degrees of freedom of `stderr` (Welch–Satterthwaite over the levels'
+    /// sample variances): with few configurations the interval `value ± t stderr` with
+    /// Student's t at these degrees of freedom has the coverage of the normal `± stderr`
+    /// (absent for an exact value).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub dof: Option<f64>,
 }
 
 /// Statistics of one observable over the configurations of a level (for an order-difference
@@ -732,37 +739,105 @@ pub struct Partial {
     pub k: Welford,
     /// Statistics of `eta` over the batch (`null` at order 1).
     pub eta: Option<Welford>,
+    /// Co-moment of `(dt, eta)` over the batch, for the statistical error of the finite-size
+    /// term (absent at order 1). The server recomputes it from `configs`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub dt_eta: Option<Comoment>,
+    /// Co-moment of `(k, eta)` over the batch (absent at order 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub k_eta: Option<Comoment>,
+}
+
+/// Running co-moment of two observables of the same configurations: `count`, their means and
+/// `c = sum (x - mean_x)(y - mean_y)`; merged exactly like [`Welford`].
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Comoment {
+    /// Pairs summarized.
+    pub count: u64,
+    /// Mean of the first observable.
+    pub mean_x: f64,
+    /// Mean of the second observable.
+    pub mean_y: f64,
+    /// Sum of the products of the deviations from the means.
+    pub c: f64,
+}
+
+impl From<Comoment> for CoStats {
+    fn from(m: Comoment) -> CoStats {
+        CoStats {
+            count: m.count,
+            mean_x: m.mean_x,
+            mean_y: m.mean_y,
+            c: m.c,
+        }
+    }
+}
+
+impl From<CoStats> for Comoment {
+    fn from(s: CoStats) -> Comoment {
+        Comoment {
+            count: s.count,
+            mean_x: s.mean_x,
+            mean_y: s.mean_y,
+            c: s.c,
+        }
+    }
 }
 
 impl Partial {
     /// The partial sums of a list of configurations, in order.
     pub fn of(configs: &[ConfigObservables]) -> Partial {
-        let eta = if configs.iter().all(|c| c.eta.is_some()) && !configs.is_empty() {
-            Some(Welford::of(configs.iter().filter_map(|c| c.eta)))
-        } else {
-            None
+        let stresslets = configs.iter().all(|c| c.eta.is_some()) && !configs.is_empty();
+        let eta = stresslets.then(|| Welford::of(configs.iter().filter_map(|c| c.eta)));
+        let comoment = |x: fn(&ConfigObservables) -> f64| {
+            stresslets.then(|| {
+                let mut m = CoStats::default();
+                for c in configs {
+                    m.push(x(c), c.eta.unwrap_or(f64::NAN));
+                }
+                Comoment::from(m)
+            })
         };
         Partial {
             dt: Welford::of(configs.iter().map(|c| c.dt)),
             dr: Welford::of(configs.iter().map(|c| c.dr)),
             k: Welford::of(configs.iter().map(|c| c.k)),
             eta,
+            dt_eta: comoment(|c| c.dt),
+            k_eta: comoment(|c| c.k),
         }
     }
 
     /// Exact merge of two disjoint samples (an absent `eta` on one side stays absent).
     pub fn merge(&self, other: &Partial) -> Partial {
-        let eta = match (self.eta, other.eta) {
-            (Some(a), Some(b)) => Some(a.merge(&b)),
-            (a, None) if other.dt.count == 0 => a,
-            (None, b) if self.dt.count == 0 => b,
-            _ => None,
+        let (left, right) = (self.dt.count == 0, other.dt.count == 0);
+        fn either<T: Copy>(
+            a: Option<T>,
+            b: Option<T>,
+            a_empty: bool,
+            b_empty: bool,
+            merge: impl Fn(&T, &T) -> T,
+        ) -> Option<T> {
+            match (a, b) {
+                (Some(a), Some(b)) => Some(merge(&a, &b)),
+                (a, None) if b_empty => a,
+                (None, b) if a_empty => b,
+                _ => None,
+            }
+        }
+        let co = |a: &Comoment, b: &Comoment| -> Comoment {
+            CoStats::from(*a).merge(&CoStats::from(*b)).into()
         };
         Partial {
             dt: self.dt.merge(&other.dt),
             dr: self.dr.merge(&other.dr),
             k: self.k.merge(&other.k),
-            eta,
+            eta: either(self.eta, other.eta, left, right, Welford::merge),
+            dt_eta: either(self.dt_eta, other.dt_eta, left, right, co),
+            k_eta: either(self.k_eta, other.k_eta, left, right, co),
         }
     }
 }
