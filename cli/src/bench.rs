@@ -53,6 +53,29 @@ enum BenchKind {
         #[arg(long, default_value_t = 4)]
         configs: usize,
     },
+    /// Cost of accuracy on demand: `csm run --target T` for every scene and target, CPU
+    /// seconds against the achieved total errors and the published values (CSV and SVG).
+    Planner {
+        /// Scenes gamma:y:phi (comma-separated).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "1:inf:0.45,0.9:10:0.25,0:100:0.15,0.6:100:0.05"
+        )]
+        scenes: Vec<String>,
+        /// Targets (relative total error).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "0.2,0.05,0.02,0.01,0.005"
+        )]
+        targets: Vec<f64>,
+        /// Local solver threads of each run (default: the number of cores).
+        #[arg(long)]
+        threads: Option<u16>,
+        #[arg(long, default_value = "csm-bench-planner")]
+        out: std::path::PathBuf,
+    },
     /// Cost of the two-body tables: the exact table (order-40 pair solves on the grid) and the
     /// per-order corrections, by the dense N-body pair solve and by the coaxial one, in the
     /// same run; then the same table read back from a fresh disk cache (warm).
@@ -71,6 +94,12 @@ enum BenchKind {
 
 pub fn run(args: BenchArgs) -> Result<()> {
     match args.what {
+        BenchKind::Planner {
+            scenes,
+            targets,
+            threads,
+            out,
+        } => crate::bench_planner::run(&scenes, &targets, threads, &out),
         BenchKind::Single {
             gamma,
             y,

@@ -4,6 +4,7 @@
 
 mod accuracy_cost;
 mod bench;
+mod bench_planner;
 mod cache_cmd;
 mod configs_cmd;
 mod coverage;

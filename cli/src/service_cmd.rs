@@ -223,7 +223,9 @@ pub struct JobArgs {
     /// Volume fraction in (0, 0.55].
     #[arg(long, value_parser = parse::positive)]
     phi: f64,
-    /// Accuracy target: relative standard error (the server chooses the plan; default 0.01).
+    /// Accuracy target: relative total error sqrt(stderr^2 + systematic^2)/|value| of every
+    /// coefficient (the server runs a pilot plan and adds configurations until it is met;
+    /// default 0.01).
     #[arg(long, value_parser = parse::positive, conflicts_with = "level")]
     target: Option<f64>,
     /// An explicit level N:L:M[:tb][:rR] instead of a target (repeat for several): tb adds the
@@ -252,6 +254,7 @@ impl JobArgs {
             y: self.y,
             phi: self.phi,
             target,
+            max_configs: None,
             plan,
             seed: self.seed,
             batch_size: self.batch_size,
@@ -424,6 +427,14 @@ fn est(e: &Estimate) -> String {
     if let Some(fs) = e.finite_size {
         out += &format!(" [finite-size term {fs:+.6} included]");
     }
+    if let (Some(total), Some(target), Some(met)) = (e.total, e.target, e.met) {
+        out += &format!(
+            " total {:.2} % of target {:.2} %: {}",
+            100.0 * total / e.value.abs(),
+            100.0 * target,
+            if met { "met" } else { "NOT met" }
+        );
+    }
     out
 }
 
@@ -435,6 +446,9 @@ fn summ(s: &Option<Summary>) -> String {
             systematic: None,
             finite_size: None,
             dof: None,
+            total: None,
+            target: None,
+            met: None,
         }),
         None => "-".to_string(),
     }
@@ -488,6 +502,9 @@ fn print_job(job: &JobView, json: bool) -> Result<()> {
         }
         for w in &x.warnings {
             println!("  warning: {w}");
+        }
+        if let Some(why) = &x.stopping {
+            println!("  stopped: {why}");
         }
     }
     if let Some(e) = &job.error {

@@ -92,6 +92,7 @@ fn plan(levels: &[(u32, u32, u32, Option<u32>)], seed: u64) -> JobRequest {
         y: 10.0,
         phi: 0.2,
         target: None,
+        max_configs: None,
         plan: Some(
             levels
                 .iter()

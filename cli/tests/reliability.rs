@@ -70,6 +70,7 @@ fn request(configs: u32) -> JobRequest {
         y: 10.0,
         phi: 0.2,
         target: None,
+        max_configs: None,
         plan: Some(vec![LevelSpec {
             n: 8,
             order: 2,

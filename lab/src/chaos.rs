@@ -356,6 +356,7 @@ fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
         y: 10.0,
         phi: args.phi,
         target: None,
+        max_configs: None,
         plan: Some(vec![LevelSpec {
             n: args.n,
             order: args.order,
@@ -586,6 +587,7 @@ fn poison(args: &ChaosArgs, lab: &Lab, violations: &mut Vec<String>) -> Result<P
         y: 10.0,
         phi: args.phi,
         target: None,
+        max_configs: None,
         plan: Some(vec![LevelSpec {
             n: args.n,
             order: args.order,

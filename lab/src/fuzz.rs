@@ -16,7 +16,9 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use csm_client::{Client, ClientError};
-use csm_shared::service::{ConfigObservables, JobList, JobRequest, Lease, Partial, ResultPost};
+use csm_shared::service::{
+    ConfigObservables, JobList, JobRequest, JobSpec, Lease, LevelSpec, Partial, ResultPost,
+};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -742,6 +744,7 @@ fn check_stored(client: &Client, report: &mut FuzzReport) -> Result<()> {
                 y: s.y,
                 phi: s.phi,
                 target: s.target,
+                max_configs: s.max_configs,
                 plan: if s.target.is_some() {
                     None
                 } else {
@@ -750,8 +753,25 @@ fn check_stored(client: &Client, report: &mut FuzzReport) -> Result<()> {
                 seed: Some(s.seed),
                 batch_size: Some(s.batch_size),
             };
+            // A target job's plan grows in rounds: its levels keep their theory, and their
+            // counts only grow from the pilot's.
+            let grown_from = |again: &JobSpec| {
+                s.target.is_some()
+                    && again.plan.len() == s.plan.len()
+                    && again.plan.iter().zip(&s.plan).all(|(a, b)| {
+                        LevelSpec {
+                            configs: b.configs,
+                            ..*a
+                        } == *b
+                            && a.configs <= b.configs
+                    })
+                    && JobSpec {
+                        plan: s.plan.clone(),
+                        ..again.clone()
+                    } == *s
+            };
             match csm_server::plan::normalize(&request) {
-                Ok(again) if &again == s => {}
+                Ok(again) if &again == s || grown_from(&again) => {}
                 Ok(again) => report.findings.push(format!(
                     "stored job {} does not normalize to itself: {again:?} vs {s:?}",
                     j.id

@@ -210,6 +210,7 @@ fn load(args: &LoadtestArgs, warnings: &AtomicU64) -> Result<LoadReport> {
             y: 10.0,
             phi: args.phi,
             target: None,
+            max_configs: None,
             plan: Some(vec![LevelSpec {
                 n: args.n,
                 order: args.order,

@@ -748,6 +748,9 @@ fn si_values(job: &JobView, [b, eta0, temperature]: [f64; 3]) -> Result<SiValues
         systematic: e.systematic.map(|s| s * by),
         finite_size: e.finite_size.map(|s| s * by),
         dof: e.dof,
+        total: e.total.map(|s| s * by),
+        target: e.target,
+        met: e.met,
     };
     let coefficients = job.result.coefficients.as_ref();
     // Extreme inputs (b_m = 5e-324 cubes to zero) would give infinite values, which JSON

@@ -42,6 +42,7 @@ function fmt(e){
   let s=num(e.value,5)+(e.stderr!=null?' &plusmn; '+num(e.stderr,5):'');
   if(e.systematic!=null)s+='<div class="small">syst '+num(e.systematic,5)+'</div>';
   if(e.finite_size!=null)s+='<div class="small">fs '+(e.finite_size>=0?'+':'')+num(e.finite_size,5)+'</div>';
+  if(e.met!=null)s+='<div class="small '+(e.met?'':'warn')+'">total '+(100*e.total/Math.abs(e.value)).toFixed(2)+' % of target '+(100*e.target).toFixed(2)+' %: '+(e.met?'met':'NOT met')+'</div>';
   return s;
 }
 function plan(j){
@@ -132,6 +133,7 @@ function row(j){
   const cells=c?[fmt(c.dt),fmt(c.dr),fmt(c.k),fmt(c.eta)]:partial(j);
   let note=x?'<div class="small">'+esc(x.note)+'</div>':'';
   if(x&&x.warnings)for(const w of x.warnings)note+='<div class="small warn">'+esc(w)+'</div>';
+  if(x&&x.stopping)note+='<div class="small">stopped: '+esc(x.stopping)+'</div>';
   if(j.error)note+='<div class="small">'+esc(j.error)+'</div>';
   const live=j.status==='queued'||j.status==='running';
   return '<tr><td><a href="#" onclick="show('+j.id+');return false">'+j.id+'</a></td><td class="status-'+j.status+'">'+j.status+'</td>'+

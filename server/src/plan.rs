@@ -2,7 +2,7 @@
 //! every field (errors name it), the plan chosen for an accuracy target, and the batch size.
 
 use csm_physics::precision::Scheme;
-use csm_shared::service::{JobRequest, JobSpec, LevelSpec};
+use csm_shared::service::{Coefficients, Estimate, JobRequest, JobSpec, LevelSpec, Partial};
 
 use crate::error::ApiError;
 
@@ -36,39 +36,167 @@ pub const EWALD_TOLERANCE: f64 = csm_physics::multipole::periodic::DEFAULT_TOLER
 pub const TARGET_N: u32 = 64;
 pub const TARGET_BASE_ORDER: u32 = 3;
 pub const TARGET_HIGH_ORDER: u32 = 5;
-/// Relative standard deviation over configurations assumed for the noisiest coefficient at
-/// N = 64, L = 3: K (measured 5.5 % at gamma = 0.9, y = 10, phi = 0.25, 12 configurations; Dt
-/// 0.45 %, Dr 0.3 %, eta 0.2 %), rounded up about twofold because K's relative spread grows
-/// with phi as K falls.
-pub const TARGET_RELATIVE_SPREAD: f64 = 0.1;
-/// Fewest configurations per level of a target plan.
+/// The pilot round of a target plan: base-level configurations, and configurations of the
+/// order-difference levels (the smallest counts whose standard errors the coverage study
+/// checked, `csm coverage`).
 pub const TARGET_MIN_CONFIGS: u32 = 16;
-/// Fewest configurations, and the fraction of the base level's, of an order-difference level:
-/// the per-configuration differences vary little (hard spheres at phi = 0.25: the L = 3 to 5
-/// difference of Dt has a spread of 4 % of its mean, K 10 %), so a few suffice.
 pub const TARGET_MIN_SERIES_CONFIGS: u32 = 4;
-pub const TARGET_SERIES_FRACTION: u32 = 8;
+/// Default cap on the base level's configurations of a target job.
+pub const TARGET_DEFAULT_MAX_CONFIGS: u32 = 1024;
+/// Most growth of a level in one round: the variances measured on a pilot are themselves
+/// uncertain, so a round at most multiplies the counts by this and the next round re-plans.
+pub const TARGET_MAX_GROWTH: f64 = 8.0;
+/// Margin on the predicted counts of a round (the variance estimates' own scatter).
+pub const TARGET_MARGIN: f64 = 1.15;
 
-/// The plan for an accuracy target `t`: N = 64, L = 3 with two-body corrections on
-/// `M = max(16, ceil((0.1 / t)^2))` configurations (so that the standard error of the
-/// noisiest coefficient, `0.1 / sqrt(M)` relative, is at most `t`; `t = 0.01`: 100), and the
-/// differences to L = 4 and L = 5 on the first `max(4, ceil(M / 8))` of them.
-pub fn plan_for_target(target: f64) -> Vec<LevelSpec> {
-    let m = ((TARGET_RELATIVE_SPREAD / target).powi(2))
-        .ceil()
-        .max(TARGET_MIN_CONFIGS as f64) as u32;
-    let m_series = m
-        .div_ceil(TARGET_SERIES_FRACTION)
-        .max(TARGET_MIN_SERIES_CONFIGS)
-        .min(m);
+/// The pilot plan for an accuracy target: N = 64, L = 3 with two-body corrections on
+/// `TARGET_MIN_CONFIGS` configurations and the differences to L = 4 and L = 5 on the first
+/// `TARGET_MIN_SERIES_CONFIGS`; the rounds ([`next_round`]) then add configurations until the
+/// target is met.
+pub fn plan_for_target(_target: f64) -> Vec<LevelSpec> {
     LevelSpec::plan_of(&Scheme {
         n: TARGET_N as usize,
         base_order: TARGET_BASE_ORDER as usize,
         high_order: TARGET_HIGH_ORDER as usize,
-        base_configs: m as usize,
-        series_configs: m_series as usize,
+        base_configs: TARGET_MIN_CONFIGS as usize,
+        series_configs: TARGET_MIN_SERIES_CONFIGS as usize,
         two_body: true,
     })
+}
+
+/// One coefficient against a relative total-error target: `(total, met)`.
+pub fn judge(target: f64, e: &Estimate) -> (f64, bool) {
+    let total = e
+        .stderr
+        .unwrap_or(f64::INFINITY)
+        .hypot(e.systematic.unwrap_or(0.0));
+    (total, total <= target * e.value.abs())
+}
+
+/// What a target job does once every batch of its plan is merged.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Round {
+    /// Finished: why.
+    Stop(String),
+    /// Another round: the base level grows to `base` configurations and every
+    /// order-difference level to `series`.
+    Grow { base: u32, series: u32 },
+}
+
+/// The next round of a target job from its current estimate: for every coefficient that
+/// misses the target, the counts that would meet it, by the multilevel Monte Carlo rule
+/// (configurations of each level in proportion to `sqrt(variance / cost)` per configuration,
+/// the variance budget `(target |value|)^2 - systematic^2`), scaled by the ratio of the
+/// reported variance to the levels' own (which carries the covariance and the finite-size
+/// terms), with a margin, at most `TARGET_MAX_GROWTH` times the current counts and at most
+/// `max_configs`. `levels`: per level of the plan its merged statistics and solver seconds.
+pub fn next_round(spec: &JobSpec, coefficients: &Coefficients, levels: &[(Partial, f64)]) -> Round {
+    let Some(target) = spec.target else {
+        return Round::Stop("no target".into());
+    };
+    let cap = spec.max_configs.unwrap_or(TARGET_DEFAULT_MAX_CONFIGS);
+    let Some(b) = spec.plan.iter().position(|l| l.reference_order.is_none()) else {
+        return Round::Stop("the plan has no base level".into());
+    };
+    let series: Vec<usize> = (0..spec.plan.len())
+        .filter(|&i| spec.plan[b].is_base_of(&spec.plan[i]))
+        .collect();
+    let (m, md) = (
+        spec.plan[b].configs,
+        series
+            .iter()
+            .map(|&i| spec.plan[i].configs)
+            .max()
+            .unwrap_or(0),
+    );
+    let cost = |i: usize| {
+        let (p, seconds) = &levels[i];
+        let done = p.dt.count.max(1) as f64;
+        (seconds / done).max(1e-3)
+    };
+    let c_base = cost(b);
+    // The series levels are solved together on the same configurations.
+    let c_series: f64 = series.iter().map(|&i| cost(i)).sum();
+    let pick = |p: &Partial, q: &str| -> Option<csm_shared::service::Welford> {
+        match q {
+            "dt" => Some(p.dt),
+            "dr" => Some(p.dr),
+            "k" => Some(p.k),
+            _ => p.eta,
+        }
+    };
+    let mut unmet = Vec::new();
+    let mut unreachable = Vec::new();
+    let (mut want_m, mut want_md) = (m, md);
+    let named = [
+        ("dt", Some(&coefficients.dt)),
+        ("dr", Some(&coefficients.dr)),
+        ("k", Some(&coefficients.k)),
+        ("eta", coefficients.eta.as_ref()),
+    ];
+    for (q, e) in named {
+        let Some(e) = e else { continue };
+        let (total, met) = judge(target, e);
+        if met {
+            continue;
+        }
+        let allowed = target * e.value.abs();
+        let systematic = e.systematic.unwrap_or(0.0);
+        if systematic >= 0.95 * allowed {
+            unreachable.push(format!(
+                "{q}: the systematic error {systematic:.2e} alone exceeds the target {allowed:.2e} (a higher order or N would be needed)"
+            ));
+            continue;
+        }
+        unmet.push(format!("{q}: total {total:.2e} > {allowed:.2e}"));
+        let budget = allowed * allowed - systematic * systematic;
+        let var = |i: usize| {
+            pick(&levels[i].0, q)
+                .and_then(|w| w.std_dev())
+                .map_or(0.0, |s| s * s)
+        };
+        let v_base = var(b);
+        let v_series = series.last().map_or(0.0, |&i| var(i));
+        let own = v_base / m as f64 + if md > 0 { v_series / md as f64 } else { 0.0 };
+        let reported = e.stderr.unwrap_or(0.0).powi(2);
+        let scale = if own > 0.0 {
+            (reported / own).max(1.0)
+        } else {
+            1.0
+        };
+        let spend = (v_base * c_base).sqrt() + (v_series * c_series).sqrt();
+        let count =
+            |v: f64, c: f64| (TARGET_MARGIN * scale * (v / c).sqrt() * spend / budget).ceil();
+        want_m = want_m.max(count(v_base, c_base).min(u32::MAX as f64) as u32);
+        if md > 0 {
+            want_md = want_md.max(count(v_series, c_series).min(u32::MAX as f64) as u32);
+        }
+    }
+    if unmet.is_empty() {
+        return Round::Stop(if unreachable.is_empty() {
+            format!("every coefficient meets the target {target}")
+        } else {
+            format!("target not met: {}", unreachable.join("; "))
+        });
+    }
+    let grow = |now: u32, want: u32| {
+        let most = ((now as f64) * TARGET_MAX_GROWTH).min(u32::MAX as f64) as u32;
+        want.min(most).max(now)
+    };
+    let base = grow(m, want_m).min(cap.max(m));
+    let series_count = grow(md, want_md).min(base).max(md);
+    if base == m && series_count == md {
+        let mut why = vec![format!(
+            "target not met at the cap of {cap} configurations: {}",
+            unmet.join("; ")
+        )];
+        why.extend(unreachable);
+        return Round::Stop(why.join("; "));
+    }
+    Round::Grow {
+        base,
+        series: series_count,
+    }
 }
 
 /// Estimated seconds of one configuration on 2 cores (fit to N = 27..256, L = 2..3).
@@ -149,7 +277,7 @@ pub fn normalize(req: &JobRequest) -> Result<JobSpec, ApiError> {
                 return Err(ApiError::invalid(
                     "target",
                     format!(
-                        "target (relative standard error) must lie in [{}, {}], got {t}",
+                        "target (relative total error) must lie in [{}, {}], got {t}",
                         TARGET_RANGE.0, TARGET_RANGE.1
                     ),
                 ));
@@ -157,6 +285,22 @@ pub fn normalize(req: &JobRequest) -> Result<JobSpec, ApiError> {
             plan_for_target(t)
         }
         (None, Some(plan)) => plan.clone(),
+    };
+    let max_configs = match (req.target, req.max_configs) {
+        (_, None) => req.target.map(|_| TARGET_DEFAULT_MAX_CONFIGS),
+        (None, Some(_)) => {
+            return Err(ApiError::invalid(
+                "max_configs",
+                "max_configs caps the rounds of a target job; an explicit plan states its counts",
+            ));
+        }
+        (Some(_), Some(c)) if !(TARGET_MIN_CONFIGS..=MAX_CONFIGS).contains(&c) => {
+            return Err(ApiError::invalid(
+                "max_configs",
+                format!("max_configs must lie in {TARGET_MIN_CONFIGS}..={MAX_CONFIGS}, got {c}"),
+            ));
+        }
+        (Some(_), c) => c,
     };
     if plan.is_empty() || plan.len() > MAX_LEVELS {
         return Err(ApiError::invalid(
@@ -287,6 +431,7 @@ pub fn normalize(req: &JobRequest) -> Result<JobSpec, ApiError> {
         phi,
         seed: req.seed.unwrap_or(DEFAULT_SEED),
         target: req.target,
+        max_configs,
         plan,
         batch_size,
         ewald_tolerance: EWALD_TOLERANCE,
@@ -310,7 +455,7 @@ mod tests {
             LevelSpec {
                 n: 64,
                 order: 3,
-                configs: 100,
+                configs: TARGET_MIN_CONFIGS,
                 two_body: true,
                 reference_order: None
             }
@@ -320,16 +465,113 @@ mod tests {
             LevelSpec {
                 n: 64,
                 order: 5,
-                configs: 13,
+                configs: TARGET_MIN_SERIES_CONFIGS,
                 two_body: true,
                 reference_order: Some(3)
             }
         );
-        assert_eq!(plan_for_target(0.2)[0].configs, TARGET_MIN_CONFIGS);
-        assert_eq!(plan_for_target(0.2)[1].configs, TARGET_MIN_SERIES_CONFIGS);
         let s = normalize(&req(r#"{"gamma":0.9,"y":10,"phi":0.2,"target":0.01}"#)).unwrap();
         assert_eq!(s.seed, DEFAULT_SEED);
+        assert_eq!(s.max_configs, Some(TARGET_DEFAULT_MAX_CONFIGS));
         assert!(s.batch_size >= 1 && s.batch_size <= 8, "{}", s.batch_size);
+        for (json, field) in [
+            (
+                r#"{"gamma":0.9,"y":10,"phi":0.2,"target":0.01,"max_configs":8}"#,
+                "max_configs",
+            ),
+            (
+                r#"{"gamma":0.9,"y":10,"phi":0.2,"plan":[{"n":8,"order":2,"configs":2}],"max_configs":64}"#,
+                "max_configs",
+            ),
+        ] {
+            let e = normalize(&req(json)).unwrap_err();
+            assert_eq!(e.body().field.as_deref(), Some(field), "{json}");
+        }
+    }
+
+    fn estimate(value: f64, stderr: f64, systematic: f64) -> Estimate {
+        Estimate {
+            value,
+            stderr: Some(stderr),
+            systematic: Some(systematic),
+            finite_size: None,
+            dof: None,
+            total: None,
+            target: None,
+            met: None,
+        }
+    }
+
+    /// Statistics of `n` configurations with standard deviation `sd`.
+    fn stats(n: u64, sd: f64) -> Partial {
+        let w = csm_shared::service::Welford {
+            count: n,
+            mean: 1.0,
+            m2: sd * sd * (n - 1) as f64,
+        };
+        Partial {
+            dt: w,
+            dr: w,
+            k: w,
+            eta: Some(w),
+            dt_eta: None,
+            k_eta: None,
+        }
+    }
+
+    /// The rounds: met targets stop; a missed one grows the levels by the multilevel rule
+    /// (the cheap, noisy base level far more than the costly, quiet difference levels), at
+    /// most eightfold a round and never past the cap; a systematic error above the target
+    /// stops with the reason.
+    #[test]
+    fn rounds_meet_the_target_at_least_cost() {
+        let spec = normalize(&req(
+            r#"{"gamma":0.9,"y":10,"phi":0.2,"target":0.01,"max_configs":200}"#,
+        ))
+        .unwrap();
+        // Base: sd 0.02 per configuration at 0.1 s; differences: sd 0.001 at 1 s each.
+        let levels = vec![
+            (stats(16, 0.02), 1.6),
+            (stats(4, 0.001), 4.0),
+            (stats(4, 0.001), 4.0),
+        ];
+        let se = |m: f64| (0.0004 / m + 1e-6 / 4.0).sqrt();
+        let c = |se: f64, sys: f64| Coefficients {
+            dt: estimate(1.0, se, sys),
+            dr: estimate(1.0, se, sys),
+            k: estimate(1.0, se, sys),
+            eta: Some(estimate(1.0, se, sys)),
+        };
+        // se 0.005 at M = 16: the target 0.01 is met.
+        assert!(
+            matches!(next_round(&spec, &c(se(16.0), 0.001), &levels), Round::Stop(why) if why.contains("every coefficient"))
+        );
+        // A target of 0.002 needs M ~ 0.0004 / (0.002^2 - 0.001^2) ~ 133 base configurations.
+        let tight = JobSpec {
+            target: Some(0.002),
+            ..spec.clone()
+        };
+        match next_round(&tight, &c(se(16.0), 0.001), &levels) {
+            Round::Grow { base, series } => {
+                assert!((16 * 8 - 10..=16 * 8).contains(&base), "{base}");
+                assert!((4..=8).contains(&series), "{series}");
+            }
+            r => panic!("{r:?}"),
+        }
+        // At the cap: stop, and say so.
+        let capped = JobSpec {
+            max_configs: Some(16),
+            ..tight.clone()
+        };
+        assert!(
+            matches!(next_round(&capped, &c(se(16.0), 0.001), &levels), Round::Stop(why) if why.contains("cap of 16"))
+        );
+        // A systematic error above the target cannot be sampled away.
+        assert!(
+            matches!(next_round(&tight, &c(se(16.0), 0.003), &levels), Round::Stop(why) if why.contains("systematic"))
+        );
+        let (total, met) = judge(0.01, &estimate(0.4, 0.003, 0.004));
+        assert!((total - 0.005).abs() < 1e-15 && !met);
     }
 
     #[test]

@@ -52,6 +52,9 @@ fn wire(e: csm_physics::extrapolation::Estimate, finite_size: Option<f64>) -> Es
         systematic: e.systematic.is_finite().then_some(e.systematic),
         finite_size,
         dof: e.dof.is_finite().then_some(e.dof),
+        total: None,
+        target: None,
+        met: None,
     }
 }
 
@@ -201,6 +204,7 @@ pub fn build_result(
                     from_level: b,
                     note: x.note,
                     warnings: x.warnings,
+                    stopping: None,
                 }),
             ),
             Err(why) => (
@@ -211,10 +215,42 @@ pub fn build_result(
                     from_level: b,
                     note: why,
                     warnings: Vec::new(),
+                    stopping: None,
                 }),
             ),
         },
         _ => (None, None),
+    };
+    let (coefficients, extrapolation) = match (spec.target, coefficients, extrapolation) {
+        (Some(target), Some(mut c), Some(mut x)) => {
+            let stats: Vec<(Partial, f64)> = partials
+                .iter()
+                .zip(&levels)
+                .map(|(p, l)| (*p, l.solve_seconds))
+                .collect();
+            x.stopping = Some(match crate::plan::next_round(spec, &c, &stats) {
+                crate::plan::Round::Stop(why) => why,
+                crate::plan::Round::Grow { base, series } => format!(
+                    "stopped before the target was met (the next round would have grown the levels to {base} and {series} configurations)"
+                ),
+            });
+            for e in [
+                Some(&mut c.dt),
+                Some(&mut c.dr),
+                Some(&mut c.k),
+                c.eta.as_mut(),
+            ]
+            .into_iter()
+            .flatten()
+            {
+                let (total, met) = crate::plan::judge(target, e);
+                e.total = Some(total);
+                e.target = Some(target);
+                e.met = Some(met);
+            }
+            (Some(c), Some(x))
+        }
+        (_, c, x) => (c, x),
     };
     JobResult {
         complete,
@@ -223,6 +259,34 @@ pub fn build_result(
         levels,
         provenance,
     }
+}
+
+/// The coefficients of a complete plan from its merged statistics alone (`None` with the
+/// reason when they cannot be formed): what the rounds of a target job are judged on.
+pub fn coefficients_of(
+    spec: &JobSpec,
+    levels: &[(Partial, f64)],
+    series_covariance: &[Option<Observables<CoStats>>],
+) -> Result<Coefficients, String> {
+    let views: Vec<LevelResult> = spec
+        .plan
+        .iter()
+        .zip(levels)
+        .map(|(l, (p, seconds))| LevelResult {
+            level: *l,
+            configs: p.dt.count,
+            dt: None,
+            dr: None,
+            k: None,
+            eta: None,
+            residual_max: None,
+            solve_seconds: *seconds,
+        })
+        .collect();
+    let partials: Vec<Partial> = levels.iter().map(|(p, _)| *p).collect();
+    let b = base_level(&views).ok_or("the plan has no base level")?;
+    let c = particle_coefficients(spec.gamma, spec.y)?;
+    extrapolate(spec, &c, &views, &partials, series_covariance, b).map(|x| x.coefficients)
 }
 
 #[cfg(test)]
@@ -277,6 +341,7 @@ mod tests {
             phi: 0.25,
             seed: 1,
             target: None,
+            max_configs: None,
             plan,
             batch_size: 4,
             ewald_tolerance: 1e-10,

@@ -519,7 +519,13 @@ impl Store {
                 .bind(job_id)
                 .fetch_one(&mut *tx)
                 .await?;
-        let job_status = if left == 0 {
+        let job_spec = parse_spec(&spec)?;
+        let grown = if left == 0 && job_spec.target.is_some() {
+            next_round(&mut tx, job_id, &job_spec).await?
+        } else {
+            false
+        };
+        let job_status = if left == 0 && !grown {
             sqlx::query("UPDATE jobs SET status = 'succeeded', finished_at = ?2 WHERE id = ?1 AND status IN ('queued', 'running')")
                 .bind(job_id)
                 .bind(now)
@@ -801,39 +807,8 @@ impl Store {
         job_id: i64,
         spec: &JobSpec,
     ) -> Result<Vec<Option<Observables<CoStats>>>, ApiError> {
-        let mut out = Vec::with_capacity(spec.plan.len());
-        for (this, level) in spec.plan.iter().enumerate() {
-            let Some(base) = spec.plan.iter().position(|b| b.is_base_of(level)) else {
-                out.push(None);
-                continue;
-            };
-            type Pair = (f64, f64, f64, Option<f64>, f64, f64, f64, Option<f64>);
-            let rows: Vec<Pair> = sqlx::query_as(
-                "SELECT b.dt, b.dr, b.k, b.eta, d.dt, d.dr, d.k, d.eta FROM config_results d JOIN config_results b ON b.job_id = d.job_id AND b.idx = d.idx AND b.level = ?2 WHERE d.job_id = ?1 AND d.level = ?3 ORDER BY d.idx",
-            )
-            .bind(job_id)
-            .bind(base as i64)
-            .bind(this as i64)
-            .fetch_all(&self.pool)
-            .await?;
-            let stresslets = rows.iter().all(|r| r.3.is_some() && r.7.is_some());
-            let mut co = Observables {
-                dt: CoStats::default(),
-                dr: CoStats::default(),
-                k: CoStats::default(),
-                eta: stresslets.then(CoStats::default),
-            };
-            for (bdt, bdr, bk, beta, ddt, ddr, dk, deta) in rows {
-                co.dt.push(bdt, ddt);
-                co.dr.push(bdr, ddr);
-                co.k.push(bk, dk);
-                if let (Some(c), Some(b), Some(d)) = (&mut co.eta, beta, deta) {
-                    c.push(b, d);
-                }
-            }
-            out.push(Some(co));
-        }
-        Ok(out)
+        let mut conn = self.pool.acquire().await?;
+        series_covariance(&mut conn, job_id, spec).await
     }
 
     /// The stored values of level `level`'s merged configurations, in index order (`None`
@@ -896,6 +871,118 @@ impl Store {
     pub async fn close(&self) {
         self.pool.close().await;
     }
+}
+
+/// Once every batch of a target job is merged: judges its estimate against the target
+/// ([`crate::plan::next_round`]) and, when another round is due, grows the plan in the stored
+/// spec and the levels, and adds the round's batches. Returns whether it did. Runs inside the
+/// transaction that merged the last batch, so the decision sees exactly the merged
+/// configurations, whatever order the batches came in: the rounds are a function of the seed.
+async fn next_round(
+    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    job_id: i64,
+    spec: &JobSpec,
+) -> Result<bool, ApiError> {
+    let rows: Vec<(String, f64)> =
+        sqlx::query_as("SELECT stats, solve_seconds FROM levels WHERE job_id = ?1 ORDER BY level")
+            .bind(job_id)
+            .fetch_all(&mut **tx)
+            .await?;
+    let levels: Vec<(Partial, f64)> = rows
+        .into_iter()
+        .map(|(stats, seconds)| parse_stats(&stats).map(|p| (p, seconds)))
+        .collect::<Result<_, _>>()?;
+    let covariance = series_covariance(tx, job_id, spec).await?;
+    let coefficients = match crate::result::coefficients_of(spec, &levels, &covariance) {
+        Ok(c) => c,
+        // No estimate to judge: the job ends, and its result says why.
+        Err(_) => return Ok(false),
+    };
+    let crate::plan::Round::Grow { base, series } =
+        crate::plan::next_round(spec, &coefficients, &levels)
+    else {
+        return Ok(false);
+    };
+    let mut grown = spec.clone();
+    for (level, l) in grown.plan.iter_mut().enumerate() {
+        let to = if l.reference_order.is_none() {
+            base
+        } else {
+            series
+        };
+        let mut first = l.configs;
+        if to <= first {
+            continue;
+        }
+        while first < to {
+            let count = spec.batch_size.min(to - first);
+            sqlx::query("INSERT INTO batches (job_id, level, first_index, count, status) VALUES (?1, ?2, ?3, ?4, 'pending')")
+                .bind(job_id)
+                .bind(level as i64)
+                .bind(first as i64)
+                .bind(count as i64)
+                .execute(&mut **tx)
+                .await?;
+            first += count;
+        }
+        sqlx::query("UPDATE levels SET configs = ?3 WHERE job_id = ?1 AND level = ?2")
+            .bind(job_id)
+            .bind(level as i64)
+            .bind(to as i64)
+            .execute(&mut **tx)
+            .await?;
+        l.configs = to;
+    }
+    let text = serde_json::to_string(&grown)
+        .map_err(|e| ApiError::Corrupt(format!("job {job_id}: spec not serializable: {e}")))?;
+    sqlx::query("UPDATE jobs SET spec = ?2 WHERE id = ?1")
+        .bind(job_id)
+        .bind(text)
+        .execute(&mut **tx)
+        .await?;
+    tracing::info!(job_id, base, series, "target not met: another round");
+    Ok(true)
+}
+
+/// See [`Store::series_covariance`].
+async fn series_covariance(
+    conn: &mut sqlx::SqliteConnection,
+    job_id: i64,
+    spec: &JobSpec,
+) -> Result<Vec<Option<Observables<CoStats>>>, ApiError> {
+    let mut out = Vec::with_capacity(spec.plan.len());
+    for (this, level) in spec.plan.iter().enumerate() {
+        let Some(base) = spec.plan.iter().position(|b| b.is_base_of(level)) else {
+            out.push(None);
+            continue;
+        };
+        type Pair = (f64, f64, f64, Option<f64>, f64, f64, f64, Option<f64>);
+        let rows: Vec<Pair> = sqlx::query_as(
+            "SELECT b.dt, b.dr, b.k, b.eta, d.dt, d.dr, d.k, d.eta FROM config_results d JOIN config_results b ON b.job_id = d.job_id AND b.idx = d.idx AND b.level = ?2 WHERE d.job_id = ?1 AND d.level = ?3 ORDER BY d.idx",
+        )
+        .bind(job_id)
+        .bind(base as i64)
+        .bind(this as i64)
+        .fetch_all(&mut *conn)
+        .await?;
+        let stresslets = rows.iter().all(|r| r.3.is_some() && r.7.is_some());
+        let mut co = Observables {
+            dt: CoStats::default(),
+            dr: CoStats::default(),
+            k: CoStats::default(),
+            eta: stresslets.then(CoStats::default),
+        };
+        for (bdt, bdr, bk, beta, ddt, ddr, dk, deta) in rows {
+            co.dt.push(bdt, ddt);
+            co.dr.push(bdr, ddr);
+            co.k.push(bk, dk);
+            if let (Some(c), Some(b), Some(d)) = (&mut co.eta, beta, deta) {
+                c.push(b, d);
+            }
+        }
+        out.push(Some(co));
+    }
+    Ok(out)
 }
 
 fn config_observables(row: ConfigRow) -> ConfigObservables {

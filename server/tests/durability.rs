@@ -12,6 +12,7 @@ fn spec(seed: u64) -> JobSpec {
         phi: 0.2,
         seed,
         target: None,
+        max_configs: None,
         plan: vec![LevelSpec {
             n: 8,
             order: 2,

@@ -125,6 +125,58 @@ async fn post_result(app: &App, lease: &Lease, post: &ResultPost) -> (StatusCode
     .await
 }
 
+/// A target job runs in rounds: its pilot plan, then more configurations while a coefficient
+/// misses the target, up to its cap; it then succeeds with each coefficient's total error,
+/// the target and whether it was met, and the reason it stopped. The fake values spread more
+/// with every index, so this one never meets its target.
+#[tokio::test]
+async fn target_jobs_grow_in_rounds_until_the_cap() {
+    let app = app().await;
+    let (s, t) = app
+        .post(
+            "/v1/jobs",
+            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "target": 0.002, "max_configs": 40 }),
+        )
+        .await;
+    assert_eq!(s, StatusCode::CREATED, "{t}");
+    let id = t["id"].as_i64().unwrap();
+    let mut rounds_seen = std::collections::BTreeSet::new();
+    for _ in 0..400 {
+        let Some(l) = app.lease().await else { break };
+        let (s, ack) = post_result(&app, &l, &fake_post(&l, 0.0)).await;
+        assert_eq!(s, StatusCode::OK, "{ack}");
+        let (_, v) = app.get(&format!("/v1/jobs/{id}")).await;
+        rounds_seen.insert(v["spec"]["plan"][0]["configs"].as_u64().unwrap());
+    }
+    let (_, v) = app.get(&format!("/v1/jobs/{id}")).await;
+    assert_eq!(v["status"], "succeeded", "{v}");
+    assert_eq!(v["spec"]["plan"][0]["configs"], 40, "grown to the cap");
+    assert!(
+        rounds_seen.len() >= 2,
+        "at least one round after the pilot: {rounds_seen:?}"
+    );
+    assert_eq!(v["progress"]["done"], v["progress"]["total"]);
+    let x = &v["result"]["extrapolation"];
+    assert!(x["stopping"].as_str().unwrap().contains("cap of 40"), "{x}");
+    let c = &v["result"]["coefficients"];
+    assert_eq!(c["k"]["target"], 0.002);
+    assert_eq!(c["k"]["met"], false);
+    let k = &c["k"];
+    let total = k["stderr"]
+        .as_f64()
+        .unwrap()
+        .hypot(k["systematic"].as_f64().unwrap());
+    assert!((k["total"].as_f64().unwrap() - total).abs() <= 1e-15 * total);
+    // The same request again is the same job, whatever its plan has grown to.
+    let (s, again) = app
+        .post(
+            "/v1/jobs",
+            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "target": 0.002, "max_configs": 40 }),
+        )
+        .await;
+    assert_eq!((s, again["id"].as_i64()), (StatusCode::OK, Some(id)));
+}
+
 #[tokio::test]
 async fn bad_input_is_a_4xx_naming_the_field() {
     let app = app().await;
@@ -308,9 +360,9 @@ async fn submit_dedups_and_lists() {
     assert_eq!(
         tv["spec"]["plan"],
         json!([
-            { "n": 64, "order": 3, "configs": 100, "two_body": true },
-            { "n": 64, "order": 4, "configs": 13, "two_body": true, "reference_order": 3 },
-            { "n": 64, "order": 5, "configs": 13, "two_body": true, "reference_order": 3 }
+            { "n": 64, "order": 3, "configs": 16, "two_body": true },
+            { "n": 64, "order": 4, "configs": 4, "two_body": true, "reference_order": 3 },
+            { "n": 64, "order": 5, "configs": 4, "two_body": true, "reference_order": 3 }
         ])
     );
 }

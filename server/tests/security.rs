@@ -224,6 +224,7 @@ async fn the_store_is_wal_normal_and_owner_only() {
         phi: 0.2,
         seed: 1,
         target: None,
+        max_configs: None,
         plan: vec![csm_shared::service::LevelSpec {
             n: 8,
             order: 2,

@@ -141,10 +141,18 @@ pub struct JobRequest {
     /// Volume fraction of the particles at their outer radius b: (4 pi / 3) b^3 times their
     /// number density.
     pub phi: f64,
-    /// Relative standard error aimed at for every coefficient; the server chooses the plan.
+    /// Relative total error aimed at for every coefficient,
+    /// `sqrt(stderr^2 + systematic^2) / |value|`: the server runs a pilot plan, then adds
+    /// configurations in rounds until every coefficient meets it (or `max_configs` is reached,
+    /// or the systematic error alone exceeds it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub target: Option<f64>,
+    /// With `target`: the most configurations of the base level the rounds may reach
+    /// (default 1024).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub max_configs: Option<u32>,
     /// Explicit levels of theory (instead of `target`); see `LevelSpec`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
@@ -178,8 +186,12 @@ pub struct JobSpec {
     pub seed: u64,
     /// The accuracy target the plan was derived from (`null` for an explicit plan).
     pub target: Option<f64>,
-    /// The levels of theory run, in order: the request's plan, or the plan derived from
-    /// `target`.
+    /// With a target: the cap on the base level's configurations.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub max_configs: Option<u32>,
+    /// The levels of theory run, in order: the request's plan, or, for a target, the pilot
+    /// plan grown by the rounds so far (`configs` of each level as it now stands).
     pub plan: Vec<LevelSpec>,
     /// Configurations per leased batch.
     pub batch_size: u32,
@@ -317,6 +329,19 @@ pub struct Estimate {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub dof: Option<f64>,
+    /// With a target: the total error `sqrt(stderr^2 + systematic^2)` (a missing systematic
+    /// counts as zero).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub total: Option<f64>,
+    /// With a target: the relative total error asked for.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub target: Option<f64>,
+    /// With a target: whether `total <= target |value|`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub met: Option<bool>,
 }
 
 /// Statistics of one observable over the configurations of a level (for an order-difference
@@ -409,6 +434,11 @@ pub struct Extrapolation {
     /// finite-size term at an N below the range where Ladd's law was checked).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// With a target: why the rounds stopped (every coefficient met the target, the cap on
+    /// configurations was reached, or a systematic error alone exceeds the target).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub stopping: Option<String>,
 }
 
 /// Where a result comes from.
