@@ -70,6 +70,10 @@ enum BenchKind {
             default_value = "0.2,0.05,0.02,0.01,0.005"
         )]
         targets: Vec<f64>,
+        /// Targets at which the fixed plan of before the planner is also run, for comparison
+        /// (none by default: at 0.01 it costs minutes per scene).
+        #[arg(long, value_delimiter = ',')]
+        fixed_targets: Vec<f64>,
         /// Local solver threads of each run (default: the number of cores).
         #[arg(long)]
         threads: Option<u16>,
@@ -97,9 +101,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
         BenchKind::Planner {
             scenes,
             targets,
+            fixed_targets,
             threads,
             out,
-        } => crate::bench_planner::run(&scenes, &targets, threads, &out),
+        } => crate::bench_planner::run(&scenes, &targets, &fixed_targets, threads, &out),
         BenchKind::Single {
             gamma,
             y,

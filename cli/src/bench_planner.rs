@@ -42,7 +42,26 @@ fn parse_scene(s: &str) -> Result<(f64, f64, f64)> {
     Ok((num(g)?, num(y)?, num(p)?))
 }
 
-pub fn run(scenes: &[String], targets: &[f64], threads: Option<u16>, out: &Path) -> Result<()> {
+/// The fixed plan every target got before the planner: N = 64, L = 3 with two-body
+/// corrections on `M = max(16, ceil((0.1 / t)^2))` configurations and L = 4, 5 on
+/// `max(4, ceil(M / 8))`, as `--level` arguments of `csm run`.
+fn fixed_plan(target: f64) -> Vec<String> {
+    let m = ((0.1 / target).powi(2)).ceil().max(16.0) as u32;
+    let md = m.div_ceil(8).max(4);
+    vec![
+        format!("64:3:{m}:tb"),
+        format!("64:4:{md}:tb:r3"),
+        format!("64:5:{md}:tb:r3"),
+    ]
+}
+
+pub fn run(
+    scenes: &[String],
+    targets: &[f64],
+    fixed_targets: &[f64],
+    threads: Option<u16>,
+    out: &Path,
+) -> Result<()> {
     let exe = std::env::current_exe().context("locating the csm binary")?;
     let table = published()?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
@@ -50,6 +69,7 @@ pub fn run(scenes: &[String], targets: &[f64], threads: Option<u16>, out: &Path)
     let mut csv = csv::Writer::from_path(&csv_path)
         .with_context(|| format!("writing {}", csv_path.display()))?;
     csv.write_record([
+        "plan",
         "gamma",
         "y",
         "phi",
@@ -77,7 +97,12 @@ pub fn run(scenes: &[String], targets: &[f64], threads: Option<u16>, out: &Path)
     for (colour, scene) in scenes.iter().enumerate() {
         let (gamma, y, phi) = parse_scene(scene)?;
         let mut points = Vec::new();
-        for &target in targets {
+        let mut fixed_points = Vec::new();
+        let runs = targets
+            .iter()
+            .map(|&t| (t, false))
+            .chain(fixed_targets.iter().map(|&t| (t, true)));
+        for (target, fixed) in runs {
             let dir = tempfile::tempdir()?;
             let results = dir.path().join("results");
             let mut cmd = Command::new(&exe);
@@ -87,8 +112,15 @@ pub fn run(scenes: &[String], targets: &[f64], threads: Option<u16>, out: &Path)
                 } else {
                     y.to_string()
                 })
-                .args(["--phi", &phi.to_string(), "--target", &target.to_string()])
-                .arg("--db")
+                .args(["--phi", &phi.to_string()]);
+            if fixed {
+                for level in fixed_plan(target) {
+                    cmd.args(["--level", &level]);
+                }
+            } else {
+                cmd.args(["--target", &target.to_string()]);
+            }
+            cmd.arg("--db")
                 .arg(dir.path().join("jobs.sqlite"))
                 .arg("--out")
                 .arg(&results);
@@ -134,11 +166,17 @@ pub fn run(scenes: &[String], targets: &[f64], threads: Option<u16>, out: &Path)
             let mut deviations = Vec::new();
             for (q, e) in named {
                 let Some(e) = e else { continue };
-                let total = e.total.unwrap_or(f64::NAN);
+                let total = e.total.unwrap_or_else(|| {
+                    e.stderr
+                        .unwrap_or(f64::NAN)
+                        .hypot(e.systematic.unwrap_or(0.0))
+                });
                 let relative = total / e.value.abs();
                 worst = worst.max(relative);
-                all_met &= e.met == Some(true);
-                let reference = table.get(&(Point::new(y, gamma, phi), q.to_string()));
+                all_met &= e.met.unwrap_or(relative <= target);
+                // The published table lists hard spheres (gamma = 1) once, under y = 0.
+                let key_y = if gamma == 1.0 { 0.0 } else { y };
+                let reference = table.get(&(Point::new(key_y, gamma, phi), q.to_string()));
                 let deviation = reference.map(|p| (e.value - p) / p);
                 let within = reference
                     .map(|p| (e.value - p).abs() <= published_accuracy(q) * p.abs() + 2.0 * total);
@@ -147,6 +185,7 @@ pub fn run(scenes: &[String], targets: &[f64], threads: Option<u16>, out: &Path)
                 }
                 let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
                 csv.write_record([
+                    if fixed { "fixed" } else { "planner" }.to_string(),
                     gamma.to_string(),
                     y.to_string(),
                     phi.to_string(),
@@ -169,13 +208,18 @@ pub fn run(scenes: &[String], targets: &[f64], threads: Option<u16>, out: &Path)
             }
             csv.flush()?;
             println!(
-                "{scene:>14} {target:>7} {cpu:>9.1} {wall:>8.1} {:>7} {:>9.2}% {:>5}  {}",
+                "{:>14} {target:>7} {cpu:>9.1} {wall:>8.1} {:>7} {:>9.2}% {:>5}  {}",
+                if fixed { "fixed plan" } else { scene.as_str() },
                 format!("{base}/{md}"),
                 100.0 * worst,
                 if all_met { "yes" } else { "no" },
                 deviations.join(", ")
             );
-            points.push((cpu, worst, 0.0));
+            if fixed {
+                fixed_points.push((cpu, worst, 0.0));
+            } else {
+                points.push((cpu, worst, 0.0));
+            }
         }
         series.push(Series {
             name: scene.clone(),
@@ -183,6 +227,14 @@ pub fn run(scenes: &[String], targets: &[f64], threads: Option<u16>, out: &Path)
             filled: true,
             colour,
         });
+        if !fixed_points.is_empty() {
+            series.push(Series {
+                name: format!("{scene} fixed plan"),
+                points: fixed_points,
+                filled: false,
+                colour,
+            });
+        }
     }
     let svg = out.join("planner.svg");
     chart(

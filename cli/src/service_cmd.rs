@@ -228,6 +228,9 @@ pub struct JobArgs {
     /// default 0.01).
     #[arg(long, value_parser = parse::positive, conflicts_with = "level")]
     target: Option<f64>,
+    /// With a target: the most base-level configurations the rounds may reach (default 1024).
+    #[arg(long, conflicts_with = "level")]
+    max_configs: Option<u32>,
     /// An explicit level N:L:M[:tb][:rR] instead of a target (repeat for several): tb adds the
     /// two-body correction, rR makes it an order-difference level against order R (e.g.
     /// `--level 64:3:32:tb --level 64:5:4:tb:r3`).
@@ -254,7 +257,7 @@ impl JobArgs {
             y: self.y,
             phi: self.phi,
             target,
-            max_configs: None,
+            max_configs: self.max_configs,
             plan,
             seed: self.seed,
             batch_size: self.batch_size,

@@ -22,8 +22,10 @@
 //!   dilute `1 + [eta] phi` at order 1, where there are no stresslets), times `S(0)`
 //!   (Carnahan–Starling) for K. `Dr` and `eta_inf` depend weakly on N and are not corrected.
 //!
-//! `X_inf = <X(L_b)> + <X(L_h) - X(L_b)> + tail (+ finite size)`, standard error
-//! `hypot(se_base, se_difference)`, systematic error as above.
+//! `X_inf = <X(L_b)> + <X(L_h) - X(L_b)> + tail (+ finite size)`. Standard error: the two
+//! means' variances plus twice their covariance (they share the series configurations), plus
+//! the finite-size term's share by the delta method, with Welch–Satterthwaite degrees of
+//! freedom; systematic error as above.
 
 use std::ops::RangeInclusive;
 

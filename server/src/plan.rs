@@ -23,7 +23,7 @@ pub const MAX_LEVELS: usize = 16;
 pub const MAX_BATCH_SIZE: u32 = 1000;
 /// Most batches a job may have.
 pub const MAX_BATCHES: u64 = 100_000;
-/// Accepted accuracy targets (relative standard error).
+/// Accepted accuracy targets (relative total error).
 pub const TARGET_RANGE: (f64, f64) = (0.002, 0.2);
 /// Seed used when a request gives none (so identical requests are the same job).
 pub const DEFAULT_SEED: u64 = 1;

@@ -17,7 +17,7 @@ def main(argv=None):
     s.add_argument("--gamma", type=float, required=True, help="a/b in [0, 1]")
     s.add_argument("--y", type=float, required=True, help="kappa b in [0, inf] ('inf' accepted)")
     s.add_argument("--phi", type=float, required=True, help="volume fraction in (0, 0.55]")
-    s.add_argument("--target", type=float, default=0.01, help="relative standard error aimed at")
+    s.add_argument("--target", type=float, default=0.01, help="relative total error sqrt(stderr^2 + systematic^2)/|value| aimed at")
     s.add_argument("--seed", type=int)
     s.add_argument("--wait", action="store_true", help="wait and print the coefficients")
     s.add_argument("--timeout", type=float, help="seconds to wait at most")
