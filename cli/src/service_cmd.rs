@@ -228,6 +228,13 @@ pub struct JobArgs {
     /// default 0.01).
     #[arg(long, value_parser = parse::positive, conflicts_with = "level")]
     target: Option<f64>,
+    /// Per-coefficient targets overriding --target, e.g. `--targets dt=0.005,k=0.02`.
+    #[arg(long, value_delimiter = ',', value_parser = coefficient_target, conflicts_with = "level")]
+    targets: Vec<(String, f64)>,
+    /// The coefficients the targets apply to (dt, dr, k, eta; default: all four, or those
+    /// of --targets when only they are given).
+    #[arg(long, value_delimiter = ',', conflicts_with = "level")]
+    quantities: Vec<String>,
     /// With a target: the most base-level configurations the rounds may reach (default 1024).
     #[arg(long, conflicts_with = "level")]
     max_configs: Option<u32>,
@@ -244,10 +251,21 @@ pub struct JobArgs {
     batch_size: Option<u32>,
 }
 
+/// `q=t`: a coefficient's target.
+fn coefficient_target(s: &str) -> Result<(String, f64), String> {
+    let (q, t) = s
+        .split_once('=')
+        .ok_or_else(|| format!("expected coefficient=target (e.g. k=0.02), got {s:?}"))?;
+    let t: f64 = t
+        .parse()
+        .map_err(|_| format!("{t:?} is not a number (in {s:?})"))?;
+    Ok((q.to_string(), t))
+}
+
 impl JobArgs {
     fn request(&self) -> JobRequest {
         let plan = (!self.level.is_empty()).then(|| self.level.clone());
-        let target = if plan.is_none() {
+        let target = if plan.is_none() && (self.target.is_some() || self.targets.is_empty()) {
             Some(self.target.unwrap_or(0.01))
         } else {
             None
@@ -258,6 +276,8 @@ impl JobArgs {
             phi: self.phi,
             target,
             max_configs: self.max_configs,
+            targets: (!self.targets.is_empty()).then(|| self.targets.iter().cloned().collect()),
+            quantities: (!self.quantities.is_empty()).then(|| self.quantities.clone()),
             plan,
             seed: self.seed,
             batch_size: self.batch_size,

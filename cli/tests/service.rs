@@ -140,6 +140,8 @@ fn request(configs: u32, seed: u64) -> JobRequest {
         phi: 0.2,
         target: None,
         max_configs: None,
+        targets: None,
+        quantities: None,
         plan: Some(vec![LevelSpec {
             n: 8,
             order: 2,

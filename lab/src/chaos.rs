@@ -357,6 +357,8 @@ fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
         phi: args.phi,
         target: None,
         max_configs: None,
+        targets: None,
+        quantities: None,
         plan: Some(vec![LevelSpec {
             n: args.n,
             order: args.order,
@@ -588,6 +590,8 @@ fn poison(args: &ChaosArgs, lab: &Lab, violations: &mut Vec<String>) -> Result<P
         phi: args.phi,
         target: None,
         max_configs: None,
+        targets: None,
+        quantities: None,
         plan: Some(vec![LevelSpec {
             n: args.n,
             order: args.order,

@@ -745,7 +745,9 @@ fn check_stored(client: &Client, report: &mut FuzzReport) -> Result<()> {
                 phi: s.phi,
                 target: s.target,
                 max_configs: s.max_configs,
-                plan: if s.target.is_some() {
+                targets: (!s.targets.is_empty()).then(|| s.targets.clone()),
+                quantities: (!s.targets.is_empty()).then(|| s.targets.keys().cloned().collect()),
+                plan: if s.is_target_job() {
                     None
                 } else {
                     Some(s.plan.clone())
@@ -756,7 +758,7 @@ fn check_stored(client: &Client, report: &mut FuzzReport) -> Result<()> {
             // A target job's plan grows in rounds: its levels keep their theory, and their
             // counts only grow from the pilot's.
             let grown_from = |again: &JobSpec| {
-                s.target.is_some()
+                s.is_target_job()
                     && again.plan.len() == s.plan.len()
                     && again.plan.iter().zip(&s.plan).all(|(a, b)| {
                         LevelSpec {

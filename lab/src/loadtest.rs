@@ -211,6 +211,8 @@ fn load(args: &LoadtestArgs, warnings: &AtomicU64) -> Result<LoadReport> {
             phi: args.phi,
             target: None,
             max_configs: None,
+            targets: None,
+            quantities: None,
             plan: Some(vec![LevelSpec {
                 n: args.n,
                 order: args.order,

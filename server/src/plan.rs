@@ -2,7 +2,11 @@
 //! every field (errors name it), the plan chosen for an accuracy target, and the batch size.
 
 use csm_physics::precision::Scheme;
-use csm_shared::service::{Coefficients, Estimate, JobRequest, JobSpec, LevelSpec, Partial};
+use std::collections::BTreeMap;
+
+use csm_shared::service::{
+    COEFFICIENTS, Coefficients, Estimate, JobRequest, JobSpec, LevelSpec, Partial,
+};
 
 use crate::error::ApiError;
 
@@ -53,7 +57,7 @@ pub const TARGET_MARGIN: f64 = 1.15;
 /// `TARGET_MIN_CONFIGS` configurations and the differences to L = 4 and L = 5 on the first
 /// `TARGET_MIN_SERIES_CONFIGS`; the rounds ([`next_round`]) then add configurations until the
 /// target is met.
-pub fn plan_for_target(_target: f64) -> Vec<LevelSpec> {
+pub fn plan_for_target() -> Vec<LevelSpec> {
     LevelSpec::plan_of(&Scheme {
         n: TARGET_N as usize,
         base_order: TARGET_BASE_ORDER as usize,
@@ -91,9 +95,9 @@ pub enum Round {
 /// terms), with a margin, at most `TARGET_MAX_GROWTH` times the current counts and at most
 /// `max_configs`. `levels`: per level of the plan its merged statistics and solver seconds.
 pub fn next_round(spec: &JobSpec, coefficients: &Coefficients, levels: &[(Partial, f64)]) -> Round {
-    let Some(target) = spec.target else {
+    if !spec.is_target_job() {
         return Round::Stop("no target".into());
-    };
+    }
     let cap = spec.max_configs.unwrap_or(TARGET_DEFAULT_MAX_CONFIGS);
     let Some(b) = spec.plan.iter().position(|l| l.reference_order.is_none()) else {
         return Round::Stop("the plan has no base level".into());
@@ -135,7 +139,9 @@ pub fn next_round(spec: &JobSpec, coefficients: &Coefficients, levels: &[(Partia
         ("eta", coefficients.eta.as_ref()),
     ];
     for (q, e) in named {
-        let Some(e) = e else { continue };
+        let (Some(e), Some(target)) = (e, spec.target_of(q)) else {
+            continue;
+        };
         let (total, met) = judge(target, e);
         if met {
             continue;
@@ -174,7 +180,7 @@ pub fn next_round(spec: &JobSpec, coefficients: &Coefficients, levels: &[(Partia
     }
     if unmet.is_empty() {
         return Round::Stop(if unreachable.is_empty() {
-            format!("every coefficient meets the target {target}")
+            "every coefficient asked for meets its target".to_string()
         } else {
             format!("target not met: {}", unreachable.join("; "))
         });
@@ -226,6 +232,89 @@ fn finite(field: &str, v: f64) -> Result<f64, ApiError> {
     }
 }
 
+/// One target value, checked.
+fn target_value(field: &str, t: f64) -> Result<f64, ApiError> {
+    let t = finite(field, t)?;
+    if !(TARGET_RANGE.0..=TARGET_RANGE.1).contains(&t) {
+        return Err(ApiError::invalid(
+            field,
+            format!(
+                "{field} (relative total error) must lie in [{}, {}], got {t}",
+                TARGET_RANGE.0, TARGET_RANGE.1
+            ),
+        ));
+    }
+    Ok(t)
+}
+
+/// The target of every judged coefficient, from `target`, `targets` and `quantities`
+/// (empty: not a target job).
+fn targets_of(req: &JobRequest) -> Result<BTreeMap<String, f64>, ApiError> {
+    let known = |field: &str, q: &str| {
+        if COEFFICIENTS.contains(&q) {
+            Ok(())
+        } else {
+            Err(ApiError::invalid(
+                field,
+                format!("unknown coefficient {q:?}; expected one of dt, dr, k, eta"),
+            ))
+        }
+    };
+    let given = req.targets.clone().unwrap_or_default();
+    for (q, t) in &given {
+        known(&format!("targets.{q}"), q)?;
+        target_value(&format!("targets.{q}"), *t)?;
+    }
+    if req.target.is_none() && given.is_empty() {
+        if req.quantities.is_some() {
+            return Err(ApiError::invalid(
+                "quantities",
+                "quantities choose the coefficients a target applies to; give target or targets",
+            ));
+        }
+        return Ok(BTreeMap::new());
+    }
+    let target = req.target.map(|t| target_value("target", t)).transpose()?;
+    let quantities: Vec<String> = match &req.quantities {
+        Some(qs) => {
+            if qs.is_empty() {
+                return Err(ApiError::invalid(
+                    "quantities",
+                    "quantities must name at least one coefficient",
+                ));
+            }
+            for (i, q) in qs.iter().enumerate() {
+                known(&format!("quantities[{i}]"), q)?;
+                if qs[..i].contains(q) {
+                    return Err(ApiError::invalid(
+                        format!("quantities[{i}]"),
+                        format!("{q} is named twice"),
+                    ));
+                }
+            }
+            qs.clone()
+        }
+        None if target.is_some() => COEFFICIENTS.iter().map(|q| q.to_string()).collect(),
+        None => given.keys().cloned().collect(),
+    };
+    if let Some(q) = given.keys().find(|q| !quantities.contains(q)) {
+        return Err(ApiError::invalid(
+            format!("targets.{q}"),
+            format!("{q} has a target but is not among quantities"),
+        ));
+    }
+    quantities
+        .into_iter()
+        .map(|q| match given.get(&q).copied().or(target) {
+            Some(t) => Ok((q, t)),
+            None => Err(ApiError::invalid(
+                "target",
+                format!("no target for {q}: give target, or targets.{q}"),
+            )),
+        })
+        .collect()
+}
+
 /// Validates a request and normalizes it into the stored spec.
 pub fn normalize(req: &JobRequest) -> Result<JobSpec, ApiError> {
     let gamma = finite("gamma", req.gamma)?;
@@ -258,49 +347,40 @@ pub fn normalize(req: &JobRequest) -> Result<JobSpec, ApiError> {
             ),
         ));
     }
-    let plan = match (&req.target, &req.plan) {
-        (None, None) => {
+    let targets = targets_of(req)?;
+    let is_target = !targets.is_empty();
+    let plan = match (is_target, &req.plan) {
+        (false, None) => {
             return Err(ApiError::invalid(
                 "target",
-                "give either an accuracy target or an explicit plan",
+                "give either an accuracy target (target or targets) or an explicit plan",
             ));
         }
-        (Some(_), Some(_)) => {
+        (true, Some(_)) => {
             return Err(ApiError::invalid(
                 "plan",
                 "give either an accuracy target or an explicit plan, not both",
             ));
         }
-        (Some(t), None) => {
-            let t = finite("target", *t)?;
-            if !(TARGET_RANGE.0..=TARGET_RANGE.1).contains(&t) {
-                return Err(ApiError::invalid(
-                    "target",
-                    format!(
-                        "target (relative total error) must lie in [{}, {}], got {t}",
-                        TARGET_RANGE.0, TARGET_RANGE.1
-                    ),
-                ));
-            }
-            plan_for_target(t)
-        }
-        (None, Some(plan)) => plan.clone(),
+        (true, None) => plan_for_target(),
+        (false, Some(plan)) => plan.clone(),
     };
-    let max_configs = match (req.target, req.max_configs) {
-        (_, None) => req.target.map(|_| TARGET_DEFAULT_MAX_CONFIGS),
-        (None, Some(_)) => {
+    let max_configs = match (is_target, req.max_configs) {
+        (true, None) => Some(TARGET_DEFAULT_MAX_CONFIGS),
+        (false, None) => None,
+        (false, Some(_)) => {
             return Err(ApiError::invalid(
                 "max_configs",
                 "max_configs caps the rounds of a target job; an explicit plan states its counts",
             ));
         }
-        (Some(_), Some(c)) if !(TARGET_MIN_CONFIGS..=MAX_CONFIGS).contains(&c) => {
+        (true, Some(c)) if !(TARGET_MIN_CONFIGS..=MAX_CONFIGS).contains(&c) => {
             return Err(ApiError::invalid(
                 "max_configs",
                 format!("max_configs must lie in {TARGET_MIN_CONFIGS}..={MAX_CONFIGS}, got {c}"),
             ));
         }
-        (Some(_), c) => c,
+        (true, c) => c,
     };
     if plan.is_empty() || plan.len() > MAX_LEVELS {
         return Err(ApiError::invalid(
@@ -431,6 +511,7 @@ pub fn normalize(req: &JobRequest) -> Result<JobSpec, ApiError> {
         phi,
         seed: req.seed.unwrap_or(DEFAULT_SEED),
         target: req.target,
+        targets,
         max_configs,
         plan,
         batch_size,
@@ -448,7 +529,7 @@ mod tests {
 
     #[test]
     fn target_plan_and_batches() {
-        let p = plan_for_target(0.01);
+        let p = plan_for_target();
         assert_eq!(p.len(), 3);
         assert_eq!(
             p[0],
@@ -487,6 +568,85 @@ mod tests {
             let e = normalize(&req(json)).unwrap_err();
             assert_eq!(e.body().field.as_deref(), Some(field), "{json}");
         }
+    }
+
+    /// `target`, `targets` and `quantities` make one target per judged coefficient.
+    #[test]
+    fn per_coefficient_targets() {
+        let spec = |json: &str| normalize(&req(json)).map(|s| s.targets);
+        let base = r#""gamma":0.9,"y":10,"phi":0.2"#;
+        let map = |pairs: &[(&str, f64)]| -> BTreeMap<String, f64> {
+            pairs.iter().map(|(q, t)| (q.to_string(), *t)).collect()
+        };
+        assert_eq!(
+            spec(&format!(r#"{{{base},"targets":{{"dt":0.005,"k":0.02}}}}"#)).unwrap(),
+            map(&[("dt", 0.005), ("k", 0.02)])
+        );
+        assert_eq!(
+            spec(&format!(
+                r#"{{{base},"target":0.01,"targets":{{"k":0.05}}}}"#
+            ))
+            .unwrap(),
+            map(&[("dr", 0.01), ("dt", 0.01), ("eta", 0.01), ("k", 0.05)])
+        );
+        assert_eq!(
+            spec(&format!(
+                r#"{{{base},"target":0.01,"quantities":["dt","eta"]}}"#
+            ))
+            .unwrap(),
+            map(&[("dt", 0.01), ("eta", 0.01)])
+        );
+        for (json, field) in [
+            (
+                format!(r#"{{{base},"targets":{{"Dt":0.01}}}}"#),
+                "targets.Dt",
+            ),
+            (
+                format!(r#"{{{base},"targets":{{"dt":0.5}}}}"#),
+                "targets.dt",
+            ),
+            (
+                format!(
+                    r#"{{{base},"quantities":["dt"],"plan":[{{"n":8,"order":2,"configs":2}}]}}"#
+                ),
+                "quantities",
+            ),
+            (
+                format!(r#"{{{base},"targets":{{"dt":0.01}},"quantities":["dt","k"]}}"#),
+                "target",
+            ),
+            (
+                format!(r#"{{{base},"target":0.01,"targets":{{"k":0.01}},"quantities":["dt"]}}"#),
+                "targets.k",
+            ),
+            (
+                format!(r#"{{{base},"target":0.01,"quantities":["dt","dt"]}}"#),
+                "quantities[1]",
+            ),
+            (
+                format!(
+                    r#"{{{base},"targets":{{"dt":0.01}},"plan":[{{"n":8,"order":2,"configs":2}}]}}"#
+                ),
+                "plan",
+            ),
+        ] {
+            let e = normalize(&req(&json)).unwrap_err();
+            assert_eq!(e.body().field.as_deref(), Some(field), "{json}: {e}");
+        }
+        // Only the judged coefficients drive the rounds: a noisy K does not grow a Dt-only job.
+        let dt_only = normalize(&req(&format!(r#"{{{base},"targets":{{"dt":0.01}}}}"#))).unwrap();
+        let levels = vec![
+            (stats(16, 0.02), 1.6),
+            (stats(4, 0.001), 4.0),
+            (stats(4, 0.001), 4.0),
+        ];
+        let c = Coefficients {
+            dt: estimate(1.0, 0.001, 0.001),
+            dr: estimate(1.0, 0.5, 0.001),
+            k: estimate(1.0, 0.5, 0.001),
+            eta: Some(estimate(1.0, 0.5, 0.001)),
+        };
+        assert!(matches!(next_round(&dt_only, &c, &levels), Round::Stop(_)));
     }
 
     fn estimate(value: f64, stderr: f64, systematic: f64) -> Estimate {
@@ -548,7 +708,10 @@ mod tests {
         );
         // A target of 0.002 needs M ~ 0.0004 / (0.002^2 - 0.001^2) ~ 133 base configurations.
         let tight = JobSpec {
-            target: Some(0.002),
+            targets: COEFFICIENTS
+                .iter()
+                .map(|q| (q.to_string(), 0.002))
+                .collect(),
             ..spec.clone()
         };
         match next_round(&tight, &c(se(16.0), 0.001), &levels) {

@@ -221,8 +221,8 @@ pub fn build_result(
         },
         _ => (None, None),
     };
-    let (coefficients, extrapolation) = match (spec.target, coefficients, extrapolation) {
-        (Some(target), Some(mut c), Some(mut x)) => {
+    let (coefficients, extrapolation) = match (spec.is_target_job(), coefficients, extrapolation) {
+        (true, Some(mut c), Some(mut x)) => {
             let stats: Vec<(Partial, f64)> = partials
                 .iter()
                 .zip(&levels)
@@ -234,19 +234,19 @@ pub fn build_result(
                     "stopped before the target was met (the next round would have grown the levels to {base} and {series} configurations)"
                 ),
             });
-            for e in [
-                Some(&mut c.dt),
-                Some(&mut c.dr),
-                Some(&mut c.k),
-                c.eta.as_mut(),
-            ]
-            .into_iter()
-            .flatten()
-            {
-                let (total, met) = crate::plan::judge(target, e);
-                e.total = Some(total);
-                e.target = Some(target);
-                e.met = Some(met);
+            let named = [
+                ("dt", Some(&mut c.dt)),
+                ("dr", Some(&mut c.dr)),
+                ("k", Some(&mut c.k)),
+                ("eta", c.eta.as_mut()),
+            ];
+            for (q, e) in named {
+                if let (Some(e), Some(target)) = (e, spec.target_of(q)) {
+                    let (total, met) = crate::plan::judge(target, e);
+                    e.total = Some(total);
+                    e.target = Some(target);
+                    e.met = Some(met);
+                }
             }
             (Some(c), Some(x))
         }
@@ -342,6 +342,7 @@ mod tests {
             seed: 1,
             target: None,
             max_configs: None,
+            targets: Default::default(),
             plan,
             batch_size: 4,
             ewald_tolerance: 1e-10,

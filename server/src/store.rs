@@ -520,7 +520,7 @@ impl Store {
                 .fetch_one(&mut *tx)
                 .await?;
         let job_spec = parse_spec(&spec)?;
-        let grown = if left == 0 && job_spec.target.is_some() {
+        let grown = if left == 0 && job_spec.is_target_job() {
             next_round(&mut tx, job_id, &job_spec).await?
         } else {
             false

@@ -13,6 +13,7 @@ fn spec(seed: u64) -> JobSpec {
         seed,
         target: None,
         max_configs: None,
+        targets: Default::default(),
         plan: vec![LevelSpec {
             n: 8,
             order: 2,

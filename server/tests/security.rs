@@ -225,6 +225,7 @@ async fn the_store_is_wal_normal_and_owner_only() {
         seed: 1,
         target: None,
         max_configs: None,
+        targets: Default::default(),
         plan: vec![csm_shared::service::LevelSpec {
             n: 8,
             order: 2,

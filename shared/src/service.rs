@@ -10,6 +10,8 @@
 //! any split of a sample gives the statistics of the whole sample up to rounding.
 
 use csm_physics::extrapolation::{CoStats, Stats};
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -148,7 +150,17 @@ pub struct JobRequest {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub target: Option<f64>,
-    /// With `target`: the most configurations of the base level the rounds may reach
+    /// Per-coefficient targets (keys `dt`, `dr`, `k`, `eta`; relative total errors),
+    /// overriding `target` for those coefficients, e.g. `{"dt": 0.005, "k": 0.02}`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub targets: Option<BTreeMap<String, f64>>,
+    /// The coefficients the targets apply to (default: all four, or the keys of `targets`
+    /// when only `targets` is given); the others are reported but not judged.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub quantities: Option<Vec<String>>,
+    /// With a target: the most configurations of the base level the rounds may reach
     /// (default 1024).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
@@ -186,6 +198,10 @@ pub struct JobSpec {
     pub seed: u64,
     /// The accuracy target the plan was derived from (`null` for an explicit plan).
     pub target: Option<f64>,
+    /// A target job's target per judged coefficient (`dt`, `dr`, `k`, `eta`), from
+    /// `target`, `targets` and `quantities`; absent for an explicit plan.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub targets: BTreeMap<String, f64>,
     /// With a target: the cap on the base level's configurations.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
@@ -198,6 +214,26 @@ pub struct JobSpec {
     /// Relative tolerance of the Ewald sums of the periodic Green's function.
     pub ewald_tolerance: f64,
 }
+
+impl JobSpec {
+    /// Whether the job runs in rounds towards a target.
+    pub fn is_target_job(&self) -> bool {
+        self.target.is_some() || !self.targets.is_empty()
+    }
+
+    /// The target of coefficient `q` (`dt`, `dr`, `k`, `eta`), if it is judged. Specs stored
+    /// before per-coefficient targets have only `target`, for all four.
+    pub fn target_of(&self, q: &str) -> Option<f64> {
+        if self.targets.is_empty() {
+            self.target
+        } else {
+            self.targets.get(q).copied()
+        }
+    }
+}
+
+/// The coefficients' names, as every JSON document writes them.
+pub const COEFFICIENTS: [&str; 4] = ["dt", "dr", "k", "eta"];
 
 /// Answer of `POST /v1/jobs` (201 when created, 200 when an identical job existed).
 #[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]

@@ -90,10 +90,12 @@ class Client:
             raise CsmError(e.code, err.get("code"), err.get("message"), err.get("field")) from None
         return json.loads(text) if text else None
 
-    def submit(self, gamma, y, phi, target=None, plan=None, seed=None, batch_size=None):
+    def submit(self, gamma, y, phi, target=None, plan=None, seed=None, batch_size=None,
+               targets=None, quantities=None, max_configs=None):
         """Posts a job; returns its id (an identical job already stored returns its id)."""
         body = {"gamma": gamma, "y": _wire(float(y)), "phi": phi}
-        for key, value in (("target", target), ("plan", plan), ("seed", seed), ("batch_size", batch_size)):
+        for key, value in (("target", target), ("plan", plan), ("seed", seed), ("batch_size", batch_size),
+                           ("targets", targets), ("quantities", quantities), ("max_configs", max_configs)):
             if value is not None:
                 body[key] = value
         return self._call("POST", "/v1/jobs", body)["id"]
