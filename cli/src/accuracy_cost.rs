@@ -54,7 +54,8 @@ pub struct AccuracyCostArgs {
     out: PathBuf,
 }
 
-fn parse_point(s: &str) -> Result<(f64, f64, f64)> {
+/// A state point `gamma:y:phi` (`y` may be `inf`).
+pub(crate) fn parse_point(s: &str) -> Result<(f64, f64, f64)> {
     let f: Vec<&str> = s.split(':').collect();
     let [g, y, p] = f[..] else {
         bail!("a point is gamma:y:phi, got {s:?}")

@@ -13,6 +13,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use csm_shared::service::{Estimate, JobView};
 
+use crate::accuracy_cost::parse_point;
 use crate::figures::{Axes, Series, chart};
 use crate::reproduce::{Point, published, published_accuracy};
 
@@ -25,21 +26,6 @@ fn children_cpu_seconds() -> f64 {
     }
     let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
     t(usage.ru_utime) + t(usage.ru_stime)
-}
-
-fn parse_scene(s: &str) -> Result<(f64, f64, f64)> {
-    let f: Vec<&str> = s.split(':').collect();
-    let [g, y, p] = f[..] else {
-        bail!("a scene is gamma:y:phi, got {s:?}")
-    };
-    let num = |v: &str| -> Result<f64> {
-        if v == "inf" {
-            Ok(f64::INFINITY)
-        } else {
-            v.parse().with_context(|| format!("{v:?} in scene {s:?}"))
-        }
-    };
-    Ok((num(g)?, num(y)?, num(p)?))
 }
 
 /// The fixed plan every target got before the planner: N = 64, L = 3 with two-body
@@ -95,7 +81,7 @@ pub fn run(
         "scene", "target", "CPU s", "wall s", "M/Md", "max total", "met"
     );
     for (colour, scene) in scenes.iter().enumerate() {
-        let (gamma, y, phi) = parse_scene(scene)?;
+        let (gamma, y, phi) = parse_point(scene)?;
         let mut points = Vec::new();
         let mut fixed_points = Vec::new();
         let runs = targets

@@ -31,6 +31,7 @@ use csm_physics::extrapolation::Estimate;
 use csm_worker::series::Particle;
 use statrs::distribution::{ChiSquared, ContinuousCDF, Normal, StudentsT};
 
+use crate::accuracy_cost::parse_point;
 use crate::reproduce::{QUANTITIES, SchemeArgs, run_point};
 
 #[derive(Args, Debug)]
@@ -156,21 +157,6 @@ pub fn coverage(with_dof: &[(f64, f64, f64)]) -> Option<Coverage> {
         p_t,
         median_dof,
     })
-}
-
-fn parse_point(s: &str) -> Result<(f64, f64, f64)> {
-    let f: Vec<&str> = s.split(':').collect();
-    let [g, y, p] = f[..] else {
-        bail!("a point is gamma:y:phi, got {s:?}")
-    };
-    let num = |v: &str| -> Result<f64> {
-        if v == "inf" {
-            Ok(f64::INFINITY)
-        } else {
-            v.parse().with_context(|| format!("{v:?} in point {s:?}"))
-        }
-    };
-    Ok((num(g)?, num(y)?, num(p)?))
 }
 
 pub fn run(args: CoverageArgs) -> Result<()> {

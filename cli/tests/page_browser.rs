@@ -7,28 +7,14 @@
 //! Without a browser on PATH the test is skipped with a note, except under
 //! `CSM_REQUIRE_TOOLS=1` (set by `.ci/run`), where it fails.
 
-use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 mod common;
-use common::until;
+use common::{serve, until, work};
 use csm_client::Client;
 use csm_shared::service::{JobRequest, JobStatus, JobView, LevelSpec};
-
-const CSM: &str = env!("CARGO_BIN_EXE_csm");
-
-/// A child process killed when dropped.
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 fn browser() -> Option<&'static str> {
     ["chromium", "chromium-browser", "google-chrome"]
@@ -41,49 +27,6 @@ fn browser() -> Option<&'static str> {
                 .status()
                 .is_ok_and(|s| s.success())
         })
-}
-
-fn serve(db: &std::path::Path) -> (Proc, String) {
-    let mut child = Command::new(CSM)
-        .args([
-            "serve",
-            "--listen",
-            "127.0.0.1:0",
-            "--lease-seconds",
-            "600",
-            "--db",
-        ])
-        .arg(db)
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("csm serve starts");
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if let Some(url) = line.split("listening on ").nth(1) {
-                let _ = tx.send(url.trim().to_string());
-            }
-        }
-    });
-    let url = rx
-        .recv_timeout(Duration::from_secs(30))
-        .expect("the server says where it listens");
-    (Proc(child), url)
-}
-
-fn worker(url: &str) -> Proc {
-    Proc(
-        Command::new(CSM)
-            .args(["work", "--server", url, "--threads", "1"])
-            .env("RUST_LOG", "warn")
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("csm work starts"),
-    )
 }
 
 fn plan(levels: &[(u32, u32, u32, Option<u32>)], seed: u64) -> JobRequest {
@@ -152,7 +95,7 @@ fn the_page_renders_jobs_levels_workers_and_plots_in_a_real_browser() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let (_server, url) = serve(&dir.path().join("jobs.sqlite"));
+    let (_server, url) = serve(&dir.path().join("jobs.sqlite"), "127.0.0.1:0", 600);
     let client = Client::new(&url, None);
 
     // A finished job: a base level and an order difference.
@@ -160,7 +103,7 @@ fn the_page_renders_jobs_levels_workers_and_plots_in_a_real_browser() {
         .submit(&plan(&[(8, 2, 6, None), (8, 3, 4, Some(2))], 3))
         .unwrap()
         .id;
-    let w = worker(&url);
+    let w = work(&url, 0);
     let done: JobView = until("the first job to finish", Duration::from_secs(120), || {
         client.job(done_id).ok().filter(|j| j.status.is_terminal())
     });
@@ -169,7 +112,7 @@ fn the_page_renders_jobs_levels_workers_and_plots_in_a_real_browser() {
 
     // A running job: the worker is stopped after a few batches, one lease left open.
     let running_id = client.submit(&plan(&[(27, 2, 400, None)], 4)).unwrap().id;
-    let w = worker(&url);
+    let w = work(&url, 0);
     until(
         "the second job to make progress",
         Duration::from_secs(120),

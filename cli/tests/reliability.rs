@@ -3,26 +3,16 @@
 //! `csm-lab`'s, tested in `lab/tests/lab_runs.rs`.)
 
 use std::io::{BufRead, BufReader, Read};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
 
 mod common;
-use common::until;
+use common::{Proc, until};
 use csm_client::Client;
 use csm_shared::service::{JobRequest, JobStatus, LevelSpec};
 
 const CSM: &str = env!("CARGO_BIN_EXE_csm");
-
-/// A child process killed (SIGKILL) when dropped.
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 fn serve(
     db: &std::path::Path,

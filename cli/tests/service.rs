@@ -4,67 +4,16 @@
 //! holds a lease (the batch is leased again, the result is the same), and the server killed
 //! and restarted mid-job on the same file (nothing is lost).
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::until;
+use common::{serve, until, work};
 use csm_client::Client;
 use csm_shared::service::{BatchView, JobRequest, JobStatus, JobView, LevelSpec, Partial};
 use csm_worker::LevelJob;
 
 const CSM: &str = env!("CARGO_BIN_EXE_csm");
-
-/// A child process killed (SIGKILL) when dropped.
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// Starts `csm serve` on `listen` and returns it with its URL (read from its stderr).
-fn serve(db: &std::path::Path, listen: &str, lease_seconds: u32) -> (Proc, String) {
-    let mut child = Command::new(CSM)
-        .args(["serve", "--listen", listen, "--db"])
-        .arg(db)
-        .args(["--lease-seconds", &lease_seconds.to_string()])
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("csm serve starts");
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if let Some(url) = line.split("listening on ").nth(1) {
-                let _ = tx.send(url.trim().to_string());
-            }
-        }
-    });
-    let url = rx
-        .recv_timeout(Duration::from_secs(30))
-        .expect("the server says where it listens");
-    (Proc(child), url)
-}
-
-fn work(url: &str, delay_ms: u64) -> Proc {
-    Proc(
-        Command::new(CSM)
-            .args(["work", "--server", url, "--threads", "1"])
-            .env("RUST_LOG", "warn")
-            .env("CSM_WORKER_DEBUG_DELAY_MS", delay_ms.to_string())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("csm work starts"),
-    )
-}
 
 fn finished(client: &Client, id: i64) -> JobView {
     until("the job to finish", Duration::from_secs(120), || {

@@ -229,13 +229,36 @@ pub struct Tally {
     pub finite_size_covariance: Option<FiniteSizeCovariance>,
 }
 
-/// Empty co-moments of the four observables (`eta` only with stresslets).
-fn co_moments(stresslets: bool) -> Observables<CoStats> {
-    Observables {
-        dt: CoStats::default(),
-        dr: CoStats::default(),
-        k: CoStats::default(),
-        eta: stresslets.then(CoStats::default),
+/// Co-moments of pairs of the four observables of the same configurations.
+impl Observables<CoStats> {
+    /// Empty co-moments (`eta` only with stresslets).
+    pub fn empty(stresslets: bool) -> Self {
+        Observables {
+            dt: CoStats::default(),
+            dr: CoStats::default(),
+            k: CoStats::default(),
+            eta: stresslets.then(CoStats::default),
+        }
+    }
+
+    /// Adds one configuration's pairs `(x.q, y.q)` of every observable `q`.
+    pub fn push_pair(&mut self, x: &Observables<f64>, y: &Observables<f64>) {
+        self.dt.push(x.dt, y.dt);
+        self.dr.push(x.dr, y.dr);
+        self.k.push(x.k, y.k);
+        if let (Some(c), Some(a), Some(b)) = (&mut self.eta, x.eta, y.eta) {
+            c.push(a, b);
+        }
+    }
+
+    /// The exact union of two disjoint samples (`eta` kept only when both have it).
+    pub fn merge(&self, other: &Self) -> Self {
+        Observables {
+            dt: self.dt.merge(&other.dt),
+            dr: self.dr.merge(&other.dr),
+            k: self.k.merge(&other.k),
+            eta: self.eta.zip(other.eta).map(|(a, b)| a.merge(&b)),
+        }
     }
 }
 
@@ -268,13 +291,18 @@ impl Tally {
         let stresslets = has_stresslets(base_order);
         let series: Vec<(usize, Observables<Stats>)> = series_orders
             .into_iter()
-            .map(|l| (l, Observables::empty(stresslets && has_stresslets(l))))
+            .map(|l| {
+                (
+                    l,
+                    Observables::<Stats>::empty(stresslets && has_stresslets(l)),
+                )
+            })
             .collect();
         Tally {
-            base: Observables::empty(stresslets),
+            base: Observables::<Stats>::empty(stresslets),
             series_covariance: series
                 .iter()
-                .map(|(_, o)| Some(co_moments(o.eta.is_some())))
+                .map(|(_, o)| Some(Observables::<CoStats>::empty(o.eta.is_some())))
                 .collect(),
             series,
             finite_size_covariance: stresslets.then(FiniteSizeCovariance::default),
@@ -306,12 +334,7 @@ impl Tally {
             let d = v.difference(base);
             stats.push(&d)?;
             if let Some(co) = co {
-                co.dt.push(base.dt, d.dt);
-                co.dr.push(base.dr, d.dr);
-                co.k.push(base.k, d.k);
-                if let (Some(c), Some(b), Some(e)) = (&mut co.eta, base.eta, d.eta) {
-                    c.push(b, e);
-                }
+                co.push_pair(base, &d);
             }
         }
         Ok(())
@@ -331,14 +354,7 @@ impl Tally {
                 .series_covariance
                 .iter()
                 .zip(&other.series_covariance)
-                .map(|(a, b)| {
-                    a.as_ref().zip(b.as_ref()).map(|(a, b)| Observables {
-                        dt: a.dt.merge(&b.dt),
-                        dr: a.dr.merge(&b.dr),
-                        k: a.k.merge(&b.k),
-                        eta: a.eta.zip(b.eta).map(|(x, y)| x.merge(&y)),
-                    })
-                })
+                .map(|(a, b)| a.as_ref().zip(b.as_ref()).map(|(a, b)| a.merge(b)))
                 .collect(),
             finite_size_covariance: self
                 .finite_size_covariance

@@ -835,17 +835,10 @@ impl Store {
                 ),
             ));
         };
-        let rows: Vec<ConfigRow> = sqlx::query_as(
-            "SELECT idx, dt, dr, k, eta, nu, residual, condition_estimate, seconds FROM config_results WHERE job_id = ?1 AND level = ?2 ORDER BY idx",
-        )
-        .bind(job_id)
-        .bind(level as i64)
-        .fetch_all(&self.pool)
-        .await?;
         Ok(Some(LevelConfigs {
             level,
             spec: level_spec,
-            configs: rows.into_iter().map(config_observables).collect(),
+            configs: self.config_results(job_id, level as usize).await?,
         }))
     }
 
@@ -966,19 +959,10 @@ async fn series_covariance(
         .fetch_all(&mut *conn)
         .await?;
         let stresslets = rows.iter().all(|r| r.3.is_some() && r.7.is_some());
-        let mut co = Observables {
-            dt: CoStats::default(),
-            dr: CoStats::default(),
-            k: CoStats::default(),
-            eta: stresslets.then(CoStats::default),
-        };
+        let mut co = Observables::<CoStats>::empty(stresslets);
         for (bdt, bdr, bk, beta, ddt, ddr, dk, deta) in rows {
-            co.dt.push(bdt, ddt);
-            co.dr.push(bdr, ddr);
-            co.k.push(bk, dk);
-            if let (Some(c), Some(b), Some(d)) = (&mut co.eta, beta, deta) {
-                c.push(b, d);
-            }
+            let of = |dt, dr, k, eta| Observables { dt, dr, k, eta };
+            co.push_pair(&of(bdt, bdr, bk, beta), &of(ddt, ddr, dk, deta));
         }
         out.push(Some(co));
     }

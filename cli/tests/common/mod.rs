@@ -1,6 +1,11 @@
 //! Helpers shared by the CLI's process-level tests.
 
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
+
+const CSM: &str = env!("CARGO_BIN_EXE_csm");
 
 /// Polls `f` every 50 ms until it yields a value; fails the test after `timeout`.
 pub fn until<T>(what: &str, timeout: Duration, mut f: impl FnMut() -> Option<T>) -> T {
@@ -12,4 +17,55 @@ pub fn until<T>(what: &str, timeout: Duration, mut f: impl FnMut() -> Option<T>)
         assert!(start.elapsed() < timeout, "timed out waiting for {what}");
         std::thread::sleep(Duration::from_millis(50));
     }
+}
+
+/// A child process killed (SIGKILL) when dropped.
+pub struct Proc(pub Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts `csm serve` on `listen` and returns it with its URL (read from its stderr).
+#[allow(dead_code)] // not every test binary starts its own server this way
+pub fn serve(db: &std::path::Path, listen: &str, lease_seconds: u32) -> (Proc, String) {
+    let mut child = Command::new(CSM)
+        .args(["serve", "--listen", listen, "--db"])
+        .arg(db)
+        .args(["--lease-seconds", &lease_seconds.to_string()])
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("csm serve starts");
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(url) = line.split("listening on ").nth(1) {
+                let _ = tx.send(url.trim().to_string());
+            }
+        }
+    });
+    let url = rx
+        .recv_timeout(Duration::from_secs(30))
+        .expect("the server says where it listens");
+    (Proc(child), url)
+}
+
+#[allow(dead_code)]
+pub fn work(url: &str, delay_ms: u64) -> Proc {
+    Proc(
+        Command::new(CSM)
+            .args(["work", "--server", url, "--threads", "1"])
+            .env("RUST_LOG", "warn")
+            .env("CSM_WORKER_DEBUG_DELAY_MS", delay_ms.to_string())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("csm work starts"),
+    )
 }
