@@ -60,6 +60,8 @@ pub fn run(
         "y",
         "phi",
         "target",
+        "n",
+        "high_order",
         "cpu_seconds",
         "wall_seconds",
         "base_configs",
@@ -77,8 +79,8 @@ pub fn run(
     ])?;
     let mut series = Vec::new();
     println!(
-        "{:>14} {:>7} {:>9} {:>8} {:>7} {:>10} {:>5}  deviations from the published values",
-        "scene", "target", "CPU s", "wall s", "M/Md", "max total", "met"
+        "{:>14} {:>7} {:>9} {:>8} {:>9} {:>7} {:>10} {:>5}  deviations from the published values",
+        "scene", "target", "CPU s", "wall s", "N, L_h", "M/Md", "max total", "met"
     );
     for (colour, scene) in scenes.iter().enumerate() {
         let (gamma, y, phi) = parse_point(scene)?;
@@ -141,6 +143,8 @@ pub fn run(
                 .unwrap_or_default();
             let base = job.spec.plan.first().map_or(0, |l| l.configs);
             let md = job.spec.plan.get(1).map_or(0, |l| l.configs);
+            let n = job.spec.plan.first().map_or(0, |l| l.n);
+            let high = job.spec.plan.iter().map(|l| l.order).max().unwrap_or(0);
             let named: [(&str, Option<&Estimate>); 4] = [
                 ("Dt", Some(&c.dt)),
                 ("Dr", Some(&c.dr)),
@@ -176,6 +180,8 @@ pub fn run(
                     y.to_string(),
                     phi.to_string(),
                     target.to_string(),
+                    n.to_string(),
+                    high.to_string(),
                     format!("{cpu:.2}"),
                     format!("{wall:.2}"),
                     base.to_string(),
@@ -194,8 +200,9 @@ pub fn run(
             }
             csv.flush()?;
             println!(
-                "{:>14} {target:>7} {cpu:>9.1} {wall:>8.1} {:>7} {:>9.2}% {:>5}  {}",
+                "{:>14} {target:>7} {cpu:>9.1} {wall:>8.1} {:>9} {:>7} {:>9.2}% {:>5}  {}",
                 if fixed { "fixed plan" } else { scene.as_str() },
+                format!("{n}, {high}"),
                 format!("{base}/{md}"),
                 100.0 * worst,
                 if all_met { "yes" } else { "no" },

@@ -8,6 +8,7 @@ mod bench_planner;
 mod cache_cmd;
 mod configs_cmd;
 mod coverage;
+mod error_model;
 mod figures;
 mod hq_output;
 mod models;
@@ -58,6 +59,8 @@ enum Command {
     AccuracyCost(accuracy_cost::AccuracyCostArgs),
     /// Coverage of the reported standard errors: the scheme on many independent seeds, chi-squared of their scatter.
     Coverage(coverage::CoverageArgs),
+    /// The measured error models the planner reads: `csm error-model finite-size` (a ladder of N), `csm error-model table` (the embedded tables).
+    ErrorModel(error_model::ErrorModelArgs),
     /// Closed-form models (hydrodynamic radius, effective hard spheres, Stokes–Einstein) against our precise values: CSV, SVG heat maps, summary.
     Models(models::ModelsArgs),
     /// Job-store maintenance: `csm db backup DEST`.
@@ -114,6 +117,7 @@ fn main() {
         Command::AccuracyCost(args) => accuracy_cost::run(args),
         Command::Coverage(args) => coverage::run(args),
         Command::Models(args) => models::run(args),
+        Command::ErrorModel(args) => error_model::run(args),
         Command::Db(args) => service_cmd::run_db(args),
         Command::Bench(args) => bench::run(args),
         Command::Run(args) => service_cmd::run_run(args),

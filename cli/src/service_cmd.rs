@@ -238,6 +238,10 @@ pub struct JobArgs {
     /// With a target: the most base-level configurations the rounds may reach (default 1024).
     #[arg(long, conflicts_with = "level")]
     max_configs: Option<u32>,
+    /// With a target: the most CPU seconds of solving the rounds may spend (default: no cap
+    /// but --max-configs); the planner picks a plan predicted to fit.
+    #[arg(long, conflicts_with = "level")]
+    max_cpu_seconds: Option<f64>,
     /// An explicit level N:L:M[:tb][:rR] instead of a target (repeat for several): tb adds the
     /// two-body correction, rR makes it an order-difference level against order R (e.g.
     /// `--level 64:3:32:tb --level 64:5:4:tb:r3`).
@@ -281,6 +285,7 @@ impl JobArgs {
             phi: self.phi,
             target,
             max_configs: self.max_configs,
+            max_cpu_seconds: self.max_cpu_seconds,
             targets: (!self.targets.is_empty()).then(|| self.targets.iter().cloned().collect()),
             quantities: (!self.quantities.is_empty() || self.hq.is_some()).then(|| {
                 let mut q = self.quantities.clone();
@@ -460,8 +465,12 @@ fn est(e: &Estimate) -> String {
         Some(s) => format!("{:.6} ± {:.6}", e.value, s),
         None => format!("{:.6}", e.value),
     };
-    if let Some(sys) = e.systematic {
-        out += &format!(" (systematic ± {sys:.6})");
+    match (e.systematic, e.finite_size_residual) {
+        (Some(sys), Some(r)) if r > 0.0 => {
+            out += &format!(" (systematic ± {sys:.6}, of which finite-size residual {r:.6})")
+        }
+        (Some(sys), _) => out += &format!(" (systematic ± {sys:.6})"),
+        _ => {}
     }
     if let Some(fs) = e.finite_size {
         out += &format!(" [finite-size term {fs:+.6} included]");
@@ -484,6 +493,7 @@ fn summ(s: &Option<Summary>) -> String {
             stderr: s.stderr,
             systematic: None,
             finite_size: None,
+            finite_size_residual: None,
             dof: None,
             total: None,
             target: None,
@@ -529,6 +539,34 @@ fn print_job(job: &JobView, json: bool) -> Result<()> {
             summ(&l.dr),
             summ(&l.k),
             summ(&l.eta)
+        );
+    }
+    if let Some(p) = &s.planner {
+        println!("plan: {}", p.reason);
+        println!(
+            "  {:>4} {:>7} {:>14} {:>10} {:>5}  predicted total error per coefficient",
+            "N", "L", "configs", "CPU s", "meets"
+        );
+        for (i, a) in p.alternatives.iter().enumerate() {
+            let errors: Vec<String> = a
+                .errors
+                .iter()
+                .map(|(q, e)| format!("{q} {:.2} %", 100.0 * e.total))
+                .collect();
+            println!(
+                "{} {:>4} {:>7} {:>14} {:>10.1} {:>5}  {}",
+                if i == p.chosen { '*' } else { ' ' },
+                a.n,
+                format!("{}->{}", a.base_order, a.high_order),
+                format!("{}/{}", a.base_configs, a.series_configs),
+                a.cpu_seconds,
+                if a.meets_target { "yes" } else { "no" },
+                errors.join(", ")
+            );
+        }
+        println!(
+            "  (predictions from the error tables at {})",
+            p.table_particle
         );
     }
     if let (Some(c), Some(x)) = (&job.result.coefficients, &job.result.extrapolation) {

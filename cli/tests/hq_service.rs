@@ -37,6 +37,7 @@ fn h_of_q_jobs_merge_exactly_and_their_self_part_is_dt() {
         targets: None,
         quantities: Some(vec!["H(q)".to_string()]),
         max_configs: None,
+        max_cpu_seconds: None,
         hq_qmax: Some(6.0),
         plan: Some(vec![base, diff]),
         seed: Some(5),

@@ -37,6 +37,7 @@ fn plan(levels: &[(u32, u32, u32, Option<u32>)], seed: u64) -> JobRequest {
         phi: 0.2,
         target: None,
         max_configs: None,
+        max_cpu_seconds: None,
         targets: None,
         quantities: None,
         plan: Some(

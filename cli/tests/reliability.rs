@@ -62,6 +62,7 @@ fn request(configs: u32) -> JobRequest {
         phi: 0.2,
         target: None,
         max_configs: None,
+        max_cpu_seconds: None,
         targets: None,
         quantities: None,
         plan: Some(vec![LevelSpec {

@@ -358,6 +358,7 @@ fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
         phi: args.phi,
         target: None,
         max_configs: None,
+        max_cpu_seconds: None,
         targets: None,
         quantities: None,
         plan: Some(vec![LevelSpec {
@@ -592,6 +593,7 @@ fn poison(args: &ChaosArgs, lab: &Lab, violations: &mut Vec<String>) -> Result<P
         phi: args.phi,
         target: None,
         max_configs: None,
+        max_cpu_seconds: None,
         targets: None,
         quantities: None,
         plan: Some(vec![LevelSpec {

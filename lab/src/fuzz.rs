@@ -747,6 +747,7 @@ fn check_stored(client: &Client, report: &mut FuzzReport) -> Result<()> {
                 phi: s.phi,
                 target: s.target,
                 max_configs: s.max_configs,
+                max_cpu_seconds: s.max_cpu_seconds,
                 targets: (!s.targets.is_empty()).then(|| s.targets.clone()),
                 quantities: (!s.targets.is_empty()).then(|| s.targets.keys().cloned().collect()),
                 plan: if s.is_target_job() {
@@ -757,11 +758,14 @@ fn check_stored(client: &Client, report: &mut FuzzReport) -> Result<()> {
                 seed: Some(s.seed),
                 batch_size: Some(s.batch_size),
             };
-            // A target job's plan grows in rounds: its levels keep their theory, and their
-            // counts only grow from the pilot's.
+            // A target job's plan grows in rounds: its levels keep their theory, their counts
+            // only grow from the pilot's, and an escalation appends order-difference levels.
             let grown_from = |again: &JobSpec| {
                 s.is_target_job()
-                    && again.plan.len() == s.plan.len()
+                    && again.plan.len() <= s.plan.len()
+                    && s.plan[again.plan.len()..]
+                        .iter()
+                        .all(|l| l.reference_order.is_some())
                     && again.plan.iter().zip(&s.plan).all(|(a, b)| {
                         LevelSpec {
                             configs: b.configs,

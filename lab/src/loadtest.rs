@@ -212,6 +212,7 @@ fn load(args: &LoadtestArgs, warnings: &AtomicU64) -> Result<LoadReport> {
             phi: args.phi,
             target: None,
             max_configs: None,
+            max_cpu_seconds: None,
             targets: None,
             quantities: None,
             plan: Some(vec![LevelSpec {

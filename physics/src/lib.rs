@@ -20,6 +20,7 @@
 pub mod bessel;
 pub mod erfcx;
 pub mod extrapolation;
+pub mod finite_size_residual;
 pub mod hq_estimate;
 pub mod lubrication;
 pub mod multipole;

@@ -32,6 +32,7 @@ use std::ops::RangeInclusive;
 use crate::extrapolation::{
     CoStats, Estimate, FiniteSize, Stats, finite_size_terms, welch_satterthwaite,
 };
+use crate::finite_size_residual;
 use crate::single_particle::Coefficients;
 
 /// Ratio of the last two order steps below which the tail is taken as geometric.
@@ -500,6 +501,9 @@ pub struct Extrapolated {
     /// The finite-size terms added to Dt and K.
     pub dt_finite_size: f64,
     pub k_finite_size: f64,
+    /// The bound on the residual of the finite-size law at this N, part of each systematic
+    /// error ([`crate::finite_size_residual`]).
+    pub finite_size_residual: Observables<f64>,
 }
 
 impl Extrapolated {
@@ -518,6 +522,12 @@ impl Extrapolated {
             eta: Some(e),
             dt_finite_size: 0.0,
             k_finite_size: 0.0,
+            finite_size_residual: Observables {
+                dt: 0.0,
+                dr: 0.0,
+                k: 0.0,
+                eta: Some(0.0),
+            },
         }
     }
 
@@ -570,13 +580,32 @@ fn with_finite_size(
             ]),
         }
     };
+    let (dt, k) = (
+        shift(e.dt, dt_term, covariance.map(|c| &c.dt_eta)),
+        shift(e.k, k_term, covariance.map(|c| &c.k_eta)),
+    );
+    let residual = finite_size_residual::residual(
+        &Observables {
+            dt: dt.value,
+            dr: e.dr.value,
+            k: k.value,
+            eta: e.eta.map(|x| x.value),
+        },
+        phi,
+        n,
+    );
+    let bounded = |e: Estimate, r: f64| Estimate {
+        systematic: e.systematic + r,
+        ..e
+    };
     Extrapolated {
-        dt: shift(e.dt, dt_term, covariance.map(|c| &c.dt_eta)),
-        dr: e.dr,
-        k: shift(e.k, k_term, covariance.map(|c| &c.k_eta)),
-        eta: e.eta,
+        dt: bounded(dt, residual.dt),
+        dr: bounded(e.dr, residual.dr),
+        k: bounded(k, residual.k),
+        eta: e.eta.map(|x| bounded(x, residual.eta.unwrap_or(0.0))),
         dt_finite_size: dt_term,
         k_finite_size: k_term,
+        finite_size_residual: residual,
     }
 }
 
@@ -658,7 +687,15 @@ mod tests {
         );
         let want = 1.7601 * (0.25f64 / 64.0).cbrt() / 1.625;
         assert!((r.dt.value - 0.42 - want).abs() < 1e-12);
-        assert!((r.dt.systematic - 0.5 * want).abs() < 1e-12);
+        // Plus the bound on the law's residual at N = 64, in every coefficient.
+        let relative = finite_size_residual::relative_residual(0.25, 64);
+        let residual = r.finite_size_residual;
+        assert!(relative.dt > 0.0 && relative.k > 0.0);
+        assert!((residual.dt - relative.dt * r.dt.value).abs() < 1e-15);
+        assert!((residual.dr - relative.dr * 0.8).abs() < 1e-15);
+        assert!((r.dt.systematic - 0.5 * want - residual.dt).abs() < 1e-12);
+        assert!((r.dr.systematic - residual.dr).abs() < 1e-12);
+        assert_eq!(r.finite_size_residual, residual);
     }
 
     /// A tally filled configuration by configuration equals the one merged from any split,
@@ -712,7 +749,8 @@ mod tests {
             "{} vs {want}",
             a.dr.value
         );
-        assert!((a.dr.systematic - c * 0.5f64.powi(5)).abs() < 1e-12);
+        let residual = finite_size_residual::relative_residual(0.1, 27).dr * a.dr.value;
+        assert!((a.dr.systematic - c * 0.5f64.powi(5) - residual).abs() < 1e-12);
         // A configuration of the series with a missing order, and eta on one side, are refused.
         let mut t = scheme.tally();
         assert!(t.push(&configuration(0)[..2]).is_err());

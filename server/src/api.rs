@@ -747,6 +747,7 @@ fn si_values(job: &JobView, [b, eta0, temperature]: [f64; 3]) -> Result<SiValues
         stderr: e.stderr.map(|s| s * by),
         systematic: e.systematic.map(|s| s * by),
         finite_size: e.finite_size.map(|s| s * by),
+        finite_size_residual: e.finite_size_residual.map(|s| s * by),
         dof: e.dof,
         total: e.total.map(|s| s * by),
         target: e.target,

@@ -16,6 +16,7 @@ pub mod error;
 pub mod openapi;
 pub mod page;
 pub mod plan;
+pub mod planner;
 pub mod result;
 pub mod store;
 pub mod time;

@@ -11,7 +11,8 @@ use utoipa::{Modify, OpenApi};
 
 use crate::api;
 use crate::plan::{
-    DEFAULT_SEED, MAX_BATCH_SIZE, MAX_CONFIGS, MAX_LEVELS, MAX_N, MAX_ORDER, MIN_N, TARGET_RANGE,
+    DEFAULT_SEED, MAX_BATCH_SIZE, MAX_CONFIGS, MAX_CPU_SECONDS_RANGE, MAX_LEVELS, MAX_N, MAX_ORDER,
+    MIN_N, TARGET_RANGE,
 };
 use csm_shared::service::*;
 
@@ -55,7 +56,7 @@ offending field."
         Provenance, JobResult, BatchView, LevelConfigs, WorkerList, WorkerSeen, Health,
         LeaseRequest, Lease, TokenBody, BatchPhase, HeartbeatBody, HeartbeatResponse,
         ConfigObservables, Welford, Comoment, Partial, ResultPost, ResultAck, FailPost, Released, Recorded,
-        ApiErrorBody, SingleParticleAnswer
+        ApiErrorBody, SingleParticleAnswer, PlanChoice, PlanAlternative, PredictedError
     )),
     modifiers(&Tokens),
     tags(
@@ -124,6 +125,11 @@ fn limits() -> Vec<(&'static str, &'static str, Value)> {
             "JobRequest",
             "target",
             json!({ "minimum": TARGET_RANGE.0, "maximum": TARGET_RANGE.1 }),
+        ),
+        (
+            "JobRequest",
+            "max_cpu_seconds",
+            json!({ "minimum": MAX_CPU_SECONDS_RANGE.0, "maximum": MAX_CPU_SECONDS_RANGE.1 }),
         ),
         (
             "JobRequest",

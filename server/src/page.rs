@@ -156,6 +156,7 @@ function row(j){
   let note=x?'<div class="small">'+esc(x.note)+'</div>':'';
   if(x&&x.warnings)for(const w of x.warnings)note+='<div class="small warn">'+esc(w)+'</div>';
   if(x&&x.stopping)note+='<div class="small">stopped: '+esc(x.stopping)+'</div>';
+  if(j.spec.planner)note+='<div class="small planner">plan: '+esc(j.spec.planner.reason)+'</div>';
   if(j.error)note+='<div class="small">'+esc(j.error)+'</div>';
   const live=j.status==='queued'||j.status==='running';
   return '<tr><td><a href="#" onclick="show('+j.id+');return false">'+j.id+'</a></td><td class="status-'+j.status+'">'+j.status+'</td>'+

@@ -6,7 +6,7 @@ use csm_physics::precision::Scheme;
 use std::collections::BTreeMap;
 
 use csm_shared::service::{
-    COEFFICIENTS, Coefficients, Estimate, JobRequest, JobSpec, LevelSpec, Partial,
+    COEFFICIENTS, Coefficients, Estimate, JobRequest, JobSpec, LevelSpec, Partial, PlanChoice,
 };
 
 use crate::error::ApiError;
@@ -35,47 +35,54 @@ pub const DEFAULT_SEED: u64 = 1;
 /// Ewald tolerance of every periodic solve.
 pub const EWALD_TOLERANCE: f64 = csm_physics::multipole::periodic::DEFAULT_TOLERANCE;
 
-/// The particle count and orders of the plan chosen for an accuracy target: the base level
-/// at `TARGET_BASE_ORDER`, and order-difference levels up to `TARGET_HIGH_ORDER` on a subset
-/// (the precision scheme of `csm_physics::precision`), all with two-body corrections.
-pub const TARGET_N: u32 = 64;
-pub const TARGET_BASE_ORDER: u32 = 3;
-pub const TARGET_HIGH_ORDER: u32 = 5;
-/// The pilot round of a target plan: base-level configurations, and configurations of the
-/// order-difference levels (the smallest counts whose standard errors the coverage study
-/// checked, `csm coverage`).
-pub const TARGET_MIN_CONFIGS: u32 = 16;
-pub const TARGET_MIN_SERIES_CONFIGS: u32 = 4;
+/// The pilot round of a target plan: at least these base-level configurations and
+/// configurations of the order-difference levels (the smallest counts whose standard errors
+/// the coverage study checked, `csm coverage`).
+pub const TARGET_MIN_CONFIGS: u32 = crate::planner::MIN_BASE;
+pub const TARGET_MIN_SERIES_CONFIGS: u32 = crate::planner::MIN_SERIES;
 /// Default cap on the base level's configurations of a target job.
 pub const TARGET_DEFAULT_MAX_CONFIGS: u32 = 1024;
+/// Accepted CPU-second caps of a target job.
+pub const MAX_CPU_SECONDS_RANGE: (f64, f64) = (1.0, 1e7);
+/// Highest order the rounds may escalate the order series to when the truncation error alone
+/// misses a target (N = 64 at L = 6 is about 5 CPU s per configuration).
+pub const ESCALATION_MAX_ORDER: u32 = 6;
 /// Most growth of a level in one round: the variances measured on a pilot are themselves
 /// uncertain, so a round at most multiplies the counts by this and the next round re-plans.
 pub const TARGET_MAX_GROWTH: f64 = 8.0;
 /// Margin on the predicted counts of a round (the variance estimates' own scatter).
 pub const TARGET_MARGIN: f64 = 1.15;
 
-/// The pilot plan for an accuracy target: N = 64, L = 3 with two-body corrections on
-/// `TARGET_MIN_CONFIGS` configurations and the differences to L = 4 and L = 5 on the first
-/// `TARGET_MIN_SERIES_CONFIGS`; the rounds ([`next_round`]) then add configurations until the
-/// target is met.
-pub fn plan_for_target() -> Vec<LevelSpec> {
-    LevelSpec::plan_of(&Scheme {
-        n: TARGET_N as usize,
-        base_order: TARGET_BASE_ORDER as usize,
-        high_order: TARGET_HIGH_ORDER as usize,
-        base_configs: TARGET_MIN_CONFIGS as usize,
-        series_configs: TARGET_MIN_SERIES_CONFIGS as usize,
+/// The plan for an accuracy target: the planner's choice of level of theory
+/// ([`crate::planner::choose`]) with its first round's counts; the rounds ([`next_round`])
+/// then add configurations until the target is met.
+pub fn plan_for_target(ask: &crate::planner::Ask) -> (Vec<LevelSpec>, PlanChoice) {
+    let choice = crate::planner::choose(ask);
+    let a = &choice.alternatives[choice.chosen];
+    let (base, series) = crate::planner::pilot_counts(a, ask.max_configs);
+    let plan = LevelSpec::plan_of(&Scheme {
+        n: a.n as usize,
+        base_order: a.base_order as usize,
+        high_order: a.high_order as usize,
+        base_configs: base as usize,
+        series_configs: series as usize,
         two_body: true,
-    })
+    });
+    (plan, choice)
 }
 
 /// One coefficient against a relative total-error target: `(total, met)`.
+/// An unknown systematic error (no order series) counts as zero in the total but never
+/// meets a target.
 pub fn judge(target: f64, e: &Estimate) -> (f64, bool) {
     let total = e
         .stderr
         .unwrap_or(f64::INFINITY)
         .hypot(e.systematic.unwrap_or(0.0));
-    (total, total <= target * e.value.abs())
+    (
+        total,
+        e.systematic.is_some() && total <= target * e.value.abs(),
+    )
 }
 
 /// What a target job does once every batch of its plan is merged.
@@ -86,6 +93,24 @@ pub enum Round {
     /// Another round: the base level grows to `base` configurations and every
     /// order-difference level to `series`.
     Grow { base: u32, series: u32 },
+    /// The truncation in L alone misses a target: add the difference to `order` on the
+    /// order series' configurations, `series` of them.
+    Escalate { order: u32, series: u32 },
+}
+
+impl Round {
+    /// What the round would have done, for a job that stopped before it.
+    pub fn describe(&self) -> String {
+        match self {
+            Round::Stop(why) => why.clone(),
+            Round::Grow { base, series } => format!(
+                "stopped before the target was met (the next round would have grown the levels to {base} and {series} configurations)"
+            ),
+            Round::Escalate { order, series } => format!(
+                "stopped before the target was met (the next round would have added the order-{order} difference on {series} configurations)"
+            ),
+        }
+    }
 }
 
 /// The next round of a target job from its current estimate: for every coefficient that
@@ -93,8 +118,12 @@ pub enum Round {
 /// (configurations of each level in proportion to `sqrt(variance / cost)` per configuration,
 /// the variance budget `(target |value|)^2 - systematic^2`), scaled by the ratio of the
 /// reported variance to the levels' own (which carries the covariance and the finite-size
-/// terms), with a margin, at most `TARGET_MAX_GROWTH` times the current counts and at most
-/// `max_configs`. `levels`: per level of the plan its merged statistics and solver seconds.
+/// terms), with a margin, at most `TARGET_MAX_GROWTH` times the current counts, at most
+/// `max_configs` and within what `max_cpu_seconds` leaves. When a systematic error alone
+/// misses a target and its truncation part (the systematic error less the finite-size
+/// residual) is what keeps it there, the order series is escalated one order (up to
+/// `ESCALATION_MAX_ORDER`) before anything else. `levels`: per level of the plan its merged
+/// statistics and solver seconds.
 pub fn next_round(spec: &JobSpec, coefficients: &Coefficients, levels: &[(Partial, f64)]) -> Round {
     if !spec.is_target_job() {
         return Round::Stop("no target".into());
@@ -119,6 +148,7 @@ pub fn next_round(spec: &JobSpec, coefficients: &Coefficients, levels: &[(Partia
         let done = p.dt.count.max(1) as f64;
         (seconds / done).max(1e-3)
     };
+    let spent: f64 = levels.iter().map(|(_, s)| s).sum();
     let c_base = cost(b);
     // The series levels are solved together on the same configurations.
     let c_series: f64 = series.iter().map(|&i| cost(i)).sum();
@@ -132,6 +162,7 @@ pub fn next_round(spec: &JobSpec, coefficients: &Coefficients, levels: &[(Partia
     };
     let mut unmet = Vec::new();
     let mut unreachable = Vec::new();
+    let mut escalate = false;
     let (mut want_m, mut want_md) = (m, md);
     let named = [
         ("dt", Some(&coefficients.dt)),
@@ -148,10 +179,19 @@ pub fn next_round(spec: &JobSpec, coefficients: &Coefficients, levels: &[(Partia
             continue;
         }
         let allowed = target * e.value.abs();
-        let systematic = e.systematic.unwrap_or(0.0);
-        if systematic >= 0.95 * allowed {
+        let Some(systematic) = e.systematic else {
             unreachable.push(format!(
-                "{q}: the systematic error {systematic:.2e} alone exceeds the target {allowed:.2e} (a higher order or N would be needed)"
+                "{q}: no order series, so no systematic error to judge"
+            ));
+            continue;
+        };
+        if systematic >= 0.95 * allowed {
+            let residual = e.finite_size_residual.unwrap_or(0.0);
+            if residual < 0.8 * allowed {
+                escalate = true;
+            }
+            unreachable.push(format!(
+                "{q}: the systematic error {systematic:.2e} (of which the finite-size residual {residual:.2e}) alone exceeds the target {allowed:.2e}"
             ));
             continue;
         }
@@ -179,6 +219,38 @@ pub fn next_round(spec: &JobSpec, coefficients: &Coefficients, levels: &[(Partia
             want_md = want_md.max(count(v_series, c_series).min(u32::MAX as f64) as u32);
         }
     }
+    let cpu_left = spec.max_cpu_seconds.map(|c| c - spent);
+    if escalate {
+        let base_level = spec.plan[b];
+        let high = series
+            .iter()
+            .map(|&i| spec.plan[i].order)
+            .max()
+            .unwrap_or(base_level.order);
+        let order = high + 1;
+        let dimension = base_level.n as u64 * 3 * order as u64 * (order as u64 + 2);
+        let last_cost = series.last().map_or(c_base, |&i| cost(i));
+        let predicted = md as f64 * last_cost * estimated_seconds(base_level.n, order)
+            / estimated_seconds(base_level.n, high);
+        let fits_cpu = cpu_left.is_none_or(|left| predicted <= left);
+        if !series.is_empty()
+            && order <= ESCALATION_MAX_ORDER
+            && dimension <= MAX_DIMENSION
+            && fits_cpu
+        {
+            return Round::Escalate { order, series: md };
+        }
+        unreachable.push(if order > ESCALATION_MAX_ORDER || series.is_empty() {
+            format!("no escalation left (the order series already reaches L = {high})")
+        } else if dimension > MAX_DIMENSION {
+            format!(
+                "no escalation left (N = {} at L = {order} is a system of dimension {dimension}, beyond the {MAX_DIMENSION} this service solves)",
+                base_level.n
+            )
+        } else {
+            format!("escalating to L = {order} would not fit the CPU cap")
+        });
+    }
     if unmet.is_empty() {
         return Round::Stop(if unreachable.is_empty() {
             "every coefficient asked for meets its target".to_string()
@@ -190,13 +262,32 @@ pub fn next_round(spec: &JobSpec, coefficients: &Coefficients, levels: &[(Partia
         let most = ((now as f64) * TARGET_MAX_GROWTH).min(u32::MAX as f64) as u32;
         want.min(most).max(now)
     };
-    let base = grow(m, want_m).min(cap.max(m));
-    let series_count = grow(md, want_md).min(base).max(md);
+    let mut base = grow(m, want_m).min(cap.max(m));
+    let mut series_count = grow(md, want_md).min(base).max(md);
+    let mut cut_by_cpu = false;
+    if let Some(left) = cpu_left {
+        let extra = (base - m) as f64 * c_base + (series_count - md) as f64 * c_series;
+        if extra > left {
+            let f = (left / extra).max(0.0);
+            base = m + ((base - m) as f64 * f).floor() as u32;
+            series_count = (md + ((series_count - md) as f64 * f).floor() as u32).min(base);
+            cut_by_cpu = true;
+        }
+    }
     if base == m && series_count == md {
-        let mut why = vec![format!(
-            "target not met at the cap of {cap} configurations: {}",
-            unmet.join("; ")
-        )];
+        let why = if cut_by_cpu {
+            format!(
+                "target not met at the cap of {:.0} CPU s ({spent:.0} s spent): {}",
+                spec.max_cpu_seconds.unwrap_or(0.0),
+                unmet.join("; ")
+            )
+        } else {
+            format!(
+                "target not met at the cap of {cap} configurations: {}",
+                unmet.join("; ")
+            )
+        };
+        let mut why = vec![why];
         why.extend(unreachable);
         return Round::Stop(why.join("; "));
     }
@@ -417,6 +508,26 @@ pub fn normalize(req: &JobRequest) -> Result<JobSpec, ApiError> {
     }
     let targets = targets_of(req)?;
     let is_target = !targets.is_empty();
+    let max_cpu_seconds = match (is_target, req.max_cpu_seconds) {
+        (_, None) => None,
+        (false, Some(_)) => {
+            return Err(ApiError::invalid(
+                "max_cpu_seconds",
+                "max_cpu_seconds caps the rounds of a target job; an explicit plan states its counts",
+            ));
+        }
+        (true, Some(c)) => {
+            let c = finite("max_cpu_seconds", c)?;
+            let (lo, hi) = MAX_CPU_SECONDS_RANGE;
+            if !(lo..=hi).contains(&c) {
+                return Err(ApiError::invalid(
+                    "max_cpu_seconds",
+                    format!("max_cpu_seconds must lie in [{lo}, {hi}], got {c}"),
+                ));
+            }
+            Some(c)
+        }
+    };
     let plan = match (is_target, &req.plan) {
         (false, None) => {
             return Err(ApiError::invalid(
@@ -430,7 +541,7 @@ pub fn normalize(req: &JobRequest) -> Result<JobSpec, ApiError> {
                 "give either an accuracy target or an explicit plan, not both",
             ));
         }
-        (true, None) => plan_for_target(),
+        (true, None) => Vec::new(),
         (false, Some(plan)) => plan.clone(),
     };
     let max_configs = match (is_target, req.max_configs) {
@@ -449,6 +560,19 @@ pub fn normalize(req: &JobRequest) -> Result<JobSpec, ApiError> {
             ));
         }
         (true, c) => c,
+    };
+    let (plan, planner) = if is_target {
+        let (plan, choice) = plan_for_target(&crate::planner::Ask {
+            gamma,
+            y,
+            phi,
+            targets: &targets,
+            max_configs: max_configs.unwrap_or(TARGET_DEFAULT_MAX_CONFIGS),
+            max_cpu_seconds,
+        });
+        (plan, Some(choice))
+    } else {
+        (plan, None)
     };
     if plan.is_empty() || plan.len() > MAX_LEVELS {
         return Err(ApiError::invalid(
@@ -593,6 +717,8 @@ pub fn normalize(req: &JobRequest) -> Result<JobSpec, ApiError> {
         ));
     }
     Ok(JobSpec {
+        max_cpu_seconds,
+        planner,
         hq_qmax,
         gamma,
         y,
@@ -617,28 +743,44 @@ mod tests {
 
     #[test]
     fn target_plan_and_batches() {
-        let p = plan_for_target();
-        assert_eq!(p.len(), 3);
+        // The planner's choice: two-body base level, differences on a subset, the pilot's
+        // smallest counts at least, and the reason recorded.
+        let s = normalize(&req(r#"{"gamma":0.9,"y":10,"phi":0.25,"target":0.01}"#)).unwrap();
+        let choice = s
+            .planner
+            .as_ref()
+            .expect("a target job records the planner's choice");
+        let a = &choice.alternatives[choice.chosen];
+        assert_eq!(s.plan.len(), (a.high_order - a.base_order + 1) as usize);
         assert_eq!(
-            p[0],
+            s.plan[0],
             LevelSpec {
-                n: 64,
-                order: 3,
-                configs: TARGET_MIN_CONFIGS,
+                n: a.n,
+                order: a.base_order,
+                configs: s.plan[0].configs,
                 two_body: true,
                 reference_order: None
             }
         );
-        assert_eq!(
-            p[2],
-            LevelSpec {
-                n: 64,
-                order: 5,
-                configs: TARGET_MIN_SERIES_CONFIGS,
-                two_body: true,
-                reference_order: Some(3)
-            }
-        );
+        assert!(s.plan[0].configs >= TARGET_MIN_CONFIGS);
+        let last = s.plan.last().unwrap();
+        assert_eq!(last.order, a.high_order);
+        assert_eq!(last.reference_order, Some(a.base_order));
+        assert!(last.configs >= TARGET_MIN_SERIES_CONFIGS && last.configs <= s.plan[0].configs);
+        assert!(!choice.reason.is_empty());
+        for (json, field) in [
+            (
+                r#"{"gamma":0.9,"y":10,"phi":0.2,"target":0.01,"max_cpu_seconds":0.5}"#,
+                "max_cpu_seconds",
+            ),
+            (
+                r#"{"gamma":0.9,"y":10,"phi":0.2,"plan":[{"n":8,"order":2,"configs":2}],"max_cpu_seconds":60}"#,
+                "max_cpu_seconds",
+            ),
+        ] {
+            let e = normalize(&req(json)).unwrap_err();
+            assert_eq!(e.body().field.as_deref(), Some(field), "{json}");
+        }
         let s = normalize(&req(r#"{"gamma":0.9,"y":10,"phi":0.2,"target":0.01}"#)).unwrap();
         assert_eq!(s.seed, DEFAULT_SEED);
         assert_eq!(s.max_configs, Some(TARGET_DEFAULT_MAX_CONFIGS));
@@ -722,7 +864,10 @@ mod tests {
             assert_eq!(e.body().field.as_deref(), Some(field), "{json}: {e}");
         }
         // Only the judged coefficients drive the rounds: a noisy K does not grow a Dt-only job.
-        let dt_only = normalize(&req(&format!(r#"{{{base},"targets":{{"dt":0.01}}}}"#))).unwrap();
+        let dt_only = JobSpec {
+            plan: pilot(),
+            ..normalize(&req(&format!(r#"{{{base},"targets":{{"dt":0.01}}}}"#))).unwrap()
+        };
         let levels = vec![
             (stats(16, 0.02), 1.6),
             (stats(4, 0.001), 4.0),
@@ -743,6 +888,7 @@ mod tests {
             stderr: Some(stderr),
             systematic: Some(systematic),
             finite_size: None,
+            finite_size_residual: None,
             dof: None,
             total: None,
             target: None,
@@ -774,10 +920,13 @@ mod tests {
     /// stops with the reason.
     #[test]
     fn rounds_meet_the_target_at_least_cost() {
-        let spec = normalize(&req(
-            r#"{"gamma":0.9,"y":10,"phi":0.2,"target":0.01,"max_configs":200}"#,
-        ))
-        .unwrap();
+        let spec = JobSpec {
+            plan: pilot(),
+            ..normalize(&req(
+                r#"{"gamma":0.9,"y":10,"phi":0.2,"target":0.01,"max_configs":200}"#,
+            ))
+            .unwrap()
+        };
         // Base: sd 0.02 per configuration at 0.1 s; differences: sd 0.001 at 1 s each.
         let levels = vec![
             (stats(16, 0.02), 1.6),
@@ -818,12 +967,76 @@ mod tests {
         assert!(
             matches!(next_round(&capped, &c(se(16.0), 0.001), &levels), Round::Stop(why) if why.contains("cap of 16"))
         );
-        // A systematic error above the target cannot be sampled away.
+        // A systematic error above the target cannot be sampled away: the order series is
+        // escalated one order, then, at the highest order, the job stops and says why.
+        assert_eq!(
+            next_round(&tight, &c(se(16.0), 0.003), &levels),
+            Round::Escalate {
+                order: 6,
+                series: 4
+            }
+        );
+        let mut escalated = tight.clone();
+        escalated.plan.push(LevelSpec {
+            order: 6,
+            ..escalated.plan[2]
+        });
+        let mut levels6 = levels.clone();
+        levels6.push((stats(4, 0.001), 12.0));
         assert!(
-            matches!(next_round(&tight, &c(se(16.0), 0.003), &levels), Round::Stop(why) if why.contains("systematic"))
+            matches!(next_round(&escalated, &c(se(16.0), 0.003), &levels6), Round::Stop(why) if why.contains("systematic") && why.contains("no escalation left"))
+        );
+        // When the finite-size residual is what exceeds the target, a higher order cannot help.
+        let residual_bound = |e: Estimate| Estimate {
+            finite_size_residual: Some(0.0025),
+            ..e
+        };
+        let by_residual = Coefficients {
+            dt: residual_bound(estimate(1.0, se(16.0), 0.003)),
+            dr: residual_bound(estimate(1.0, se(16.0), 0.003)),
+            k: residual_bound(estimate(1.0, se(16.0), 0.003)),
+            eta: Some(residual_bound(estimate(1.0, se(16.0), 0.003))),
+        };
+        assert!(
+            matches!(next_round(&tight, &by_residual, &levels), Round::Stop(why) if why.contains("finite-size residual"))
+        );
+        // A CPU cap cuts the round to what it leaves, then stops the job.
+        let cpu_capped = JobSpec {
+            max_cpu_seconds: Some(9.6 + 5.0),
+            ..tight.clone()
+        };
+        match next_round(&cpu_capped, &c(se(16.0), 0.001), &levels) {
+            // 5 CPU s left at 0.1 s per base configuration: at most 50 more.
+            Round::Grow { base, .. } => assert!((17..=66).contains(&base), "{base}"),
+            r => panic!("{r:?}"),
+        }
+        let spent = JobSpec {
+            max_cpu_seconds: Some(9.6),
+            ..tight.clone()
+        };
+        assert!(
+            matches!(next_round(&spent, &c(se(16.0), 0.001), &levels), Round::Stop(why) if why.contains("CPU s"))
         );
         let (total, met) = judge(0.01, &estimate(0.4, 0.003, 0.004));
         assert!((total - 0.005).abs() < 1e-15 && !met);
+        // An unknown systematic error never meets a target.
+        let unknown = Estimate {
+            systematic: None,
+            ..estimate(1.0, 1e-4, 0.0)
+        };
+        assert!(!judge(0.01, &unknown).1);
+    }
+
+    /// A fixed pilot: N = 64, L = 3 with two-body on 16, L = 4, 5 on 4.
+    fn pilot() -> Vec<LevelSpec> {
+        LevelSpec::plan_of(&Scheme {
+            n: 64,
+            base_order: 3,
+            high_order: 5,
+            base_configs: 16,
+            series_configs: 4,
+            two_body: true,
+        })
     }
 
     #[test]

@@ -53,12 +53,17 @@ fn plan_of(levels: &[LevelResult]) -> Vec<LevelSpec> {
     levels.iter().map(|l| l.level).collect()
 }
 
-fn wire(e: csm_physics::extrapolation::Estimate, finite_size: Option<f64>) -> Estimate {
+fn wire(
+    e: csm_physics::extrapolation::Estimate,
+    finite_size: Option<f64>,
+    residual: Option<f64>,
+) -> Estimate {
     Estimate {
         value: e.value,
         stderr: Some(e.standard_error),
         systematic: e.systematic.is_finite().then_some(e.systematic),
         finite_size,
+        finite_size_residual: residual,
         dof: e.dof.is_finite().then_some(e.dof),
         total: None,
         target: None,
@@ -166,10 +171,14 @@ fn extrapolate(
     Ok(Extrapolated {
         hq,
         coefficients: Coefficients {
-            dt: wire(e.dt, Some(e.dt_finite_size)),
-            dr: wire(e.dr, None),
-            k: wire(e.k, Some(e.k_finite_size)),
-            eta: e.eta.map(|x| wire(x, None)),
+            dt: wire(
+                e.dt,
+                Some(e.dt_finite_size),
+                Some(e.finite_size_residual.dt),
+            ),
+            dr: wire(e.dr, None, Some(e.finite_size_residual.dr)),
+            k: wire(e.k, Some(e.k_finite_size), Some(e.finite_size_residual.k)),
+            eta: e.eta.map(|x| wire(x, None, e.finite_size_residual.eta)),
         },
         note,
         in_order: !series.is_empty(),
@@ -215,7 +224,7 @@ fn hq_result(
     let eta_rel = e.eta.map_or(0.5, |x| x.systematic / x.value);
     let h = hq_estimate::finish(&base, &series, configs, e.dt_finite_size, eta_rel, spec.phi)
         .map_err(|e| e.to_string())?;
-    let wire_plain = |x: csm_physics::extrapolation::Estimate| wire(x, None);
+    let wire_plain = |x: csm_physics::extrapolation::Estimate| wire(x, None, None);
     let k = e.k;
     let s0_cs = csm_physics::extrapolation::Estimate {
         value: h.s0_carnahan_starling,
@@ -353,12 +362,7 @@ pub fn build_result(
                 .zip(&levels)
                 .map(|(p, l)| (p.clone(), l.solve_seconds))
                 .collect();
-            x.stopping = Some(match crate::plan::next_round(spec, &c, &stats) {
-                crate::plan::Round::Stop(why) => why,
-                crate::plan::Round::Grow { base, series } => format!(
-                    "stopped before the target was met (the next round would have grown the levels to {base} and {series} configurations)"
-                ),
-            });
+            x.stopping = Some(crate::plan::next_round(spec, &c, &stats).describe());
             let named = [
                 ("dt", Some(&mut c.dt)),
                 ("dr", Some(&mut c.dr)),
@@ -469,6 +473,8 @@ mod tests {
             seed: 1,
             target: None,
             max_configs: None,
+            max_cpu_seconds: None,
+            planner: None,
             hq_qmax: None,
             targets: Default::default(),
             plan,
@@ -498,9 +504,18 @@ mod tests {
             (c.dt.value - (0.42 - 0.016 + tail + ladd)).abs() < 1e-12,
             "{c:?}"
         );
+        // The systematic error: the tail, plus the finite-size law's residual bound at N = 64.
+        let relative = csm_physics::finite_size_residual::relative_residual(0.25, 64);
+        let residual = Observables {
+            dt: relative.dt * c.dt.value,
+            dr: relative.dr * c.dr.value,
+            k: relative.k * c.k.value,
+            eta: None,
+        };
+        assert!((c.dr.finite_size_residual.unwrap() - residual.dr).abs() < 1e-15);
         assert!(
-            (c.dr.systematic.unwrap() - tail.abs()).abs() < 1e-12
-                && c.dt.systematic.unwrap() > tail.abs(),
+            (c.dr.systematic.unwrap() - tail.abs() - residual.dr).abs() < 1e-12
+                && c.dt.systematic.unwrap() > tail.abs() + residual.dt,
             "{c:?}"
         );
     }

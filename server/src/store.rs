@@ -15,7 +15,7 @@ use csm_physics::hq_estimate::{ConfigShells, ConfigValues};
 use csm_physics::precision::Observables;
 use csm_shared::service::{
     BatchView, ConfigObservables, JobList, JobResult, JobSpec, JobStatus, JobView, LevelConfigs,
-    LevelProgress, LevelResult, Partial, Progress, ResultAck, ResultPost, Summary,
+    LevelProgress, LevelResult, LevelSpec, Partial, Progress, ResultAck, ResultPost, Summary,
 };
 use sqlx::sqlite::{
     SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
@@ -961,10 +961,13 @@ async fn next_round(
         // No estimate to judge: the job ends, and its result says why.
         Err(_) => return Ok(false),
     };
-    let crate::plan::Round::Grow { base, series } =
-        crate::plan::next_round(spec, &coefficients, &levels)
-    else {
-        return Ok(false);
+    let (base, series) = match crate::plan::next_round(spec, &coefficients, &levels) {
+        crate::plan::Round::Stop(_) => return Ok(false),
+        crate::plan::Round::Grow { base, series } => (base, series),
+        crate::plan::Round::Escalate { order, series } => {
+            escalate(tx, job_id, spec, order, series).await?;
+            return Ok(true);
+        }
     };
     let mut grown = spec.clone();
     for (level, l) in grown.plan.iter_mut().enumerate() {
@@ -1005,6 +1008,70 @@ async fn next_round(
         .await?;
     tracing::info!(job_id, base, series, "target not met: another round");
     Ok(true)
+}
+
+/// Adds the order-`order` difference level on the first `series` configurations of a target
+/// job's base level, with its batches, to the stored levels and spec.
+async fn escalate(
+    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    job_id: i64,
+    spec: &JobSpec,
+    order: u32,
+    series: u32,
+) -> Result<(), ApiError> {
+    let base = spec
+        .plan
+        .iter()
+        .find(|l| l.reference_order.is_none())
+        .copied()
+        .ok_or_else(|| ApiError::Corrupt(format!("job {job_id}: no base level")))?;
+    let level = LevelSpec {
+        n: base.n,
+        order,
+        configs: series,
+        two_body: base.two_body,
+        reference_order: Some(base.order),
+    };
+    let index = spec.plan.len() as i64;
+    let empty = serde_json::to_string(&Partial::default()).expect("serializable");
+    sqlx::query("INSERT INTO levels (job_id, level, n, ord, two_body, configs, stats) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)")
+        .bind(job_id)
+        .bind(index)
+        .bind(level.n as i64)
+        .bind(level.order as i64)
+        .bind(level.two_body)
+        .bind(level.configs as i64)
+        .bind(&empty)
+        .execute(&mut **tx)
+        .await?;
+    let mut first = 0u32;
+    while first < series {
+        let count = spec.batch_size.min(series - first);
+        sqlx::query("INSERT INTO batches (job_id, level, first_index, count, status) VALUES (?1, ?2, ?3, ?4, 'pending')")
+            .bind(job_id)
+            .bind(index)
+            .bind(first as i64)
+            .bind(count as i64)
+            .execute(&mut **tx)
+            .await?;
+        first += count;
+    }
+    let mut grown = spec.clone();
+    grown.plan.push(level);
+    let text = serde_json::to_string(&grown)
+        .map_err(|e| ApiError::Corrupt(format!("job {job_id}: spec not serializable: {e}")))?;
+    sqlx::query("UPDATE jobs SET spec = ?2 WHERE id = ?1")
+        .bind(job_id)
+        .bind(text)
+        .execute(&mut **tx)
+        .await?;
+    tracing::info!(
+        job_id,
+        order,
+        series,
+        "truncation error over the target: escalated the order series"
+    );
+    Ok(())
 }
 
 /// See [`Store::series_covariance`].

@@ -8,6 +8,8 @@ use csm_shared::service::{JobSpec, LevelSpec};
 fn spec(seed: u64) -> JobSpec {
     JobSpec {
         hq_qmax: None,
+        max_cpu_seconds: None,
+        planner: None,
         gamma: 0.9,
         y: 10.0,
         phi: 0.2,

@@ -98,6 +98,14 @@ fn the_request_limits_are_the_servers_constants() {
     );
     assert_eq!(s["JobRequest"]["properties"]["seed"]["maximum"], u64::MAX);
     assert_eq!(
+        s["JobRequest"]["properties"]["max_cpu_seconds"]["minimum"],
+        MAX_CPU_SECONDS_RANGE.0
+    );
+    assert_eq!(
+        s["JobRequest"]["properties"]["max_cpu_seconds"]["maximum"],
+        MAX_CPU_SECONDS_RANGE.1
+    );
+    assert_eq!(
         s["JobRequest"]["properties"]["batch_size"]["maximum"],
         MAX_BATCH_SIZE
     );

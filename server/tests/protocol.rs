@@ -136,7 +136,7 @@ async fn target_jobs_grow_in_rounds_until_the_cap() {
     let (s, t) = app
         .post(
             "/v1/jobs",
-            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "target": 0.002, "max_configs": 40 }),
+            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "target": 0.01, "max_configs": 48 }),
         )
         .await;
     assert_eq!(s, StatusCode::CREATED, "{t}");
@@ -151,16 +151,16 @@ async fn target_jobs_grow_in_rounds_until_the_cap() {
     }
     let (_, v) = app.get(&format!("/v1/jobs/{id}")).await;
     assert_eq!(v["status"], "succeeded", "{v}");
-    assert_eq!(v["spec"]["plan"][0]["configs"], 40, "grown to the cap");
+    assert_eq!(v["spec"]["plan"][0]["configs"], 48, "grown to the cap");
     assert!(
         rounds_seen.len() >= 2,
         "at least one round after the pilot: {rounds_seen:?}"
     );
     assert_eq!(v["progress"]["done"], v["progress"]["total"]);
     let x = &v["result"]["extrapolation"];
-    assert!(x["stopping"].as_str().unwrap().contains("cap of 40"), "{x}");
+    assert!(x["stopping"].as_str().unwrap().contains("cap of 48"), "{x}");
     let c = &v["result"]["coefficients"];
-    assert_eq!(c["k"]["target"], 0.002);
+    assert_eq!(c["k"]["target"], 0.01);
     assert_eq!(c["k"]["met"], false);
     let k = &c["k"];
     let total = k["stderr"]
@@ -172,10 +172,89 @@ async fn target_jobs_grow_in_rounds_until_the_cap() {
     let (s, again) = app
         .post(
             "/v1/jobs",
-            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "target": 0.002, "max_configs": 40 }),
+            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "target": 0.01, "max_configs": 48 }),
         )
         .await;
     assert_eq!((s, again["id"].as_i64()), (StatusCode::OK, Some(id)));
+}
+
+/// Fake observables whose K converges slowly in the multipole order, `K(L) = K_b +
+/// 0.1 (0.7^L - 0.7^L_b)`: the geometric tail in L stays above a 1 % target at L = 5 and at
+/// L = 6, so the rounds escalate the order series once and then stop on the truncation error.
+fn slow_order_post(lease: &Lease) -> ResultPost {
+    let mut post = fake_post(lease, 0.0);
+    if let Some(r) = lease.level.reference_order {
+        let step = |l: u32| 0.1 * 0.7f64.powi(l as i32);
+        for c in &mut post.configs {
+            // An order-difference level posts X(L) - X(reference order).
+            c.dt = 0.0;
+            c.dr = 0.0;
+            c.k = step(lease.level.order) - step(r);
+            c.eta = Some(0.0);
+        }
+        post.partial = Partial::of(&post.configs);
+    }
+    post
+}
+
+/// A truncation error over the target is escalated: the next round adds the order-6
+/// difference on the series configurations (leased and merged like any level), and when that
+/// is not enough the job stops and says why, with `met: false`; the planner's reason and
+/// alternatives are part of the stored spec.
+#[tokio::test]
+async fn truncation_errors_escalate_the_order_series() {
+    let app = app().await;
+    let (s, t) = app
+        .post(
+            "/v1/jobs",
+            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "targets": { "k": 0.01 }, "max_configs": 64 }),
+        )
+        .await;
+    assert_eq!(s, StatusCode::CREATED, "{t}");
+    let id = t["id"].as_i64().unwrap();
+    let (_, v) = app.get(&format!("/v1/jobs/{id}")).await;
+    let planner = &v["spec"]["planner"];
+    assert!(
+        planner["reason"].as_str().is_some_and(|r| !r.is_empty()),
+        "{planner}"
+    );
+    assert_eq!(
+        planner["alternatives"].as_array().map(Vec::len),
+        Some(3),
+        "{planner}"
+    );
+    let high = v["spec"]["plan"].as_array().unwrap().len();
+    assert_eq!(v["spec"]["plan"][high - 1]["order"], 5, "{v}");
+    let mut orders_leased = std::collections::BTreeSet::new();
+    for _ in 0..400 {
+        let Some(l) = app.lease().await else { break };
+        orders_leased.insert(l.level.order);
+        let (s, ack) = post_result(&app, &l, &slow_order_post(&l)).await;
+        assert_eq!(s, StatusCode::OK, "{ack}");
+    }
+    let (_, v) = app.get(&format!("/v1/jobs/{id}")).await;
+    assert_eq!(v["status"], "succeeded", "{v}");
+    assert!(orders_leased.contains(&6), "escalated: {orders_leased:?}");
+    let plan = v["spec"]["plan"].as_array().unwrap();
+    let last = &plan[plan.len() - 1];
+    assert_eq!(last["order"], 6, "{v}");
+    assert_eq!(last["reference_order"], 3, "{v}");
+    assert_eq!(
+        last["configs"], plan[1]["configs"],
+        "on the series configurations"
+    );
+    let stopping = v["result"]["extrapolation"]["stopping"].as_str().unwrap();
+    assert!(
+        stopping.contains("systematic") && stopping.contains("no escalation left"),
+        "{stopping}"
+    );
+    assert_eq!(v["result"]["coefficients"]["k"]["met"], false);
+    assert!(
+        v["result"]["coefficients"]["k"]["finite_size_residual"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
 }
 
 #[tokio::test]
@@ -350,7 +429,7 @@ async fn submit_dedups_and_lists() {
     assert_eq!(s, StatusCode::OK);
     assert_eq!(view["status"], "queued");
     assert_eq!(view["progress"]["total"], 4);
-    // A target job gets the documented plan.
+    // A target job gets the plan the planner chose, as its stored choice says.
     let (_, t) = app
         .post(
             "/v1/jobs",
@@ -358,14 +437,16 @@ async fn submit_dedups_and_lists() {
         )
         .await;
     let (_, tv) = app.get(&format!("/v1/jobs/{}", t["id"])).await;
-    assert_eq!(
-        tv["spec"]["plan"],
-        json!([
-            { "n": 64, "order": 3, "configs": 16, "two_body": true },
-            { "n": 64, "order": 4, "configs": 4, "two_body": true, "reference_order": 3 },
-            { "n": 64, "order": 5, "configs": 4, "two_body": true, "reference_order": 3 }
-        ])
-    );
+    let planner = &tv["spec"]["planner"];
+    let chosen = &planner["alternatives"][planner["chosen"].as_u64().unwrap() as usize];
+    let (n, lb, lh) = (&chosen["n"], &chosen["base_order"], &chosen["high_order"]);
+    let plan = tv["spec"]["plan"].as_array().unwrap();
+    assert_eq!(plan[0]["n"], *n, "{tv}");
+    assert_eq!(plan[0]["order"], *lb, "{tv}");
+    assert!(plan[0]["configs"].as_u64().unwrap() >= 16, "{tv}");
+    let last = &plan[plan.len() - 1];
+    assert_eq!((&last["order"], &last["reference_order"]), (lh, lb), "{tv}");
+    assert!(plan.iter().all(|l| l["two_body"] == true), "{tv}");
 }
 
 #[tokio::test]

@@ -220,6 +220,8 @@ async fn the_store_is_wal_normal_and_owner_only() {
     );
     let spec = csm_shared::service::JobSpec {
         hq_qmax: None,
+        max_cpu_seconds: None,
+        planner: None,
         gamma: 0.9,
         y: 10.0,
         phi: 0.2,

@@ -168,6 +168,12 @@ pub struct JobRequest {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub max_configs: Option<u32>,
+    /// With a target: the most CPU seconds of solving (all levels, all workers: the sum of the
+    /// configurations' solve times) the rounds may spend (default: no cap but `max_configs`). The planner picks a plan predicted to fit,
+    /// and a round is cut to what the cap leaves.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub max_cpu_seconds: Option<f64>,
     /// Largest `|q| b` of the hydrodynamic function `H(q)` when `quantities` asks for
     /// `"H(q)"` (default 12).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -214,6 +220,15 @@ pub struct JobSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub max_configs: Option<u32>,
+    /// With a target: the cap on the CPU seconds of solving, if one was asked for.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub max_cpu_seconds: Option<f64>,
+    /// With a target: how the planner chose the plan (the levels of theory considered, with
+    /// their predicted counts, cost and errors, and why this one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub planner: Option<PlanChoice>,
     /// When the job computes `H(q)`: its largest `|q| b`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
@@ -242,6 +257,63 @@ impl JobSpec {
             self.targets.get(q).copied()
         }
     }
+}
+
+/// How the planner chose a target job's plan, from the error tables measured over the
+/// published grid (`csm error-model`): every level of theory it considered with the
+/// configurations, CPU seconds and errors it predicts for the targets, and why it took one.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlanChoice {
+    /// Why this plan, in words.
+    pub reason: String,
+    /// Index into `alternatives` of the level of theory taken.
+    pub chosen: usize,
+    /// The tabled particle the predictions were read at (the nearest in gamma and
+    /// y / (y + 10)), the volume fraction interpolated between tabled ones.
+    pub table_particle: String,
+    /// The levels of theory considered, cheapest prediction first is not implied: in the
+    /// planner's order (N = 27, 64, 125).
+    pub alternatives: Vec<PlanAlternative>,
+}
+
+/// One level of theory the planner considered: N particles, base order with the two-body
+/// correction, differences up to the high order, geometric tail in L.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlanAlternative {
+    /// Particles per periodic cell.
+    pub n: u32,
+    /// Order of the base level (with two-body corrections).
+    pub base_order: u32,
+    /// Highest order of the order-difference levels.
+    pub high_order: u32,
+    /// Predicted base-level configurations to meet the targets (at least the pilot's 16).
+    pub base_configs: u32,
+    /// Predicted configurations of the order-difference levels (at least 4).
+    pub series_configs: u32,
+    /// Predicted solver seconds (the sum of the configurations' solve times, as the error
+    /// table's jobs recorded them and as `max_cpu_seconds` counts them; two-body tables
+    /// cached). The table was recorded on a busy 2-core machine: a run on an idle one takes
+    /// about half as many CPU seconds.
+    pub cpu_seconds: f64,
+    /// Whether every judged coefficient is predicted to meet its target within the caps.
+    pub meets_target: bool,
+    /// Per judged coefficient (`dt`, `dr`, `k`, `eta`): the predicted relative errors.
+    pub errors: BTreeMap<String, PredictedError>,
+    /// What limits this alternative, or how its numbers were obtained.
+    pub note: String,
+}
+
+/// Predicted relative errors of one coefficient under one level of theory.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PredictedError {
+    /// Relative systematic error: the truncation in L measured in the table plus the bound on
+    /// the finite-size law's residual at N.
+    pub systematic: f64,
+    /// Relative total error `sqrt(stderr^2 + systematic^2) / |value|` at the predicted counts.
+    pub total: f64,
 }
 
 /// The coefficients' names, as every JSON document writes them.
@@ -370,6 +442,12 @@ pub struct Estimate {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub finite_size: Option<f64>,
+    /// The part of `systematic` that bounds the residual of the finite-size law at the base
+    /// level's N (`c(phi) / N`, measured over particle counts 27, 64 and 125; every
+    /// coefficient, also those without a finite-size term).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub finite_size_residual: Option<f64>,
     /// Effective degrees of freedom of `stderr` (Welch–Satterthwaite over the levels'
     /// sample variances): with few configurations the interval `value ± t stderr` with
     /// Student's t at these degrees of freedom has the coverage of the normal `± stderr`

@@ -91,14 +91,15 @@ class Client:
         return json.loads(text) if text else None
 
     def submit(self, gamma, y, phi, target=None, plan=None, seed=None, batch_size=None,
-               targets=None, quantities=None, max_configs=None, hq_qmax=None):
+               targets=None, quantities=None, max_configs=None, hq_qmax=None, max_cpu_seconds=None):
         """Posts a job; returns its id (an identical job already stored returns its id).
         ``quantities`` may include ``"H(q)"`` (the hydrodynamic function up to ``hq_qmax``,
-        default 12; see ``hq_rows``)."""
+        default 12; see ``hq_rows``). ``max_cpu_seconds`` caps a target job's solving time;
+        the planner's choice and its alternatives are in ``job(id)["spec"]["planner"]``."""
         body = {"gamma": gamma, "y": _wire(float(y)), "phi": phi}
         for key, value in (("target", target), ("plan", plan), ("seed", seed), ("batch_size", batch_size),
                            ("targets", targets), ("quantities", quantities), ("max_configs", max_configs),
-                           ("hq_qmax", hq_qmax)):
+                           ("hq_qmax", hq_qmax), ("max_cpu_seconds", max_cpu_seconds)):
             if value is not None:
                 body[key] = value
         return self._call("POST", "/v1/jobs", body)["id"]

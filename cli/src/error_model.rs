@@ -1,0 +1,442 @@
+//! `csm error-model`: the measured error models the planner reads (docs/precision.md §6).
+//!
+//! * `csm error-model finite-size` solves a ladder of particle counts (default N = 27, 64,
+//!   125 at L = 2, no two-body correction: the finite-size effect is long-ranged, the near
+//!   field it leaves out does not depend on N) at each state point, each N's estimate with
+//!   its own Ladd term for Dt and K, and writes `OUT/finite-size.csv`. It resumes.
+//! * `csm error-model table` turns that ladder and the job JSONs of fixed levels of theory
+//!   (`scripts/theory_grid.sh`) into the two tables the code embeds:
+//!   - `finite-size-residual.csv` (read by `csm_physics::finite_size_residual`): per volume
+//!     fraction and coefficient the coefficient `c` of the residual of the finite-size law,
+//!     `X_N(corrected) - X_inf = c / N` (the next term of Hasimoto's lattice expansion is of
+//!     order phi / N), relative to `X_inf`, as the largest `(|c| + se(c)) / X_inf` over the
+//!     particles measured at that phi
+//!     on the highest level (order, two-body correction) measured there;
+//!   - `theories.csv` (read by the server's planner): per state point, level of theory and
+//!     coefficient, the value, the per-configuration standard deviation of the base level and
+//!     of the last order difference, the systematic error of the truncation in L, and the CPU
+//!     seconds per configuration of the base level and of the order series;
+//!
+//!   and `finite-size-fits.csv`, every point's fit (with the chi-squared of the 1/N form and
+//!   the `N^(-1/3)` alternative), so that the choice of form can be checked.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand};
+use csm_shared::service::{Estimate, JobStatus, JobView, LevelResult, Summary};
+use csm_worker::series::Particle;
+
+use crate::accuracy_cost::parse_point;
+use crate::reproduce::{SchemeArgs, run_point};
+
+#[derive(Args, Debug)]
+pub struct ErrorModelArgs {
+    #[command(subcommand)]
+    command: ErrorModelCommand,
+}
+
+#[derive(Subcommand, Debug)]
+enum ErrorModelCommand {
+    /// Solve the ladder of particle counts at each state point: OUT/finite-size.csv.
+    FiniteSize(LadderArgs),
+    /// Build the embedded tables from the ladder and from job JSONs of fixed levels.
+    Table(TableArgs),
+}
+
+#[derive(Args, Debug)]
+struct LadderArgs {
+    /// State points as gamma:y:phi (y may be inf), comma separated.
+    #[arg(long, value_delimiter = ',')]
+    points: Vec<String>,
+    /// Particle counts of the ladder.
+    #[arg(long, value_delimiter = ',', default_value = "27,64,125")]
+    n: Vec<usize>,
+    /// Configurations per particle count (one per N).
+    #[arg(long, value_delimiter = ',', default_value = "512,256,64")]
+    configs: Vec<usize>,
+    /// Multipole order of every rung.
+    #[arg(long, default_value_t = 2)]
+    order: usize,
+    /// Add the two-body correction at every rung.
+    #[arg(long)]
+    two_body: bool,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long, default_value = "csm-error-model")]
+    out: PathBuf,
+}
+
+#[derive(Args, Debug)]
+struct TableArgs {
+    /// Folders of job JSONs, one folder per level of theory (`scripts/theory_grid.sh`).
+    #[arg(long, value_delimiter = ',')]
+    jobs: Vec<PathBuf>,
+    /// Ladders of `csm error-model finite-size` (comma separated); where two hold the same
+    /// point and N, the one with more configurations is used.
+    #[arg(long, value_delimiter = ',')]
+    finite_size: Vec<PathBuf>,
+    #[arg(long, default_value = "csm-error-model")]
+    out: PathBuf,
+}
+
+pub fn run(args: ErrorModelArgs) -> Result<()> {
+    match args.command {
+        ErrorModelCommand::FiniteSize(a) => ladder(a),
+        ErrorModelCommand::Table(a) => table(a),
+    }
+}
+
+const LADDER_HEADER: &str =
+    "gamma,y,phi,order,two_body,n,configs,quantity,value,stderr,finite_size_term,cpu_seconds";
+
+fn ladder(args: LadderArgs) -> Result<()> {
+    if args.n.len() < 2 || args.n.len() != args.configs.len() {
+        bail!("need at least two particle counts and one --configs value per N");
+    }
+    if args.points.is_empty() {
+        bail!("give --points gamma:y:phi,...");
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let path = args.out.join("finite-size.csv");
+    let done: BTreeSet<(String, usize)> = if path.exists() {
+        read_ladder(&path)?
+            .into_iter()
+            .map(|r| (format!("{}:{}:{}", r.gamma, r.y, r.phi), r.n))
+            .collect()
+    } else {
+        BTreeSet::new()
+    };
+    let fresh = !path.exists();
+    let mut csv = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    if fresh {
+        writeln!(csv, "{LADDER_HEADER}")?;
+    }
+    for spec in &args.points {
+        let (gamma, y, phi) = parse_point(spec)?;
+        let particle = Particle::new(gamma, y, 20)?;
+        for (&n, &configs) in args.n.iter().zip(&args.configs) {
+            let key = (format!("{gamma}:{y}:{phi}"), n);
+            if done.contains(&key) {
+                continue;
+            }
+            let scheme = SchemeArgs {
+                n,
+                configs,
+                series_configs: 0,
+                order: args.order,
+                high_order: args.order,
+                no_two_body: !args.two_body,
+                seed: args.seed,
+                tolerance: csm_physics::multipole::periodic::DEFAULT_TOLERANCE,
+            };
+            scheme.check()?;
+            let r = run_point(&particle, phi, &scheme, None)?;
+            let e = r.estimates;
+            for (name, est) in e.estimates().named() {
+                let term = match name {
+                    "Dt" => e.dt_finite_size,
+                    "K" => e.k_finite_size,
+                    _ => 0.0,
+                };
+                writeln!(
+                    csv,
+                    "{gamma},{y},{phi},{},{},{n},{configs},{name},{:.8},{:.8},{term:.8},{:.2}",
+                    args.order, args.two_body, est.value, est.standard_error, r.cpu_seconds
+                )?;
+            }
+            csv.flush()?;
+            eprintln!(
+                "finite-size: gamma {gamma}, y {y}, phi {phi}, N = {n}: {configs} configurations, {:.1} CPU s",
+                r.cpu_seconds
+            );
+        }
+    }
+    println!("wrote {}", path.display());
+    Ok(())
+}
+
+#[derive(Clone, Debug, serde::Deserialize)]
+struct LadderRow {
+    gamma: f64,
+    #[serde(deserialize_with = "number_or_inf")]
+    y: f64,
+    phi: f64,
+    order: usize,
+    #[serde(default)]
+    two_body: bool,
+    n: usize,
+    configs: usize,
+    quantity: String,
+    value: f64,
+    stderr: f64,
+}
+
+fn number_or_inf<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    let s: String = serde::Deserialize::deserialize(d)?;
+    if s == "inf" {
+        Ok(f64::INFINITY)
+    } else {
+        s.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+fn read_ladder(path: &Path) -> Result<Vec<LadderRow>> {
+    let mut reader =
+        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    reader
+        .deserialize()
+        .map(|r| r.with_context(|| format!("a row of {}", path.display())))
+        .collect()
+}
+
+/// Weighted least squares `v = a + c x`: `(a, c, se_c, chi2)`.
+fn fit(x: &[f64], v: &[f64], se: &[f64]) -> (f64, f64, f64, f64) {
+    let w: Vec<f64> = se.iter().map(|s| 1.0 / (s * s).max(1e-300)).collect();
+    let (mut sw, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for i in 0..x.len() {
+        sw += w[i];
+        sx += w[i] * x[i];
+        sy += w[i] * v[i];
+        sxx += w[i] * x[i] * x[i];
+        sxy += w[i] * x[i] * v[i];
+    }
+    let det = sw * sxx - sx * sx;
+    let c = (sw * sxy - sx * sy) / det;
+    let a = (sxx * sy - sx * sxy) / det;
+    let chi2 = (0..x.len())
+        .map(|i| w[i] * (v[i] - a - c * x[i]).powi(2))
+        .sum();
+    (a, c, (sw / det).sqrt(), chi2)
+}
+
+/// One level of theory: its particle count and orders.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+struct Theory {
+    n: u32,
+    base_order: u32,
+    high_order: u32,
+}
+
+fn table(args: TableArgs) -> Result<()> {
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    // The finite-size ladder: one fit per point and coefficient.
+    // Rows by level (order, two-body), point, N and coefficient; of two rows of the same
+    // key, the one with more configurations.
+    type Key = ((usize, bool), String, usize, String);
+    let mut chosen: BTreeMap<Key, LadderRow> = BTreeMap::new();
+    for path in &args.finite_size {
+        for r in read_ladder(path)? {
+            let key = (
+                (r.order, r.two_body),
+                format!("{}:{}:{}", r.gamma, y_text(r.y), r.phi),
+                r.n,
+                r.quantity.clone(),
+            );
+            if chosen.get(&key).is_none_or(|old| old.configs < r.configs) {
+                chosen.insert(key, r);
+            }
+        }
+    }
+    // At each phi only the ladders of the highest level measured there count: the residual is
+    // applied to L-converged, two-body corrected estimates, and the closest level to those is
+    // the best measure of it.
+    let phi_key = |phi: f64| (phi * 1000.0).round() as i64;
+    let mut level_at: BTreeMap<i64, (usize, bool)> = BTreeMap::new();
+    for ((level, ..), r) in &chosen {
+        let e = level_at.entry(phi_key(r.phi)).or_insert(*level);
+        *e = (*e).max(*level);
+    }
+    let rows: Vec<LadderRow> = chosen
+        .into_iter()
+        .filter(|((level, ..), r)| level_at.get(&phi_key(r.phi)) == Some(level))
+        .map(|(_, r)| r)
+        .collect();
+    let mut by_point: BTreeMap<(String, String), Vec<&LadderRow>> = BTreeMap::new();
+    for r in &rows {
+        by_point
+            .entry((
+                format!("{}:{}:{}", r.gamma, y_text(r.y), r.phi),
+                r.quantity.clone(),
+            ))
+            .or_default()
+            .push(r);
+    }
+    let fits_path = args.out.join("finite-size-fits.csv");
+    let mut fits = std::fs::File::create(&fits_path)?;
+    writeln!(
+        fits,
+        "gamma,y,phi,order,two_body,quantity,ns,configs,x_inf,c,se_c,chi2_inverse_n,chi2_inverse_cube_root,residual_at_64"
+    )?;
+    // Per (phi, quantity): the largest |c| + se(c) over particles.
+    let mut worst: BTreeMap<(i64, String), (f64, usize)> = BTreeMap::new();
+    for ((point, q), rs) in &by_point {
+        if rs.len() < 3 {
+            eprintln!("finite-size: {point} {q} has {} rungs, skipped", rs.len());
+            continue;
+        }
+        let x: Vec<f64> = rs.iter().map(|r| 1.0 / r.n as f64).collect();
+        let x3: Vec<f64> = rs.iter().map(|r| (r.n as f64).powf(-1.0 / 3.0)).collect();
+        let v: Vec<f64> = rs.iter().map(|r| r.value).collect();
+        let se: Vec<f64> = rs.iter().map(|r| r.stderr).collect();
+        let (a, c, se_c, chi2) = fit(&x, &v, &se);
+        let (_, _, _, chi2_cube) = fit(&x3, &v, &se);
+        let ns: Vec<String> = rs.iter().map(|r| r.n.to_string()).collect();
+        let counts: Vec<String> = rs.iter().map(|r| r.configs.to_string()).collect();
+        let r0 = rs[0];
+        // The residual is X_inf - X_N = -c / N.
+        writeln!(
+            fits,
+            "{},{},{},{},{},{q},{},{},{a:.6},{c:.5},{se_c:.5},{chi2:.2},{chi2_cube:.2},{:.6}",
+            r0.gamma,
+            y_text(r0.y),
+            r0.phi,
+            r0.order,
+            r0.two_body,
+            ns.join(" "),
+            counts.join(" "),
+            -c / 64.0
+        )?;
+        let key = ((r0.phi * 1000.0).round() as i64, q.clone());
+        // Relative to the coefficient: particles with a larger coefficient have a larger
+        // residual in proportion (K at phi = 0.45: 0.05 for hard spheres, 0.08 at gamma 0.9,
+        // y 10, with |c| / X_inf 0.6 for both).
+        let bound = (c.abs() + se_c) / a.abs();
+        let entry = worst.entry(key).or_insert((0.0, 0));
+        entry.0 = entry.0.max(bound);
+        entry.1 += 1;
+    }
+    let residual_path = args.out.join("finite-size-residual.csv");
+    let mut residual = std::fs::File::create(&residual_path)?;
+    writeln!(residual, "phi,quantity,c_relative,particles,order,two_body")?;
+    for ((phi, q), (c, count)) in &worst {
+        let (order, two_body) = level_at[phi];
+        writeln!(
+            residual,
+            "{},{q},{c:.5},{count},{order},{two_body}",
+            *phi as f64 / 1000.0
+        )?;
+    }
+    // The levels of theory.
+    let theories_path = args.out.join("theories.csv");
+    let mut theories = std::fs::File::create(&theories_path)?;
+    writeln!(
+        theories,
+        "gamma,y,phi,n,base_order,high_order,base_configs,series_configs,quantity,value,sd_base,sd_diff,systematic,base_seconds,series_seconds"
+    )?;
+    let mut counted: BTreeMap<Theory, usize> = BTreeMap::new();
+    for dir in &args.jobs {
+        let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+            .with_context(|| format!("reading {}", dir.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|e| e == "json"))
+            .collect();
+        files.sort();
+        for file in files {
+            let text = std::fs::read_to_string(&file)
+                .with_context(|| format!("reading {}", file.display()))?;
+            let job: JobView = serde_json::from_str(&text)
+                .with_context(|| format!("parsing {}", file.display()))?;
+            let (theory, lines) =
+                theory_rows(&job).with_context(|| format!("job {}", file.display()))?;
+            for line in lines {
+                writeln!(theories, "{line}")?;
+            }
+            *counted.entry(theory).or_default() += 1;
+        }
+    }
+    for (t, count) in &counted {
+        println!(
+            "theory N = {}, L = {} -> {}: {count} state points",
+            t.n, t.base_order, t.high_order
+        );
+    }
+    println!(
+        "wrote {}, {} and {}",
+        residual_path.display(),
+        theories_path.display(),
+        fits_path.display()
+    );
+    Ok(())
+}
+
+fn y_text(y: f64) -> String {
+    if y.is_infinite() {
+        "inf".into()
+    } else {
+        y.to_string()
+    }
+}
+
+/// The table rows of one job of a fixed level of theory.
+fn theory_rows(job: &JobView) -> Result<(Theory, Vec<String>)> {
+    if job.status != JobStatus::Succeeded {
+        bail!("status {:?}", job.status);
+    }
+    let levels = &job.result.levels;
+    let base = levels
+        .iter()
+        .find(|l| l.level.reference_order.is_none())
+        .context("no base level")?;
+    let series: Vec<&LevelResult> = levels
+        .iter()
+        .filter(|l| l.level.reference_order == Some(base.level.order))
+        .collect();
+    let last = series
+        .iter()
+        .max_by_key(|l| l.level.order)
+        .context("no order series")?;
+    let c = job
+        .result
+        .coefficients
+        .as_ref()
+        .context("no coefficients")?;
+    let theory = Theory {
+        n: base.level.n,
+        base_order: base.level.order,
+        high_order: last.level.order,
+    };
+    let per = |l: &LevelResult| l.solve_seconds / (l.configs.max(1) as f64);
+    let base_seconds = per(base);
+    let series_seconds: f64 = series.iter().map(|l| per(l)).sum();
+    let s = &job.spec;
+    let sd = |x: &Option<Summary>| x.and_then(|s| s.std_dev).unwrap_or(f64::NAN);
+    let named: [(&str, Option<&Estimate>, f64, f64); 4] = [
+        ("dt", Some(&c.dt), sd(&base.dt), sd(&last.dt)),
+        ("dr", Some(&c.dr), sd(&base.dr), sd(&last.dr)),
+        ("k", Some(&c.k), sd(&base.k), sd(&last.k)),
+        ("eta", c.eta.as_ref(), sd(&base.eta), sd(&last.eta)),
+    ];
+    let mut lines = Vec::new();
+    for (q, e, sd_base, sd_diff) in named {
+        let Some(e) = e else { continue };
+        // The order part of the systematic error: the job's, less the finite-size residual
+        // (zero in jobs recorded before it was counted).
+        let systematic =
+            e.systematic.context("no systematic error")? - e.finite_size_residual.unwrap_or(0.0);
+        lines.push(format!(
+            "{},{},{},{},{},{},{},{},{q},{:.8},{:.4e},{:.4e},{:.4e},{base_seconds:.4},{series_seconds:.4}",
+            s.gamma,
+            y_text(s.y),
+            s.phi,
+            theory.n,
+            theory.base_order,
+            theory.high_order,
+            base.configs,
+            last.configs,
+            e.value,
+            sd_base,
+            sd_diff,
+            systematic.max(0.0),
+        ));
+    }
+    Ok((theory, lines))
+}
