@@ -1,33 +1,11 @@
 #!/usr/bin/env bash
 # Our precise values over the grid of the published Tables I-II (gamma x y x phi), one
-# `csm run --target T` (the planner: pilot plan plus rounds until every coefficient meets T)
-# per state point, each into its own job JSON. Resumes: points with a JSON are skipped.
+# `csm run --target T` (the planner: first round plus rounds until every coefficient meets T)
+# per state point, each into its own job JSON (scripts/grid_jobs.sh). Resumes.
 #
 #   scripts/model_grid.sh OUT [TARGET] [MAX_CONFIGS]
 #
-# Hard spheres (gamma = 1) do not depend on y: they run once per phi (as y = inf). gamma = 0 at
-# y = 0 is no particle at all and is skipped. `csm models --grid OUT` reads the JSONs.
+# `csm models --grid OUT` reads the JSONs.
 set -euo pipefail
 out=${1:?usage: model_grid.sh OUT [TARGET] [MAX_CONFIGS]}
-target=${2:-0.01}
-max_configs=${3:-256}
-csm=${CSM:-target/release/csm}
-mkdir -p "$out"
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-for phi in 0.05 0.15 0.25 0.35 0.45; do
-  for y in 10 100 20 50 0; do
-    for gamma in 0 0.6 0.8 0.9 0.95 0.97 1; do
-      if [[ $gamma == 0 && $y == 0 ]]; then continue; fi
-      yy=$y
-      if [[ $gamma == 1 ]]; then yy=inf; fi
-      name="g${gamma}_y${yy}_phi${phi}.json"
-      [[ -s $out/$name ]] && continue
-      rm -rf "$work"/*
-      "$csm" run --gamma "$gamma" --y "$yy" --phi "$phi" --target "$target" \
-        --max-configs "$max_configs" --db "$work/job.sqlite" --out "$work" --json >/dev/null
-      mv "$work/job-1.json" "$out/$name"
-      echo "$name $(jq -r '.result.extrapolation.stopping' "$out/$name")"
-    done
-  done
-done
+exec "$(dirname "$0")/grid_jobs.sh" "$out" --target "${2:-0.01}" --max-configs "${3:-256}"

@@ -166,7 +166,6 @@ fn ladder(args: LadderArgs) -> Result<()> {
 #[derive(Clone, Debug, serde::Deserialize)]
 struct LadderRow {
     gamma: f64,
-    #[serde(deserialize_with = "number_or_inf")]
     y: f64,
     phi: f64,
     order: usize,
@@ -179,15 +178,6 @@ struct LadderRow {
     stderr: f64,
 }
 
-fn number_or_inf<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    let s: String = serde::Deserialize::deserialize(d)?;
-    if s == "inf" {
-        Ok(f64::INFINITY)
-    } else {
-        s.parse().map_err(serde::de::Error::custom)
-    }
-}
-
 fn read_ladder(path: &Path) -> Result<Vec<LadderRow>> {
     let mut reader =
         csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
@@ -197,24 +187,13 @@ fn read_ladder(path: &Path) -> Result<Vec<LadderRow>> {
         .collect()
 }
 
-/// Weighted least squares `v = a + c x`: `(a, c, se_c, chi2)`.
+/// Weighted least squares `v = a + c x` (`crate::study::fit_line`): `(a, c, se_c, chi2)`.
 fn fit(x: &[f64], v: &[f64], se: &[f64]) -> (f64, f64, f64, f64) {
-    let w: Vec<f64> = se.iter().map(|s| 1.0 / (s * s).max(1e-300)).collect();
-    let (mut sw, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for i in 0..x.len() {
-        sw += w[i];
-        sx += w[i] * x[i];
-        sy += w[i] * v[i];
-        sxx += w[i] * x[i] * x[i];
-        sxy += w[i] * x[i] * v[i];
-    }
-    let det = sw * sxx - sx * sx;
-    let c = (sw * sxy - sx * sy) / det;
-    let a = (sxx * sy - sx * sxy) / det;
+    let (a, _, c, se_c) = crate::study::fit_line(x, v, se);
     let chi2 = (0..x.len())
-        .map(|i| w[i] * (v[i] - a - c * x[i]).powi(2))
+        .map(|i| ((v[i] - a - c * x[i]) / se[i]).powi(2))
         .sum();
-    (a, c, (sw / det).sqrt(), chi2)
+    (a, c, se_c, chi2)
 }
 
 /// One level of theory: its particle count and orders.
@@ -237,7 +216,7 @@ fn table(args: TableArgs) -> Result<()> {
         for r in read_ladder(path)? {
             let key = (
                 (r.order, r.two_body),
-                format!("{}:{}:{}", r.gamma, y_text(r.y), r.phi),
+                format!("{}:{}:{}", r.gamma, r.y, r.phi),
                 r.n,
                 r.quantity.clone(),
             );
@@ -263,10 +242,7 @@ fn table(args: TableArgs) -> Result<()> {
     let mut by_point: BTreeMap<(String, String), Vec<&LadderRow>> = BTreeMap::new();
     for r in &rows {
         by_point
-            .entry((
-                format!("{}:{}:{}", r.gamma, y_text(r.y), r.phi),
-                r.quantity.clone(),
-            ))
+            .entry((format!("{}:{}:{}", r.gamma, r.y, r.phi), r.quantity.clone()))
             .or_default()
             .push(r);
     }
@@ -297,7 +273,7 @@ fn table(args: TableArgs) -> Result<()> {
             fits,
             "{},{},{},{},{},{q},{},{},{a:.6},{c:.5},{se_c:.5},{chi2:.2},{chi2_cube:.2},{:.6}",
             r0.gamma,
-            y_text(r0.y),
+            r0.y,
             r0.phi,
             r0.order,
             r0.two_body,
@@ -368,14 +344,6 @@ fn table(args: TableArgs) -> Result<()> {
     Ok(())
 }
 
-fn y_text(y: f64) -> String {
-    if y.is_infinite() {
-        "inf".into()
-    } else {
-        y.to_string()
-    }
-}
-
 /// The table rows of one job of a fixed level of theory.
 fn theory_rows(job: &JobView) -> Result<(Theory, Vec<String>)> {
     if job.status != JobStatus::Succeeded {
@@ -425,7 +393,7 @@ fn theory_rows(job: &JobView) -> Result<(Theory, Vec<String>)> {
         lines.push(format!(
             "{},{},{},{},{},{},{},{},{q},{:.8},{:.4e},{:.4e},{:.4e},{base_seconds:.4},{series_seconds:.4}",
             s.gamma,
-            y_text(s.y),
+            s.y,
             s.phi,
             theory.n,
             theory.base_order,

@@ -38,7 +38,7 @@ fn mean_se(v: &[f64]) -> (f64, f64) {
 }
 
 /// Weighted least-squares line `a + b x` with standard errors of a and b.
-fn fit_line(x: &[f64], y: &[f64], se: &[f64]) -> (f64, f64, f64, f64) {
+pub(crate) fn fit_line(x: &[f64], y: &[f64], se: &[f64]) -> (f64, f64, f64, f64) {
     let w: Vec<f64> = se.iter().map(|s| 1.0 / (s * s).max(1e-30)).collect();
     let sw: f64 = w.iter().sum();
     let sx: f64 = w.iter().zip(x).map(|(w, x)| w * x).sum();

@@ -129,12 +129,11 @@ pub fn next_round(spec: &JobSpec, coefficients: &Coefficients, levels: &[(Partia
         return Round::Stop("no target".into());
     }
     let cap = spec.max_configs.unwrap_or(TARGET_DEFAULT_MAX_CONFIGS);
-    let Some(b) = spec.plan.iter().position(|l| l.reference_order.is_none()) else {
+    let Some(b) = crate::result::base_level(&spec.plan) else {
         return Round::Stop("the plan has no base level".into());
     };
-    let series: Vec<usize> = (0..spec.plan.len())
-        .filter(|&i| spec.plan[b].is_base_of(&spec.plan[i]))
-        .collect();
+    // In increasing order: the last is the highest, whose variance and cost the rules use.
+    let series = crate::result::series_of(&spec.plan, b);
     let (m, md) = (
         spec.plan[b].configs,
         series

@@ -82,14 +82,6 @@ struct Row {
 /// Rows by theory and particle `(gamma, y)`, each list in increasing phi.
 type Table = BTreeMap<Theory, Vec<((f64, f64), Vec<Row>)>>;
 
-fn parse_y(s: &str) -> Option<f64> {
-    if s == "inf" {
-        Some(f64::INFINITY)
-    } else {
-        s.parse().ok()
-    }
-}
-
 fn table() -> &'static Table {
     static T: OnceLock<Table> = OnceLock::new();
     T.get_or_init(|| parse(TABLE))
@@ -120,7 +112,8 @@ fn parse(text: &str) -> Table {
             Some(series_seconds),
         ) = (
             num(0),
-            parse_y(f[1]),
+            // `inf` parses as infinity.
+            f[1].parse::<f64>().ok(),
             num(2),
             int(3),
             int(4),
@@ -301,14 +294,7 @@ fn predict(theory: Theory, ask: &Ask) -> (PlanAlternative, String) {
             measured.n
         ));
     }
-    let particle = format!(
-        "gamma {g}, y {}",
-        if y.is_infinite() {
-            "inf".to_string()
-        } else {
-            y.to_string()
-        }
-    );
+    let particle = format!("gamma {g}, y {y}");
     let (c_b, c_s) = (row.base_seconds.max(1e-4), row.series_seconds.max(1e-4));
     let (mut m, mut md) = (MIN_BASE as f64, MIN_SERIES as f64);
     let mut feasible = true;

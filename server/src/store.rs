@@ -217,30 +217,8 @@ impl Store {
             .bind(now)
             .fetch_one(&mut *tx)
             .await?;
-        let empty = serde_json::to_string(&Partial::default()).expect("serializable");
         for (level, l) in spec.plan.iter().enumerate() {
-            sqlx::query("INSERT INTO levels (job_id, level, n, ord, two_body, configs, stats) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)")
-                .bind(id)
-                .bind(level as i64)
-                .bind(l.n as i64)
-                .bind(l.order as i64)
-                .bind(l.two_body)
-                .bind(l.configs as i64)
-                .bind(&empty)
-                .execute(&mut *tx)
-                .await?;
-            let mut first = 0u32;
-            while first < l.configs {
-                let count = spec.batch_size.min(l.configs - first);
-                sqlx::query("INSERT INTO batches (job_id, level, first_index, count, status) VALUES (?1, ?2, ?3, ?4, 'pending')")
-                    .bind(id)
-                    .bind(level as i64)
-                    .bind(first as i64)
-                    .bind(count as i64)
-                    .execute(&mut *tx)
-                    .await?;
-                first += count;
-            }
+            insert_level(&mut tx, id, level, l, spec.batch_size).await?;
         }
         tx.commit().await?;
         Ok((id, JobStatus::Queued, true))
@@ -976,21 +954,10 @@ async fn next_round(
         } else {
             series
         };
-        let mut first = l.configs;
-        if to <= first {
+        if to <= l.configs {
             continue;
         }
-        while first < to {
-            let count = spec.batch_size.min(to - first);
-            sqlx::query("INSERT INTO batches (job_id, level, first_index, count, status) VALUES (?1, ?2, ?3, ?4, 'pending')")
-                .bind(job_id)
-                .bind(level as i64)
-                .bind(first as i64)
-                .bind(count as i64)
-                .execute(&mut **tx)
-                .await?;
-            first += count;
-        }
+        insert_batches(tx, job_id, level, l.configs..to, spec.batch_size).await?;
         sqlx::query("UPDATE levels SET configs = ?3 WHERE job_id = ?1 AND level = ?2")
             .bind(job_id)
             .bind(level as i64)
@@ -999,13 +966,7 @@ async fn next_round(
             .await?;
         l.configs = to;
     }
-    let text = serde_json::to_string(&grown)
-        .map_err(|e| ApiError::Corrupt(format!("job {job_id}: spec not serializable: {e}")))?;
-    sqlx::query("UPDATE jobs SET spec = ?2 WHERE id = ?1")
-        .bind(job_id)
-        .bind(text)
-        .execute(&mut **tx)
-        .await?;
+    store_spec(tx, job_id, &grown).await?;
     tracing::info!(job_id, base, series, "target not met: another round");
     Ok(true)
 }
@@ -1019,11 +980,8 @@ async fn escalate(
     order: u32,
     series: u32,
 ) -> Result<(), ApiError> {
-    let base = spec
-        .plan
-        .iter()
-        .find(|l| l.reference_order.is_none())
-        .copied()
+    let base = crate::result::base_level(&spec.plan)
+        .map(|b| spec.plan[b])
         .ok_or_else(|| ApiError::Corrupt(format!("job {job_id}: no base level")))?;
     let level = LevelSpec {
         n: base.n,
@@ -1032,45 +990,78 @@ async fn escalate(
         two_body: base.two_body,
         reference_order: Some(base.order),
     };
-    let index = spec.plan.len() as i64;
-    let empty = serde_json::to_string(&Partial::default()).expect("serializable");
-    sqlx::query("INSERT INTO levels (job_id, level, n, ord, two_body, configs, stats) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)")
-        .bind(job_id)
-        .bind(index)
-        .bind(level.n as i64)
-        .bind(level.order as i64)
-        .bind(level.two_body)
-        .bind(level.configs as i64)
-        .bind(&empty)
-        .execute(&mut **tx)
-        .await?;
-    let mut first = 0u32;
-    while first < series {
-        let count = spec.batch_size.min(series - first);
-        sqlx::query("INSERT INTO batches (job_id, level, first_index, count, status) VALUES (?1, ?2, ?3, ?4, 'pending')")
-            .bind(job_id)
-            .bind(index)
-            .bind(first as i64)
-            .bind(count as i64)
-            .execute(&mut **tx)
-            .await?;
-        first += count;
-    }
+    insert_level(tx, job_id, spec.plan.len(), &level, spec.batch_size).await?;
     let mut grown = spec.clone();
     grown.plan.push(level);
-    let text = serde_json::to_string(&grown)
-        .map_err(|e| ApiError::Corrupt(format!("job {job_id}: spec not serializable: {e}")))?;
-    sqlx::query("UPDATE jobs SET spec = ?2 WHERE id = ?1")
-        .bind(job_id)
-        .bind(text)
-        .execute(&mut **tx)
-        .await?;
+    store_spec(tx, job_id, &grown).await?;
     tracing::info!(
         job_id,
         order,
         series,
         "truncation error over the target: escalated the order series"
     );
+    Ok(())
+}
+
+/// Stores level `index` of a job (its statistics empty) with the batches of all its
+/// configurations.
+async fn insert_level(
+    conn: &mut sqlx::SqliteConnection,
+    job_id: i64,
+    index: usize,
+    level: &LevelSpec,
+    batch_size: u32,
+) -> Result<(), ApiError> {
+    let empty = serde_json::to_string(&Partial::default()).expect("serializable");
+    sqlx::query("INSERT INTO levels (job_id, level, n, ord, two_body, configs, stats) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)")
+        .bind(job_id)
+        .bind(index as i64)
+        .bind(level.n as i64)
+        .bind(level.order as i64)
+        .bind(level.two_body)
+        .bind(level.configs as i64)
+        .bind(&empty)
+        .execute(&mut *conn)
+        .await?;
+    insert_batches(conn, job_id, index, 0..level.configs, batch_size).await
+}
+
+/// Pending batches of at most `batch_size` configurations covering `configs` of level `index`.
+async fn insert_batches(
+    conn: &mut sqlx::SqliteConnection,
+    job_id: i64,
+    index: usize,
+    configs: std::ops::Range<u32>,
+    batch_size: u32,
+) -> Result<(), ApiError> {
+    let mut first = configs.start;
+    while first < configs.end {
+        let count = batch_size.min(configs.end - first);
+        sqlx::query("INSERT INTO batches (job_id, level, first_index, count, status) VALUES (?1, ?2, ?3, ?4, 'pending')")
+            .bind(job_id)
+            .bind(index as i64)
+            .bind(first as i64)
+            .bind(count as i64)
+            .execute(&mut *conn)
+            .await?;
+        first += count;
+    }
+    Ok(())
+}
+
+/// Replaces a job's stored spec (a target job's plan as its rounds have grown it).
+async fn store_spec(
+    conn: &mut sqlx::SqliteConnection,
+    job_id: i64,
+    spec: &JobSpec,
+) -> Result<(), ApiError> {
+    let text = serde_json::to_string(spec)
+        .map_err(|e| ApiError::Corrupt(format!("job {job_id}: spec not serializable: {e}")))?;
+    sqlx::query("UPDATE jobs SET spec = ?2 WHERE id = ?1")
+        .bind(job_id)
+        .bind(text)
+        .execute(&mut *conn)
+        .await?;
     Ok(())
 }
 

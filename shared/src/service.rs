@@ -272,8 +272,7 @@ pub struct PlanChoice {
     /// The tabled particle the predictions were read at (the nearest in gamma and
     /// y / (y + 10)), the volume fraction interpolated between tabled ones.
     pub table_particle: String,
-    /// The levels of theory considered, cheapest prediction first is not implied: in the
-    /// planner's order (N = 27, 64, 125).
+    /// The levels of theory considered, in the planner's order (N = 27, 64, 125).
     pub alternatives: Vec<PlanAlternative>,
 }
 
