@@ -61,7 +61,7 @@ pub fn run(args: CacheArgs) -> Result<()> {
             println!("removed {n} file(s) from {}", dir.display());
         }
         CacheKind::Build { gamma, y } => {
-            if gamma == 0.0 && y == 0.0 {
+            if csm_physics::single_particle::is_invisible(gamma, y) {
                 bail!(
                     "gamma = 0 and y = 0 is a hydrodynamically invisible particle: it has no two-body table"
                 );

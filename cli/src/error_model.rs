@@ -5,7 +5,9 @@
 //!   field it leaves out does not depend on N) at each state point, each N's estimate with
 //!   its own Ladd term for Dt and K, and writes `OUT/finite-size.csv`. It resumes.
 //! * `csm error-model table` turns that ladder and the job JSONs of fixed levels of theory
-//!   (`scripts/theory_grid.sh`) into the two tables the code embeds:
+//!   (`scripts/theory_grid.sh`) into the two tables the code embeds, written where they are
+//!   embedded from (the data folders of the crates that read them, `--residual-table` and
+//!   `--theory-table`), so that no crate reads a file under `results/`:
 //!   - `finite-size-residual.csv` (read by `csm_physics::finite_size_residual`): per volume
 //!     fraction and coefficient the coefficient `c` of the residual of the finite-size law,
 //!     `X_N(corrected) - X_inf = c / N` (the next term of Hasimoto's lattice expansion is of
@@ -65,8 +67,15 @@ struct LadderArgs {
     two_body: bool,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Where the fits (`finite-size-fits.csv`) go.
     #[arg(long, default_value = "csm-error-model")]
     out: PathBuf,
+    /// The residual table physics embeds (its data folder: the table of record).
+    #[arg(long, default_value = "physics/data/finite-size-residual.csv")]
+    residual_table: PathBuf,
+    /// The table of levels of theory the planner embeds (the server's data folder).
+    #[arg(long, default_value = "server/data/theories.csv")]
+    theory_table: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -78,8 +87,15 @@ struct TableArgs {
     /// point and N, the one with more configurations is used.
     #[arg(long, value_delimiter = ',')]
     finite_size: Vec<PathBuf>,
+    /// Where the fits (`finite-size-fits.csv`) go.
     #[arg(long, default_value = "csm-error-model")]
     out: PathBuf,
+    /// The residual table physics embeds (its data folder: the table of record).
+    #[arg(long, default_value = "physics/data/finite-size-residual.csv")]
+    residual_table: PathBuf,
+    /// The table of levels of theory the planner embeds (the server's data folder).
+    #[arg(long, default_value = "server/data/theories.csv")]
+    theory_table: PathBuf,
 }
 
 pub fn run(args: ErrorModelArgs) -> Result<()> {
@@ -290,7 +306,7 @@ fn table(args: TableArgs) -> Result<()> {
         entry.0 = entry.0.max(bound);
         entry.1 += 1;
     }
-    let residual_path = args.out.join("finite-size-residual.csv");
+    let residual_path = args.residual_table.clone();
     let mut residual = std::fs::File::create(&residual_path)?;
     writeln!(residual, "phi,quantity,c_relative,particles,order,two_body")?;
     for ((phi, q), (c, count)) in &worst {
@@ -302,7 +318,7 @@ fn table(args: TableArgs) -> Result<()> {
         )?;
     }
     // The levels of theory.
-    let theories_path = args.out.join("theories.csv");
+    let theories_path = args.theory_table.clone();
     let mut theories = std::fs::File::create(&theories_path)?;
     writeln!(
         theories,

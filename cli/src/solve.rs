@@ -60,7 +60,7 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
     };
     let order = args.order as usize;
     let particle = CoreShell::new(args.gamma, args.y)?;
-    if args.gamma == 0.0 && args.y == 0.0 {
+    if particle.is_invisible() {
         bail!(
             "gamma = 0 and y = 0 is a hydrodynamically invisible particle: there is no friction to solve for"
         );
@@ -101,7 +101,7 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
                 )
                 .context("--hq")?
                 .into_iter()
-                .map(HqShell::from)
+                .map(hq_shell)
                 .collect::<Vec<_>>(),
             )
         }
@@ -201,7 +201,7 @@ pub struct VirialArgs {
 }
 
 pub fn run_virial(args: VirialArgs) -> Result<()> {
-    if args.gamma == 0.0 && args.y == 0.0 {
+    if csm_physics::single_particle::is_invisible(args.gamma, args.y) {
         bail!(
             "gamma = 0 and y = 0 is a hydrodynamically invisible particle: all virial coefficients vanish"
         );
@@ -228,4 +228,16 @@ pub fn run_virial(args: VirialArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// One shell of a configuration's `H(q)` as `csm solve --hq` writes it.
+fn hq_shell(s: csm_physics::multipole::hydrodynamic_function::Shell) -> HqShell {
+    HqShell {
+        n2: s.n2,
+        q: s.q,
+        count: s.count,
+        h: s.h,
+        h_distinct: s.h_distinct,
+        s: s.s,
+    }
 }

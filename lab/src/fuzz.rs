@@ -686,7 +686,7 @@ impl Fuzzer<'_> {
 }
 
 fn crate_body_limit() -> usize {
-    csm_server::api::BODY_LIMIT
+    csm_server::job::limits::BODY_LIMIT
 }
 
 fn encode(s: &str) -> String {
@@ -779,7 +779,7 @@ fn check_stored(client: &Client, report: &mut FuzzReport) -> Result<()> {
                         ..again.clone()
                     } == *s
             };
-            match csm_server::plan::normalize(&request) {
+            match csm_server::job::request::normalize(&request) {
                 Ok(again) if &again == s || grown_from(&again) => {}
                 Ok(again) => report.findings.push(format!(
                     "stored job {} does not normalize to itself: {again:?} vs {s:?}",

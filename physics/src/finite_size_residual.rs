@@ -1,7 +1,7 @@
 //! The residual of the finite-size law: how far a coefficient measured at N particles per
 //! cell, Ladd's term included (Dt, K) or not (Dr, eta), may still lie from its value in an
 //! infinite system. Measured by `csm error-model` over particle counts 27, 64 and 125 at each
-//! volume fraction of the published grid (results/error-model): the corrected values fit
+//! volume fraction of the published grid (`physics/data/finite-size-residual.csv`; the ladders in results/error-model): the corrected values fit
 //! `X_N = X_inf + c / N` (the next term of Hasimoto's expansion of the periodic point-force
 //! lattice is of order phi / N; Hasimoto, J. Fluid Mech. 5, 317 (1959)), and the table keeps,
 //! per volume fraction and coefficient, the largest `(|c| + se(c)) / X_inf` over the particles
@@ -13,10 +13,10 @@
 
 use std::sync::OnceLock;
 
-use crate::precision::Observables;
+use csm_observables::Observables;
 
 /// The measured table (`csm error-model table`).
-const TABLE: &str = include_str!("../../results/error-model/finite-size-residual.csv");
+const TABLE: &str = include_str!("../data/finite-size-residual.csv");
 
 /// Per coefficient, `(phi, c)` in increasing phi, `(0, 0)` first.
 struct Residuals {

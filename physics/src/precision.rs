@@ -50,77 +50,7 @@ pub const MAX_LEVEL_ORDER: usize = 8;
 /// fits N = 27..256); below it the term is applied but flagged as unreliable.
 pub const MIN_RELIABLE_FINITE_SIZE_N: usize = 27;
 
-/// Whether a solve at `order` has stresslets (and so `eta_inf`): from order 2 on.
-pub fn has_stresslets(order: usize) -> bool {
-    order >= 2
-}
-
-/// The four per-configuration observables (`Dt/D0t`, `Dr/D0r`, `K`, `eta_inf/eta0`), or
-/// anything kept per observable. `eta` is `None` without stresslets.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Observables<T> {
-    pub dt: T,
-    pub dr: T,
-    pub k: T,
-    pub eta: Option<T>,
-}
-
-impl<T> Observables<T> {
-    /// The observables with their names, `eta` last when present.
-    pub fn named(&self) -> impl Iterator<Item = (&'static str, &T)> {
-        [("Dt", &self.dt), ("Dr", &self.dr), ("K", &self.k)]
-            .into_iter()
-            .chain(self.eta.as_ref().map(|e| ("eta", e)))
-    }
-}
-
-impl Observables<f64> {
-    /// The order difference `X(L) - X(L_ref)` of one configuration (`self` at `L`), the one
-    /// definition the tally and the service's order-difference levels share; `eta` only where
-    /// both orders have it.
-    pub fn difference(&self, other: &Observables<f64>) -> Observables<f64> {
-        Observables {
-            dt: self.dt - other.dt,
-            dr: self.dr - other.dr,
-            k: self.k - other.k,
-            eta: self.eta.zip(other.eta).map(|(a, b)| a - b),
-        }
-    }
-}
-
-impl Observables<Stats> {
-    /// Empty statistics, with `eta` kept when `stresslets`.
-    pub fn empty(stresslets: bool) -> Self {
-        Observables {
-            dt: Stats::default(),
-            dr: Stats::default(),
-            k: Stats::default(),
-            eta: stresslets.then(Stats::default),
-        }
-    }
-
-    fn push(&mut self, v: &Observables<f64>) -> Result<(), PrecisionError> {
-        self.dt.push(v.dt);
-        self.dr.push(v.dr);
-        self.k.push(v.k);
-        match (&mut self.eta, v.eta) {
-            (Some(s), Some(e)) => s.push(e),
-            (None, None) => {}
-            _ => return Err(PrecisionError::Mismatch("eta present on one side only")),
-        }
-        Ok(())
-    }
-
-    /// The exact union of two disjoint samples (`eta` kept only when both have it).
-    pub fn merge(&self, other: &Observables<Stats>) -> Observables<Stats> {
-        Observables {
-            dt: self.dt.merge(&other.dt),
-            dr: self.dr.merge(&other.dr),
-            k: self.k.merge(&other.k),
-            eta: self.eta.zip(other.eta).map(|(a, b)| a.merge(&b)),
-        }
-    }
-}
+pub use csm_observables::{Observables, has_stresslets};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PrecisionError {
@@ -134,6 +64,12 @@ pub enum PrecisionError {
     Mismatch(&'static str),
     #[error("the extrapolated {0} is not finite")]
     NonFinite(&'static str),
+}
+
+impl From<csm_observables::EtaMismatch> for PrecisionError {
+    fn from(_: csm_observables::EtaMismatch) -> PrecisionError {
+        PrecisionError::Mismatch("eta present on one side only")
+    }
 }
 
 /// The levels of one extrapolated result (see the module docs): `base_configs` configurations
@@ -228,39 +164,6 @@ pub struct Tally {
     /// finite-size terms are functions of the same configurations' `eta`, so their
     /// statistical error is correlated with that of Dt and K (`None` without stresslets).
     pub finite_size_covariance: Option<FiniteSizeCovariance>,
-}
-
-/// Co-moments of pairs of the four observables of the same configurations.
-impl Observables<CoStats> {
-    /// Empty co-moments (`eta` only with stresslets).
-    pub fn empty(stresslets: bool) -> Self {
-        Observables {
-            dt: CoStats::default(),
-            dr: CoStats::default(),
-            k: CoStats::default(),
-            eta: stresslets.then(CoStats::default),
-        }
-    }
-
-    /// Adds one configuration's pairs `(x.q, y.q)` of every observable `q`.
-    pub fn push_pair(&mut self, x: &Observables<f64>, y: &Observables<f64>) {
-        self.dt.push(x.dt, y.dt);
-        self.dr.push(x.dr, y.dr);
-        self.k.push(x.k, y.k);
-        if let (Some(c), Some(a), Some(b)) = (&mut self.eta, x.eta, y.eta) {
-            c.push(a, b);
-        }
-    }
-
-    /// The exact union of two disjoint samples (`eta` kept only when both have it).
-    pub fn merge(&self, other: &Self) -> Self {
-        Observables {
-            dt: self.dt.merge(&other.dt),
-            dr: self.dr.merge(&other.dr),
-            k: self.k.merge(&other.k),
-            eta: self.eta.zip(other.eta).map(|(a, b)| a.merge(&b)),
-        }
-    }
 }
 
 /// The co-moments that the statistical error of the finite-size terms needs.

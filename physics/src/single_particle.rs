@@ -209,6 +209,14 @@ impl ScatteringCoefficients {
     }
 }
 
+/// gamma = 0 and y = 0: no core and a shell of zero resistance, a parcel of fluid rather
+/// than a particle (zero friction, infinite isolated mobility; every coefficient of a
+/// suspension of them is exactly 1). The one statement of this limit that the request checks,
+/// the CLI and the studies ask.
+pub fn is_invisible(gamma: f64, y: f64) -> bool {
+    gamma == 0.0 && y == 0.0
+}
+
 impl CoreShell {
     /// Validates `gamma` in [0, 1] and `y` in [0, inf] (NaN rejected).
     pub fn new(gamma: f64, y: f64) -> Result<Self, SingleParticleError> {
@@ -223,6 +231,11 @@ impl CoreShell {
 
     pub fn gamma(&self) -> f64 {
         self.gamma
+    }
+
+    /// See [`is_invisible`].
+    pub fn is_invisible(&self) -> bool {
+        is_invisible(self.gamma, self.y)
     }
     pub fn y(&self) -> f64 {
         self.y

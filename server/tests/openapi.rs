@@ -8,7 +8,7 @@ use std::process::Command;
 use serde_json::Value;
 
 fn doc() -> Value {
-    csm_server::openapi::value()
+    csm_server::http::openapi::value()
 }
 
 fn visit_schemas<'a>(v: &'a Value, at: String, out: &mut Vec<(String, &'a Value)>) {
@@ -70,7 +70,7 @@ fn every_operation_schema_property_and_parameter_is_described() {
 
 #[test]
 fn the_request_limits_are_the_servers_constants() {
-    use csm_server::plan::*;
+    use csm_server::job::limits::*;
     let doc = doc();
     let s = &doc["components"]["schemas"];
     assert_eq!(s["LevelSpec"]["properties"]["n"]["minimum"], MIN_N);
@@ -166,7 +166,7 @@ fn openapi_spec_validator_accepts_the_document() {
     }
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("openapi.json");
-    std::fs::write(&path, csm_server::openapi::document()).unwrap();
+    std::fs::write(&path, csm_server::http::openapi::document()).unwrap();
     let out = Command::new("python3")
         .args(["-m", "openapi_spec_validator"])
         .arg(&path)

@@ -7,7 +7,8 @@ use std::time::Duration;
 
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
-use csm_server::api::{AppState, router};
+use csm_server::http::router::router;
+use csm_server::http::state::AppState;
 use csm_server::{ServerConfig, Store};
 use csm_shared::service::{ConfigObservables, Lease, Partial, ResultPost};
 use serde_json::{Value, json};

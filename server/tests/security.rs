@@ -8,7 +8,8 @@ use std::sync::Arc;
 
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
-use csm_server::api::{AppState, router};
+use csm_server::http::router::router;
+use csm_server::http::state::AppState;
 use csm_server::{ServerConfig, Store};
 use serde_json::{Value, json};
 use tower::ServiceExt;
@@ -56,7 +57,7 @@ async fn every_operation_refuses_the_other_role_and_no_token() {
     config.worker_token = Some("worker-secret".into());
     let store = Store::open(&config.db).await.unwrap();
     let app = router(AppState::new(store, Arc::new(config)));
-    let doc: Value = serde_json::from_str(&csm_server::openapi::document()).unwrap();
+    let doc: Value = serde_json::from_str(&csm_server::http::openapi::document()).unwrap();
     let mut checked = 0;
     for (path, item) in doc["paths"].as_object().unwrap() {
         for (method, op) in item.as_object().unwrap() {
@@ -125,9 +126,20 @@ async fn every_operation_refuses_the_other_role_and_no_token() {
 #[test]
 fn sql_is_only_literals_with_bound_parameters() {
     let src = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = vec![];
+    let mut dirs = vec![src];
+    while let Some(dir) = dirs.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                dirs.push(path);
+            } else if path.extension().is_some_and(|e| e == "rs") {
+                files.push(path);
+            }
+        }
+    }
     let mut calls = 0;
-    for entry in std::fs::read_dir(&src).unwrap() {
-        let path = entry.unwrap().path();
+    for path in files {
         let text = std::fs::read_to_string(&path).unwrap();
         for (i, _) in text.match_indices("sqlx::query") {
             let rest = &text[i..];
@@ -266,7 +278,7 @@ async fn body_limit_and_unknown_fields_on_every_request_type() {
     let app = router(AppState::new(store, Arc::new(config)));
     let big = format!(
         "{{\"token\":\"{}\"}}",
-        "x".repeat(csm_server::api::BODY_LIMIT)
+        "x".repeat(csm_server::job::limits::BODY_LIMIT)
     );
     for path in [
         "/v1/jobs",

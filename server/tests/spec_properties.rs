@@ -1,13 +1,15 @@
 //! Hostile input for the job-spec parser (property tests): any JSON text sent as a job goes
-//! through the server's own path, `api::parse_json::<JobRequest>` then `plan::normalize`. It
+//! through the server's own path, `http::extract::parse_json::<JobRequest>` then `job::request::normalize`. It
 //! never panics; every accepted spec is valid and in range (re-checked here against the
 //! documented limits, not by calling the validator again); every rejection is a 4xx naming a
 //! field.
 
-use csm_server::api::parse_json;
-use csm_server::plan::{
-    self, MAX_BATCHES, MAX_CONFIGS, MAX_DIMENSION, MAX_LEVELS, MAX_N, MAX_ORDER, TARGET_RANGE,
+use csm_server::ApiError;
+use csm_server::http::extract::parse_json;
+use csm_server::job::limits::{
+    MAX_BATCHES, MAX_CONFIGS, MAX_DIMENSION, MAX_LEVELS, MAX_N, MAX_ORDER, TARGET_RANGE,
 };
+use csm_server::job::request::normalize;
 use csm_shared::service::{JobRequest, JobSpec};
 use proptest::prelude::*;
 
@@ -201,7 +203,7 @@ fn any_fields() -> impl Strategy<Value = String> {
     })
 }
 
-/// The documented limits, checked independently of `plan::normalize`.
+/// The documented limits, checked independently of `job::request::normalize`.
 fn assert_valid(spec: &JobSpec, text: &str) -> Result<(), TestCaseError> {
     prop_assert!((0.0..=1.0).contains(&spec.gamma), "{text}");
     prop_assert!(spec.y >= 0.0 && !spec.y.is_nan(), "{text}");
@@ -267,7 +269,8 @@ fn assert_valid(spec: &JobSpec, text: &str) -> Result<(), TestCaseError> {
 }
 
 fn submit(text: &str) -> Result<(), TestCaseError> {
-    let outcome = parse_json::<JobRequest>(text.as_bytes()).and_then(|req| plan::normalize(&req));
+    let outcome = parse_json::<JobRequest>(text.as_bytes())
+        .and_then(|req| normalize(&req).map_err(ApiError::from));
     match outcome {
         Ok(spec) => assert_valid(&spec, text),
         Err(e) => {
@@ -300,7 +303,7 @@ proptest! {
     /// object, which arbitrary text rarely is).
     #[test]
     fn arbitrary_text_never_panics(text in "\\PC{0,200}") {
-        if let Err(e) = parse_json::<JobRequest>(text.as_bytes()).and_then(|r| plan::normalize(&r)) {
+        if let Err(e) = parse_json::<JobRequest>(text.as_bytes()).and_then(|r| normalize(&r).map_err(ApiError::from)) {
             prop_assert!(e.status().is_client_error());
         }
     }
@@ -315,7 +318,9 @@ fn the_generator_reaches_acceptance_and_rejection() {
     let (mut ok, mut err) = (0, 0);
     for _ in 0..2000 {
         let text = request_text().new_tree(&mut runner).unwrap().current();
-        match parse_json::<JobRequest>(text.as_bytes()).and_then(|r| plan::normalize(&r)) {
+        match parse_json::<JobRequest>(text.as_bytes())
+            .and_then(|r| normalize(&r).map_err(ApiError::from))
+        {
             Ok(_) => ok += 1,
             Err(_) => err += 1,
         }

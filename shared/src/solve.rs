@@ -72,19 +72,6 @@ pub struct HqShell {
     pub s: f64,
 }
 
-impl From<csm_physics::multipole::hydrodynamic_function::Shell> for HqShell {
-    fn from(s: csm_physics::multipole::hydrodynamic_function::Shell) -> HqShell {
-        HqShell {
-            n2: s.n2,
-            q: s.q,
-            count: s.count,
-            h: s.h,
-            h_distinct: s.h_distinct,
-            s: s.s,
-        }
-    }
-}
-
 /// First-order virial coefficients (`csm virial`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -1,16 +1,20 @@
-//! API errors: each a sentence a user can act on, a stable code, an HTTP status and, where one
-//! field is to blame, its name. Bad input is always a 4xx; a 500 means the store itself failed.
+//! API errors: each a sentence a user can act on, a stable code ([`ErrorCode`]), an HTTP
+//! status and, where one field is to blame, its name. Bad input is always a 4xx; a 500 means
+//! the store itself failed.
 
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
-use csm_shared::service::ApiErrorBody;
+use csm_shared::service::{ApiErrorBody, ErrorCode};
+
+use crate::job::Invalid;
+use crate::store::StoreError;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ApiError {
     /// The body is not JSON, or not JSON of the expected shape (unknown field, wrong type).
     #[error("{message}")]
     BadRequest {
-        code: &'static str,
+        code: ErrorCode,
         field: Option<String>,
         message: String,
     },
@@ -24,30 +28,42 @@ pub enum ApiError {
     NotFound(String),
     /// The request conflicts with the current state (a stale lease, a finished job).
     #[error("{message}")]
-    Conflict { code: &'static str, message: String },
+    Conflict { code: ErrorCode, message: String },
     #[error("missing or wrong bearer token")]
     Unauthorized,
     #[error("the request body exceeds {0} bytes")]
     TooLarge(usize),
     #[error("method not allowed on this path")]
     MethodNotAllowed,
-    #[error("the job store failed: {0}")]
-    Store(#[from] sqlx::Error),
-    #[error("the job store holds an unreadable record: {0}")]
-    Corrupt(String),
+    /// The store failed, or holds a record it cannot read.
+    #[error("{0}")]
+    Internal(String),
+}
+
+impl From<Invalid> for ApiError {
+    fn from(e: Invalid) -> ApiError {
+        ApiError::Invalid {
+            field: e.field,
+            message: e.message,
+        }
+    }
+}
+
+impl From<StoreError> for ApiError {
+    fn from(e: StoreError) -> ApiError {
+        match e {
+            StoreError::NotFound(message) => ApiError::NotFound(message),
+            StoreError::Conflict { code, message } => ApiError::Conflict { code, message },
+            StoreError::Invalid(i) => i.into(),
+            e @ (StoreError::Sql(_) | StoreError::Corrupt(_)) => ApiError::Internal(e.to_string()),
+        }
+    }
 }
 
 impl ApiError {
     pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> ApiError {
         ApiError::Invalid {
             field: field.into(),
-            message: message.into(),
-        }
-    }
-
-    pub fn conflict(code: &'static str, message: impl Into<String>) -> ApiError {
-        ApiError::Conflict {
-            code,
             message: message.into(),
         }
     }
@@ -63,24 +79,24 @@ impl ApiError {
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::MethodNotAllowed => StatusCode::METHOD_NOT_ALLOWED,
-            ApiError::Store(_) | ApiError::Corrupt(_) => StatusCode::INTERNAL_SERVER_ERROR,
+            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
 
     pub fn body(&self) -> ApiErrorBody {
         let (code, field) = match self {
             ApiError::BadRequest { code, field, .. } => (*code, field.clone()),
-            ApiError::Invalid { field, .. } => ("invalid_value", Some(field.clone())),
-            ApiError::NotAvailable { field, .. } => ("not_available", Some(field.clone())),
-            ApiError::NotFound(_) => ("not_found", None),
+            ApiError::Invalid { field, .. } => (ErrorCode::InvalidValue, Some(field.clone())),
+            ApiError::NotAvailable { field, .. } => (ErrorCode::NotAvailable, Some(field.clone())),
+            ApiError::NotFound(_) => (ErrorCode::NotFound, None),
             ApiError::Conflict { code, .. } => (*code, None),
-            ApiError::Unauthorized => ("unauthorized", None),
-            ApiError::TooLarge(_) => ("payload_too_large", None),
-            ApiError::MethodNotAllowed => ("method_not_allowed", None),
-            ApiError::Store(_) | ApiError::Corrupt(_) => ("internal", None),
+            ApiError::Unauthorized => (ErrorCode::Unauthorized, None),
+            ApiError::TooLarge(_) => (ErrorCode::PayloadTooLarge, None),
+            ApiError::MethodNotAllowed => (ErrorCode::MethodNotAllowed, None),
+            ApiError::Internal(_) => (ErrorCode::Internal, None),
         };
         ApiErrorBody {
-            code: code.to_string(),
+            code,
             message: self.to_string(),
             field,
         }

@@ -1,7 +1,7 @@
 //! The planner: for an accuracy target, the cheapest level of theory whose predicted error
 //! meets it, from error models measured over the published grid (docs/precision.md §6).
 //!
-//! The table (`results/error-model/theories.csv`, embedded at build time, written by
+//! The table (`server/data/theories.csv`, embedded at build time, written by
 //! `csm error-model table` from `scripts/theory_grid.sh` runs) holds, per state point and
 //! level of theory, each coefficient's value, the per-configuration standard deviation of the
 //! base level and of the last order difference, the systematic error of the truncation in L
@@ -18,7 +18,7 @@ use std::sync::OnceLock;
 use csm_shared::service::{PlanAlternative, PlanChoice, PredictedError};
 
 /// The measured table.
-const TABLE: &str = include_str!("../../results/error-model/theories.csv");
+const TABLE: &str = include_str!("../../data/theories.csv");
 
 /// A level of theory: N, base order (two-body corrected), highest order of the differences.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
