@@ -15,8 +15,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use cpu_time::ProcessTime;
+use csm_compute::series::{Particle, solve_orders};
 use csm_physics::precision::{Extrapolated, Observables, Scheme};
-use csm_worker::series::{Particle, solve_orders};
 
 use crate::figures::{Axes, Series, chart};
 use crate::reproduce::{Point, QUANTITIES, published};
@@ -126,7 +126,7 @@ fn solve_level(
             None,
         )?;
         cpu.push(t0.elapsed().as_secs_f64());
-        values.push(r[0].observables());
+        values.push(r[0].observables);
     }
     let family = if n != args.n {
         "N variants"

@@ -421,11 +421,11 @@ fn bench_solve(
 }
 
 fn bench_two_body(models: &[String], orders: &[usize], dense: bool) -> Result<()> {
+    use csm_compute::pair_cache::{self, ModelKey};
     use csm_physics::multipole::solver::dense_pair_grand_resistance;
     use csm_physics::two_body::{
         EXACT_ORDER, ExactPairTable, PairGrandFn, coaxial_grand, grid_separations,
     };
-    use csm_worker::pair_cache::{self, ModelKey};
     use rayon::prelude::*;
     let dense_fn = |c: &csm_physics::Coefficients, s: f64, orders: &[usize]| {
         orders

@@ -1,9 +1,9 @@
-//! `csm cache list | clear | build`: the on-disk two-body tables (`csm_worker::pair_cache`).
+//! `csm cache list | clear | build`: the on-disk two-body tables (`csm_compute::pair_cache`).
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
+use csm_compute::pair_cache::{self, ModelKey, Origin};
 use csm_physics::CoreShell;
-use csm_worker::pair_cache::{self, ModelKey, Origin};
 
 #[derive(Args, Debug)]
 pub struct CacheArgs {

@@ -27,8 +27,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use csm_compute::series::Particle;
 use csm_physics::extrapolation::Estimate;
-use csm_worker::series::Particle;
 use statrs::distribution::{ChiSquared, ContinuousCDF, Normal, StudentsT};
 
 use crate::accuracy_cost::parse_point;

@@ -26,8 +26,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
+use csm_compute::series::Particle;
 use csm_shared::service::{Estimate, JobStatus, JobView, LevelResult, Summary};
-use csm_worker::series::Particle;
 
 use crate::accuracy_cost::parse_point;
 use crate::reproduce::{SchemeArgs, run_point};

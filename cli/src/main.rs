@@ -20,10 +20,18 @@ mod study;
 
 use clap::{Parser, Subcommand};
 
+/// `csm --version`; a build with the worker's fault hooks says so, so that `csm-lab chaos`
+/// can refuse a binary it cannot inject faults into instead of reporting a failed run.
+const VERSION: &str = if csm_worker::fault_hooks::ENABLED {
+    concat!(env!("CARGO_PKG_VERSION"), " (fault-hooks)")
+} else {
+    env!("CARGO_PKG_VERSION")
+};
+
 #[derive(Parser)]
 #[command(
     name = "csm",
-    version,
+    version = VERSION,
     about = "Transport coefficients of core-shell particle suspensions by the force multipole method"
 )]
 struct Cli {
@@ -103,7 +111,7 @@ fn main() {
     }
     service_cmd::set_color(cli.color);
     if let Some(dir) = cli.cache_dir {
-        csm_worker::pair_cache::set_cache_dir(Some(dir));
+        csm_compute::pair_cache::set_cache_dir(Some(dir));
     }
     let result = match cli.command {
         Command::Cache(args) => cache_cmd::run(args),

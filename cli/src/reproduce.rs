@@ -21,8 +21,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use cpu_time::ProcessTime;
+use csm_compute::series::{OrderResult, Particle, solve_orders};
 use csm_physics::precision::{Extrapolated, METHOD, Scheme};
-use csm_worker::series::{OrderResult, Particle, solve_orders};
 use rayon::prelude::*;
 
 use crate::figures::{Axes, Series, chart};
@@ -236,7 +236,7 @@ pub fn run_point(
         let r = r?;
         if let Some(w) = sink.as_mut() {
             for o in &r {
-                let t = o.transport;
+                let t = o.observables;
                 writeln!(
                     w,
                     "{},{},{phi},{index},{},{},{},{},{},{},{:.3e},{:.3}",
@@ -253,7 +253,7 @@ pub fn run_point(
                 )?;
             }
         }
-        let values: Vec<_> = r.iter().map(OrderResult::observables).collect();
+        let values: Vec<_> = r.iter().map(|o| o.observables).collect();
         tally.push(&values)?;
         max_residual = r.iter().map(|o| o.residual).fold(max_residual, f64::max);
     }

@@ -68,7 +68,7 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
     let coefficients = particle.coefficients(order.max(2))?;
     let correction = if args.two_body {
         crate::service_cmd::init_tracing("info");
-        let (table, _) = csm_worker::pair_cache::exact_table(&coefficients)
+        let (table, _) = csm_compute::pair_cache::exact_table(&coefficients)
             .context("tabulating the two-body correction")?;
         Some(
             table

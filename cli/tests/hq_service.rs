@@ -8,8 +8,8 @@ use std::time::Duration;
 mod common;
 use common::{serve, until, work};
 use csm_client::Client;
+use csm_compute::LevelJob;
 use csm_shared::service::{JobRequest, JobStatus, LevelSpec, Partial};
-use csm_worker::LevelJob;
 
 #[test]
 fn h_of_q_jobs_merge_exactly_and_their_self_part_is_dt() {

@@ -78,6 +78,10 @@ fn request(configs: u32) -> JobRequest {
 }
 
 #[test]
+#[cfg_attr(
+    not(feature = "fault-hooks"),
+    ignore = "needs the worker's fault hooks: --features fault-hooks"
+)]
 fn serve_resumes_a_job_from_an_online_backup() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("live.sqlite");
@@ -198,6 +202,10 @@ fn tokens_never_reach_the_logs() {
 /// with a ten-minute lease, the job fails after three attempts within a minute, its error
 /// naming the panic, and the worker keeps running.
 #[test]
+#[cfg_attr(
+    not(feature = "fault-hooks"),
+    ignore = "needs the worker's fault hooks: --features fault-hooks"
+)]
 fn a_solver_panic_fails_the_batch_at_once() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("panic.sqlite");

@@ -10,8 +10,8 @@ use std::time::{Duration, Instant};
 mod common;
 use common::{serve, until, work};
 use csm_client::Client;
+use csm_compute::LevelJob;
 use csm_shared::service::{BatchView, JobRequest, JobStatus, JobView, LevelSpec, Partial};
-use csm_worker::LevelJob;
 
 const CSM: &str = env!("CARGO_BIN_EXE_csm");
 
@@ -99,6 +99,10 @@ fn request(configs: u32, seed: u64) -> JobRequest {
 }
 
 #[test]
+#[cfg_attr(
+    not(feature = "fault-hooks"),
+    ignore = "needs the worker's fault hooks: --features fault-hooks"
+)]
 fn two_workers_finish_a_job_after_one_is_killed_mid_batch() {
     let dir = tempfile::tempdir().unwrap();
     let (_server, url) = serve(&dir.path().join("jobs.sqlite"), "127.0.0.1:0", 2);
@@ -150,6 +154,10 @@ fn two_workers_finish_a_job_after_one_is_killed_mid_batch() {
 }
 
 #[test]
+#[cfg_attr(
+    not(feature = "fault-hooks"),
+    ignore = "needs the worker's fault hooks: --features fault-hooks"
+)]
 fn a_server_restart_mid_job_loses_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("jobs.sqlite");

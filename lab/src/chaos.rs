@@ -50,7 +50,8 @@ pub struct ChaosArgs {
     #[arg(long, default_value_t = 5)]
     seed: u64,
     /// The `csm` binary whose `serve` and `work` processes are run (default: the `csm` beside
-    /// this executable, as cargo builds them).
+    /// this executable, as cargo builds them). It must be built with the fault hooks
+    /// (`cargo build --release -p csm --features fault-hooks`).
     #[arg(long, value_name = "PATH")]
     csm: Option<PathBuf>,
     /// Seed of the fault schedule.
@@ -210,6 +211,23 @@ impl Lab {
     }
 }
 
+/// The delays and the poisoned batch need the worker's fault hooks, which the default `csm`
+/// build leaves out; without them the run would only report violations that are not the
+/// service's. `csm --version` names the hooks when they are built in.
+fn require_fault_hooks(exe: &Path) -> Result<()> {
+    let out = Command::new(exe)
+        .arg("--version")
+        .output()
+        .with_context(|| format!("running {} --version", exe.display()))?;
+    if !String::from_utf8_lossy(&out.stdout).contains("(fault-hooks)") {
+        bail!(
+            "{} has no fault hooks: build it with `cargo build --release -p csm --features fault-hooks` (or pass --csm PATH to such a build)",
+            exe.display()
+        );
+    }
+    Ok(())
+}
+
 fn free_port() -> Result<u16> {
     Ok(std::net::TcpListener::bind("127.0.0.1:0")?
         .local_addr()?
@@ -345,6 +363,7 @@ fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
             exe.display()
         );
     }
+    require_fault_hooks(&exe)?;
     let lab = Lab {
         exe,
         dir: dir.to_path_buf(),

@@ -81,7 +81,7 @@ pub struct LoadReport {
     pub violations: Vec<String>,
 }
 
-/// Counts warn and error events from the worker crate (the ones that mean a request of a
+/// Counts warn and error events from the worker and compute crates (the ones that mean a request of a
 /// worker failed or was refused).
 struct WarnCounter(Arc<AtomicU64>);
 
@@ -92,7 +92,8 @@ impl<S: tracing::Subscriber> tracing_subscriber::Layer<S> for WarnCounter {
         _ctx: tracing_subscriber::layer::Context<'_, S>,
     ) {
         if *event.metadata().level() <= tracing::Level::WARN
-            && event.metadata().target().starts_with("csm_worker")
+            && (event.metadata().target().starts_with("csm_worker")
+                || event.metadata().target().starts_with("csm_compute"))
         {
             self.0.fetch_add(1, Ordering::Relaxed);
         }

@@ -62,13 +62,19 @@ fn load_test_short() {
     assert!(r["batches_per_second"].as_f64().unwrap() > 0.0);
 }
 
+/// Needs the `csm` beside `csm-lab` built with its fault hooks:
+/// `cargo test --workspace --release --features csm/fault-hooks,csm-lab/fault-hooks`.
 #[test]
+#[cfg_attr(
+    not(feature = "fault-hooks"),
+    ignore = "needs --features csm/fault-hooks,csm-lab/fault-hooks"
+)]
 fn chaos_short() {
     let csm =
         std::path::Path::new(LAB).with_file_name(format!("csm{}", std::env::consts::EXE_SUFFIX));
     assert!(
         csm.is_file(),
-        "chaos needs the csm binary beside csm-lab ({}): run the workspace's tests, or cargo build --release -p csm first",
+        "chaos needs the csm binary beside csm-lab ({}): run the workspace's tests with --features csm/fault-hooks,csm-lab/fault-hooks, or cargo build --release -p csm --features fault-hooks first",
         csm.display()
     );
     let csm = csm.to_string_lossy().into_owned();

@@ -56,16 +56,17 @@ pub fn serve(db: &std::path::Path, listen: &str, lease_seconds: u32) -> (Proc, S
     (Proc(child), url)
 }
 
+/// `csm work` with one solver thread; `delay_ms > 0` sleeps before each configuration, through
+/// the worker's fault hooks (so only a test run with `--features fault-hooks` may ask for it).
 #[allow(dead_code)]
 pub fn work(url: &str, delay_ms: u64) -> Proc {
-    Proc(
-        Command::new(CSM)
-            .args(["work", "--server", url, "--threads", "1"])
-            .env("RUST_LOG", "warn")
-            .env("CSM_WORKER_DEBUG_DELAY_MS", delay_ms.to_string())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("csm work starts"),
-    )
+    let mut cmd = Command::new(CSM);
+    cmd.args(["work", "--server", url, "--threads", "1"])
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+    if delay_ms > 0 {
+        cmd.env("CSM_WORKER_DEBUG_DELAY_MS", delay_ms.to_string());
+    }
+    Proc(cmd.spawn().expect("csm work starts"))
 }

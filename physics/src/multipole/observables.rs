@@ -1,25 +1,25 @@
 //! The per-configuration transport observables of docs/model.md §2, from a solve.
 
 use super::solver::Solution;
+use crate::precision::Observables;
 use crate::single_particle::Coefficients;
 
 /// Short-time transport properties of one configuration, each relative to the isolated
-/// particle: `Dt/D0t`, `Dr/D0r`, `K` and `eta_inf/eta0`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Transport {
-    /// `(1/3N) sum_i tr mu_ii^tt / mu0t`.
-    pub dt: f64,
-    /// `(1/3N) sum_i tr mu_ii^rr / mu0r`.
-    pub dr: f64,
-    /// `(1/3N) sum_ij tr mu_ij^tt / mu0t`: the mean velocity under equal forces (in a periodic
-    /// cube, in the zero-volume-flux frame: the sedimentation coefficient).
-    pub k: f64,
-    /// `1 + (5/2) phi nu`; `None` in unbounded fluid (no volume fraction) or at order 1.
-    pub eta: Option<f64>,
-}
-
+/// particle, as the precision scheme tallies them:
+///
+/// * `dt`: `(1/3N) sum_i tr mu_ii^tt / mu0t`;
+/// * `dr`: `(1/3N) sum_i tr mu_ii^rr / mu0r`;
+/// * `k`: `(1/3N) sum_ij tr mu_ij^tt / mu0t`, the mean velocity under equal forces (in a
+///   periodic cube, in the zero-volume-flux frame: the sedimentation coefficient);
+/// * `eta`: `eta_inf/eta0 = 1 + (5/2) phi nu`; `None` in unbounded fluid (no volume fraction)
+///   or at order 1.
+///
 /// `phi` is the volume fraction of the periodic cube, `None` in unbounded fluid.
-pub fn transport(solution: &Solution, coefficients: &Coefficients, phi: Option<f64>) -> Transport {
+pub fn transport(
+    solution: &Solution,
+    coefficients: &Coefficients,
+    phi: Option<f64>,
+) -> Observables<f64> {
     let n = solution.n_particles;
     let (mut st, mut sr, mut ct) = (0.0, 0.0, 0.0);
     for i in 0..n {
@@ -32,7 +32,7 @@ pub fn transport(solution: &Solution, coefficients: &Coefficients, phi: Option<f
         }
     }
     let norm = 3.0 * n as f64;
-    Transport {
+    Observables {
         dt: st / norm / coefficients.d0t_ratio(),
         dr: sr / norm / coefficients.d0r_ratio(),
         k: ct / norm / coefficients.d0t_ratio(),

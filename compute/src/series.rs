@@ -14,7 +14,7 @@ use csm_configs::Config;
 use csm_physics::CoreShell;
 use csm_physics::lubrication::LubricationError;
 use csm_physics::multipole::hydrodynamic_function::{HydrodynamicFunctionError, Shell, shells};
-use csm_physics::multipole::observables::{Transport, transport};
+use csm_physics::multipole::observables::transport;
 use csm_physics::multipole::solver::{Boundary, SolveError};
 use csm_physics::precision::Observables;
 use csm_physics::single_particle::{Coefficients, SingleParticleError};
@@ -110,7 +110,8 @@ pub fn shared_particle(gamma: f64, y: f64, max_order: usize) -> Result<Arc<Parti
 #[derive(Clone, Debug)]
 pub struct OrderResult {
     pub order: usize,
-    pub transport: Transport,
+    /// The four observables, as the precision scheme tallies them.
+    pub observables: Observables<f64>,
     /// The stresslet viscosity per particle (`None` at order 1).
     pub nu: Option<f64>,
     pub residual: f64,
@@ -118,18 +119,6 @@ pub struct OrderResult {
     pub seconds: f64,
     /// `H(q)` per shell, when asked for.
     pub hq: Option<Vec<Shell>>,
-}
-
-impl OrderResult {
-    /// The four observables, as the precision scheme tallies them.
-    pub fn observables(&self) -> Observables<f64> {
-        Observables {
-            dt: self.transport.dt,
-            dr: self.transport.dr,
-            k: self.transport.k,
-            eta: self.transport.eta,
-        }
-    }
 }
 
 /// Solves `config` (periodic) at each of `orders`, with the two-body correction if asked, and
@@ -177,7 +166,7 @@ pub fn solve_orders(
             Ok(OrderResult {
                 hq,
                 order,
-                transport: transport(&sol, &particle.coefficients, Some(phi)),
+                observables: transport(&sol, &particle.coefficients, Some(phi)),
                 nu: sol.viscosity_per_particle,
                 residual: sol.residual,
                 condition_estimate: sol.condition_estimate,

@@ -1,8 +1,8 @@
 //! An order-difference level solved with the reference order's values given by the server
 //! (the base level's merged result) equals the same level solved from scratch.
 
+use csm_compute::LevelJob;
 use csm_shared::service::LevelSpec;
-use csm_worker::LevelJob;
 
 fn job(order: u32, reference_order: Option<u32>) -> LevelJob {
     LevelJob {

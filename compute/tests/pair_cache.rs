@@ -1,11 +1,11 @@
-//! The disk cache of the exact two-body tables (`csm_worker::pair_cache`): a stored table reads
+//! The disk cache of the exact two-body tables (`csm_compute::pair_cache`): a stored table reads
 //! back bit for bit; a file cut short, bit-flipped, of another format or written for other
 //! parameters is detected, never trusted, and rebuilt into a valid file.
 
-use csm_physics::CoreShell;
-use csm_worker::pair_cache::{
+use csm_compute::pair_cache::{
     self, CacheError, ModelKey, Origin, decode, encode, fetch, load, store,
 };
+use csm_physics::CoreShell;
 
 fn coefficients(gamma: f64, y: f64) -> csm_physics::Coefficients {
     CoreShell::new(gamma, y).unwrap().coefficients(2).unwrap()

@@ -1,0 +1,330 @@
+//! The queue protocol of a worker: the lease loop (with back-off while the server is
+//! unreachable), the heartbeat thread that keeps a lease while its batch runs, and the end of
+//! each batch: its result posted, or the batch released (stopping) or failed (a solve error or
+//! a caught panic), each retried across a server restart. What a batch computes is
+//! `csm_compute::LevelJob`'s.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use csm_client::{Client, ClientError};
+use csm_compute::{LevelJob, SolveFailure, pair_cache};
+use csm_shared::service::{BatchPhase, ConfigObservables, Lease, Partial, ResultPost};
+
+use crate::options::WorkerOptions;
+
+/// Why a batch failed: a configuration could not be computed, or its solve panicked.
+#[derive(Debug, thiserror::Error)]
+enum BatchFailure {
+    #[error(transparent)]
+    Solve(#[from] SolveFailure),
+    /// A panic in the solver, caught so that the batch is reported failed at once (not found
+    /// at lease expiry) and the worker goes on with other batches.
+    #[error("configuration {index}: the solver panicked: {message}")]
+    Panic { index: u64, message: String },
+}
+
+/// The message of a caught panic (its payload is a `&str` or a `String` for `panic!`).
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "(no message)".to_string())
+}
+
+/// What a worker did.
+#[derive(Debug, Default)]
+pub struct WorkerReport {
+    pub batches: u64,
+    pub configurations: u64,
+    pub released: u64,
+    pub lost: u64,
+    pub failed: u64,
+}
+
+#[derive(Default)]
+struct Counters {
+    batches: AtomicU64,
+    configurations: AtomicU64,
+    released: AtomicU64,
+    lost: AtomicU64,
+    failed: AtomicU64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum WorkerError {
+    #[error("the server refuses this worker: {0}")]
+    Refused(ClientError),
+}
+
+/// Sleeps `d` in small steps, returning early when `stop` rises.
+pub(crate) fn nap(d: Duration, stop: &AtomicBool) {
+    let end = Instant::now() + d;
+    while !stop.load(Ordering::Relaxed) {
+        let now = Instant::now();
+        if now >= end {
+            break;
+        }
+        std::thread::sleep((end - now).min(Duration::from_millis(50)));
+    }
+}
+
+/// Runs `options.threads` batch loops until `stop` rises (or the server stays idle for
+/// `exit_when_idle`).
+pub fn run(options: &WorkerOptions, stop: Arc<AtomicBool>) -> Result<WorkerReport, WorkerError> {
+    let counters = Counters::default();
+    let client = Client::new(&options.server, options.token.clone());
+    let result: Result<(), WorkerError> = std::thread::scope(|scope| {
+        let (client, stop, counters) = (&client, &stop, &counters);
+        let handles: Vec<_> = (0..options.threads)
+            .map(|t| scope.spawn(move || worker_loop(t, options, client, stop, counters)))
+            .collect();
+        let mut out = Ok(());
+        for h in handles {
+            if let Ok(Err(e)) = h.join() {
+                stop.store(true, Ordering::Relaxed);
+                out = Err(e);
+            }
+        }
+        out
+    });
+    result?;
+    Ok(WorkerReport {
+        batches: counters.batches.load(Ordering::Relaxed),
+        configurations: counters.configurations.load(Ordering::Relaxed),
+        released: counters.released.load(Ordering::Relaxed),
+        lost: counters.lost.load(Ordering::Relaxed),
+        failed: counters.failed.load(Ordering::Relaxed),
+    })
+}
+
+fn worker_loop(
+    thread: usize,
+    options: &WorkerOptions,
+    client: &Client,
+    stop: &AtomicBool,
+    counters: &Counters,
+) -> Result<(), WorkerError> {
+    let name = format!("{}/{thread}", options.name);
+    let mut idle_since = Instant::now();
+    let mut backoff = Duration::from_millis(200);
+    while !stop.load(Ordering::Relaxed) {
+        let asked = Instant::now();
+        match client.lease(&name) {
+            Ok(Some(lease)) => {
+                if let Some(latencies) = &options.lease_latencies {
+                    latencies
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .push(asked.elapsed());
+                }
+                backoff = Duration::from_millis(200);
+                run_batch(&lease, options, client, stop, counters);
+                idle_since = Instant::now();
+            }
+            Ok(None) => {
+                if options
+                    .exit_when_idle
+                    .is_some_and(|d| idle_since.elapsed() >= d)
+                {
+                    break;
+                }
+                nap(options.poll, stop);
+            }
+            Err(e) if matches!(e.status(), Some(401) | Some(403)) => {
+                return Err(WorkerError::Refused(e));
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "lease failed; retrying");
+                nap(backoff, stop);
+                backoff = (backoff * 2).min(Duration::from_secs(5));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Keeps the lease alive until told to stop; raises `lost` when the server says it is gone.
+fn heartbeat_loop(client: &Client, lease: &Lease, done: mpsc::Receiver<()>, lost: &AtomicBool) {
+    let every = Duration::from_secs_f64((lease.lease_seconds as f64 / 4.0).clamp(0.2, 15.0));
+    loop {
+        match done.recv_timeout(every) {
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            _ => return,
+        }
+        match client.heartbeat(lease.batch_id, &lease.token, None) {
+            Ok(_) => {}
+            Err(e) if matches!(e.status(), Some(404) | Some(409)) => {
+                tracing::warn!(error = %e, "lease lost");
+                lost.store(true, Ordering::Relaxed);
+                return;
+            }
+            Err(e) => tracing::warn!(error = %e, "heartbeat failed; retrying"),
+        }
+    }
+}
+
+/// Retries `f` while the server is unreachable (a restart), for at most `patience`.
+fn with_retries<T>(
+    patience: Duration,
+    mut f: impl FnMut() -> Result<T, ClientError>,
+) -> Result<T, ClientError> {
+    let end = Instant::now() + patience;
+    let mut wait = Duration::from_millis(100);
+    loop {
+        match f() {
+            Err(e) if e.is_transport() && Instant::now() < end => {
+                tracing::warn!(error = %e, "server unreachable; retrying");
+                std::thread::sleep(wait);
+                wait = (wait * 2).min(Duration::from_secs(2));
+            }
+            other => return other,
+        }
+    }
+}
+
+fn run_batch(
+    lease: &Lease,
+    options: &WorkerOptions,
+    client: &Client,
+    stop: &AtomicBool,
+    counters: &Counters,
+) {
+    let span = tracing::info_span!(
+        "batch",
+        batch_id = lease.batch_id,
+        job_id = lease.job_id,
+        n = lease.level.n,
+        order = lease.level.order,
+        first = lease.first_index,
+        count = lease.count
+    );
+    let _entered = span.enter();
+    tracing::info!(attempt = lease.attempt, "batch leased");
+    let lost = AtomicBool::new(false);
+    let (done_tx, done_rx) = mpsc::channel();
+    std::thread::scope(|scope| {
+        let hb = scope.spawn(|| heartbeat_loop(client, lease, done_rx, &lost));
+        let outcome = solve_batch(lease, options, client, stop, &lost);
+        let _ = done_tx.send(());
+        let _ = hb.join();
+        if lost.load(Ordering::Relaxed) {
+            counters.lost.fetch_add(1, Ordering::Relaxed);
+            tracing::warn!("batch abandoned: the lease was lost");
+            return;
+        }
+        finish_batch(lease, options, client, counters, outcome);
+    });
+}
+
+/// Solves the batch's configurations in order: `Ok(None)` when `stop` rose or the lease was
+/// lost before the last one (the batch is then released or abandoned, not posted).
+fn solve_batch(
+    lease: &Lease,
+    options: &WorkerOptions,
+    client: &Client,
+    stop: &AtomicBool,
+    lost: &AtomicBool,
+) -> Result<Option<Vec<ConfigObservables>>, BatchFailure> {
+    let level = LevelJob::of(lease);
+    let particle = level.particle()?;
+    if level.level.two_body && !pair_cache::in_memory(&particle.coefficients) {
+        // Tell the server (so job progress shows it) before the tables are fetched or built.
+        let _ = client.heartbeat(lease.batch_id, &lease.token, Some(BatchPhase::Preparing));
+        level.prepare()?;
+        let _ = client.heartbeat(lease.batch_id, &lease.token, Some(BatchPhase::Solving));
+    }
+    let faults = &options.faults;
+    let mut configs = Vec::with_capacity(lease.count as usize);
+    for index in lease.first_index..lease.first_index + lease.count as u64 {
+        faults.before_configuration(stop);
+        if stop.load(Ordering::Relaxed) || lost.load(Ordering::Relaxed) {
+            return Ok(None);
+        }
+        faults.before_solve(lease.seed, index);
+        let solved = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            faults.in_solve(lease.seed, index);
+            let reference = lease
+                .reference
+                .as_ref()
+                .and_then(|r| r.get((index - lease.first_index) as usize));
+            level.solve_configuration(index, reference)
+        }))
+        .map_err(|payload| BatchFailure::Panic {
+            index,
+            message: panic_message(payload.as_ref()),
+        })?;
+        configs.push(solved?);
+    }
+    Ok(Some(configs))
+}
+
+/// Ends a batch whose lease is still held: posts its result, releases it (stopping) or reports
+/// its failure, retrying while the server is unreachable.
+fn finish_batch(
+    lease: &Lease,
+    options: &WorkerOptions,
+    client: &Client,
+    counters: &Counters,
+    outcome: Result<Option<Vec<ConfigObservables>>, BatchFailure>,
+) {
+    let patience = Duration::from_secs(lease.lease_seconds.max(1) * 2);
+    match outcome {
+        Ok(Some(configs)) => {
+            let post = ResultPost {
+                token: lease.token.clone(),
+                host: options.host.clone(),
+                partial: Partial::of(&configs),
+                configs,
+            };
+            match with_retries(patience, || client.post_result(lease.batch_id, &post)) {
+                Ok(ack) => {
+                    counters.batches.fetch_add(1, Ordering::Relaxed);
+                    counters
+                        .configurations
+                        .fetch_add(post.configs.len() as u64, Ordering::Relaxed);
+                    tracing::info!(
+                        duplicate = ack.duplicate,
+                        job_status = ack.job_status.as_str(),
+                        "result posted"
+                    );
+                }
+                Err(e) => {
+                    counters.lost.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!(error = %e, "result refused");
+                }
+            }
+        }
+        Ok(None) => {
+            counters.released.fetch_add(1, Ordering::Relaxed);
+            match with_retries(Duration::from_secs(5), || {
+                client.release(lease.batch_id, &lease.token)
+            }) {
+                Ok(_) => tracing::info!("batch released (stopping)"),
+                Err(e) => tracing::warn!(error = %e, "release failed; the lease will expire"),
+            }
+        }
+        Err(failure) => {
+            counters.failed.fetch_add(1, Ordering::Relaxed);
+            tracing::error!(error = %failure, "batch failed");
+            if let Err(e) = with_retries(patience, || {
+                client.fail(lease.batch_id, &lease.token, &failure.to_string())
+            }) {
+                tracing::warn!(error = %e, "failure report refused");
+            }
+        }
+    }
+}
+
+/// Sets `stop` on SIGTERM and SIGINT (a second signal of either kind exits at once).
+pub fn stop_on_signals() -> std::io::Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register_conditional_shutdown(sig, 1, Arc::clone(&stop))?;
+        signal_hook::flag::register(sig, Arc::clone(&stop))?;
+    }
+    Ok(stop)
+}
