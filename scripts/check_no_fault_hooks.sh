@@ -14,7 +14,7 @@ if [ -z "$exe" ] || [ ! -x "$exe" ]; then
 fi
 if grep -a -q CSM_WORKER_DEBUG "$exe"; then
     echo "check_no_fault_hooks: $exe (default features) contains the worker's fault hooks (CSM_WORKER_DEBUG_*):" >&2
-    grep -a -o 'CSM_WORKER_DEBUG_[A-Z_]*' "$exe" | sort -u >&2
+    grep -a -o 'CSM_WORKER_DEBUG_[A-Z]*' "$exe" | sort -u >&2
     echo "something enables csm-worker/fault-hooks in a default build; only the csm package's own fault-hooks feature may" >&2
     exit 1
 fi

@@ -196,22 +196,12 @@ impl LevelJob {
         } else {
             (top.observables, top.nu, top_hq)
         };
-        let Observables { dt, dr, k, eta } = values;
         let residual = results
             .iter()
             .map(|o| o.residual)
             .fold(base_residual, f64::max);
-        for (what, v) in [
-            ("Dt", Some(dt)),
-            ("Dr", Some(dr)),
-            ("K", Some(k)),
-            ("eta", eta),
-            ("residual", Some(residual)),
-        ] {
-            if v.is_some_and(|v| !v.is_finite()) {
-                return Err(SolveFailure::NonFinite { index, what });
-            }
-        }
+        check_finite(index, &values, residual)?;
+        let Observables { dt, dr, k, eta } = values;
         let condition = results
             .iter()
             .map(|o| o.condition_estimate)
@@ -235,6 +225,23 @@ impl LevelJob {
             hq,
         })
     }
+}
+
+/// A non-finite observable or residual is a failed configuration, not a value to merge (the
+/// server's averages would turn NaN for the whole level).
+fn check_finite(index: u64, values: &Observables<f64>, residual: f64) -> Result<(), SolveFailure> {
+    for (what, v) in [
+        ("Dt", Some(values.dt)),
+        ("Dr", Some(values.dr)),
+        ("K", Some(values.k)),
+        ("eta", values.eta),
+        ("residual", Some(residual)),
+    ] {
+        if v.is_some_and(|v| !v.is_finite()) {
+            return Err(SolveFailure::NonFinite { index, what });
+        }
+    }
+    Ok(())
 }
 
 /// The wire form of one configuration's `H(q)` shells.
