@@ -15,8 +15,9 @@
 //! * [`units`]: conversion of the dimensionless results to SI units.
 //!
 //! [`real`] and [`bessel`] are the numerical substrate of the single-particle layer, [`erfcx`]
-//! of the real-space Ewald sums.
+//! of the real-space Ewald sums, [`aitken`] of the pair solvers' extrapolation in the order.
 
+pub mod aitken;
 pub mod bessel;
 pub mod erfcx;
 pub mod extrapolation;

@@ -45,9 +45,9 @@ use std::f64::consts::PI;
 use faer::Mat;
 use thiserror::Error;
 
+use crate::aitken::extrapolate;
 use crate::multipole::coaxial_pair::CoaxialPair;
 use crate::multipole::error::{MAX_ORDER, SolveError};
-use crate::multipole::pair::aitken;
 use crate::single_particle::{Coefficients, Method};
 
 /// Why resistance functions could not be computed.
@@ -233,8 +233,8 @@ pub fn functions_from_friction(r: &Mat<f64>) -> ResistanceFunctions {
 }
 
 /// [`multipole_resistance`] extrapolated in the order over `order - 2, order - 1, order`
-/// (Aitken, function by function, as [`crate::multipole::pair::pair_functions_extrapolated`]),
-/// and the largest relative extrapolation step as an error estimate. Below order 3 there is
+/// (Aitken, function by function, [`crate::aitken::extrapolate`]), and the largest relative
+/// extrapolation step as an error estimate. Below order 3 there is
 /// nothing to extrapolate from: the plain result comes back with an infinite step.
 pub fn multipole_resistance_extrapolated(
     coefficients: &Coefficients,
@@ -248,12 +248,7 @@ pub fn multipole_resistance_extrapolated(
     let f0 = functions_of(&pair, order - 2)?.to_array();
     let f1 = functions_of(&pair, order - 1)?.to_array();
     let f2 = functions_of(&pair, order)?.to_array();
-    let mut out = [0.0; 10];
-    let mut step = 0.0f64;
-    for k in 0..10 {
-        out[k] = aitken(f0[k], f1[k], f2[k]);
-        step = step.max((out[k] - f2[k]).abs() / out[k].abs().max(f64::MIN_POSITIVE));
-    }
+    let (out, step) = extrapolate(&f0, &f1, &f2);
     Ok((ResistanceFunctions::from_array(out), step))
 }
 

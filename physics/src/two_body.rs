@@ -48,11 +48,11 @@ use rayon::prelude::*;
 
 use faer::Mat;
 
+use crate::aitken::extrapolate;
 use crate::lubrication::{self, LubricationError, ResistanceFunctions};
 use crate::multipole::basis::q_tensors;
 use crate::multipole::coaxial_pair::{CoaxialPair, GRAND};
 use crate::multipole::error::{MAX_ORDER, OVERLAP_TOLERANCE, SolveError};
-use crate::multipole::pair::aitken;
 use crate::multipole::solver::{
     self, Boundary, GrandResistance, Solution, SolveOptions, inverse_spd, normalized_mobility,
 };
@@ -233,12 +233,7 @@ impl ExactPairTable {
                         .to_array()
                     })
                     .collect();
-                let mut step = 0.0f64;
-                let extrapolated: [f64; 10] = std::array::from_fn(|k| {
-                    let v = aitken(f[0][k], f[1][k], f[2][k]);
-                    step = step.max((v - f[2][k]).abs() / v.abs().max(f64::MIN_POSITIVE));
-                    v
-                });
+                let (extrapolated, step) = extrapolate(&f[0], &f[1], &f[2]);
                 let functions = match &series {
                     Some(c) if s < lubrication::JOIN_SEPARATION => {
                         lubrication::jeffrey_onishi_with(c, s)?.to_array()

@@ -8,7 +8,12 @@
 
 use super::coaxial_pair::CoaxialPair;
 use super::error::SolveError;
+use crate::aitken::extrapolate;
 use crate::single_particle::Coefficients;
+
+/// Where the pair solvers' Aitken extrapolation was first defined; kept at this path for its
+/// callers.
+pub use crate::aitken::aitken;
 
 /// The ten pair mobility functions at one separation.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -81,19 +86,9 @@ fn functions_of(pair: &CoaxialPair, order: usize) -> Result<PairFunctions, Solve
     })
 }
 
-/// Aitken's delta-squared extrapolation of a sequence `f0, f1, f2` at consecutive orders: the
-/// limit of a geometrically converging sequence, returned as `f2` itself where the sequence is
-/// not (yet) geometric (differences of one sign, ratio below 0.9).
-pub fn aitken(f0: f64, f1: f64, f2: f64) -> f64 {
-    let (d1, d2) = (f1 - f0, f2 - f1);
-    if d1 == 0.0 || d2 == 0.0 || d2 / d1 <= 0.0 || d2 / d1 >= 0.9 {
-        return f2;
-    }
-    f2 - d2 * d2 / (d2 - d1)
-}
-
 /// The pair functions extrapolated in the order from `order - 2, order - 1, order` (Aitken,
-/// element by element), and the size of the extrapolation step as an error estimate.
+/// element by element), and the largest relative extrapolation step as an error estimate
+/// ([`crate::aitken::extrapolate`]).
 pub fn pair_functions_extrapolated(
     coefficients: &Coefficients,
     s: f64,
@@ -104,12 +99,7 @@ pub fn pair_functions_extrapolated(
     let f0 = functions_of(&pair, lo)?.to_array();
     let f1 = functions_of(&pair, lo + 1)?.to_array();
     let f2 = functions_of(&pair, order)?.to_array();
-    let mut out = [0.0; 10];
-    let mut step = 0.0f64;
-    for k in 0..10 {
-        out[k] = aitken(f0[k], f1[k], f2[k]);
-        step = step.max((out[k] - f2[k]).abs());
-    }
+    let (out, step) = extrapolate(&f0, &f1, &f2);
     Ok((PairFunctions::from_array(out), step))
 }
 
