@@ -35,6 +35,9 @@ use crate::extrapolation::{
 use crate::finite_size_residual;
 use crate::single_particle::Coefficients;
 
+/// Whether a solve at an order has stresslets (and so `eta_inf`), defined with the basis.
+pub use crate::multipole::basis::has_stresslets;
+
 /// Ratio of the last two order steps below which the tail is taken as geometric.
 pub const GEOMETRIC_RATIO_MAX: f64 = 0.8;
 
@@ -49,11 +52,6 @@ pub const MAX_LEVEL_ORDER: usize = 8;
 /// Smallest particle count at which the finite-size law has been checked (`csm finite-size`
 /// fits N = 27..256); below it the term is applied but flagged as unreliable.
 pub const MIN_RELIABLE_FINITE_SIZE_N: usize = 27;
-
-/// Whether a solve at `order` has stresslets (and so `eta_inf`): from order 2 on.
-pub fn has_stresslets(order: usize) -> bool {
-    order >= 2
-}
 
 /// The four per-configuration observables (`Dt/D0t`, `Dr/D0r`, `K`, `eta_inf/eta0`), or
 /// anything kept per observable. `eta` is `None` without stresslets.

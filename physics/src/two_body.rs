@@ -50,7 +50,7 @@ use faer::Mat;
 
 use crate::aitken::extrapolate;
 use crate::lubrication::{self, LubricationError, ResistanceFunctions};
-use crate::multipole::basis::q_tensors;
+use crate::multipole::basis::{STRESSLET_MIN_ORDER, has_stresslets, q_tensors};
 use crate::multipole::coaxial_pair::{CoaxialPair, GRAND};
 use crate::multipole::error::{MAX_ORDER, OVERLAP_TOLERANCE, SolveError};
 use crate::multipole::solver::{
@@ -167,7 +167,12 @@ pub fn coaxial_grand(
     s: f64,
     orders: &[usize],
 ) -> Result<Vec<Mat<f64>>, SolveError> {
-    let top = orders.iter().copied().max().unwrap_or(2).max(2);
+    let top = orders
+        .iter()
+        .copied()
+        .max()
+        .unwrap_or(STRESSLET_MIN_ORDER)
+        .max(STRESSLET_MIN_ORDER);
     let pair = CoaxialPair::solve(coefficients, s, top)?;
     orders.iter().map(|&o| pair.grand_resistance(o)).collect()
 }
@@ -337,7 +342,7 @@ impl ExactPairTable {
             .zip(self.grand.par_iter())
             .map(|((&t, exact), grand)| {
                 let s = 2.0 + gap_of(t);
-                let (approx, grand_remainder) = if order >= 2 {
+                let (approx, grand_remainder) = if has_stresslets(order) {
                     let g = pair_solver(coefficients, s, &[order])?.remove(0);
                     let uu = Mat::<f64>::from_fn(12, 12, |i, j| g[(i, j)]);
                     let rem: Vec<f64> = (0..GRAND * GRAND)
@@ -532,7 +537,7 @@ pub fn solve_corrected(
         });
     }
     let _span = tracing::info_span!("two_body_correction", n = positions.len(), order).entered();
-    let stresslet = c.has_stresslet() && order >= 2;
+    let stresslet = c.has_stresslet() && has_stresslets(order);
     let mut sol = solver::solve(
         positions,
         boundary,

@@ -18,6 +18,16 @@ pub const fn block_size(order: usize) -> usize {
     3 * order * (order + 2)
 }
 
+/// Lowest multipole order with stresslets: the stresslet, and the strain it answers, is the
+/// `l = 2` moment, in the basis from order 2 on.
+pub const STRESSLET_MIN_ORDER: usize = 2;
+
+/// Whether a basis (a solve) at `order` holds the `l = 2` moments: stresslets, the strain
+/// problem and so `eta_inf`.
+pub const fn has_stresslets(order: usize) -> bool {
+    order >= STRESSLET_MIN_ORDER
+}
+
 /// Position of `(l, m, rho)` within a particle's block.
 pub fn index(l: usize, m: i32, rho: usize) -> usize {
     debug_assert!(l >= 1 && m.unsigned_abs() as usize <= l && rho < 3);

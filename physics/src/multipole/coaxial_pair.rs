@@ -29,7 +29,9 @@ use faer::linalg::cholesky::llt::factor::{
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{Mat, Par};
 
-use super::basis::{CARTESIAN_SLOTS, bar, mobility_unit, pairing, real_map};
+use super::basis::{
+    CARTESIAN_SLOTS, STRESSLET_MIN_ORDER, bar, has_stresslets, mobility_unit, pairing, real_map,
+};
 use super::coaxial;
 use super::error::{OVERLAP_TOLERANCE, SolveError};
 use super::scaling::{SqrtBlock, sqrt_blocks};
@@ -124,7 +126,7 @@ impl CoaxialPair {
 
     /// The 22 x 22 grand resistance at `order` (2..=max_order; order 1 has no strain problem).
     pub fn grand_resistance(&self, order: usize) -> Result<Mat<f64>, SolveError> {
-        if order < 2 {
+        if !has_stresslets(order) {
             return Err(SolveError::InvalidOrder {
                 got: order,
                 max: self.grand.len(),
@@ -286,7 +288,7 @@ fn solve_block(
                 rhs.push((6 * p + 3 + k, 1, slot, p, 1, -unit));
             }
         }
-        if max_order >= 2 {
+        if has_stresslets(max_order) {
             for k in 0..5 {
                 let slot = k as i32 - 2;
                 if slot.unsigned_abs() as usize == mu {
@@ -369,6 +371,6 @@ pub fn pair_grand_resistance(
     s: f64,
     order: usize,
 ) -> Result<Mat<f64>, SolveError> {
-    let order = order.max(2);
+    let order = order.max(STRESSLET_MIN_ORDER);
     CoaxialPair::solve(coefficients, s, order)?.grand_resistance(order)
 }

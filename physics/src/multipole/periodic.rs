@@ -17,7 +17,7 @@ use std::f64::consts::PI;
 
 use num_complex::Complex64;
 
-use super::basis::{block_size, index};
+use super::basis::{block_size, has_stresslets, index};
 use super::harmonics::{
     CgPlan, Kernels, double_factorial_odd, solid_norms, solid_regular, solid_regular_into,
 };
@@ -307,7 +307,7 @@ pub(super) fn add_constants(s: &mut [Complex64], order: usize, volume: f64) {
         s[index(1, m, 0) * n + index(1, m, 0)] += 4.0 * PI / 3.0 / volume;
         s[index(1, m, 1) * n + index(1, m, 1)] += -4.0 * PI / 3.0 / volume;
     }
-    if order >= 2 {
+    if has_stresslets(order) {
         for m in -2..=2 {
             s[index(2, m, 2) * n + index(2, m, 0)] += -4.0 * PI / 15.0 / volume;
         }

@@ -33,7 +33,10 @@ use rayon::prelude::*;
 use std::sync::Arc;
 use tracing::info_span;
 
-use super::basis::{CARTESIAN_SLOTS, block_size, index, mobility_unit, q_tensors};
+use super::basis::{
+    CARTESIAN_SLOTS, STRESSLET_MIN_ORDER, block_size, has_stresslets, index, mobility_unit,
+    q_tensors,
+};
 use super::displacement::green_real;
 pub use super::error::{MAX_MATRIX_GIB, MAX_ORDER, OVERLAP_TOLERANCE, SolveError};
 use super::matrix_pool;
@@ -290,7 +293,7 @@ impl Layout {
             width,
             run,
             section,
-            border: if order >= 2 { 5 } else { 0 },
+            border: if has_stresslets(order) { 5 } else { 0 },
         }
     }
     /// Where element `e = c nb + q` of the block of particles `i > j` is stored in the lower
@@ -409,7 +412,7 @@ pub fn dense_pair_grand_resistance(
         &[[0.0; 3], [0.0, 0.0, s]],
         &Boundary::Unbounded,
         coefficients,
-        order.max(2),
+        order.max(STRESSLET_MIN_ORDER),
         SolveOptions {
             keep_grand: true,
             ..SolveOptions::default()
@@ -624,7 +627,7 @@ impl System {
         );
         let sample = residual_sample(np);
         let sampled_rows = assemble(positions, &op, &layout, &sample, &mut data);
-        let tail2 = if order >= 2 {
+        let tail2 = if has_stresslets(order) {
             layout.start_of(2)
         } else {
             layout.rigid_start()
@@ -644,7 +647,7 @@ impl System {
             lambda_o,
             seconds_ewald_setup,
         };
-        if order >= 2 {
+        if has_stresslets(order) {
             let mut e = Mat::<f64>::zeros(system.layout.n() - tail2, 5);
             for p in 0..np {
                 for k in 0..5 {
@@ -748,7 +751,7 @@ impl System {
             lmax = lmax.max(v);
         }
         let condition_estimate = (lmax / lmin).powi(2);
-        let ye: Mat<f64> = if self.order >= 2 {
+        let ye: Mat<f64> = if has_stresslets(self.order) {
             l_all.submatrix(n, tail2, 5, nt2).transpose().to_owned()
         } else {
             Mat::zeros(nt2, 5)
@@ -786,7 +789,7 @@ impl System {
             m
         };
         let coupling = self.rigid_rows(&ye);
-        let keep_grand = options.keep_grand && self.order >= 2;
+        let keep_grand = options.keep_grand && has_stresslets(self.order);
         // The friction itself (force and torque on the fluid per unit velocity) only where
         // the pair corrections are added to it or the grand resistance is kept.
         let friction = if keep_grand || options.keep_friction {
@@ -872,7 +875,7 @@ impl System {
             solve_upper_triangular_in_place(l_factor.transpose(), sol, thin);
         }
         let sol = sol_t.transpose();
-        let residual = if order >= 2 {
+        let residual = if has_stresslets(order) {
             residual_of(
                 &self.sampled_rows,
                 &self.sample,
@@ -907,7 +910,7 @@ impl System {
         let qs = q_tensors();
         let mut stresslets = vec![vec![[0.0; 9]; np]; 5];
         let mut total = 0.0;
-        if order >= 2 {
+        if has_stresslets(order) {
             for (k, per_strain) in stresslets.iter_mut().enumerate() {
                 for (p, s_out) in per_strain.iter_mut().enumerate() {
                     let mut v: Vec<f64> = (0..nb)
@@ -928,7 +931,8 @@ impl System {
         // sum_k S:E_k = sum_k m_{2k2}; E_k:E_k = 15/(2 pi); isolated hard sphere: m = -50.
         StrainResponse {
             stresslets,
-            viscosity_per_particle: (order >= 2).then(|| -total / (5.0 * np as f64 * 50.0)),
+            viscosity_per_particle: has_stresslets(order)
+                .then(|| -total / (5.0 * np as f64 * 50.0)),
             residual,
         }
     }
