@@ -18,6 +18,12 @@ pub const fn block_size(order: usize) -> usize {
     3 * order * (order + 2)
 }
 
+/// Number of unknowns per particle of order `l >= 1` alone: `3 (2l + 1)`, the rows of one
+/// order that [`block_size`] sums.
+pub const fn order_size(l: usize) -> usize {
+    block_size(l) - block_size(l - 1)
+}
+
 /// Lowest multipole order with stresslets: the stresslet, and the strain it answers, is the
 /// `l = 2` moment, in the basis from order 2 on.
 pub const STRESSLET_MIN_ORDER: usize = 2;
@@ -137,6 +143,10 @@ mod tests {
             ],
             [9, 24, 45, 72, 105]
         );
+        // The rows of order l run from index(l, -l, 0) to the end of the block.
+        for l in 1..=6 {
+            assert_eq!(order_size(l), block_size(l) - index(l, -(l as i32), 0));
+        }
     }
 
     #[test]

@@ -35,7 +35,7 @@ use tracing::info_span;
 
 use super::basis::{
     CARTESIAN_SLOTS, STRESSLET_MIN_ORDER, block_size, has_stresslets, index, mobility_unit,
-    q_tensors,
+    order_size, q_tensors,
 };
 use super::displacement::green_real;
 pub use super::error::{MAX_MATRIX_GIB, MAX_ORDER, OVERLAP_TOLERANCE, SolveError};
@@ -260,7 +260,7 @@ impl Layout {
         let mut offset = 0;
         for l in (1..=order).rev() {
             section[l] = offset;
-            offset += np * 3 * (2 * l + 1);
+            offset += np * order_size(l);
         }
         let mut cartesian = [0usize; 3];
         for (k, &slot) in CARTESIAN_SLOTS.iter().enumerate() {
@@ -280,8 +280,8 @@ impl Layout {
                             _ => (rigid + k, 6, rigid),
                         }
                     } else {
-                        let offset = local - 3 * (l * l - 1);
-                        (section[l] + offset, 3 * (2 * l + 1), section[l])
+                        let offset = local - block_size(l - 1);
+                        (section[l] + offset, order_size(l), section[l])
                     };
                 }
             }
