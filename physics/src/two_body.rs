@@ -34,9 +34,10 @@
 //! of `s`. Below [`MIN_GAP`] the remainder is continued linearly in
 //! `xi` from the first two points (it is smooth in `xi` at contact).
 //!
-//! [`solve_corrected`] is the corrected solve: the multipole solver's plain solve (keeping the
-//! friction and the grand resistance), these pair terms added, the mobility and the strain
-//! problem finished here. The solver knows nothing of the correction.
+//! [`solve_corrected`] is the corrected solve: the multipole solver's plain solve up to the
+//! friction and the grand resistance (`solver::solve_for_correction`, which skips the plain
+//! mobility and strain problem that the corrected ones replace), these pair terms added, the
+//! mobility and the strain problem finished here. The solver knows nothing of the correction.
 //!
 //! Cutoffs `r_c(L)`: HYDROLIB's 4.0, 3.8, 3.0, 2.6 (centre distances in units of b) for
 //! L = 1..4, and 2.6 above; beyond them the correction is below [`CUTOFF_SIZE`] of the
@@ -538,16 +539,8 @@ pub fn solve_corrected(
     }
     let _span = tracing::info_span!("two_body_correction", n = positions.len(), order).entered();
     let stresslet = c.has_stresslet() && has_stresslets(order);
-    let mut sol = solver::solve(
-        positions,
-        boundary,
-        coefficients,
-        order,
-        SolveOptions {
-            keep_friction: true,
-            keep_grand: stresslet,
-        },
-    )?;
+    let mut sol =
+        solver::solve_for_correction(positions, boundary, coefficients, order, stresslet)?;
     let t0 = std::time::Instant::now();
     let images = match *boundary {
         Boundary::Unbounded => vec![[0.0; 3]],

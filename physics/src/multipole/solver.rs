@@ -375,15 +375,63 @@ pub fn solve(
     order: usize,
     options: SolveOptions,
 ) -> Result<Solution, SolveError> {
-    // Run on a thread of the rayon pool, the caller sleeping meanwhile: a caller outside the
-    // pool is one thread more than the cores, and after each parallel step the pool's threads
-    // spin for a while, so the sequential steps (the projections) would share a core with
-    // them (measured on 2 cores: the thin triangular solves of N = 27, L = 2 took 3 ms instead
-    // of 0.2 ms in every other solve). Inside the pool this runs in place.
-    let parent = tracing::Span::current();
-    rayon::scope(|_| {
-        parent.in_scope(|| solve_in_pool(positions, boundary, coefficients, order, options))
+    in_pool(|| {
+        solve_in_pool(
+            positions,
+            boundary,
+            coefficients,
+            order,
+            options,
+            Projections::All,
+        )
     })
+}
+
+/// The plain solve as [`crate::two_body::solve_corrected`] builds on it, without what the
+/// correction replaces: the friction is kept and the mobility left empty (the corrected
+/// friction is inverted instead); with `keep_grand` (and stresslets at `order`) the grand
+/// resistance is kept and the strain problem left to the caller too (zero stresslets, no
+/// viscosity, the residual that of a uniform translation), otherwise solved as in [`solve`].
+pub(crate) fn solve_for_correction(
+    positions: &[[f64; 3]],
+    boundary: &Boundary,
+    coefficients: &Coefficients,
+    order: usize,
+    keep_grand: bool,
+) -> Result<Solution, SolveError> {
+    let options = SolveOptions {
+        keep_friction: true,
+        keep_grand,
+    };
+    in_pool(|| {
+        solve_in_pool(
+            positions,
+            boundary,
+            coefficients,
+            order,
+            options,
+            Projections::ForCorrection,
+        )
+    })
+}
+
+/// Runs `f` on a thread of the rayon pool, the caller sleeping meanwhile: a caller outside the
+/// pool is one thread more than the cores, and after each parallel step the pool's threads
+/// spin for a while, so the sequential steps (the projections) would share a core with them
+/// (measured on 2 cores: the thin triangular solves of N = 27, L = 2 took 3 ms instead of
+/// 0.2 ms in every other solve). Inside the pool this runs in place.
+fn in_pool<T: Send>(f: impl FnOnce() -> T + Send) -> T {
+    let parent = tracing::Span::current();
+    rayon::scope(|_| parent.in_scope(f))
+}
+
+/// What a solve projects from the factor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Projections {
+    /// The mobility and the strain problem: [`solve`].
+    All,
+    /// What the two-body correction does not replace: [`solve_for_correction`].
+    ForCorrection,
 }
 
 /// The grand resistance of the rigid-motion and strain unknowns (solver units: the friction
@@ -464,6 +512,7 @@ fn solve_in_pool(
     coefficients: &Coefficients,
     order: usize,
     options: SolveOptions,
+    projections: Projections,
 ) -> Result<Solution, SolveError> {
     let _span = info_span!("solve", n = positions.len(), order).entered();
     check_request(positions, boundary, order)?;
@@ -475,13 +524,22 @@ fn solve_in_pool(
     let seconds_factor = t1.elapsed().as_secs_f64();
     let t2 = std::time::Instant::now();
     let rigid = system.rigid_projections(options)?;
-    let strain = system.strain_response(&rigid);
+    let for_correction = projections == Projections::ForCorrection;
+    let strain = if for_correction && rigid.grand.is_some() {
+        system.no_strain_response()
+    } else {
+        system.strain_response(&rigid)
+    };
     let seconds_projection = t2.elapsed().as_secs_f64();
     let seconds_ewald_setup = system.seconds_ewald_setup;
     system.release();
 
-    // Mirrored when it was formed.
-    let mobility = normalized_mobility(&rigid.mobility, true)?;
+    let mobility = if for_correction {
+        Vec::new()
+    } else {
+        // Mirrored when it was formed.
+        normalized_mobility(&rigid.mobility, true)?
+    };
     if strain
         .viscosity_per_particle
         .is_some_and(|v| !v.is_finite())
@@ -570,10 +628,6 @@ struct RigidProjections {
     /// `mu ~ Lambda^-1 L_R L_R^T Lambda^-1` (6N x 6N, both triangles), before the unit
     /// normalization of the module docs.
     mobility: Mat<f64>,
-    /// `X^T M^-1 e` of the 5 strain fields (6N x 5).
-    coupling: Mat<f64>,
-    /// `(L^-1 e)` in the trailing rows (from the factor's border).
-    ye: Mat<f64>,
     friction: Option<Mat<f64>>,
     grand: Option<GrandResistance>,
     condition_estimate: f64,
@@ -735,8 +789,8 @@ impl System {
         Mat::<f64>::from_fn(nr, m.ncols(), |r_, c| self.lambda(r_) * z[(r_, c)])
     }
 
-    /// The mobility, the strain coupling and, as asked, the friction and the grand
-    /// resistance, all from the factor.
+    /// The mobility and, as asked, the friction and the grand resistance, all from the
+    /// factor.
     fn rigid_projections(&self, options: SolveOptions) -> Result<RigidProjections, SolveError> {
         let (n, nr) = (self.layout.n(), 6 * self.np);
         let (rigid, tail2) = (self.layout.rigid_start(), self.tail2);
@@ -751,11 +805,6 @@ impl System {
             lmax = lmax.max(v);
         }
         let condition_estimate = (lmax / lmin).powi(2);
-        let ye: Mat<f64> = if has_stresslets(self.order) {
-            l_all.submatrix(n, tail2, 5, nt2).transpose().to_owned()
-        } else {
-            Mat::zeros(nt2, 5)
-        };
         let l_rigid = l_factor.submatrix(rigid, rigid, nr, nr);
         // The friction is X^T M^-1 X = Lambda (L_R L_R^T)^-1 Lambda; its inverse, the
         // mobility, is a triangular product.
@@ -788,7 +837,6 @@ impl System {
             }
             m
         };
-        let coupling = self.rigid_rows(&ye);
         let keep_grand = options.keep_grand && has_stresslets(self.order);
         // The friction itself (force and torque on the fluid per unit velocity) only where
         // the pair corrections are added to it or the grand resistance is kept.
@@ -821,8 +869,6 @@ impl System {
         };
         Ok(RigidProjections {
             mobility,
-            coupling,
-            ye,
             friction,
             grand,
             condition_estimate,
@@ -833,19 +879,26 @@ impl System {
     /// residual of those solves (at order 1, of a uniform translation instead).
     fn strain_response(&self, rigid: &RigidProjections) -> StrainResponse {
         let (np, order, nb) = (self.np, self.order, self.layout.nb);
+        if !has_stresslets(order) {
+            return self.no_strain_response();
+        }
         let (n, nr) = (self.layout.n(), 6 * np);
         let (rigid_start, tail2) = (self.layout.rigid_start(), self.tail2);
         let nt2 = n - tail2;
         let thin = Par::Seq;
-        let l_factor = self.factor_all().submatrix(0, 0, n, n);
+        let l_all = self.factor_all();
+        let l_factor = l_all.submatrix(0, 0, n, n);
         let l_rigid = l_factor.submatrix(rigid_start, rigid_start, nr, nr);
+        // `L^-1 e` in the trailing rows, from the factor's border, and `X^T M^-1 e`.
+        let ye: Mat<f64> = l_all.submatrix(n, tail2, 5, nt2).transpose().to_owned();
+        let coupling = self.rigid_rows(&ye);
         // Rigid velocities that make the particles force- and torque-free in the strains.
         let mut q = Mat::<f64>::zeros(nr, 5);
         faer::linalg::matmul::matmul(
             q.as_mut(),
             faer::Accum::Replace,
             rigid.mobility.as_ref(),
-            rigid.coupling.as_ref(),
+            coupling.as_ref(),
             1.0,
             thin,
         );
@@ -869,72 +922,82 @@ impl System {
             let mut yq = lq.clone();
             solve_lower_triangular_in_place(l_rigid, yq.as_mut(), thin);
             let mut rows = sol.as_mut().submatrix_mut(tail2, 0, nt2, 5);
-            rows -= &rigid.ye;
+            rows -= &ye;
             let mut rows = sol.as_mut().submatrix_mut(rigid_start, 0, nr, 5);
             rows += &yq;
             solve_upper_triangular_in_place(l_factor.transpose(), sol, thin);
         }
         let sol = sol_t.transpose();
-        let residual = if has_stresslets(order) {
-            residual_of(
-                &self.sampled_rows,
-                &self.sample,
-                &self.layout,
-                sol,
-                b_full.as_ref(),
-            )
-        } else {
-            // No strain at L = 1: check the solve of all particles translating along x instead.
-            let lambda_u = self.lambda_u;
-            let b1 = Mat::<f64>::from_fn(n, 1, |r_, _| {
-                if r_ >= rigid_start && (r_ - rigid_start).is_multiple_of(6) {
-                    lambda_u
-                } else {
-                    0.0
-                }
-            });
-            let mut x1 = b1.clone();
-            solve_lower_triangular_in_place(l_factor, x1.as_mut(), thin);
-            solve_upper_triangular_in_place(l_factor.transpose(), x1.as_mut(), thin);
-            residual_of(
-                &self.sampled_rows,
-                &self.sample,
-                &self.layout,
-                x1.as_ref(),
-                b1.as_ref(),
-            )
-        };
+        let residual = residual_of(
+            &self.sampled_rows,
+            &self.sample,
+            &self.layout,
+            sol,
+            b_full.as_ref(),
+        );
 
         // Stresslets: m = Z^(1/2) x; S_f = (4pi/15) sum_k m_{2k2} Q_k, in units of (20/3) pi.
         // Only the l = 2 entries are read, where the turned Z^(1/2) is Z^(1/2) itself.
         let qs = q_tensors();
         let mut stresslets = vec![vec![[0.0; 9]; np]; 5];
         let mut total = 0.0;
-        if has_stresslets(order) {
-            for (k, per_strain) in stresslets.iter_mut().enumerate() {
-                for (p, s_out) in per_strain.iter_mut().enumerate() {
-                    let mut v: Vec<f64> = (0..nb)
-                        .map(|qq| sol[(self.layout.global(p, qq), k)])
-                        .collect();
-                    apply_sqrt(&mut v, &self.sqrt, order);
-                    for (kp, qt) in qs.iter().enumerate() {
-                        let mk = v[index(2, kp as i32 - 2, 2)];
-                        for c in 0..9 {
-                            s_out[c] += (4.0 * std::f64::consts::PI / 15.0) * mk * qt[c]
-                                / (20.0 * std::f64::consts::PI / 3.0);
-                        }
+        for (k, per_strain) in stresslets.iter_mut().enumerate() {
+            for (p, s_out) in per_strain.iter_mut().enumerate() {
+                let mut v: Vec<f64> = (0..nb)
+                    .map(|qq| sol[(self.layout.global(p, qq), k)])
+                    .collect();
+                apply_sqrt(&mut v, &self.sqrt, order);
+                for (kp, qt) in qs.iter().enumerate() {
+                    let mk = v[index(2, kp as i32 - 2, 2)];
+                    for c in 0..9 {
+                        s_out[c] += (4.0 * std::f64::consts::PI / 15.0) * mk * qt[c]
+                            / (20.0 * std::f64::consts::PI / 3.0);
                     }
-                    total += v[index(2, k as i32 - 2, 2)];
                 }
+                total += v[index(2, k as i32 - 2, 2)];
             }
         }
         // sum_k S:E_k = sum_k m_{2k2}; E_k:E_k = 15/(2 pi); isolated hard sphere: m = -50.
         StrainResponse {
             stresslets,
-            viscosity_per_particle: has_stresslets(order)
-                .then(|| -total / (5.0 * np as f64 * 50.0)),
+            viscosity_per_particle: Some(-total / (5.0 * np as f64 * 50.0)),
             residual,
         }
+    }
+
+    /// No strain problem (order 1, or one that the caller solves otherwise): zero stresslets,
+    /// no viscosity, and the residual of a uniform translation as the check of the factor.
+    fn no_strain_response(&self) -> StrainResponse {
+        StrainResponse {
+            stresslets: vec![vec![[0.0; 9]; self.np]; 5],
+            viscosity_per_particle: None,
+            residual: self.translation_residual(),
+        }
+    }
+
+    /// The residual of the solve of all particles translating along x.
+    fn translation_residual(&self) -> f64 {
+        let n = self.layout.n();
+        let rigid_start = self.layout.rigid_start();
+        let l_factor = self.factor_all().submatrix(0, 0, n, n);
+        let lambda_u = self.lambda_u;
+        let b1 = Mat::<f64>::from_fn(n, 1, |r_, _| {
+            if r_ >= rigid_start && (r_ - rigid_start).is_multiple_of(6) {
+                lambda_u
+            } else {
+                0.0
+            }
+        });
+        let mut x1 = b1.clone();
+        solve_lower_triangular_in_place(l_factor, x1.as_mut(), Par::Seq);
+        solve_upper_triangular_in_place(l_factor.transpose(), x1.as_mut(), Par::Seq);
+        residual_of(
+            &self.sampled_rows,
+            &self.sample,
+            &self.layout,
+            x1.as_ref(),
+            b1.as_ref(),
+        )
     }
 
     /// Returns the buffers to their pools.
