@@ -195,8 +195,39 @@ fn solve_block(
         section_end.push(unknowns.len());
     }
     let n = unknowns.len();
-    let per_particle = 3 * slots.len();
+    let mut m = block_matrix(sqrt, s, max_order, mu, &unknowns);
+    let (columns, mut b) = block_rhs(sqrt, max_order, mu, slots, &unknowns, &section_end);
 
+    let par = Par::Seq;
+    {
+        let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
+        let stack = MemStack::new(&mut mem);
+        cholesky_in_place(
+            m.as_mut(),
+            LltRegularization::default(),
+            par,
+            stack,
+            Default::default(),
+        )
+        .map_err(|LltError::NonPositivePivot { index }| {
+            SolveError::NotPositiveDefinite { pivot: index }
+        })?;
+    }
+    solve_lower_triangular_in_place(m.as_ref(), b.as_mut(), par);
+
+    add_block_to_grand(&b, &columns, &section_end, lmin, grand);
+    Ok(())
+}
+
+/// `M = I + Z^(1/2) G Z^(1/2)` of the `|m| = mu` block over `unknowns`, column-major.
+fn block_matrix(
+    sqrt: &[SqrtBlock],
+    s: f64,
+    max_order: usize,
+    mu: usize,
+    unknowns: &[Unknown],
+) -> Mat<f64> {
+    let n = unknowns.len();
     // The scalar coaxial coefficients T_{l;l'}(m; s) of this block's m = +-mu, l = 0..=L
     // (l - 1 enters the (2, 0) element), tabulated once: they are the costly part.
     let width = max_order + 1;
@@ -276,7 +307,21 @@ fn solve_block(
             }
         }
     }
+    m
+}
 
+/// The columns of the grand resistance that live in the `|m| = mu` block, and their
+/// right-hand sides `Z^(1/2) c` over `unknowns` (`section_end`: one past each order's rows).
+fn block_rhs(
+    sqrt: &[SqrtBlock],
+    max_order: usize,
+    mu: usize,
+    slots: &[i32],
+    unknowns: &[Unknown],
+    section_end: &[usize],
+) -> (Vec<usize>, Mat<f64>) {
+    let (n, lmin) = (unknowns.len(), mu.max(1));
+    let per_particle = 3 * slots.len();
     // Right-hand sides Z^(1/2) c of the columns of the grand resistance that live in this
     // block: U (rho = 2) and Omega (rho = 1) at l = 1, strains (rho = 2) at l = 2.
     let unit = (4.0 * std::f64::consts::PI / 3.0).sqrt();
@@ -318,25 +363,18 @@ fn solve_block(
             b[(base + a, col)] = z[a][rho] * value;
         }
     }
+    (columns, b)
+}
 
-    let par = Par::Seq;
-    {
-        let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
-        let stack = MemStack::new(&mut mem);
-        cholesky_in_place(
-            m.as_mut(),
-            LltRegularization::default(),
-            par,
-            stack,
-            Default::default(),
-        )
-        .map_err(|LltError::NonPositivePivot { index }| {
-            SolveError::NotPositiveDefinite { pivot: index }
-        })?;
-    }
-    solve_lower_triangular_in_place(m.as_ref(), b.as_mut(), par);
-
-    // grand(L) += sum over the rows of orders <= L of y_r^T y_r.
+/// Adds the block's share to `grand[L - 1]` at every order `L`: the sum over the rows of
+/// orders `<= L` of `y_r^T y_r`, `y = L^-1 b` (`section_end`: one past each order's rows).
+fn add_block_to_grand(
+    b: &Mat<f64>,
+    columns: &[usize],
+    section_end: &[usize],
+    lmin: usize,
+    grand: &mut [Vec<f64>],
+) {
     let nc = columns.len();
     let mut acc = vec![0.0; nc * nc];
     let mut row = 0;
@@ -361,7 +399,6 @@ fn solve_block(
             }
         }
     }
-    Ok(())
 }
 
 /// The grand resistance of two particles, the second at `+s e_z` from the first, at `order`
