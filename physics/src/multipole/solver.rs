@@ -115,7 +115,9 @@ pub struct Solution {
     /// `None` at order 1, which has no stresslet.
     pub viscosity_per_particle: Option<f64>,
     /// Relative residual `|M x - b| / |b|` of the strain solves, over the rows of a sample of
-    /// particles kept from before the factorization.
+    /// particles kept from before the factorization; of a uniform translation where no strain
+    /// problem is solved from the factor (order 1, and the two-body corrected solve, whose
+    /// strain problem comes from the corrected grand resistance).
     pub residual: f64,
     /// `(max L_ii / min L_ii)^2`: a cheap lower bound on the condition number of `M`.
     pub condition_estimate: f64,
