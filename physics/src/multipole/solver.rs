@@ -115,9 +115,7 @@ pub struct Solution {
     /// `None` at order 1, which has no stresslet.
     pub viscosity_per_particle: Option<f64>,
     /// Relative residual `|M x - b| / |b|` of the strain solves, over the rows of a sample of
-    /// particles kept from before the factorization; of a uniform translation where no strain
-    /// problem is solved from the factor (order 1, and the two-body corrected solve, whose
-    /// strain problem comes from the corrected grand resistance).
+    /// particles kept from before the factorization (at order 1, of a uniform translation).
     pub residual: f64,
     /// `(max L_ii / min L_ii)^2`: a cheap lower bound on the condition number of `M`.
     pub condition_estimate: f64,
@@ -181,8 +179,8 @@ pub fn solve(
 /// The plain solve as [`crate::two_body::solve_corrected`] builds on it, without what the
 /// correction replaces: the friction is kept and the mobility left empty (the corrected
 /// friction is inverted instead); with `keep_grand` (and stresslets at `order`) the grand
-/// resistance is kept and the strain problem left to the caller too (zero stresslets, no
-/// viscosity, the residual that of a uniform translation), otherwise solved as in [`solve`].
+/// resistance is kept and the stresslets left to the caller too (zero, no viscosity; the
+/// strain solves are still made, for the residual), otherwise solved as in [`solve`].
 pub(crate) fn solve_for_correction(
     positions: &[[f64; 3]],
     boundary: &Boundary,
@@ -316,11 +314,7 @@ fn solve_in_pool(
     let t2 = std::time::Instant::now();
     let rigid = system.rigid_projections(options)?;
     let for_correction = projections == Projections::ForCorrection;
-    let strain = if for_correction && rigid.grand.is_some() {
-        system.no_strain_response()
-    } else {
-        system.strain_response(&rigid)
-    };
+    let strain = system.strain_response(&rigid, !(for_correction && rigid.grand.is_some()));
     let seconds_projection = t2.elapsed().as_secs_f64();
     let seconds_ewald_setup = system.seconds_ewald_setup;
     system.release();

@@ -297,9 +297,14 @@ impl System {
         })
     }
 
-    /// The stresslets of force- and torque-free particles in each unit strain, and the
-    /// residual of those solves (at order 1, of a uniform translation instead).
-    pub(super) fn strain_response(&self, rigid: &RigidProjections) -> StrainResponse {
+    /// The stresslets of force- and torque-free particles in each unit strain (zero, and no
+    /// viscosity, unless `stresslets`: the caller takes them from elsewhere), and the residual
+    /// of those solves (at order 1, of a uniform translation instead).
+    pub(super) fn strain_response(
+        &self,
+        rigid: &RigidProjections,
+        stresslets: bool,
+    ) -> StrainResponse {
         let (np, order, nb) = (self.np, self.order, self.layout.nb);
         if !has_stresslets(order) {
             return self.no_strain_response();
@@ -357,11 +362,19 @@ impl System {
             sol,
             b_full.as_ref(),
         );
+        if !stresslets {
+            // The solves stay: their residual is the check of the factor.
+            return StrainResponse {
+                stresslets: self.zero_stresslets(),
+                viscosity_per_particle: None,
+                residual,
+            };
+        }
 
         // Stresslets: m = Z^(1/2) x; S_f = (4pi/15) sum_k m_{2k2} Q_k, in units of (20/3) pi.
         // Only the l = 2 entries are read, where the turned Z^(1/2) is Z^(1/2) itself.
         let qs = q_tensors();
-        let mut stresslets = vec![vec![[0.0; 9]; np]; 5];
+        let mut stresslets = self.zero_stresslets();
         let mut total = 0.0;
         for (k, per_strain) in stresslets.iter_mut().enumerate() {
             for (p, s_out) in per_strain.iter_mut().enumerate() {
@@ -387,14 +400,19 @@ impl System {
         }
     }
 
-    /// No strain problem (order 1, or one that the caller solves otherwise): zero stresslets,
-    /// no viscosity, and the residual of a uniform translation as the check of the factor.
-    pub(super) fn no_strain_response(&self) -> StrainResponse {
+    /// No strain problem (order 1): zero stresslets, no viscosity, and the residual of a
+    /// uniform translation as the check of the factor.
+    fn no_strain_response(&self) -> StrainResponse {
         StrainResponse {
-            stresslets: vec![vec![[0.0; 9]; self.np]; 5],
+            stresslets: self.zero_stresslets(),
             viscosity_per_particle: None,
             residual: self.translation_residual(),
         }
+    }
+
+    /// Each of the 5 strains' stresslets of every particle, zero.
+    fn zero_stresslets(&self) -> Vec<Vec<[f64; 9]>> {
+        vec![vec![[0.0; 9]; self.np]; 5]
     }
 
     /// The residual of the solve of all particles translating along x.
