@@ -7,7 +7,7 @@ use crate::stats::{CoStats, Stats};
 pub const STRESSLET_MIN_ORDER: usize = 2;
 
 /// Whether a solve at multipole order `order` has stresslets (and so `eta_inf`).
-pub fn has_stresslets(order: usize) -> bool {
+pub const fn has_stresslets(order: usize) -> bool {
     order >= STRESSLET_MIN_ORDER
 }
 

@@ -35,6 +35,8 @@ use crate::extrapolation::{
 use crate::finite_size_residual;
 use crate::single_particle::Coefficients;
 
+/// Whether a solve at an order has stresslets (and so `eta_inf`), defined with the basis.
+
 /// Ratio of the last two order steps below which the tail is taken as geometric.
 pub const GEOMETRIC_RATIO_MAX: f64 = 0.8;
 

@@ -34,9 +34,10 @@
 //! of `s`. Below [`MIN_GAP`] the remainder is continued linearly in
 //! `xi` from the first two points (it is smooth in `xi` at contact).
 //!
-//! [`solve_corrected`] is the corrected solve: the multipole solver's plain solve (keeping the
-//! friction and the grand resistance), these pair terms added, the mobility and the strain
-//! problem finished here. The solver knows nothing of the correction.
+//! [`solve_corrected`] is the corrected solve: the multipole solver's plain solve up to the
+//! friction and the grand resistance (`solver::solve_for_correction`, which skips the plain
+//! mobility and strain problem that the corrected ones replace), these pair terms added, the
+//! mobility and the strain problem finished here. The solver knows nothing of the correction.
 //!
 //! Cutoffs `r_c(L)`: HYDROLIB's 4.0, 3.8, 3.0, 2.6 (centre distances in units of b) for
 //! L = 1..4, and 2.6 above; beyond them the correction is below [`CUTOFF_SIZE`] of the
@@ -48,15 +49,19 @@ use rayon::prelude::*;
 
 use faer::Mat;
 
+use crate::aitken::extrapolate;
 use crate::lubrication::{self, LubricationError, ResistanceFunctions};
-use crate::multipole::basis::q_tensors;
+use crate::multipole::basis::{STRESSLET_MIN_ORDER, has_stresslets, q_tensors};
 use crate::multipole::coaxial_pair::{CoaxialPair, GRAND};
 use crate::multipole::error::{MAX_ORDER, OVERLAP_TOLERANCE, SolveError};
-use crate::multipole::pair::aitken;
 use crate::multipole::solver::{
     self, Boundary, GrandResistance, Solution, SolveOptions, inverse_spd, normalized_mobility,
 };
 use crate::single_particle::{Coefficients, Method};
+
+mod pairs;
+
+pub use pairs::{add_to_friction, add_to_grand, frame_rotation, periodic_images};
 
 /// Order of the "exact" core-shell pair solve (Aitken over `EXACT_ORDER - 2..=EXACT_ORDER`)
 /// and of the pair grand resistance. 40 rather than 20: near contact at large y the Aitken
@@ -167,7 +172,12 @@ pub fn coaxial_grand(
     s: f64,
     orders: &[usize],
 ) -> Result<Vec<Mat<f64>>, SolveError> {
-    let top = orders.iter().copied().max().unwrap_or(2).max(2);
+    let top = orders
+        .iter()
+        .copied()
+        .max()
+        .unwrap_or(STRESSLET_MIN_ORDER)
+        .max(STRESSLET_MIN_ORDER);
     let pair = CoaxialPair::solve(coefficients, s, top)?;
     orders.iter().map(|&o| pair.grand_resistance(o)).collect()
 }
@@ -233,12 +243,7 @@ impl ExactPairTable {
                         .to_array()
                     })
                     .collect();
-                let mut step = 0.0f64;
-                let extrapolated: [f64; 10] = std::array::from_fn(|k| {
-                    let v = aitken(f[0][k], f[1][k], f[2][k]);
-                    step = step.max((v - f[2][k]).abs() / v.abs().max(f64::MIN_POSITIVE));
-                    v
-                });
+                let (extrapolated, step) = extrapolate(&f[0], &f[1], &f[2]);
                 let functions = match &series {
                     Some(c) if s < lubrication::JOIN_SEPARATION => {
                         lubrication::jeffrey_onishi_with(c, s)?.to_array()
@@ -342,7 +347,7 @@ impl ExactPairTable {
             .zip(self.grand.par_iter())
             .map(|((&t, exact), grand)| {
                 let s = 2.0 + gap_of(t);
-                let (approx, grand_remainder) = if order >= 2 {
+                let (approx, grand_remainder) = if has_stresslets(order) {
                     let g = pair_solver(coefficients, s, &[order])?.remove(0);
                     let uu = Mat::<f64>::from_fn(12, 12, |i, j| g[(i, j)]);
                     let rem: Vec<f64> = (0..GRAND * GRAND)
@@ -537,17 +542,9 @@ pub fn solve_corrected(
         });
     }
     let _span = tracing::info_span!("two_body_correction", n = positions.len(), order).entered();
-    let stresslet = c.has_stresslet() && order >= 2;
-    let mut sol = solver::solve(
-        positions,
-        boundary,
-        coefficients,
-        order,
-        SolveOptions {
-            keep_friction: true,
-            keep_grand: stresslet,
-        },
-    )?;
+    let stresslet = c.has_stresslet() && has_stresslets(order);
+    let mut sol =
+        solver::solve_for_correction(positions, boundary, coefficients, order, stresslet)?;
     let t0 = std::time::Instant::now();
     let images = match *boundary {
         Boundary::Unbounded => vec![[0.0; 3]],
@@ -607,191 +604,6 @@ fn strain_from_corrected_grand(
     }
     sol.viscosity_per_particle = Some(nu);
     Ok(())
-}
-
-/// Adds the two-body corrections of all pairs closer than the cutoff to a `6N x 6N` friction
-/// matrix (physical units, particle-major `(F, T)` rows).
-/// `images` lists the lattice translations to try for each pair (just `[0, 0, 0]` in
-/// unbounded fluid); a particle's own images are corrected too (halved: each such pair is seen
-/// from both ends). Returns the number of corrected pairs.
-pub fn add_to_friction(
-    correction: &PairCorrection,
-    positions: &[[f64; 3]],
-    images: &[[f64; 3]],
-    friction: &mut faer::Mat<f64>,
-) -> Result<usize, SolveError> {
-    for_each_close_pair(correction.cutoff(), positions, images, |i, j, d, weight| {
-        let Some(m) = correction.pair_matrix(d).map_err(|_| touching(i, j, d))? else {
-            return Ok(false);
-        };
-        for (a, pa) in [(0, i), (1, j)] {
-            for (b, pb) in [(0, i), (1, j)] {
-                for r in 0..6 {
-                    for c in 0..6 {
-                        friction[(6 * pa + r, 6 * pb + c)] += weight * m[6 * a + r][6 * b + c];
-                    }
-                }
-            }
-        }
-        Ok(true)
-    })
-}
-
-fn touching(i: usize, j: usize, d: [f64; 3]) -> SolveError {
-    SolveError::TouchingHardSpheres {
-        i,
-        j,
-        distance: (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt(),
-    }
-}
-
-/// Calls `f(i, j, d, weight)` for every pair `i <= j` and lattice translation in `images` with
-/// the partner at `d = r_j + shift - r_i` closer than `cutoff` (a particle and its own image
-/// included, with weight 1/2: each such pair is met from both ends); `f` says whether it
-/// corrected the pair. Returns the number corrected.
-fn for_each_close_pair(
-    cutoff: f64,
-    positions: &[[f64; 3]],
-    images: &[[f64; 3]],
-    mut f: impl FnMut(usize, usize, [f64; 3], f64) -> Result<bool, SolveError>,
-) -> Result<usize, SolveError> {
-    let np = positions.len();
-    let rc2 = cutoff * cutoff;
-    let mut count = 0;
-    for i in 0..np {
-        for j in i..np {
-            for shift in images {
-                let d = [0, 1, 2].map(|k| positions[j][k] + shift[k] - positions[i][k]);
-                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                if r2 >= rc2 || (i == j && r2 == 0.0) {
-                    continue;
-                }
-                if f(i, j, d, if i == j { 0.5 } else { 1.0 })? {
-                    count += 1;
-                }
-            }
-        }
-    }
-    Ok(count)
-}
-
-/// The 22 x 22 rotation taking the z-frame pair quantities to the frame where the pair axis
-/// is `d` (unit): `R` on each of the four Cartesian 3-vectors (U, Omega of both particles;
-/// proper rotation, so the pseudovectors turn alike) and the real l = 2 representation
-/// `D_{k'k} = <Q_k', R Q_k R^T> / <Q_k', Q_k'>` on each particle's five strain slots.
-pub fn frame_rotation(d: [f64; 3]) -> Mat<f64> {
-    let a = if d[0].abs() < 0.9 {
-        [1.0, 0.0, 0.0]
-    } else {
-        [0.0, 1.0, 0.0]
-    };
-    let ad = a[0] * d[0] + a[1] * d[1] + a[2] * d[2];
-    let mut u = [a[0] - ad * d[0], a[1] - ad * d[1], a[2] - ad * d[2]];
-    let nu = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
-    u = u.map(|v| v / nu);
-    let v = [
-        d[1] * u[2] - d[2] * u[1],
-        d[2] * u[0] - d[0] * u[2],
-        d[0] * u[1] - d[1] * u[0],
-    ];
-    // Columns u, v, d: R e_x = u, R e_y = v, R e_z = d.
-    let r = [[u[0], v[0], d[0]], [u[1], v[1], d[1]], [u[2], v[2], d[2]]];
-    let q = q_tensors();
-    let rotate = |m: &[f64; 9]| -> [f64; 9] {
-        let mut out = [0.0; 9];
-        for i in 0..3 {
-            for j in 0..3 {
-                let mut acc = 0.0;
-                for k in 0..3 {
-                    for l in 0..3 {
-                        acc += r[i][k] * m[3 * k + l] * r[j][l];
-                    }
-                }
-                out[3 * i + j] = acc;
-            }
-        }
-        out
-    };
-    let dot = |a: &[f64; 9], b: &[f64; 9]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
-    let mut dmat = [[0.0; 5]; 5];
-    for k in 0..5 {
-        let rq = rotate(&q[k]);
-        for kp in 0..5 {
-            dmat[kp][k] = dot(&q[kp], &rq) / dot(&q[kp], &q[kp]);
-        }
-    }
-    let mut t = Mat::<f64>::zeros(GRAND, GRAND);
-    for b in 0..4 {
-        for i in 0..3 {
-            for j in 0..3 {
-                t[(3 * b + i, 3 * b + j)] = r[i][j];
-            }
-        }
-    }
-    for p in 0..2 {
-        for i in 0..5 {
-            for j in 0..5 {
-                t[(12 + 5 * p + i, 12 + 5 * p + j)] = dmat[i][j];
-            }
-        }
-    }
-    t
-}
-
-/// Adds the stresslet (grand resistance) corrections of all pairs closer than the cutoff to
-/// the blocks of a grand resistance (`uu` 6N x 6N, `ue` 6N x 5N, `ee` 5N x 5N; see
-/// [`crate::multipole::solver::GrandResistance`]), images as in [`add_to_friction`].
-pub fn add_to_grand(
-    correction: &PairCorrection,
-    positions: &[[f64; 3]],
-    images: &[[f64; 3]],
-    uu: &mut Mat<f64>,
-    ue: &mut Mat<f64>,
-    ee: &mut Mat<f64>,
-) -> Result<usize, SolveError> {
-    for_each_close_pair(correction.cutoff(), positions, images, |i, j, d, weight| {
-        let Some(m) = correction.grand_matrix(d).map_err(|_| touching(i, j, d))? else {
-            return Ok(false);
-        };
-        let (u_of, e_of) = (|a: usize| 6 * a, |a: usize| 12 + 5 * a);
-        for (a, pa) in [(0, i), (1, j)] {
-            for (b, pb) in [(0, i), (1, j)] {
-                for r in 0..6 {
-                    for c in 0..6 {
-                        uu[(6 * pa + r, 6 * pb + c)] += weight * m[(u_of(a) + r, u_of(b) + c)];
-                    }
-                    for c in 0..5 {
-                        ue[(6 * pa + r, 5 * pb + c)] += weight * m[(u_of(a) + r, e_of(b) + c)];
-                    }
-                }
-                for r in 0..5 {
-                    for c in 0..5 {
-                        ee[(5 * pa + r, 5 * pb + c)] += weight * m[(e_of(a) + r, e_of(b) + c)];
-                    }
-                }
-            }
-        }
-        Ok(true)
-    })
-}
-
-/// The lattice translations that can bring a partner within `cutoff` of a particle in a
-/// periodic cube of side `box_length` (positions anywhere in one cell).
-pub fn periodic_images(box_length: f64, cutoff: f64) -> Vec<[f64; 3]> {
-    let k = 1 + (cutoff / box_length).ceil() as i64;
-    let mut out = Vec::new();
-    for a in -k..=k {
-        for b in -k..=k {
-            for c in -k..=k {
-                out.push([
-                    a as f64 * box_length,
-                    b as f64 * box_length,
-                    c as f64 * box_length,
-                ]);
-            }
-        }
-    }
-    out
 }
 
 /// The friction scale of the ten functions (`6 pi`, `4 pi`, `8 pi` for A, B, C), for tests and

@@ -18,6 +18,17 @@ pub const fn block_size(order: usize) -> usize {
     3 * order * (order + 2)
 }
 
+/// Number of unknowns per particle of order `l >= 1` alone: `3 (2l + 1)`, the rows of one
+/// order that [`block_size`] sums.
+pub const fn order_size(l: usize) -> usize {
+    block_size(l) - block_size(l - 1)
+}
+
+/// The stresslet, and the strain it answers, is the `l = 2` moment, in the basis from order 2
+/// on: whether a basis (a solve) at `order` holds it, stated once for every layer in
+/// `csm_observables` (the observables carry `eta_inf` exactly when it holds).
+pub use csm_observables::{STRESSLET_MIN_ORDER, has_stresslets};
+
 /// Position of `(l, m, rho)` within a particle's block.
 pub fn index(l: usize, m: i32, rho: usize) -> usize {
     debug_assert!(l >= 1 && m.unsigned_abs() as usize <= l && rho < 3);
@@ -127,6 +138,10 @@ mod tests {
             ],
             [9, 24, 45, 72, 105]
         );
+        // The rows of order l run from index(l, -l, 0) to the end of the block.
+        for l in 1..=6 {
+            assert_eq!(order_size(l), block_size(l) - index(l, -(l as i32), 0));
+        }
     }
 
     #[test]
