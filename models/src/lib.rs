@@ -1,0 +1,40 @@
+//! The closed-form ("cheap") models that users pick instead of a multipole code, as library
+//! functions: the hydrodynamic radius ratio of a core-shell particle, the annulus-model fits of
+//! Riest, Eckert, Richtering & Nägele, Soft Matter 11, 2821 (2015) as coded by Park & Nägele,
+//! J. Chem. Phys. 153, 104906 (2020), the effective-hard-sphere models and Stokes–Einstein
+//! (docs/models.md). `csm models` charts them against our precise values; the comparison,
+//! verdicts and plots stay in the CLI.
+//!
+//! Units and normalization as in `csm-physics`: b = 1, `Dt/D0t` relative to the isolated
+//! particle's own `D0t`, `K = U/U0`, `eta_inf/eta0` relative to the solvent.
+
+pub mod closed_form;
+pub mod model;
+
+pub use closed_form::{
+    LAMBDA_V_MIN_GAMMA_H, Prediction, annulus, dt_fit, hard_sphere, hard_sphere_ah_model,
+    hard_sphere_b_model, hydrodynamic_radius_model, hydrodynamic_ratio, k_fit, lambda_k_fit,
+    lambda_t_fit, lambda_v_fit, saito_annulus, saito_hard_sphere, saito_viscosity,
+    stokes_einstein_model,
+};
+pub use model::{MODELS, Model, Quantity};
+
+use csm_physics::SingleParticleError;
+use thiserror::Error;
+
+/// Why a model could not be evaluated.
+#[derive(Debug, Error, PartialEq)]
+pub enum ModelError {
+    /// `gamma` or `y` is outside the particle's range.
+    #[error(transparent)]
+    Particle(#[from] SingleParticleError),
+    /// The particle is valid but its single-particle coefficients could not be computed.
+    // The physics error is part of the message rather than a `source`, so that a chain
+    // printed with `{:#}` names it once.
+    #[error("single-particle coefficients at gamma = {gamma}, y = {y}: {error}")]
+    Coefficients {
+        gamma: f64,
+        y: f64,
+        error: SingleParticleError,
+    },
+}
