@@ -187,13 +187,14 @@ fn read_ladder(path: &Path) -> Result<Vec<LadderRow>> {
         .collect()
 }
 
-/// Weighted least squares `v = a + c x` (`crate::study::fit_line`): `(a, c, se_c, chi2)`.
-fn fit(x: &[f64], v: &[f64], se: &[f64]) -> (f64, f64, f64, f64) {
-    let (a, _, c, se_c) = crate::study::fit_line(x, v, se);
+/// Weighted least squares `v = a + c x` (`csm_models::stats::fit_line`): `(a, c, se_c, chi2)`.
+fn fit(x: &[f64], v: &[f64], se: &[f64]) -> Result<(f64, f64, f64, f64)> {
+    let line = csm_models::stats::fit_line(x, v, se)?;
+    let (a, c, se_c) = (line.intercept, line.slope, line.slope_se);
     let chi2 = (0..x.len())
         .map(|i| ((v[i] - a - c * x[i]) / se[i]).powi(2))
         .sum();
-    (a, c, se_c, chi2)
+    Ok((a, c, se_c, chi2))
 }
 
 /// One level of theory: its particle count and orders.
@@ -208,11 +209,53 @@ fn table(args: TableArgs) -> Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     // The finite-size ladder: one fit per point and coefficient.
-    // Rows by level (order, two-body), point, N and coefficient; of two rows of the same
-    // key, the one with more configurations.
+    let (rows, level_at) = ladder_rows(&args.finite_size)?;
+    let (fits_path, worst) = write_fits(&args.out, &rows)?;
+    let residual_path = args.out.join("finite-size-residual.csv");
+    let mut residual = std::fs::File::create(&residual_path)?;
+    writeln!(residual, "phi,quantity,c_relative,particles,order,two_body")?;
+    for ((phi, q), (c, count)) in &worst {
+        let (order, two_body) = level_at[phi];
+        writeln!(
+            residual,
+            "{},{q},{c:.5},{count},{order},{two_body}",
+            *phi as f64 / 1000.0
+        )?;
+    }
+    // The levels of theory.
+    let theories_path = args.out.join("theories.csv");
+    let counted = write_theories(&args.jobs, &theories_path)?;
+    for (t, count) in &counted {
+        println!(
+            "theory N = {}, L = {} -> {}: {count} state points",
+            t.n, t.base_order, t.high_order
+        );
+    }
+    println!(
+        "wrote {}, {} and {}",
+        residual_path.display(),
+        theories_path.display(),
+        fits_path.display()
+    );
+    Ok(())
+}
+
+/// The finite-size rungs that count, with the level (order, two-body) they were measured at
+/// per phi (keyed by `phi_key`).
+type LadderRows = (Vec<LadderRow>, BTreeMap<i64, (usize, bool)>);
+
+/// phi in thousandths, as a map key.
+fn phi_key(phi: f64) -> i64 {
+    (phi * 1000.0).round() as i64
+}
+
+/// The rungs of the finite-size ladder files: of two rows of the same level, point, N and
+/// coefficient the one with more configurations, and at each phi only the highest level.
+fn ladder_rows(paths: &[PathBuf]) -> Result<LadderRows> {
+    // Rows by level (order, two-body), point, N and coefficient.
     type Key = ((usize, bool), String, usize, String);
     let mut chosen: BTreeMap<Key, LadderRow> = BTreeMap::new();
-    for path in &args.finite_size {
+    for path in paths {
         for r in read_ladder(path)? {
             let key = (
                 (r.order, r.two_body),
@@ -228,7 +271,6 @@ fn table(args: TableArgs) -> Result<()> {
     // At each phi only the ladders of the highest level measured there count: the residual is
     // applied to L-converged, two-body corrected estimates, and the closest level to those is
     // the best measure of it.
-    let phi_key = |phi: f64| (phi * 1000.0).round() as i64;
     let mut level_at: BTreeMap<i64, (usize, bool)> = BTreeMap::new();
     for ((level, ..), r) in &chosen {
         let e = level_at.entry(phi_key(r.phi)).or_insert(*level);
@@ -239,21 +281,31 @@ fn table(args: TableArgs) -> Result<()> {
         .filter(|((level, ..), r)| level_at.get(&phi_key(r.phi)) == Some(level))
         .map(|(_, r)| r)
         .collect();
+    Ok((rows, level_at))
+}
+
+/// Per (phi, coefficient): the largest relative residual bound over particles, and the number
+/// of particles.
+type Worst = BTreeMap<(i64, String), (f64, usize)>;
+
+/// Fits every point's ladder of at least three rungs, writes `finite-size-fits.csv` and returns
+/// its path with the largest bound per phi and coefficient.
+fn write_fits(out: &Path, rows: &[LadderRow]) -> Result<(PathBuf, Worst)> {
     let mut by_point: BTreeMap<(String, String), Vec<&LadderRow>> = BTreeMap::new();
-    for r in &rows {
+    for r in rows {
         by_point
             .entry((format!("{}:{}:{}", r.gamma, r.y, r.phi), r.quantity.clone()))
             .or_default()
             .push(r);
     }
-    let fits_path = args.out.join("finite-size-fits.csv");
+    let fits_path = out.join("finite-size-fits.csv");
     let mut fits = std::fs::File::create(&fits_path)?;
     writeln!(
         fits,
         "gamma,y,phi,order,two_body,quantity,ns,configs,x_inf,c,se_c,chi2_inverse_n,chi2_inverse_cube_root,residual_at_64"
     )?;
     // Per (phi, quantity): the largest |c| + se(c) over particles.
-    let mut worst: BTreeMap<(i64, String), (f64, usize)> = BTreeMap::new();
+    let mut worst: Worst = BTreeMap::new();
     for ((point, q), rs) in &by_point {
         if rs.len() < 3 {
             eprintln!("finite-size: {point} {q} has {} rungs, skipped", rs.len());
@@ -263,8 +315,8 @@ fn table(args: TableArgs) -> Result<()> {
         let x3: Vec<f64> = rs.iter().map(|r| (r.n as f64).powf(-1.0 / 3.0)).collect();
         let v: Vec<f64> = rs.iter().map(|r| r.value).collect();
         let se: Vec<f64> = rs.iter().map(|r| r.stderr).collect();
-        let (a, c, se_c, chi2) = fit(&x, &v, &se);
-        let (_, _, _, chi2_cube) = fit(&x3, &v, &se);
+        let (a, c, se_c, chi2) = fit(&x, &v, &se).with_context(|| format!("{point} {q}"))?;
+        let (_, _, _, chi2_cube) = fit(&x3, &v, &se).with_context(|| format!("{point} {q}"))?;
         let ns: Vec<String> = rs.iter().map(|r| r.n.to_string()).collect();
         let counts: Vec<String> = rs.iter().map(|r| r.configs.to_string()).collect();
         let r0 = rs[0];
@@ -290,26 +342,19 @@ fn table(args: TableArgs) -> Result<()> {
         entry.0 = entry.0.max(bound);
         entry.1 += 1;
     }
-    let residual_path = args.out.join("finite-size-residual.csv");
-    let mut residual = std::fs::File::create(&residual_path)?;
-    writeln!(residual, "phi,quantity,c_relative,particles,order,two_body")?;
-    for ((phi, q), (c, count)) in &worst {
-        let (order, two_body) = level_at[phi];
-        writeln!(
-            residual,
-            "{},{q},{c:.5},{count},{order},{two_body}",
-            *phi as f64 / 1000.0
-        )?;
-    }
-    // The levels of theory.
-    let theories_path = args.out.join("theories.csv");
-    let mut theories = std::fs::File::create(&theories_path)?;
+    Ok((fits_path, worst))
+}
+
+/// Writes `theories.csv` from the job files of `dirs` (in name order) and returns the number
+/// of state points per level of theory.
+fn write_theories(dirs: &[PathBuf], path: &Path) -> Result<BTreeMap<Theory, usize>> {
+    let mut theories = std::fs::File::create(path)?;
     writeln!(
         theories,
         "gamma,y,phi,n,base_order,high_order,base_configs,series_configs,quantity,value,sd_base,sd_diff,systematic,base_seconds,series_seconds"
     )?;
     let mut counted: BTreeMap<Theory, usize> = BTreeMap::new();
-    for dir in &args.jobs {
+    for dir in dirs {
         let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
             .with_context(|| format!("reading {}", dir.display()))?
             .filter_map(|e| e.ok().map(|e| e.path()))
@@ -329,19 +374,7 @@ fn table(args: TableArgs) -> Result<()> {
             *counted.entry(theory).or_default() += 1;
         }
     }
-    for (t, count) in &counted {
-        println!(
-            "theory N = {}, L = {} -> {}: {count} state points",
-            t.n, t.base_order, t.high_order
-        );
-    }
-    println!(
-        "wrote {}, {} and {}",
-        residual_path.display(),
-        theories_path.display(),
-        fits_path.display()
-    );
-    Ok(())
+    Ok(counted)
 }
 
 /// The table rows of one job of a fixed level of theory.

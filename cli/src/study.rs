@@ -4,6 +4,7 @@
 use anyhow::Result;
 use clap::Args;
 use csm_configs::theory::s0_carnahan_starling;
+use csm_models::stats::fit_line;
 use csm_physics::CoreShell;
 use csm_physics::extrapolation::{Stats, finite_size_correction};
 use csm_physics::multipole::observables::transport;
@@ -35,24 +36,6 @@ pub struct FiniteSizeArgs {
 fn mean_se(v: &[f64]) -> (f64, f64) {
     let s = Stats::from_values(v);
     (s.mean, s.standard_error().unwrap_or(f64::NAN))
-}
-
-/// Weighted least-squares line `a + b x` with standard errors of a and b.
-pub(crate) fn fit_line(x: &[f64], y: &[f64], se: &[f64]) -> (f64, f64, f64, f64) {
-    let w: Vec<f64> = se.iter().map(|s| 1.0 / (s * s).max(1e-30)).collect();
-    let sw: f64 = w.iter().sum();
-    let sx: f64 = w.iter().zip(x).map(|(w, x)| w * x).sum();
-    let sy: f64 = w.iter().zip(y).map(|(w, y)| w * y).sum();
-    let sxx: f64 = w.iter().zip(x).map(|(w, x)| w * x * x).sum();
-    let sxy: f64 = w
-        .iter()
-        .zip(x.iter().zip(y))
-        .map(|(w, (x, y))| w * x * y)
-        .sum();
-    let det = sw * sxx - sx * sx;
-    let b = (sw * sxy - sx * sy) / det;
-    let a = (sxx * sy - sx * sxy) / det;
-    (a, (sxx / det).sqrt(), b, (sw / det).sqrt())
 }
 
 pub fn run(args: FiniteSizeArgs) -> Result<()> {
@@ -113,7 +96,8 @@ pub fn run(args: FiniteSizeArgs) -> Result<()> {
                 .iter()
                 .map(|r| if idx == 0 { r.1.1 } else { r.2.1 })
                 .collect();
-            let (a, sa, b, sb) = fit_line(&x, &y, &se);
+            let fit = fit_line(&x, &y, &se)?;
+            let (a, sa, b, sb) = (fit.intercept, fit.intercept_se, fit.slope, fit.slope_se);
             println!(
                 "{name}: fit {name}(N) = {a:.5}(±{sa:.5}) + {b:.5}(±{sb:.5}) N^(-1/3); Ladd slope {pred:.5} (eta_inf = {eta_inf:.4}, S(0)_CS = {s0:.5}); {name}(inf) = {a:.5} ± {sa:.5}"
             );
