@@ -172,53 +172,8 @@ pub fn run(args: AccuracyCostArgs) -> Result<()> {
         let t_table = ProcessTime::now();
         particle.correction(args.base_order)?;
         let table_cpu = t_table.elapsed().as_secs_f64();
-        let mut levels = Vec::new();
-        for order in 1..=args.max_order {
-            for two_body in [false, true] {
-                let l = solve_level(&particle, phi, args.n, order, two_body, &args)?;
-                eprintln!(
-                    "  {}: {:.2} CPU s per configuration",
-                    l.label,
-                    l.cpu.iter().sum::<f64>() / l.cpu.len() as f64
-                );
-                levels.push(l);
-            }
-        }
-        for &n in &args.other_n {
-            let l = solve_level(&particle, phi, n, args.base_order, true, &args)?;
-            eprintln!(
-                "  {}: {:.2} CPU s per configuration",
-                l.label,
-                l.cpu.iter().sum::<f64>() / l.cpu.len() as f64
-            );
-            levels.push(l);
-        }
-        // Best estimate: the two-body ladder at N from base_order up, tail and finite-size
-        // terms included (the precision scheme with every configuration in the order series).
-        let ladder: BTreeMap<usize, &Level> = levels
-            .iter()
-            .filter(|l| l.n == args.n && l.two_body)
-            .map(|l| (l.order, l))
-            .collect();
-        let best_scheme = Scheme {
-            n: args.n,
-            base_order: args.base_order,
-            high_order: args.max_order,
-            base_configs: args.configs,
-            series_configs: args.configs,
-            two_body: true,
-        };
-        let mut tally = best_scheme.tally();
-        for k in 0..args.configs {
-            let values: Vec<Observables<f64>> = best_scheme
-                .orders_of(k)
-                .map(|o| ladder[&o].values[k])
-                .collect();
-            tally.push(&values)?;
-        }
-        let best = tally
-            .finish(&particle.coefficients, phi, args.n)?
-            .estimates();
+        let levels = solve_levels(&particle, phi, &args)?;
+        let best = best_estimate(&particle, phi, &levels, &args)?;
         let key = Point::new(if y.is_infinite() { 10.0 } else { y }, gamma, phi);
         let mut chart_series: BTreeMap<usize, ChartSeries> = BTreeMap::new();
         for l in &levels {
@@ -248,35 +203,106 @@ pub fn run(args: AccuracyCostArgs) -> Result<()> {
                     .push((cpu, err_best.max(1e-5), 0.0));
             }
         }
-        for (q, families) in chart_series {
-            let series: Vec<Series> = families
-                .into_iter()
-                .enumerate()
-                .map(|(c, (name, pts))| Series {
-                    name: name.to_string(),
-                    points: pts,
-                    filled: true,
-                    colour: c,
-                })
-                .collect();
-            let file = args.out.join(format!(
-                "accuracy_cost_g{gamma}_y{y}_phi{phi}_{}.svg",
-                QUANTITIES[q]
-            ));
-            chart(
-                &file,
-                &format!(
-                    "{}: |error| vs best estimate, gamma {gamma}, y {y}, phi {phi}",
-                    QUANTITIES[q]
-                ),
-                "CPU seconds per configuration",
-                "relative error (floor 1e-5)",
-                Axes::LogLog,
-                &series,
-            )?;
-        }
+        charts(&args, (gamma, y, phi), chart_series)?;
         csv.flush()?;
     }
     println!("wrote {}", csv_path.display());
+    Ok(())
+}
+
+/// Every level of one point: orders 1 to `max_order` at N with and without the two-body
+/// correction, then the base order with it at each other N.
+fn solve_levels(particle: &Particle, phi: f64, args: &AccuracyCostArgs) -> Result<Vec<Level>> {
+    let mut levels = Vec::new();
+    for order in 1..=args.max_order {
+        for two_body in [false, true] {
+            let l = solve_level(particle, phi, args.n, order, two_body, args)?;
+            eprintln!(
+                "  {}: {:.2} CPU s per configuration",
+                l.label,
+                l.cpu.iter().sum::<f64>() / l.cpu.len() as f64
+            );
+            levels.push(l);
+        }
+    }
+    for &n in &args.other_n {
+        let l = solve_level(particle, phi, n, args.base_order, true, args)?;
+        eprintln!(
+            "  {}: {:.2} CPU s per configuration",
+            l.label,
+            l.cpu.iter().sum::<f64>() / l.cpu.len() as f64
+        );
+        levels.push(l);
+    }
+    Ok(levels)
+}
+
+/// Best estimate: the two-body ladder at N from base_order up, tail and finite-size terms
+/// included (the precision scheme with every configuration in the order series).
+fn best_estimate(
+    particle: &Particle,
+    phi: f64,
+    levels: &[Level],
+    args: &AccuracyCostArgs,
+) -> Result<Observables<csm_physics::extrapolation::Estimate>> {
+    let ladder: BTreeMap<usize, &Level> = levels
+        .iter()
+        .filter(|l| l.n == args.n && l.two_body)
+        .map(|l| (l.order, l))
+        .collect();
+    let best_scheme = Scheme {
+        n: args.n,
+        base_order: args.base_order,
+        high_order: args.max_order,
+        base_configs: args.configs,
+        series_configs: args.configs,
+        two_body: true,
+    };
+    let mut tally = best_scheme.tally();
+    for k in 0..args.configs {
+        let values: Vec<Observables<f64>> = best_scheme
+            .orders_of(k)
+            .map(|o| ladder[&o].values[k])
+            .collect();
+        tally.push(&values)?;
+    }
+    Ok(tally
+        .finish(&particle.coefficients, phi, args.n)?
+        .estimates())
+}
+
+/// One chart per coefficient of one point: error against CPU time, a series per family.
+fn charts(
+    args: &AccuracyCostArgs,
+    (gamma, y, phi): (f64, f64, f64),
+    chart_series: BTreeMap<usize, ChartSeries>,
+) -> Result<()> {
+    for (q, families) in chart_series {
+        let series: Vec<Series> = families
+            .into_iter()
+            .enumerate()
+            .map(|(c, (name, pts))| Series {
+                name: name.to_string(),
+                points: pts,
+                filled: true,
+                colour: c,
+            })
+            .collect();
+        let file = args.out.join(format!(
+            "accuracy_cost_g{gamma}_y{y}_phi{phi}_{}.svg",
+            QUANTITIES[q]
+        ));
+        chart(
+            &file,
+            &format!(
+                "{}: |error| vs best estimate, gamma {gamma}, y {y}, phi {phi}",
+                QUANTITIES[q]
+            ),
+            "CPU seconds per configuration",
+            "relative error (floor 1e-5)",
+            Axes::LogLog,
+            &series,
+        )?;
+    }
     Ok(())
 }

@@ -420,6 +420,54 @@ fn bench_solve(
     Ok(())
 }
 
+/// The heading of `csm bench two-body`: what is timed, and the columns.
+fn print_two_body_header(grid_points: usize, orders: &[usize]) {
+    use csm_physics::two_body::EXACT_ORDER;
+    println!(
+        "two-body tables, {grid_points} grid points, {} threads",
+        rayon::current_num_threads()
+    );
+    println!(
+        "  pair solves at orders 18-20 (the table before the coaxial solver), dense and coaxial;"
+    );
+    println!(
+        "  corrections at orders {orders:?}, dense and coaxial; the table in use (order {EXACT_ORDER}, coaxial) cold and from a fresh disk cache"
+    );
+    println!(
+        "{:>16} {:>22} {:>10} {:>10} {:>8}",
+        "model", "what", "dense [s]", "coax [s]", "ratio"
+    );
+}
+
+/// A particle model given as `gamma:y`.
+fn parse_model(m: &str) -> Result<(f64, f64)> {
+    let (g, y) = m
+        .split_once(':')
+        .with_context(|| format!("model {m:?}: expected gamma:y"))?;
+    Ok((
+        csm_shared::args::unit_interval(g).map_err(anyhow::Error::msg)?,
+        csm_shared::args::non_negative_or_inf(y).map_err(anyhow::Error::msg)?,
+    ))
+}
+
+/// The largest difference of the coaxial from the dense pair solves, each element relative to
+/// the geometric mean of its two diagonal elements (or to itself where that is larger), since
+/// the blocks mix entries of very different sizes.
+fn largest_difference(coaxial: &[Vec<faer::Mat<f64>>], dense: &[Vec<faer::Mat<f64>>]) -> f64 {
+    let mut worst = 0.0f64;
+    for (a, b) in coaxial.iter().flatten().zip(dense.iter().flatten()) {
+        for i in 0..a.nrows() {
+            for j in 0..a.ncols() {
+                let scale = (b[(i, i)].abs() * b[(j, j)].abs())
+                    .sqrt()
+                    .max(b[(i, j)].abs());
+                worst = worst.max((a[(i, j)] - b[(i, j)]).abs() / scale);
+            }
+        }
+    }
+    worst
+}
+
 fn bench_two_body(models: &[String], orders: &[usize], dense: bool) -> Result<()> {
     use csm_physics::multipole::solver::dense_pair_grand_resistance;
     use csm_physics::two_body::{
@@ -460,29 +508,9 @@ fn bench_two_body(models: &[String], orders: &[usize], dense: bool) -> Result<()
         Ok(t.elapsed().as_secs_f64())
     };
     let dir = tempfile::tempdir()?;
-    println!(
-        "two-body tables, {} grid points, {} threads",
-        grid.len(),
-        rayon::current_num_threads()
-    );
-    println!(
-        "  pair solves at orders 18-20 (the table before the coaxial solver), dense and coaxial;"
-    );
-    println!(
-        "  corrections at orders {orders:?}, dense and coaxial; the table in use (order {EXACT_ORDER}, coaxial) cold and from a fresh disk cache"
-    );
-    println!(
-        "{:>16} {:>22} {:>10} {:>10} {:>8}",
-        "model", "what", "dense [s]", "coax [s]", "ratio"
-    );
+    print_two_body_header(grid.len(), orders);
     for m in models {
-        let (g, y) = m
-            .split_once(':')
-            .with_context(|| format!("model {m:?}: expected gamma:y"))?;
-        let (gamma, y) = (
-            csm_shared::args::unit_interval(g).map_err(anyhow::Error::msg)?,
-            csm_shared::args::non_negative_or_inf(y).map_err(anyhow::Error::msg)?,
-        );
+        let (gamma, y) = parse_model(m)?;
         let c = CoreShell::new(gamma, y)?.coefficients(EXACT_ORDER)?;
         let key = ModelKey::of(&c).to_string();
         let row = |what: &str, dense: Option<f64>, coax: f64| match dense {
@@ -499,17 +527,7 @@ fn bench_two_body(models: &[String], orders: &[usize], dense: bool) -> Result<()
         let corr_coax = corrections(&table, &c, coaxial_fn)?;
         if dense {
             let (dense_t, dense_g) = table_solves(&c, dense_fn)?;
-            let mut worst = 0.0f64;
-            for (a, b) in coax_g.iter().flatten().zip(dense_g.iter().flatten()) {
-                for i in 0..a.nrows() {
-                    for j in 0..a.ncols() {
-                        let scale = (b[(i, i)].abs() * b[(j, j)].abs())
-                            .sqrt()
-                            .max(b[(i, j)].abs());
-                        worst = worst.max((a[(i, j)] - b[(i, j)]).abs() / scale);
-                    }
-                }
-            }
+            let worst = largest_difference(&coax_g, &dense_g);
             row("pair solves 18-20", Some(dense_t), coax_t);
             row(
                 "corrections",

@@ -319,135 +319,27 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let csv_path = args.out.join("reproduce.csv");
     let done = done_points(&csv_path)?;
-    let fresh = !csv_path.exists();
-    let mut file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&csv_path)
-        .with_context(|| format!("opening {}", csv_path.display()))?;
-    if fresh {
-        writeln!(file, "{HEADER}")?;
-    }
+    let mut file = open_appending(&csv_path, HEADER)?;
     let todo: Vec<Point> = points
         .iter()
         .copied()
         .filter(|p| !done.contains(p))
         .collect();
     // Every configuration's values, for inspection and re-analysis (appended like the table).
-    let configs_path = args.out.join("configurations.csv");
-    let configs_fresh = !configs_path.exists();
-    let mut configs_file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&configs_path)
-        .with_context(|| format!("opening {}", configs_path.display()))?;
-    if configs_fresh {
-        writeln!(
-            configs_file,
-            "gamma,y,phi,configuration,order,two_body,Dt,Dr,K,eta,residual,seconds"
-        )?;
-    }
+    let mut configs_file = open_appending(
+        &args.out.join("configurations.csv"),
+        "gamma,y,phi,configuration,order,two_body,Dt,Dr,K,eta,residual,seconds",
+    )?;
     eprintln!(
         "csm reproduce: {} state points ({} already done), {}",
         points.len(),
         points.len() - todo.len(),
         args.scheme.describe()
     );
-    // Hard spheres are one particle model whatever y: computed once, reported for every y.
-    let mut hs_cache: HashMap<i64, PointResult> = HashMap::new();
-    let mut particles: HashMap<(i64, i64), Particle> = HashMap::new();
+    let mut solver = PointSolver::default();
     for (i, p) in todo.iter().enumerate() {
-        let result = if p.is_invisible() {
-            PointResult {
-                estimates: Extrapolated::exact(1.0),
-                cpu_seconds: 0.0,
-                wall_seconds: 0.0,
-                max_residual: 0.0,
-            }
-        } else if p.is_hard_sphere() && hs_cache.contains_key(&p.phi_milli) {
-            let r = &hs_cache[&p.phi_milli];
-            PointResult {
-                estimates: r.estimates,
-                cpu_seconds: 0.0,
-                wall_seconds: 0.0,
-                max_residual: r.max_residual,
-            }
-        } else {
-            let key = if p.is_hard_sphere() {
-                (1000, -1)
-            } else {
-                (p.gamma_milli, p.y_milli)
-            };
-            if let std::collections::hash_map::Entry::Vacant(slot) = particles.entry(key) {
-                let (g, y) = if p.is_hard_sphere() {
-                    (1.0, f64::INFINITY)
-                } else {
-                    (p.gamma(), p.y())
-                };
-                slot.insert(Particle::new(g, y, 20)?);
-            }
-            let r = run_point(
-                &particles[&key],
-                p.phi(),
-                &args.scheme,
-                Some(&mut configs_file),
-            )?;
-            configs_file.flush()?;
-            if p.is_hard_sphere() {
-                hs_cache.insert(
-                    p.phi_milli,
-                    PointResult {
-                        estimates: r.estimates,
-                        cpu_seconds: 0.0,
-                        wall_seconds: 0.0,
-                        max_residual: r.max_residual,
-                    },
-                );
-            }
-            r
-        };
-        let e = &result.estimates;
-        let mut line = String::new();
-        for (q, est) in QUANTITIES
-            .iter()
-            .zip([Some(e.dt), Some(e.dr), Some(e.k), e.eta])
-        {
-            let Some(est) = est else { continue };
-            let Some(&pubv) = table.get(&(*p, q.to_string())) else {
-                continue;
-            };
-            let allowance = published_accuracy(q) * pubv.abs() + est.standard_error;
-            let dev = est.value - pubv;
-            let fs = match *q {
-                "Dt" => e.dt_finite_size,
-                "K" => e.k_finite_size,
-                _ => 0.0,
-            };
-            writeln!(
-                file,
-                "{q},{},{},{},{pubv},{:.6},{:.6},{:.6},{:.5},{:.6},{},{:.1},{:.1},{:.6},\"{}\"",
-                p.y(),
-                p.gamma(),
-                p.phi(),
-                est.value,
-                est.standard_error,
-                est.systematic,
-                dev / pubv,
-                allowance,
-                dev.abs() <= allowance,
-                result.cpu_seconds,
-                result.wall_seconds,
-                fs,
-                args.scheme.describe()
-            )?;
-            line += &format!(
-                " {q} {:.4}±{:.4} ({:+.2}%)",
-                est.value,
-                est.standard_error,
-                100.0 * dev / pubv
-            );
-        }
-        file.flush()?;
+        let result = solver.solve(p, &args.scheme, &mut configs_file)?;
+        let line = write_point(&mut file, &table, p, &result, &args.scheme)?;
         eprintln!(
             "[{}/{}] gamma {} y {} phi {}:{line}  [{:.0} CPU s, {:.0} s]",
             i + 1,
@@ -463,6 +355,147 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
     summarize(&csv_path)?;
     println!("method: {METHOD}");
     Ok(())
+}
+
+/// Opens `path` for appending, writing `header` first where the file is new, so that an
+/// interrupted run continues the same file.
+fn open_appending(path: &Path, header: &str) -> Result<std::fs::File> {
+    let fresh = !path.exists();
+    let mut file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    if fresh {
+        writeln!(file, "{header}")?;
+    }
+    Ok(file)
+}
+
+/// Solves the state points of a run, keeping each particle model's tables for its later
+/// points.
+#[derive(Default)]
+struct PointSolver {
+    /// Hard spheres are one particle model whatever y: computed once, reported for every y.
+    hard_spheres: HashMap<i64, PointResult>,
+    particles: HashMap<(i64, i64), Particle>,
+}
+
+impl PointSolver {
+    /// The estimates at `p`, its configurations' values appended to `configs_file` (none for
+    /// the invisible particle, which is exact, or for hard spheres already solved at this phi,
+    /// which are reported again at no cost).
+    fn solve(
+        &mut self,
+        p: &Point,
+        scheme: &SchemeArgs,
+        configs_file: &mut std::fs::File,
+    ) -> Result<PointResult> {
+        if p.is_invisible() {
+            return Ok(PointResult {
+                estimates: Extrapolated::exact(1.0),
+                cpu_seconds: 0.0,
+                wall_seconds: 0.0,
+                max_residual: 0.0,
+            });
+        }
+        if p.is_hard_sphere()
+            && let Some(r) = self.hard_spheres.get(&p.phi_milli)
+        {
+            return Ok(PointResult {
+                estimates: r.estimates,
+                cpu_seconds: 0.0,
+                wall_seconds: 0.0,
+                max_residual: r.max_residual,
+            });
+        }
+        let key = if p.is_hard_sphere() {
+            (1000, -1)
+        } else {
+            (p.gamma_milli, p.y_milli)
+        };
+        if let std::collections::hash_map::Entry::Vacant(slot) = self.particles.entry(key) {
+            let (g, y) = if p.is_hard_sphere() {
+                (1.0, f64::INFINITY)
+            } else {
+                (p.gamma(), p.y())
+            };
+            slot.insert(Particle::new(g, y, 20)?);
+        }
+        let r = run_point(
+            &self.particles[&key],
+            p.phi(),
+            scheme,
+            Some(&mut *configs_file),
+        )?;
+        configs_file.flush()?;
+        if p.is_hard_sphere() {
+            self.hard_spheres.insert(
+                p.phi_milli,
+                PointResult {
+                    estimates: r.estimates,
+                    cpu_seconds: 0.0,
+                    wall_seconds: 0.0,
+                    max_residual: r.max_residual,
+                },
+            );
+        }
+        Ok(r)
+    }
+}
+
+/// Appends the rows of one point to `reproduce.csv`, one per coefficient with a published
+/// value, and returns them as the progress line's text.
+fn write_point(
+    file: &mut std::fs::File,
+    table: &BTreeMap<(Point, String), f64>,
+    p: &Point,
+    result: &PointResult,
+    scheme: &SchemeArgs,
+) -> Result<String> {
+    let e = &result.estimates;
+    let mut line = String::new();
+    for (q, est) in QUANTITIES
+        .iter()
+        .zip([Some(e.dt), Some(e.dr), Some(e.k), e.eta])
+    {
+        let Some(est) = est else { continue };
+        let Some(&pubv) = table.get(&(*p, q.to_string())) else {
+            continue;
+        };
+        let allowance = published_accuracy(q) * pubv.abs() + est.standard_error;
+        let dev = est.value - pubv;
+        let fs = match *q {
+            "Dt" => e.dt_finite_size,
+            "K" => e.k_finite_size,
+            _ => 0.0,
+        };
+        writeln!(
+            file,
+            "{q},{},{},{},{pubv},{:.6},{:.6},{:.6},{:.5},{:.6},{},{:.1},{:.1},{:.6},\"{}\"",
+            p.y(),
+            p.gamma(),
+            p.phi(),
+            est.value,
+            est.standard_error,
+            est.systematic,
+            dev / pubv,
+            allowance,
+            dev.abs() <= allowance,
+            result.cpu_seconds,
+            result.wall_seconds,
+            fs,
+            scheme.describe()
+        )?;
+        line += &format!(
+            " {q} {:.4}±{:.4} ({:+.2}%)",
+            est.value,
+            est.standard_error,
+            100.0 * dev / pubv
+        );
+    }
+    file.flush()?;
+    Ok(line)
 }
 
 struct Row {

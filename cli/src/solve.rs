@@ -141,45 +141,51 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
-        let place = match phi {
-            Some(phi) => format!("periodic cube L = {} (phi = {phi:.4})", config.box_length),
-            None => "unbounded fluid".to_string(),
-        };
-        println!(
-            "{}: N = {np}, {place}, gamma = {}, y = {}, L = {order}",
-            report.config, report.gamma, report.y
-        );
-        println!("  Dt/D0t = {:.10}", report.dt);
-        println!("  Dr/D0r = {:.10}", report.dr);
-        println!("  K      = {:.10}", report.k);
-        if let Some(eta) = report.eta {
-            println!("  eta_inf/eta0 = {eta:.10}");
-        }
-        if let Some(nu) = report.viscosity_per_particle {
-            println!("  stresslet viscosity per particle nu = {nu:.10}");
-        }
-        println!(
-            "  residual {:.1e}, condition >= {:.1e}",
-            report.residual, report.condition_estimate
-        );
-        println!(
-            "  time: assembly {:.3} s, Cholesky {:.3} s, projections {:.3} s",
-            report.seconds_assembly, report.seconds_factor, report.seconds_projection
-        );
-        if let Some(hq) = &report.hq {
-            println!(
-                "  {:>5} {:>8} {:>6} {:>10} {:>11} {:>10}",
-                "n2", "q b", "count", "H", "H_distinct", "S"
-            );
-            for s in hq {
-                println!(
-                    "  {:>5} {:>8.4} {:>6} {:>10.6} {:>11.6} {:>10.6}",
-                    s.n2, s.q, s.count, s.h, s.h_distinct, s.s
-                );
-            }
-        }
+        print_report(&report);
     }
     Ok(())
+}
+
+/// The report as text: the coefficients, the solve's residual, condition and timings, and
+/// H(q) per shell where it was asked for.
+fn print_report(report: &SolveReport) {
+    let place = match report.phi {
+        Some(phi) => format!("periodic cube L = {} (phi = {phi:.4})", report.box_length),
+        None => "unbounded fluid".to_string(),
+    };
+    println!(
+        "{}: N = {}, {place}, gamma = {}, y = {}, L = {}",
+        report.config, report.n, report.gamma, report.y, report.order
+    );
+    println!("  Dt/D0t = {:.10}", report.dt);
+    println!("  Dr/D0r = {:.10}", report.dr);
+    println!("  K      = {:.10}", report.k);
+    if let Some(eta) = report.eta {
+        println!("  eta_inf/eta0 = {eta:.10}");
+    }
+    if let Some(nu) = report.viscosity_per_particle {
+        println!("  stresslet viscosity per particle nu = {nu:.10}");
+    }
+    println!(
+        "  residual {:.1e}, condition >= {:.1e}",
+        report.residual, report.condition_estimate
+    );
+    println!(
+        "  time: assembly {:.3} s, Cholesky {:.3} s, projections {:.3} s",
+        report.seconds_assembly, report.seconds_factor, report.seconds_projection
+    );
+    if let Some(hq) = &report.hq {
+        println!(
+            "  {:>5} {:>8} {:>6} {:>10} {:>11} {:>10}",
+            "n2", "q b", "count", "H", "H_distinct", "S"
+        );
+        for s in hq {
+            println!(
+                "  {:>5} {:>8.4} {:>6} {:>10.6} {:>11.6} {:>10.6}",
+                s.n2, s.q, s.count, s.h, s.h_distinct, s.s
+            );
+        }
+    }
 }
 
 #[derive(Args, Debug)]
