@@ -141,7 +141,7 @@ fn bench_hq(
                     tolerance: csm_physics::multipole::periodic::DEFAULT_TOLERANCE,
                 };
                 let t0 = Instant::now();
-                let sol = csm_physics::two_body::solve_corrected(
+                let sol = csm_physics::two_body::corrected::solve_corrected(
                     &config.positions,
                     &boundary,
                     &coefficients,
@@ -320,7 +320,7 @@ fn bench_solve(
 ) -> Result<()> {
     use csm_physics::multipole::basis::block_size;
     use csm_physics::multipole::periodic::DEFAULT_TOLERANCE;
-    use csm_physics::multipole::periodic_setup::{clear_setup_cache, setup_cache_stats};
+    use csm_physics::multipole::periodic_setup::cache::{clear_setup_cache, setup_cache_stats};
     use csm_physics::multipole::solver::{Boundary, SolveOptions, solve};
     let configs = configs.max(1);
     let coefficients =

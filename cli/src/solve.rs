@@ -9,7 +9,7 @@ use csm_physics::multipole::hydrodynamic_function::shells;
 use csm_physics::multipole::observables::transport;
 use csm_physics::multipole::pair::virial;
 use csm_physics::multipole::solver::{Boundary, MAX_ORDER};
-use csm_physics::two_body::solve_corrected;
+use csm_physics::two_body::corrected::solve_corrected;
 use csm_shared::solve::{HqShell, SolveReport, VirialReport};
 
 use csm_shared::args as parse;

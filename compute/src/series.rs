@@ -19,7 +19,7 @@ use csm_physics::multipole::solver::{Boundary, SolveError};
 use csm_physics::precision::Observables;
 use csm_physics::single_particle::{Coefficients, SingleParticleError};
 use csm_physics::two_body::PairCorrection;
-use csm_physics::two_body::solve_corrected;
+use csm_physics::two_body::corrected::solve_corrected;
 
 #[derive(Debug, thiserror::Error)]
 pub enum SeriesError {

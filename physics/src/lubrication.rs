@@ -18,7 +18,7 @@
 //! docs/reference-data.md §1.2 (Townsend's files), and a sphere sliding along `+x` past a fixed
 //! neighbour at `+z` pushes the fluid with a torque along `+y` (`T_1 = -4 pi Y^B_11 e_y`).
 //!
-//! Three routes, and how [`resistance`] joins them:
+//! Three routes, and how [`joined::resistance`] joins them:
 //!
 //! * [`multipole_resistance`]: invert the 12x12 mobility of the multipole pair solve. Exact as
 //!   the order `L -> inf`, but the series converges slowly near contact, where the squeezing
@@ -28,12 +28,12 @@
 //!   docs/reference-data.md §1.2 tabulates at s = 2.0001 and 2.01 (Townsend's near-field file,
 //!   with 100-term constants); at s = 2.01 they are off the exact functions by up to 3.1e-3
 //!   relative (Y^B_11, whose `O(xi)` term is `-0.29 xi`).
-//! * [`jeffrey_onishi`]: the exact functions near contact. X^A and X^C from the exact
+//! * [`near_field::jeffrey_onishi`]: the exact functions near contact. X^A and X^C from the exact
 //!   bispherical-coordinate solutions (Stimson & Jeffery 1926, Brenner 1961, Jeffery 1915);
 //!   Y^A, Y^B, Y^C from JO's power series in `t = 2/s`, with their singular parts summed in
 //!   closed form so that the series converges at contact ("twin" form, JO section 3).
 //!
-//! [`resistance`] uses [`jeffrey_onishi`] below [`JOIN_SEPARATION`] = 2.5 and the order-20
+//! [`joined::resistance`] uses [`near_field::jeffrey_onishi`] below [`joined::JOIN_SEPARATION`] = 2.5 and the order-20
 //! multipole result, Aitken-extrapolated over L = 18, 19, 20, above it. Accuracy (tests):
 //! X^A and X^C exact to round-off (1e-10 relative at `xi = 1e-6`); Y^A, Y^B, Y^C within about
 //! 2e-6 absolute at contact, 5e-8 at s = 2.1, 1e-9 at 2.2, round-off from 2.5; above the join the
@@ -47,15 +47,15 @@ use thiserror::Error;
 
 use crate::aitken::extrapolate;
 use crate::multipole::coaxial_pair::CoaxialPair;
-use crate::multipole::error::{MAX_ORDER, SolveError};
-use crate::single_particle::{Coefficients, Method};
+use crate::multipole::error::SolveError;
+use crate::single_particle::Coefficients;
 
-mod near_field;
+pub mod joined;
+pub mod near_field;
 
-pub use near_field::{
-    MAX_TERMS, MIN_TERMS, SeriesCoefficients, contact_constants, jeffrey_onishi,
-    jeffrey_onishi_with, series_coefficients, series_xa_functions,
-};
+/// Fewest and most terms accepted for the JO series.
+pub const MIN_TERMS: usize = 10;
+pub const MAX_TERMS: usize = 400;
 
 /// Why resistance functions could not be computed.
 #[derive(Debug, Error)]
@@ -318,7 +318,7 @@ pub const CONTACT_CONSTANTS: [f64; 10] = [
 /// `F = sigma [g1/xi + g2 ln(1/xi) + g3 xi ln(1/xi)] + A` with the singular coefficients above
 /// and the constants [`CONTACT_CONSTANTS`]; X^C: `7 zeta(3)/8 - (1/8) xi ln(1/xi)` and
 /// `-zeta(3)/8 + (1/8) xi ln(1/xi)` (Townsend eqs (26)-(27)). Errors are `O(xi)`: use
-/// [`jeffrey_onishi`] for the exact functions.
+/// [`near_field::jeffrey_onishi`] for the exact functions.
 pub fn near_contact(s: f64) -> Result<ResistanceFunctions, LubricationError> {
     check_separation(s)?;
     Ok(near_contact_unchecked(s))
@@ -341,53 +341,4 @@ fn near_contact_unchecked(s: f64) -> ResistanceFunctions {
         xc12: a[8] + 0.125 * xi * l,
         yc12: sing(G_YC12) + a[9],
     }
-}
-
-// ---------------------------------------------------------------------------------------------
-// The joined exact functions
-// ---------------------------------------------------------------------------------------------
-
-/// Below this centre distance [`resistance`] takes the near-field theory, above it the
-/// multipole solve. Chosen where the two agree to round-off: the largest relative mismatch of
-/// the ten functions between [`jeffrey_onishi`] (100 terms) and the extrapolated order-20
-/// multipole result is 2e-13 at s = 2.5 (test `join_is_continuous`); nearer contact the
-/// multipole side converges too slowly: 7e-11 at 2.3, 2e-8 at 2.2, 4e-6 at 2.1, 5e-4 at 2.05
-/// (X^A and Y^C_12 worst).
-pub const JOIN_SEPARATION: f64 = 2.5;
-/// Multipole order of [`resistance`] above the join (Aitken over `JOIN_ORDER - 2..=JOIN_ORDER`).
-pub const JOIN_ORDER: usize = MAX_ORDER;
-/// JO series terms of [`resistance`] below the join.
-pub const SERIES_TERMS: usize = 100;
-
-/// The exact resistance functions of two equal hard spheres at centre distance `s > 2`:
-/// [`jeffrey_onishi`] below [`JOIN_SEPARATION`], the multipole solve at order [`JOIN_ORDER`]
-/// extrapolated in the order above it. `coefficients` must describe hard spheres (gamma = 1
-/// or y = inf); it is used as given if it reaches order 20, otherwise re-evaluated to order 20
-/// (exact for hard spheres). Costs three pair solves (about 1 s) above the join, one series
-/// evaluation (about 0.1 s) below it.
-pub fn resistance(
-    coefficients: &Coefficients,
-    s: f64,
-) -> Result<ResistanceFunctions, LubricationError> {
-    check_separation(s)?;
-    if coefficients.method != Method::HardSphereLimit {
-        return Err(LubricationError::NotHardSphere {
-            gamma: coefficients.particle.gamma(),
-            y: coefficients.particle.y(),
-        });
-    }
-    if s < JOIN_SEPARATION {
-        return jeffrey_onishi(s, SERIES_TERMS);
-    }
-    let own;
-    let coefficients = if coefficients.orders.len() >= JOIN_ORDER {
-        coefficients
-    } else {
-        own = coefficients
-            .particle
-            .coefficients(JOIN_ORDER)
-            .map_err(SolveError::from)?;
-        &own
-    };
-    Ok(multipole_resistance_extrapolated(coefficients, s, JOIN_ORDER)?.0)
 }

@@ -53,15 +53,11 @@ use crate::aitken::extrapolate;
 use crate::lubrication::{self, LubricationError, ResistanceFunctions};
 use crate::multipole::basis::{STRESSLET_MIN_ORDER, has_stresslets, q_tensors};
 use crate::multipole::coaxial_pair::{CoaxialPair, GRAND};
-use crate::multipole::error::{MAX_ORDER, OVERLAP_TOLERANCE, SolveError};
-use crate::multipole::solver::{
-    self, Boundary, GrandResistance, Solution, SolveOptions, inverse_spd, normalized_mobility,
-};
+use crate::multipole::error::{OVERLAP_TOLERANCE, SolveError};
 use crate::single_particle::{Coefficients, Method};
 
-mod pairs;
-
-pub use pairs::{add_to_friction, add_to_grand, frame_rotation, periodic_images};
+pub mod corrected;
+pub mod pairs;
 
 /// Order of the "exact" core-shell pair solve (Aitken over `EXACT_ORDER - 2..=EXACT_ORDER`)
 /// and of the pair grand resistance. 40 rather than 20: near contact at large y the Aitken
@@ -215,7 +211,9 @@ impl ExactPairTable {
         };
         let log_gap = grid();
         let series = if hard_sphere {
-            Some(lubrication::series_coefficients(lubrication::SERIES_TERMS)?)
+            Some(lubrication::near_field::series_coefficients(
+                lubrication::joined::SERIES_TERMS,
+            )?)
         } else {
             None
         };
@@ -245,8 +243,8 @@ impl ExactPairTable {
                     .collect();
                 let (extrapolated, step) = extrapolate(&f[0], &f[1], &f[2]);
                 let functions = match &series {
-                    Some(c) if s < lubrication::JOIN_SEPARATION => {
-                        lubrication::jeffrey_onishi_with(c, s)?.to_array()
+                    Some(c) if s < lubrication::joined::JOIN_SEPARATION => {
+                        lubrication::near_field::jeffrey_onishi_with(c, s)?.to_array()
                     }
                     _ => extrapolated,
                 };
@@ -396,6 +394,69 @@ impl ExactPairTable {
     }
 }
 
+/// The 22 x 22 rotation taking the z-frame pair quantities to the frame where the pair axis
+/// is `d` (unit): `R` on each of the four Cartesian 3-vectors (U, Omega of both particles;
+/// proper rotation, so the pseudovectors turn alike) and the real l = 2 representation
+/// `D_{k'k} = <Q_k', R Q_k R^T> / <Q_k', Q_k'>` on each particle's five strain slots.
+pub fn frame_rotation(d: [f64; 3]) -> Mat<f64> {
+    let a = if d[0].abs() < 0.9 {
+        [1.0, 0.0, 0.0]
+    } else {
+        [0.0, 1.0, 0.0]
+    };
+    let ad = a[0] * d[0] + a[1] * d[1] + a[2] * d[2];
+    let mut u = [a[0] - ad * d[0], a[1] - ad * d[1], a[2] - ad * d[2]];
+    let nu = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+    u = u.map(|v| v / nu);
+    let v = [
+        d[1] * u[2] - d[2] * u[1],
+        d[2] * u[0] - d[0] * u[2],
+        d[0] * u[1] - d[1] * u[0],
+    ];
+    // Columns u, v, d: R e_x = u, R e_y = v, R e_z = d.
+    let r = [[u[0], v[0], d[0]], [u[1], v[1], d[1]], [u[2], v[2], d[2]]];
+    let q = q_tensors();
+    let rotate = |m: &[f64; 9]| -> [f64; 9] {
+        let mut out = [0.0; 9];
+        for i in 0..3 {
+            for j in 0..3 {
+                let mut acc = 0.0;
+                for k in 0..3 {
+                    for l in 0..3 {
+                        acc += r[i][k] * m[3 * k + l] * r[j][l];
+                    }
+                }
+                out[3 * i + j] = acc;
+            }
+        }
+        out
+    };
+    let dot = |a: &[f64; 9], b: &[f64; 9]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let mut dmat = [[0.0; 5]; 5];
+    for k in 0..5 {
+        let rq = rotate(&q[k]);
+        for kp in 0..5 {
+            dmat[kp][k] = dot(&q[kp], &rq) / dot(&q[kp], &q[kp]);
+        }
+    }
+    let mut t = Mat::<f64>::zeros(GRAND, GRAND);
+    for b in 0..4 {
+        for i in 0..3 {
+            for j in 0..3 {
+                t[(3 * b + i, 3 * b + j)] = r[i][j];
+            }
+        }
+    }
+    for p in 0..2 {
+        for i in 0..5 {
+            for j in 0..5 {
+                t[(12 + 5 * p + i, 12 + 5 * p + j)] = dmat[i][j];
+            }
+        }
+    }
+    t
+}
+
 impl PairCorrection {
     /// Tabulates the correction of `coefficients`' particle at order `order` (builds its own
     /// [`ExactPairTable`]; build that once and call [`ExactPairTable::at_order`] for several).
@@ -507,103 +568,6 @@ impl PairCorrection {
             Some(f) => f.friction_matrix(d),
         })
     }
-}
-
-/// [`solver::solve`] with the two-body (lubrication) correction for every pair closer than
-/// the correction's cutoff; without a correction, the plain solve. The rigid-body friction gets
-/// the exact pair friction minus the order-L pair (Jeffrey–Onishi near contact for hard
-/// spheres) before it is inverted: the mobility, so `Dt`, `Dr`, `K`. When the correction
-/// carries a stresslet table ([`PairCorrection::has_stresslet`], order >= 2), the strain
-/// problem (stresslets, `nu`) is solved from the grand resistance with all three blocks (`uu`,
-/// `ue`, `ee`) corrected by the exact pair (order [`EXACT_ORDER`], extrapolated) minus the
-/// order-L pair, one consistent set, because the strain response is a Schur complement in which
-/// the large near-contact terms of the blocks cancel (a corrected `uu` next to an uncorrected
-/// `ue` would not cancel). At order 1 there is no strain problem.
-pub fn solve_corrected(
-    positions: &[[f64; 3]],
-    boundary: &Boundary,
-    coefficients: &Coefficients,
-    order: usize,
-    correction: Option<&PairCorrection>,
-) -> Result<Solution, SolveError> {
-    let Some(c) = correction else {
-        return solver::solve(
-            positions,
-            boundary,
-            coefficients,
-            order,
-            SolveOptions::default(),
-        );
-    };
-    if (1..=MAX_ORDER).contains(&order) && c.order() != order {
-        return Err(SolveError::CorrectionOrder {
-            table: c.order(),
-            order,
-        });
-    }
-    let _span = tracing::info_span!("two_body_correction", n = positions.len(), order).entered();
-    let stresslet = c.has_stresslet() && has_stresslets(order);
-    let mut sol =
-        solver::solve_for_correction(positions, boundary, coefficients, order, stresslet)?;
-    let t0 = std::time::Instant::now();
-    let images = match *boundary {
-        Boundary::Unbounded => vec![[0.0; 3]],
-        Boundary::Periodic { box_length, .. } => periodic_images(box_length, c.cutoff()),
-    };
-    let mut friction = sol
-        .friction
-        .take()
-        .ok_or(SolveError::NonFinite("friction"))?;
-    sol.corrected_pairs = add_to_friction(c, positions, &images, &mut friction)?;
-    // The inverse is not bitwise symmetric: each column goes to its own place.
-    sol.mobility = normalized_mobility(&inverse_spd(&friction)?, false)?;
-    if let Some(g) = sol.grand.take() {
-        strain_from_corrected_grand(c, positions, &images, g, &mut sol)?;
-    }
-    sol.seconds_projection += t0.elapsed().as_secs_f64();
-    Ok(sol)
-}
-
-/// The strain problem from the grand resistance with the pair corrections of all three
-/// blocks: force- and torque-free particles, `m = -(ee - ue^T uu^-1 ue) S`; replaces the
-/// stresslets and the viscosity of `sol`.
-fn strain_from_corrected_grand(
-    c: &PairCorrection,
-    positions: &[[f64; 3]],
-    images: &[[f64; 3]],
-    g: GrandResistance,
-    sol: &mut Solution,
-) -> Result<(), SolveError> {
-    let np = positions.len();
-    let (mut uu, mut ue, mut ee) = (g.uu, g.ue, g.ee);
-    add_to_grand(c, positions, images, &mut uu, &mut ue, &mut ee)?;
-    let llt = uu
-        .llt(faer::Side::Lower)
-        .map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
-    let sum = Mat::<f64>::from_fn(5 * np, 5, |r, k| if r % 5 == k { 1.0 } else { 0.0 });
-    let ue_s: Mat<f64> = &ue * &sum;
-    let schur_s: Mat<f64> =
-        &ee * &sum - ue.transpose() * faer::linalg::solvers::Solve::solve(&llt, &ue_s);
-    let qs = q_tensors();
-    let mut trace = 0.0;
-    for (k, per_strain) in sol.stresslets.iter_mut().enumerate() {
-        for (p, s_out) in per_strain.iter_mut().enumerate() {
-            *s_out = [0.0; 9];
-            for (kp, qt) in qs.iter().enumerate() {
-                let mk = -schur_s[(5 * p + kp, k)];
-                for c9 in 0..9 {
-                    s_out[c9] += (4.0 * PI / 15.0) * mk * qt[c9] / (20.0 * PI / 3.0);
-                }
-            }
-            trace += schur_s[(5 * p + k, k)];
-        }
-    }
-    let nu = trace / (250.0 * np as f64);
-    if !nu.is_finite() {
-        return Err(SolveError::NonFinite("stresslet"));
-    }
-    sol.viscosity_per_particle = Some(nu);
-    Ok(())
 }
 
 /// The friction scale of the ten functions (`6 pi`, `4 pi`, `8 pi` for A, B, C), for tests and

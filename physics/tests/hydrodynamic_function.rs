@@ -7,7 +7,7 @@ use csm_physics::multipole::hydrodynamic_function::shells;
 use csm_physics::multipole::observables::transport;
 use csm_physics::multipole::periodic::DEFAULT_TOLERANCE;
 use csm_physics::multipole::solver::Boundary;
-use csm_physics::two_body::solve_corrected;
+use csm_physics::two_body::corrected::solve_corrected;
 
 #[test]
 fn self_part_is_dt_and_the_sum_over_pairs_is_exact() {

@@ -3,6 +3,8 @@
 //! Pecnut/stokesian-dynamics), the exact bispherical solutions, and the multipole solver.
 
 use csm_physics::CoreShell;
+use csm_physics::lubrication::joined::*;
+use csm_physics::lubrication::near_field::*;
 use csm_physics::lubrication::*;
 use csm_physics::multipole::solver::{Boundary, SolveError, SolveOptions, solve};
 

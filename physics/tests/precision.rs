@@ -11,7 +11,7 @@ use csm_physics::multipole::periodic::DEFAULT_TOLERANCE;
 use csm_physics::multipole::solver::Boundary;
 use csm_physics::precision::{Observables, Scheme};
 use csm_physics::two_body::ExactPairTable;
-use csm_physics::two_body::solve_corrected;
+use csm_physics::two_body::corrected::solve_corrected;
 
 /// Dt, Dr, K and eta_inf of hard spheres at phi = 0.25 (N = 64, seed 1, 48 configurations at
 /// L = 3, 6 of them also at L = 4 and 5, all with the two-body correction of the friction and

@@ -4,11 +4,10 @@
 //! inside a many-body solve it must speed up the convergence in the order.
 
 use csm_physics::CoreShell;
-use csm_physics::lubrication::{
-    NAMES, ResistanceFunctions, multipole_resistance_extrapolated, resistance,
-};
+use csm_physics::lubrication::joined::resistance;
+use csm_physics::lubrication::{NAMES, ResistanceFunctions, multipole_resistance_extrapolated};
 use csm_physics::multipole::solver::{Boundary, SolveError, SolveOptions, solve};
-use csm_physics::two_body::solve_corrected;
+use csm_physics::two_body::corrected::solve_corrected;
 use csm_physics::two_body::{CUTOFF_SIZE, EXACT_ORDER, ExactPairTable, PairCorrection, cutoff};
 use faer::Mat;
 use faer::linalg::solvers::DenseSolveCore;

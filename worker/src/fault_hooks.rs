@@ -50,7 +50,7 @@ mod enabled {
         /// short when `stop` rises).
         pub fn before_configuration(&self, stop: &AtomicBool) {
             if !self.delay.is_zero() {
-                crate::protocol::nap(self.delay, stop);
+                crate::nap::nap(self.delay, stop);
             }
         }
 

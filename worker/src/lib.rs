@@ -12,6 +12,7 @@
 //! reliability tests, compiled only with the `fault-hooks` feature).
 
 pub mod fault_hooks;
+pub mod nap;
 pub mod options;
 pub mod protocol;
 

@@ -13,6 +13,7 @@ use csm_client::{Client, ClientError};
 use csm_compute::{LevelJob, SolveFailure, pair_cache};
 use csm_shared::service::{BatchPhase, ConfigObservables, Lease, Partial, ResultPost};
 
+use crate::nap::nap;
 use crate::options::WorkerOptions;
 
 /// Why a batch failed: a configuration could not be computed, or its solve panicked.
@@ -58,18 +59,6 @@ struct Counters {
 pub enum WorkerError {
     #[error("the server refuses this worker: {0}")]
     Refused(ClientError),
-}
-
-/// Sleeps `d` in small steps, returning early when `stop` rises.
-pub(crate) fn nap(d: Duration, stop: &AtomicBool) {
-    let end = Instant::now() + d;
-    while !stop.load(Ordering::Relaxed) {
-        let now = Instant::now();
-        if now >= end {
-            break;
-        }
-        std::thread::sleep((end - now).min(Duration::from_millis(50)));
-    }
 }
 
 /// Runs `options.threads` batch loops until `stop` rises (or the server stays idle for

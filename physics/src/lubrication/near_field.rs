@@ -3,13 +3,9 @@
 //! exact bispherical-coordinate solutions of the axisymmetric motions.
 
 use super::{
-    CONTACT_CONSTANTS, G_XA, G_YA, G_YB, G_YC11, G_YC12, LubricationError, ResistanceFunctions,
-    ZETA3, check_separation, near_contact_unchecked,
+    CONTACT_CONSTANTS, G_XA, G_YA, G_YB, G_YC11, G_YC12, LubricationError, MAX_TERMS, MIN_TERMS,
+    ResistanceFunctions, ZETA3, check_separation, near_contact_unchecked,
 };
-
-/// Fewest and most terms accepted for the JO series.
-pub const MIN_TERMS: usize = 10;
-pub const MAX_TERMS: usize = 400;
 
 /// Coefficients `c_m`, `m = 0..=kmax`, of the JO series in `t = 2/s` at lambda = 1:
 /// `X^A_11 = sum_even xa_m t^m`, `X^A_12 = -sum_odd xa_m t^m`, `Y^A_11 = sum_even ya_m t^m`,

@@ -1,6 +1,6 @@
 //! The periodic operator at assembly speed: what depends on the box alone is computed once per
 //! (box edge, order, tolerance) and shared by every configuration, thread and solve of the
-//! process ([`shared_setup`]); what depends on the positions is evaluated for many pairs at once.
+//! process ([`cache::shared_setup`]); what depends on the positions is evaluated for many pairs at once.
 //!
 //! Three facts make the pair blocks cheap (the reference, pair by pair, is [`Ewald`]):
 //!
@@ -22,7 +22,7 @@
 //! The real-space images are the same images, summed in the same order, as [`Ewald::kernels`];
 //! results agree with the pair-by-pair reference to rounding (tested).
 
-mod cache;
+pub mod cache;
 mod plan;
 
 use faer::{Accum, Mat, Par};
@@ -30,9 +30,6 @@ use num_complex::Complex64;
 
 use super::periodic::Ewald;
 use super::real_space::{ImageBatch, RealSpaceTables};
-pub use cache::{
-    SETUP_CACHE_BYTES, SetupCacheStats, clear_setup_cache, setup_cache_stats, shared_setup,
-};
 use plan::green_plan;
 pub use plan::{KernelCoords, SparsePlan};
 

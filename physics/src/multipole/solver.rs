@@ -27,6 +27,7 @@
 mod assembly;
 mod layout;
 mod system;
+mod types;
 
 use faer::Mat;
 use tracing::info_span;
@@ -36,17 +37,8 @@ pub use super::error::{MAX_MATRIX_GIB, MAX_ORDER, OVERLAP_TOLERANCE, SolveError}
 use crate::single_particle::Coefficients;
 pub use system::RESIDUAL_SAMPLE;
 use system::System;
-
-/// Where the particles live: unbounded fluid, or a periodic cube (Hasimoto frame).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Boundary {
-    Unbounded,
-    /// Cube edge in units of b, and the relative tolerance of the Ewald sums.
-    Periodic {
-        box_length: f64,
-        tolerance: f64,
-    },
-}
+pub(crate) use types::inverse_spd;
+pub use types::{Boundary, GrandResistance, SolveOptions};
 
 /// Checks positions: finite, and no pair closer than contact (minus a rounding tolerance),
 /// with the minimum image in a periodic cube (which must be at least 2 wide).
@@ -143,19 +135,9 @@ impl Solution {
     }
 }
 
-/// What [`solve`] keeps beyond the mobility and the stresslets, for the two-body correction
-/// ([`crate::two_body::solve_corrected`]) and the pair tests.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct SolveOptions {
-    /// The friction `X^T M^-1 X` (6N x 6N, solver units), [`Solution::friction`].
-    pub keep_friction: bool,
-    /// The grand resistance (order >= 2), [`Solution::grand`].
-    pub keep_grand: bool,
-}
-
 /// Solves one configuration at multipole order `order`, in unbounded fluid or in a periodic
 /// cube (all images, Hasimoto frame: velocities relative to the zero-volume-flux frame),
-/// without pair corrections (for those, [`crate::two_body::solve_corrected`]).
+/// without pair corrections (for those, [`crate::two_body::corrected::solve_corrected`]).
 /// `coefficients` must hold at least `order` orders of the particle's scattering coefficients.
 pub fn solve(
     positions: &[[f64; 3]],
@@ -176,7 +158,7 @@ pub fn solve(
     })
 }
 
-/// The plain solve as [`crate::two_body::solve_corrected`] builds on it, without what the
+/// The plain solve as [`crate::two_body::corrected::solve_corrected`] builds on it, without what the
 /// correction replaces: the friction is kept and the mobility left empty (the corrected
 /// friction is inverted instead); with `keep_grand` (and stresslets at `order`) the grand
 /// resistance is kept and the stresslets left to the caller too (zero, no viscosity; the
@@ -221,19 +203,6 @@ enum Projections {
     All,
     /// What the two-body correction does not replace: [`solve_for_correction`].
     ForCorrection,
-}
-
-/// The grand resistance of the rigid-motion and strain unknowns (solver units: the friction
-/// is physical, forces and torques on the fluid per unit velocity; strain slot `k` is the
-/// unit incident field `c_{2k2} = 1`, whose stresslet response is `-m_{2k2}`): `uu` is
-/// `6N x 6N`, `ue` is `6N x 5N` (column `5p + k`: strain `k` on particle `p` alone), `ee`
-/// `5N x 5N`. The viscosity per particle is `tr(S^T (ee - ue^T uu^-1 ue) S) / (250 N)` with `S`
-/// the sum over particles.
-#[derive(Clone, Debug)]
-pub struct GrandResistance {
-    pub uu: Mat<f64>,
-    pub ue: Mat<f64>,
-    pub ee: Mat<f64>,
 }
 
 /// The grand resistance of two particles, the second at `+s e_z` from the first, at `order`
@@ -383,12 +352,4 @@ pub(crate) fn normalized_mobility(m: &Mat<f64>, mirrored: bool) -> Result<Vec<f6
         return Err(SolveError::NonFinite("mobility"));
     }
     Ok(out)
-}
-
-/// The inverse of a symmetric positive definite matrix, by Cholesky.
-pub(crate) fn inverse_spd(a: &Mat<f64>) -> Result<Mat<f64>, SolveError> {
-    let llt = a
-        .llt(faer::Side::Lower)
-        .map_err(|_| SolveError::NotPositiveDefinite { pivot: usize::MAX })?;
-    Ok(faer::linalg::solvers::DenseSolveCore::inverse(&llt))
 }

@@ -4,8 +4,6 @@
 use faer::Mat;
 
 use super::PairCorrection;
-use crate::multipole::basis::q_tensors;
-use crate::multipole::coaxial_pair::GRAND;
 use crate::multipole::error::SolveError;
 
 /// Adds the two-body corrections of all pairs closer than the cutoff to a `6N x 6N` friction
@@ -72,69 +70,6 @@ fn for_each_close_pair(
         }
     }
     Ok(count)
-}
-
-/// The 22 x 22 rotation taking the z-frame pair quantities to the frame where the pair axis
-/// is `d` (unit): `R` on each of the four Cartesian 3-vectors (U, Omega of both particles;
-/// proper rotation, so the pseudovectors turn alike) and the real l = 2 representation
-/// `D_{k'k} = <Q_k', R Q_k R^T> / <Q_k', Q_k'>` on each particle's five strain slots.
-pub fn frame_rotation(d: [f64; 3]) -> Mat<f64> {
-    let a = if d[0].abs() < 0.9 {
-        [1.0, 0.0, 0.0]
-    } else {
-        [0.0, 1.0, 0.0]
-    };
-    let ad = a[0] * d[0] + a[1] * d[1] + a[2] * d[2];
-    let mut u = [a[0] - ad * d[0], a[1] - ad * d[1], a[2] - ad * d[2]];
-    let nu = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
-    u = u.map(|v| v / nu);
-    let v = [
-        d[1] * u[2] - d[2] * u[1],
-        d[2] * u[0] - d[0] * u[2],
-        d[0] * u[1] - d[1] * u[0],
-    ];
-    // Columns u, v, d: R e_x = u, R e_y = v, R e_z = d.
-    let r = [[u[0], v[0], d[0]], [u[1], v[1], d[1]], [u[2], v[2], d[2]]];
-    let q = q_tensors();
-    let rotate = |m: &[f64; 9]| -> [f64; 9] {
-        let mut out = [0.0; 9];
-        for i in 0..3 {
-            for j in 0..3 {
-                let mut acc = 0.0;
-                for k in 0..3 {
-                    for l in 0..3 {
-                        acc += r[i][k] * m[3 * k + l] * r[j][l];
-                    }
-                }
-                out[3 * i + j] = acc;
-            }
-        }
-        out
-    };
-    let dot = |a: &[f64; 9], b: &[f64; 9]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
-    let mut dmat = [[0.0; 5]; 5];
-    for k in 0..5 {
-        let rq = rotate(&q[k]);
-        for kp in 0..5 {
-            dmat[kp][k] = dot(&q[kp], &rq) / dot(&q[kp], &q[kp]);
-        }
-    }
-    let mut t = Mat::<f64>::zeros(GRAND, GRAND);
-    for b in 0..4 {
-        for i in 0..3 {
-            for j in 0..3 {
-                t[(3 * b + i, 3 * b + j)] = r[i][j];
-            }
-        }
-    }
-    for p in 0..2 {
-        for i in 0..5 {
-            for j in 0..5 {
-                t[(12 + 5 * p + i, 12 + 5 * p + j)] = dmat[i][j];
-            }
-        }
-    }
-    t
 }
 
 /// Adds the stresslet (grand resistance) corrections of all pairs closer than the cutoff to

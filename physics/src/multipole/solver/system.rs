@@ -12,10 +12,11 @@ use faer::{Mat, MatMut, MatRef, Par};
 
 use super::assembly::{Green, Operator, assemble};
 use super::layout::Layout;
-use super::{Boundary, GrandResistance, SolveError, SolveOptions, inverse_spd};
+use super::types::{Boundary, GrandResistance, SolveOptions, inverse_spd};
 use crate::multipole::basis::{block_size, has_stresslets, index, q_tensors};
+use crate::multipole::error::SolveError;
 use crate::multipole::matrix_pool;
-use crate::multipole::periodic_setup::shared_setup;
+use crate::multipole::periodic_setup::cache::shared_setup;
 use crate::multipole::scaling::{SqrtBlock, apply_sqrt, rigid_motion_basis, sqrt_blocks};
 use crate::single_particle::Coefficients;
 
