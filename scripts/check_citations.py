@@ -5,7 +5,7 @@ Scans the repository's code and docs (*.rs, *.md, *.py, *.sh, *.toml, *.yml, *.y
 .ci/run, tracked or not yet added, ignored files excepted) for
 
 * cited paths: tokens that begin with a top-level directory of the repository
-  (`docs/precision.md`, `results/error-model/theories.csv`, `server/src/lib.rs`,
+  (`docs/precision.md`, `server/data/theories.csv`, `server/src/lib.rs`,
   `../../tests/data/erfc-oracle.csv` in an include_str!, `"/../tests/data/erfc-oracle.csv"`
   after CARGO_MANIFEST_DIR)
   and either end in a known file extension or a `/` (a folder), or name a folder of results/

@@ -35,8 +35,6 @@ use crate::extrapolation::{
 use crate::finite_size_residual;
 use crate::single_particle::Coefficients;
 
-/// Whether a solve at an order has stresslets (and so `eta_inf`), defined with the basis.
-
 /// Ratio of the last two order steps below which the tail is taken as geometric.
 pub const GEOMETRIC_RATIO_MAX: f64 = 0.8;
 
@@ -52,6 +50,8 @@ pub const MAX_LEVEL_ORDER: usize = 8;
 /// fits N = 27..256); below it the term is applied but flagged as unreliable.
 pub const MIN_RELIABLE_FINITE_SIZE_N: usize = 27;
 
+/// Whether a solve at an order has stresslets (and so `eta_inf`): the one rule, in
+/// `csm_observables`.
 pub use csm_observables::{Observables, has_stresslets};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

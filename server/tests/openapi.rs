@@ -179,3 +179,52 @@ fn openapi_spec_validator_accepts_the_document() {
     );
     assert!(out.status.success() && text.contains("OK"), "{text}");
 }
+
+/// Every error code the server can answer is in the document (the `ErrorCode` schema, which
+/// `ApiError.code` refers to) and in the table of docs/api.md, and neither names another.
+#[test]
+fn every_error_code_is_documented() {
+    use csm_shared::service::ErrorCode;
+    let doc = doc();
+    let schema = &doc["components"]["schemas"]["ErrorCode"];
+    let mut in_document: Vec<String> = Vec::new();
+    let mut stack = vec![schema];
+    while let Some(v) = stack.pop() {
+        if let Some(values) = v.get("enum").and_then(Value::as_array) {
+            in_document.extend(values.iter().filter_map(|x| x.as_str().map(str::to_string)));
+        }
+        for key in ["oneOf", "anyOf"] {
+            if let Some(alts) = v.get(key).and_then(Value::as_array) {
+                stack.extend(alts);
+            }
+        }
+    }
+    let api_md = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/api.md"),
+    )
+    .unwrap();
+    let errors = api_md
+        .split("## 5. Errors")
+        .nth(1)
+        .and_then(|s| s.split("\n## ").next())
+        .expect("docs/api.md has its section 5, Errors");
+    let in_table: Vec<String> = errors
+        .lines()
+        .filter_map(|l| l.strip_prefix("| `"))
+        .filter_map(|l| l.split('`').next())
+        .filter(|c| c.chars().all(|ch| ch.is_ascii_lowercase() || ch == '_'))
+        .map(str::to_string)
+        .collect();
+    let mut codes: Vec<String> = ErrorCode::ALL.iter().map(|c| c.as_str().to_string()).collect();
+    codes.sort();
+    in_document.sort();
+    let mut table = in_table.clone();
+    table.sort();
+    assert_eq!(in_document, codes, "the document's ErrorCode schema");
+    assert_eq!(table, codes, "the table of docs/api.md §5");
+    let body = &doc["components"]["schemas"]["ApiError"]["properties"]["code"];
+    assert!(
+        body.to_string().contains("ErrorCode"),
+        "ApiError.code refers to ErrorCode: {body}"
+    );
+}
