@@ -8,8 +8,8 @@
 
 use csm_physics::CoreShell;
 
-use crate::ModelError;
-use crate::model::Quantity;
+use crate::error::ModelError;
+use crate::quantity::Quantity;
 
 /// What a model predicts at one state point; `None` where the model says nothing.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

@@ -10,7 +10,9 @@
 //! particle's own `D0t`, `K = U/U0`, `eta_inf/eta0` relative to the solvent.
 
 pub mod closed_form;
+pub mod error;
 pub mod model;
+pub mod quantity;
 pub mod stats;
 
 pub use closed_form::{
@@ -19,24 +21,6 @@ pub use closed_form::{
     lambda_t_fit, lambda_v_fit, saito_annulus, saito_hard_sphere, saito_viscosity,
     stokes_einstein_model,
 };
-pub use model::{MODELS, Model, Quantity};
-
-use csm_physics::SingleParticleError;
-use thiserror::Error;
-
-/// Why a model could not be evaluated.
-#[derive(Debug, Error, PartialEq)]
-pub enum ModelError {
-    /// `gamma` or `y` is outside the particle's range.
-    #[error(transparent)]
-    Particle(#[from] SingleParticleError),
-    /// The particle is valid but its single-particle coefficients could not be computed.
-    // The physics error is part of the message rather than a `source`, so that a chain
-    // printed with `{:#}` names it once.
-    #[error("single-particle coefficients at gamma = {gamma}, y = {y}: {error}")]
-    Coefficients {
-        gamma: f64,
-        y: f64,
-        error: SingleParticleError,
-    },
-}
+pub use error::ModelError;
+pub use model::{MODELS, Model};
+pub use quantity::Quantity;
