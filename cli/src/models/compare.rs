@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 use anyhow::{Context, Result};
 use csm_models::{MODELS, Model, Quantity, hydrodynamic_ratio};
 
-use super::{Key, Measured, Particle, Precise};
+use super::data::{Key, Measured, Particle, Precise};
 
 /// The band edges of the summary and heat maps.
 pub(super) const BANDS: [f64; 2] = [0.01, 0.05];

@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 use csm_models::{Model, Quantity};
 
 use super::compare::{BANDS, Comparison, Row, Verdict};
-use super::{Key, Particle};
+use super::data::{Key, Particle};
 
 const BAND_COLOURS: [&str; 3] = ["#a6d96a", "#fee08b", "#f46d43"];
 const UNDEFINED_COLOUR: &str = "#d9d9d9";

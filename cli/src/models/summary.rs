@@ -8,8 +8,8 @@ use std::path::Path;
 use csm_models::{LAMBDA_V_MIN_GAMMA_H, MODELS, Model, Quantity};
 
 use super::compare::{BANDS, Comparison, Row, Verdict};
+use super::data::{Key, Particle};
 use super::heat_map::percent;
-use super::{Key, Particle};
 
 fn fmt_band(edge: f64) -> String {
     format!("{} %", 100.0 * edge)
