@@ -21,6 +21,7 @@ use csm_client::Client;
 use csm_shared::service::{
     BatchView, ConfigObservables, JobRequest, JobStatus, JobView, LevelSpec, Partial,
 };
+use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
@@ -350,46 +351,13 @@ pub fn run(args: ChaosArgs) -> Result<()> {
 }
 
 fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
-    let exe = match &args.csm {
-        Some(path) => path.clone(),
-        None => {
-            let me = std::env::current_exe().context("locating this executable")?;
-            me.with_file_name(format!("csm{}", std::env::consts::EXE_SUFFIX))
-        }
-    };
-    if !exe.is_file() {
-        bail!(
-            "no csm binary at {} (build it with `cargo build --release -p csm`, or pass --csm PATH)",
-            exe.display()
-        );
-    }
-    require_fault_hooks(&exe)?;
     let lab = Lab {
-        exe,
+        exe: csm_exe(args)?,
         dir: dir.to_path_buf(),
         port: free_port()?,
         lease_seconds: args.lease_seconds,
     };
-    let request = JobRequest {
-        hq_qmax: None,
-        gamma: 0.9,
-        y: 10.0,
-        phi: args.phi,
-        target: None,
-        max_configs: None,
-        max_cpu_seconds: None,
-        targets: None,
-        quantities: None,
-        plan: Some(vec![LevelSpec {
-            n: args.n,
-            order: args.order,
-            configs: args.configs,
-            two_body: false,
-            reference_order: None,
-        }]),
-        seed: Some(args.seed),
-        batch_size: Some(args.batch_size),
-    };
+    let request = job_request(args);
     let timeout = Duration::from_secs(args.timeout);
     let client = Client::new(&lab.url(), None);
     let mut report = ChaosReport {
@@ -416,85 +384,10 @@ fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
 
     // 2. The same job under faults.
     let chaos_db = dir.join("chaos.sqlite");
-    let mut rng = rand::rngs::StdRng::seed_from_u64(args.chaos_seed);
     let start = Instant::now();
-    let (job, id, batch_list) = {
-        let mut server = lab.serve(&chaos_db)?;
-        let mut workers: Vec<Proc> = (0..args.workers)
-            .map(|_| lab.work(args.delay_ms, None))
-            .collect::<Result<_>>()?;
-        let id = client.submit(&request)?.id;
-        let mut next_fault = Instant::now()
-            + Duration::from_millis(
-                rng.random_range(args.fault_every_ms / 2..=args.fault_every_ms * 3 / 2),
-            );
-        let (mut worker_kills, mut server_kills) = (0u32, 0u32);
-        let job = wait_terminal(&client, id, timeout, || {
-            if worker_kills + server_kills >= args.faults || Instant::now() < next_fault {
-                return Ok(());
-            }
-            // Evenly spread server kills (fault k is one when k * fraction crosses an integer),
-            // so that a short run has both kinds whatever the seed; the instants and the
-            // workers hit are random.
-            let k = (worker_kills + server_kills) as f64;
-            if ((k + 1.0) * args.server_fraction).floor() > (k * args.server_fraction).floor() {
-                server.kill();
-                server_kills += 1;
-                // Down for up to a quarter of a lease: the workers' heartbeats resume before
-                // their leases run out (a longer outage expires every lease at once, which the
-                // restart test of cli/tests/service.rs covers).
-                std::thread::sleep(Duration::from_millis(
-                    rng.random_range(0..=args.lease_seconds * 250),
-                ));
-                server = lab.serve(&chaos_db)?;
-            } else {
-                // Spare the worker holding a batch that has already lost two leases: a third
-                // strike is, by design, the poisoned-batch rule (a batch whose worker dies three
-                // times fails its job; tested on its own below), not a fault to survive.
-                let Ok(list) = batches(&client, id) else {
-                    return Ok(());
-                };
-                let at_risk: Vec<String> = list
-                    .iter()
-                    .filter(|b| b.status == "leased" && b.failures >= 2)
-                    .filter_map(|b| b.worker.clone())
-                    .collect();
-                let candidates: Vec<usize> = (0..workers.len())
-                    .filter(|&k| {
-                        !at_risk
-                            .iter()
-                            .any(|w| w.contains(&format!(":{}/", workers[k].0.id())))
-                    })
-                    .collect();
-                if candidates.is_empty() {
-                    return Ok(());
-                }
-                let k = candidates[rng.random_range(0..candidates.len())];
-                workers[k].kill();
-                worker_kills += 1;
-                workers[k] = lab.work(args.delay_ms, None)?;
-            }
-            next_fault = Instant::now()
-                + Duration::from_millis(
-                    rng.random_range(args.fault_every_ms / 2..=args.fault_every_ms * 3 / 2),
-                );
-            Ok(())
-        })?;
-        report.worker_kills = worker_kills;
-        report.server_kills = server_kills;
-        let list = batches(&client, id)?;
-        drop(workers);
-        drop(server);
-        (job, id, list)
-    };
+    let (job, id, batch_list) = faulty_run(args, &lab, &chaos_db, &request, &mut report)?;
     report.chaos_seconds = start.elapsed().as_secs_f64();
-    report.batches = batch_list.len();
-    report.re_leases = batch_list
-        .iter()
-        .map(|b| b.attempts as u64)
-        .sum::<u64>()
-        .saturating_sub(batch_list.len() as u64);
-    report.expiries = batch_list.iter().map(|b| b.failures as u64).sum();
+    count_batches(&batch_list, &mut report);
     let chaos_rows = rows(&chaos_db, id)?;
     compare(
         &reference,
@@ -510,6 +403,158 @@ fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
         report.poison = Some(poison(args, &lab, &mut report.violations)?);
     }
     Ok(report)
+}
+
+/// The `csm` binary to run: `--csm`, or the one beside this executable, with the fault hooks.
+fn csm_exe(args: &ChaosArgs) -> Result<PathBuf> {
+    let exe = match &args.csm {
+        Some(path) => path.clone(),
+        None => {
+            let me = std::env::current_exe().context("locating this executable")?;
+            me.with_file_name(format!("csm{}", std::env::consts::EXE_SUFFIX))
+        }
+    };
+    if !exe.is_file() {
+        bail!(
+            "no csm binary at {} (build it with `cargo build --release -p csm`, or pass --csm PATH)",
+            exe.display()
+        );
+    }
+    require_fault_hooks(&exe)?;
+    Ok(exe)
+}
+
+/// The job run fault-free and under faults: one level of `--configs` configurations.
+fn job_request(args: &ChaosArgs) -> JobRequest {
+    JobRequest {
+        hq_qmax: None,
+        gamma: 0.9,
+        y: 10.0,
+        phi: args.phi,
+        target: None,
+        max_configs: None,
+        max_cpu_seconds: None,
+        targets: None,
+        quantities: None,
+        plan: Some(vec![LevelSpec {
+            n: args.n,
+            order: args.order,
+            configs: args.configs,
+            two_body: false,
+            reference_order: None,
+        }]),
+        seed: Some(args.seed),
+        batch_size: Some(args.batch_size),
+    }
+}
+
+/// The instant of the next fault: in half to one and a half times `--fault-every-ms`.
+fn next_fault_at(args: &ChaosArgs, rng: &mut StdRng) -> Instant {
+    Instant::now()
+        + Duration::from_millis(
+            rng.random_range(args.fault_every_ms / 2..=args.fault_every_ms * 3 / 2),
+        )
+}
+
+/// The job run on a fresh store while workers and the server are killed and restarted; the
+/// job at its end, its id and its batches. Counts the kills in `report`.
+fn faulty_run(
+    args: &ChaosArgs,
+    lab: &Lab,
+    db: &Path,
+    request: &JobRequest,
+    report: &mut ChaosReport,
+) -> Result<(JobView, i64, Vec<BatchView>)> {
+    let timeout = Duration::from_secs(args.timeout);
+    let client = Client::new(&lab.url(), None);
+    let mut rng = StdRng::seed_from_u64(args.chaos_seed);
+    let mut server = lab.serve(db)?;
+    let mut workers: Vec<Proc> = (0..args.workers)
+        .map(|_| lab.work(args.delay_ms, None))
+        .collect::<Result<_>>()?;
+    let id = client.submit(request)?.id;
+    let mut next_fault = next_fault_at(args, &mut rng);
+    let (mut worker_kills, mut server_kills) = (0u32, 0u32);
+    let job = wait_terminal(&client, id, timeout, || {
+        if worker_kills + server_kills >= args.faults || Instant::now() < next_fault {
+            return Ok(());
+        }
+        // Evenly spread server kills (fault k is one when k * fraction crosses an integer),
+        // so that a short run has both kinds whatever the seed; the instants and the
+        // workers hit are random.
+        let k = (worker_kills + server_kills) as f64;
+        if ((k + 1.0) * args.server_fraction).floor() > (k * args.server_fraction).floor() {
+            server.kill();
+            server_kills += 1;
+            // Down for up to a quarter of a lease: the workers' heartbeats resume before
+            // their leases run out (a longer outage expires every lease at once, which the
+            // restart test of cli/tests/service.rs covers).
+            std::thread::sleep(Duration::from_millis(
+                rng.random_range(0..=args.lease_seconds * 250),
+            ));
+            server = lab.serve(db)?;
+        } else if kill_a_worker(args, lab, &client, id, &mut workers, &mut rng)? {
+            worker_kills += 1;
+        } else {
+            return Ok(());
+        }
+        next_fault = next_fault_at(args, &mut rng);
+        Ok(())
+    })?;
+    report.worker_kills = worker_kills;
+    report.server_kills = server_kills;
+    let list = batches(&client, id)?;
+    drop(workers);
+    drop(server);
+    Ok((job, id, list))
+}
+
+/// Kills a random worker and starts another in its place; whether one was killed.
+///
+/// Spares the worker holding a batch that has already lost two leases: a third strike is, by
+/// design, the poisoned-batch rule (a batch whose worker dies three times fails its job;
+/// tested on its own), not a fault to survive.
+fn kill_a_worker(
+    args: &ChaosArgs,
+    lab: &Lab,
+    client: &Client,
+    id: i64,
+    workers: &mut [Proc],
+    rng: &mut StdRng,
+) -> Result<bool> {
+    let Ok(list) = batches(client, id) else {
+        return Ok(false);
+    };
+    let at_risk: Vec<String> = list
+        .iter()
+        .filter(|b| b.status == "leased" && b.failures >= 2)
+        .filter_map(|b| b.worker.clone())
+        .collect();
+    let candidates: Vec<usize> = (0..workers.len())
+        .filter(|&k| {
+            !at_risk
+                .iter()
+                .any(|w| w.contains(&format!(":{}/", workers[k].0.id())))
+        })
+        .collect();
+    if candidates.is_empty() {
+        return Ok(false);
+    }
+    let k = candidates[rng.random_range(0..candidates.len())];
+    workers[k].kill();
+    workers[k] = lab.work(args.delay_ms, None)?;
+    Ok(true)
+}
+
+/// The batch counts of the run under faults: batches, leases beyond the first, expiries.
+fn count_batches(batch_list: &[BatchView], report: &mut ChaosReport) {
+    report.batches = batch_list.len();
+    report.re_leases = batch_list
+        .iter()
+        .map(|b| b.attempts as u64)
+        .sum::<u64>()
+        .saturating_sub(batch_list.len() as u64);
+    report.expiries = batch_list.iter().map(|b| b.failures as u64).sum();
 }
 
 /// The chaos run against the fault-free one: same values, each configuration merged once.

@@ -11,13 +11,14 @@
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use csm_client::Client;
 use csm_shared::service::{JobRequest, JobStatus, LevelSpec, Partial};
-use csm_worker::WorkerOptions;
+use csm_worker::{WorkerError, WorkerOptions, WorkerReport};
 use serde::Serialize;
 
 use csm_shared::args as parse;
@@ -202,156 +203,31 @@ fn load(args: &LoadtestArgs, warnings: &AtomicU64) -> Result<LoadReport> {
     let client = Client::new(&url, None);
 
     // The jobs, submitted before any worker starts so that the queue never runs dry.
-    let jobs = args.jobs.min(args.batches);
-    let mut ids = Vec::new();
-    for j in 0..jobs {
-        let configs = args.batches / jobs + u32::from(j < args.batches % jobs);
-        let request = JobRequest {
-            hq_qmax: None,
-            gamma: 0.9,
-            y: 10.0,
-            phi: args.phi,
-            target: None,
-            max_configs: None,
-            max_cpu_seconds: None,
-            targets: None,
-            quantities: None,
-            plan: Some(vec![LevelSpec {
-                n: args.n,
-                order: args.order,
-                configs,
-                two_body: false,
-                reference_order: None,
-            }]),
-            seed: Some(1_000 + j as u64),
-            batch_size: Some(1),
-        };
-        let r = client
-            .submit(&request)
-            .with_context(|| format!("submitting job {j}"))?;
-        ids.push((r.id, configs));
-    }
+    let ids = submit_jobs(args, &client)?;
+    let jobs = ids.len() as u32;
 
     let latencies = Arc::new(Mutex::new(Vec::with_capacity(
         args.batches as usize + args.workers as usize,
     )));
     let stop = Arc::new(AtomicBool::new(false));
     let started = Instant::now();
-    let handles: Vec<_> = (0..args.workers)
-        .map(|i| {
-            let mut options = WorkerOptions::new(&url, None, 1);
-            options.name = format!("load-{i}");
-            options.poll = Duration::from_millis(50);
-            options.lease_latencies = Some(Arc::clone(&latencies));
-            let stop = Arc::clone(&stop);
-            std::thread::Builder::new()
-                .name(format!("load-{i}"))
-                .spawn(move || csm_worker::run(&options, stop))
-                .context("starting a worker thread")
-        })
-        .collect::<Result<_>>()?;
+    let handles = start_workers(args, &url, &latencies, &stop)?;
 
     let mut violations = Vec::new();
-    let deadline = started + Duration::from_secs(args.timeout);
-    let seconds = loop {
-        match client.jobs("?status=queued,running&limit=1") {
-            Ok(list) if list.total == 0 => break started.elapsed().as_secs_f64(),
-            Ok(_) => {}
-            Err(e) => violations.push(format!("the client's progress poll failed: {e}")),
-        }
-        if Instant::now() >= deadline {
-            violations.push(format!("timed out after {} s", args.timeout));
-            break started.elapsed().as_secs_f64();
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let seconds = wait_until_done(args, &client, started, &mut violations);
     stop.store(true, Ordering::Relaxed);
-    let (mut lost, mut failed) = (0, 0);
-    for h in handles {
-        match h.join() {
-            Ok(Ok(r)) => {
-                lost += r.lost + r.released;
-                failed += r.failed;
-            }
-            Ok(Err(e)) => violations.push(format!("a worker stopped: {e}")),
-            Err(_) => violations.push("a worker thread panicked".to_string()),
-        }
-    }
+    let (lost, failed) = join_workers(handles, &mut violations);
 
     // Every job succeeded and every configuration was merged exactly once.
     let mut stored = 0u64;
     for &(id, configs) in &ids {
-        let job = client
-            .job(id)
-            .with_context(|| format!("reading job {id}"))?;
-        if job.status != JobStatus::Succeeded {
-            violations.push(format!(
-                "job {id} is {} ({:?})",
-                job.status.as_str(),
-                job.error
-            ));
-        }
-        let level = &job.result.levels[0];
-        if level.configs != configs as u64 || level.dt.map(|d| d.count) != Some(configs as u64) {
-            violations.push(format!(
-                "job {id}: {} configurations merged (count {:?}), {configs} planned",
-                level.configs,
-                level.dt.map(|d| d.count)
-            ));
-        }
-        let rows = rt.block_on(running.store.config_results(id, 0))?;
-        stored += rows.len() as u64;
-        if rows.len() != configs as usize
-            || rows.iter().enumerate().any(|(i, c)| c.index != i as u64)
-        {
-            violations.push(format!(
-                "job {id}: stored configuration indices are not exactly 0..{configs} ({} rows)",
-                rows.len()
-            ));
-        }
-        let direct = Partial::of(&rows);
-        for (name, merged, want) in [
-            ("dt", level.dt, direct.dt),
-            ("dr", level.dr, direct.dr),
-            ("k", level.k, direct.k),
-        ] {
-            match merged {
-                Some(m) if m.count == want.count && rel(m.mean, want.mean) <= 1e-12 => {}
-                other => violations.push(format!(
-                    "job {id}: merged {name} {other:?} differs from the stored rows {want:?}"
-                )),
-            }
-        }
+        stored += check_job(&client, &rt, &running.store, id, configs, &mut violations)?;
     }
 
-    let page = client
-        .raw("GET", "/metrics", None)
-        .map(|(_, t)| t)
-        .unwrap_or_default();
-    let counter = |name: &str| metric(&page, name).unwrap_or(f64::NAN) as u64;
-    let report_counters = (
-        counter("csm_results_accepted_total"),
-        counter("csm_results_duplicate_total"),
-        counter("csm_results_rejected_total"),
-        counter("csm_batches_expired_total"),
-        counter("csm_http_server_errors_total"),
-    );
+    let counters = Counters::read(&client);
     let _ = rt.block_on(running.shutdown());
-    let (accepted, duplicate, rejected, expired, server_errors) = report_counters;
     let total = args.batches as u64;
-    if accepted != total {
-        violations.push(format!(
-            "the server merged {accepted} results, {total} batches were submitted"
-        ));
-    }
-    if duplicate + rejected > 0 {
-        violations.push(format!(
-            "{duplicate} duplicate and {rejected} refused result posts"
-        ));
-    }
-    if server_errors > 0 {
-        violations.push(format!("{server_errors} responses were 5xx"));
-    }
+    counters.check(total, &mut violations);
     let worker_warnings = warnings.load(Ordering::Relaxed);
     if worker_warnings > 0 {
         violations.push(format!(
@@ -381,17 +257,216 @@ fn load(args: &LoadtestArgs, warnings: &AtomicU64) -> Result<LoadReport> {
         lease_latency_median_ms: quantile(&lat, 0.5),
         lease_latency_p99_ms: quantile(&lat, 0.99),
         lease_latency_max_ms: quantile(&lat, 1.0),
-        results_accepted: accepted,
-        results_duplicate: duplicate,
-        results_rejected: rejected,
-        leases_expired: expired,
-        server_errors,
+        results_accepted: counters.accepted,
+        results_duplicate: counters.duplicate,
+        results_rejected: counters.rejected,
+        leases_expired: counters.expired,
+        server_errors: counters.server_errors,
         worker_warnings,
         worker_lost: lost,
         worker_failed: failed,
         configurations_stored: stored,
         violations,
     })
+}
+
+/// Submits `--jobs` jobs (at most one per batch) sharing the `--batches` one-configuration
+/// batches; their ids and configuration counts.
+fn submit_jobs(args: &LoadtestArgs, client: &Client) -> Result<Vec<(i64, u32)>> {
+    let jobs = args.jobs.min(args.batches);
+    let mut ids = Vec::new();
+    for j in 0..jobs {
+        let configs = args.batches / jobs + u32::from(j < args.batches % jobs);
+        let request = JobRequest {
+            hq_qmax: None,
+            gamma: 0.9,
+            y: 10.0,
+            phi: args.phi,
+            target: None,
+            max_configs: None,
+            max_cpu_seconds: None,
+            targets: None,
+            quantities: None,
+            plan: Some(vec![LevelSpec {
+                n: args.n,
+                order: args.order,
+                configs,
+                two_body: false,
+                reference_order: None,
+            }]),
+            seed: Some(1_000 + j as u64),
+            batch_size: Some(1),
+        };
+        let r = client
+            .submit(&request)
+            .with_context(|| format!("submitting job {j}"))?;
+        ids.push((r.id, configs));
+    }
+    Ok(ids)
+}
+
+type WorkerThread = JoinHandle<Result<WorkerReport, WorkerError>>;
+
+/// Starts the `--workers` in-process workers, each on its own thread, recording their lease
+/// latencies in `latencies` until `stop` is set.
+fn start_workers(
+    args: &LoadtestArgs,
+    url: &str,
+    latencies: &Arc<Mutex<Vec<Duration>>>,
+    stop: &Arc<AtomicBool>,
+) -> Result<Vec<WorkerThread>> {
+    (0..args.workers)
+        .map(|i| {
+            let mut options = WorkerOptions::new(url, None, 1);
+            options.name = format!("load-{i}");
+            options.poll = Duration::from_millis(50);
+            options.lease_latencies = Some(Arc::clone(latencies));
+            let stop = Arc::clone(stop);
+            std::thread::Builder::new()
+                .name(format!("load-{i}"))
+                .spawn(move || csm_worker::run(&options, stop))
+                .context("starting a worker thread")
+        })
+        .collect()
+}
+
+/// Polls until no job is queued or running, or `--timeout` passed; the seconds since
+/// `started`.
+fn wait_until_done(
+    args: &LoadtestArgs,
+    client: &Client,
+    started: Instant,
+    violations: &mut Vec<String>,
+) -> f64 {
+    let deadline = started + Duration::from_secs(args.timeout);
+    loop {
+        match client.jobs("?status=queued,running&limit=1") {
+            Ok(list) if list.total == 0 => break started.elapsed().as_secs_f64(),
+            Ok(_) => {}
+            Err(e) => violations.push(format!("the client's progress poll failed: {e}")),
+        }
+        if Instant::now() >= deadline {
+            violations.push(format!("timed out after {} s", args.timeout));
+            break started.elapsed().as_secs_f64();
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Waits for the stopped workers; the batches they lost or released, and those they failed.
+fn join_workers(handles: Vec<WorkerThread>, violations: &mut Vec<String>) -> (u64, u64) {
+    let (mut lost, mut failed) = (0, 0);
+    for h in handles {
+        match h.join() {
+            Ok(Ok(r)) => {
+                lost += r.lost + r.released;
+                failed += r.failed;
+            }
+            Ok(Err(e)) => violations.push(format!("a worker stopped: {e}")),
+            Err(_) => violations.push("a worker thread panicked".to_string()),
+        }
+    }
+    (lost, failed)
+}
+/// Checks that job `id` succeeded with each of its `configs` configurations merged exactly
+/// once, its merged means those of the stored rows; the number of rows stored.
+fn check_job(
+    client: &Client,
+    rt: &tokio::runtime::Runtime,
+    store: &csm_server::Store,
+    id: i64,
+    configs: u32,
+    violations: &mut Vec<String>,
+) -> Result<u64> {
+    let job = client
+        .job(id)
+        .with_context(|| format!("reading job {id}"))?;
+    if job.status != JobStatus::Succeeded {
+        violations.push(format!(
+            "job {id} is {} ({:?})",
+            job.status.as_str(),
+            job.error
+        ));
+    }
+    let level = &job.result.levels[0];
+    if level.configs != configs as u64 || level.dt.map(|d| d.count) != Some(configs as u64) {
+        violations.push(format!(
+            "job {id}: {} configurations merged (count {:?}), {configs} planned",
+            level.configs,
+            level.dt.map(|d| d.count)
+        ));
+    }
+    let rows = rt.block_on(store.config_results(id, 0))?;
+    if rows.len() != configs as usize || rows.iter().enumerate().any(|(i, c)| c.index != i as u64) {
+        violations.push(format!(
+            "job {id}: stored configuration indices are not exactly 0..{configs} ({} rows)",
+            rows.len()
+        ));
+    }
+    let direct = Partial::of(&rows);
+    for (name, merged, want) in [
+        ("dt", level.dt, direct.dt),
+        ("dr", level.dr, direct.dr),
+        ("k", level.k, direct.k),
+    ] {
+        match merged {
+            Some(m) if m.count == want.count && rel(m.mean, want.mean) <= 1e-12 => {}
+            other => violations.push(format!(
+                "job {id}: merged {name} {other:?} differs from the stored rows {want:?}"
+            )),
+        }
+    }
+    Ok(rows.len() as u64)
+}
+
+/// The server's result and error counters, from its `/metrics` page.
+struct Counters {
+    accepted: u64,
+    duplicate: u64,
+    rejected: u64,
+    expired: u64,
+    server_errors: u64,
+}
+
+impl Counters {
+    fn read(client: &Client) -> Self {
+        let page = client
+            .raw("GET", "/metrics", None)
+            .map(|(_, t)| t)
+            .unwrap_or_default();
+        let counter = |name: &str| metric(&page, name).unwrap_or(f64::NAN) as u64;
+        Counters {
+            accepted: counter("csm_results_accepted_total"),
+            duplicate: counter("csm_results_duplicate_total"),
+            rejected: counter("csm_results_rejected_total"),
+            expired: counter("csm_batches_expired_total"),
+            server_errors: counter("csm_http_server_errors_total"),
+        }
+    }
+
+    /// Every one of the `total` batches merged once, no duplicate or refused post, no 5xx.
+    fn check(&self, total: u64, violations: &mut Vec<String>) {
+        let Counters {
+            accepted,
+            duplicate,
+            rejected,
+            server_errors,
+            ..
+        } = *self;
+        if accepted != total {
+            violations.push(format!(
+                "the server merged {accepted} results, {total} batches were submitted"
+            ));
+        }
+        if duplicate + rejected > 0 {
+            violations.push(format!(
+                "{duplicate} duplicate and {rejected} refused result posts"
+            ));
+        }
+        if server_errors > 0 {
+            violations.push(format!("{server_errors} responses were 5xx"));
+        }
+    }
 }
 
 #[cfg(test)]
