@@ -1,5 +1,5 @@
-//! The short, CI-sized runs of `csm-lab` (the full ones are on demand, see the README's
-//! "Reliability runs"): a load test, a chaos run against the `csm` binary's server and
+//! The short, CI-sized runs of `csm-lab` (the full ones are on demand, see docs/service.md
+//! §8, "Reliability runs"): a load test, a chaos run against the `csm` binary's server and
 //! workers, and a schema-driven fuzz run.
 
 use std::process::Command;

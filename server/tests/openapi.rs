@@ -215,7 +215,10 @@ fn every_error_code_is_documented() {
         .filter(|c| c.chars().all(|ch| ch.is_ascii_lowercase() || ch == '_'))
         .map(str::to_string)
         .collect();
-    let mut codes: Vec<String> = ErrorCode::ALL.iter().map(|c| c.as_str().to_string()).collect();
+    let mut codes: Vec<String> = ErrorCode::ALL
+        .iter()
+        .map(|c| c.as_str().to_string())
+        .collect();
     codes.sort();
     in_document.sort();
     let mut table = in_table.clone();

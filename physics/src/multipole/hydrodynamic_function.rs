@@ -134,18 +134,7 @@ pub fn shells(
     let vectors = half_space(n2_max);
     let m = (n2_max as f64).sqrt().floor() as usize;
     let width = 2 * m + 1;
-    // exp(i 2 pi k x_a / L), k = -m..m, per particle and axis, each from sin_cos directly so
-    // that the error does not grow with k.
-    let two_pi_over_l = 2.0 * std::f64::consts::PI / box_length;
-    let mut phase = vec![(0.0f64, 0.0f64); n * 3 * width];
-    for (j, p) in positions.iter().enumerate() {
-        for a in 0..3 {
-            for (t, k) in (-(m as i64)..=m as i64).enumerate() {
-                let (s, c) = (two_pi_over_l * k as f64 * p[a]).sin_cos();
-                phase[(j * 3 + a) * width + t] = (c, s);
-            }
-        }
-    }
+    let phase = phases(positions, box_length, m);
     let rows = 3 * n;
     let tt = Mat::<f64>::from_fn(rows, rows, |r, c| {
         solution.mobility_at(6 * (r / 3) + r % 3, 6 * (c / 3) + c % 3)
@@ -213,6 +202,31 @@ pub fn shells(
             ));
         }
     }
+    shell_means(&values, box_length)
+}
+
+/// `exp(i 2 pi k x_a / L)`, `k = -m..m`, per particle and axis (`(j * 3 + a) * (2m + 1) + k +
+/// m`), each from `sin_cos` directly so that the error does not grow with `k`.
+fn phases(positions: &[[f64; 3]], box_length: f64, m: usize) -> Vec<(f64, f64)> {
+    let width = 2 * m + 1;
+    let two_pi_over_l = 2.0 * std::f64::consts::PI / box_length;
+    let mut phase = vec![(0.0f64, 0.0f64); positions.len() * 3 * width];
+    for (j, p) in positions.iter().enumerate() {
+        for a in 0..3 {
+            for (t, k) in (-(m as i64)..=m as i64).enumerate() {
+                let (s, c) = (two_pi_over_l * k as f64 * p[a]).sin_cos();
+                phase[(j * 3 + a) * width + t] = (c, s);
+            }
+        }
+    }
+    phase
+}
+
+/// The per-vector values `(n2, H, H_self, S)`, in shell order, averaged per shell.
+fn shell_means(
+    values: &[(u32, f64, f64, f64)],
+    box_length: f64,
+) -> Result<Vec<Shell>, HydrodynamicFunctionError> {
     let mut out: Vec<Shell> = Vec::new();
     let mut i = 0;
     while i < values.len() {
