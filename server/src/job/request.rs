@@ -33,7 +33,7 @@ pub fn levels_of(scheme: &Scheme) -> Vec<LevelSpec> {
 }
 
 /// The plan for an accuracy target: the planner's choice of level of theory
-/// ([`planner::choose`]) with its first round's counts; the rounds ([`next_round`])
+/// ([`planner::choose`]) with its first round's counts; the rounds ([`super::rounds::next_round`])
 /// then add configurations until the target is met.
 pub fn plan_for_target(ask: &planner::Ask) -> (Vec<LevelSpec>, PlanChoice) {
     let choice = planner::choose(ask);
