@@ -17,6 +17,7 @@ use tracing::Instrument;
 use super::error::ApiError;
 use super::extract::{ApiJson, Params, number, params, parse_id};
 use super::state::{AppState, WORKER_WINDOW_MS};
+use crate::job::request::{check_gamma, check_y};
 use crate::time::now_ms;
 
 /// Submit a job.
@@ -376,18 +377,8 @@ pub(crate) async fn single_particle(q: Params) -> Result<Response, ApiError> {
         field: Some("y".into()),
         message: "y is required".into(),
     })?;
-    if !(0.0..=1.0).contains(&gamma) {
-        return Err(ApiError::invalid(
-            "gamma",
-            format!("gamma = a/b must lie in [0, 1], got {gamma}"),
-        ));
-    }
-    if y < 0.0 {
-        return Err(ApiError::invalid(
-            "y",
-            format!("y = kappa b must lie in [0, inf], got {y}"),
-        ));
-    }
+    check_gamma(gamma)?;
+    check_y(y)?;
     let particle =
         csm_physics::CoreShell::new(gamma, y).map_err(|e| ApiError::invalid("y", e.to_string()))?;
     let c = tokio::task::spawn_blocking(move || particle.coefficients(2))

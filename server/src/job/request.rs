@@ -263,22 +263,32 @@ pub fn normalize(req: &JobRequest) -> Result<JobSpec, Invalid> {
     })
 }
 
-/// The particle and its volume fraction, checked: `(gamma, y, phi)`.
-fn particle(req: &JobRequest) -> Result<(f64, f64, f64), Invalid> {
-    let gamma = finite("gamma", req.gamma)?;
+/// `gamma = a/b`, a number, in `[0, 1]` (the request's and the isolated particle's check).
+pub fn check_gamma(gamma: f64) -> Result<f64, Invalid> {
     if !(0.0..=1.0).contains(&gamma) {
         return Err(Invalid::new(
             "gamma",
             format!("gamma = a/b must lie in [0, 1], got {gamma}"),
         ));
     }
-    let y = finite("y", req.y)?;
+    Ok(gamma)
+}
+
+/// `y = kappa b`, a number, in `[0, inf]`.
+pub fn check_y(y: f64) -> Result<f64, Invalid> {
     if y < 0.0 {
         return Err(Invalid::new(
             "y",
             format!("y = kappa b must lie in [0, inf], got {y}"),
         ));
     }
+    Ok(y)
+}
+
+/// The particle and its volume fraction, checked: `(gamma, y, phi)`.
+fn particle(req: &JobRequest) -> Result<(f64, f64, f64), Invalid> {
+    let gamma = check_gamma(finite("gamma", req.gamma)?)?;
+    let y = check_y(finite("y", req.y)?)?;
     if csm_physics::single_particle::is_invisible(gamma, y) {
         return Err(Invalid::new(
             "y",
