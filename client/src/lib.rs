@@ -145,11 +145,8 @@ impl Client {
     }
 
     /// Leases a batch; `None` when there is nothing to do.
-    pub fn lease(&self, worker: &str) -> Result<Option<Lease>, ClientError> {
-        let body = serde_json::to_string(&LeaseRequest {
-            worker: worker.to_string(),
-        })
-        .expect("serializes");
+    pub fn lease(&self, request: &LeaseRequest) -> Result<Option<Lease>, ClientError> {
+        let body = serde_json::to_string(request).expect("wire types serialize");
         let (status, text) = self.raw("POST", "/v1/batches/lease", Some(body))?;
         if status == 204 {
             return Ok(None);

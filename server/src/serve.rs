@@ -61,7 +61,7 @@ pub async fn start(config: ServerConfig) -> Result<Running, ServeError> {
     }
     let store = Store::open(&config.db).await?;
     if config.requeue_on_start {
-        let n = store.requeue_all_leased().await?;
+        let n = store.requeue_all_leased(crate::time::now_ms()).await?;
         if n > 0 {
             tracing::info!(batches = n, "re-queued the leases of a previous run");
         }

@@ -78,7 +78,10 @@ impl App {
 
     async fn lease(&self) -> Option<Lease> {
         let (s, v) = self
-            .post("/v1/batches/lease", json!({ "worker": "test:1" }))
+            .post(
+                "/v1/batches/lease",
+                json!({ "worker": "test:1", "build": csm_provenance::this_build() }),
+            )
             .await;
         match s {
             StatusCode::NO_CONTENT => None,
@@ -650,6 +653,58 @@ async fn results_are_merged_once_and_stale_posts_refused() {
         view["result"]["provenance"]["worker_hosts"],
         json!(["host-a"])
     );
+    // Who computed it: one worker (its lease loop "test:1"), with this build; of its seven
+    // leases four merged, one expired (its late post refused), one was released.
+    let this = serde_json::to_value(csm_provenance::this_build()).unwrap();
+    let provenance = &view["result"]["provenance"];
+    assert_eq!(provenance["build"], this);
+    assert_eq!(provenance["worker_builds"], json!([this]));
+    let w = &provenance["workers"];
+    assert_eq!(w.as_array().map(Vec::len), Some(1), "{w}");
+    assert_eq!(
+        (
+            w[0]["worker"].as_str(),
+            w[0]["host"].as_str(),
+            w[0]["batches"].as_u64(),
+            w[0]["configurations"].as_u64(),
+            w[0]["retries"].as_u64(),
+            w[0]["expired"].as_u64(),
+            w[0]["released"].as_u64(),
+            w[0]["stale_posts"].as_u64(),
+        ),
+        (
+            Some("test:1"),
+            Some("host-a"),
+            Some(3),
+            Some(5),
+            Some(2),
+            Some(1),
+            Some(1),
+            Some(1)
+        ),
+        "{w}"
+    );
+    let solve: f64 = all.iter().map(|c| c.seconds).sum();
+    assert!(
+        (w[0]["solve_seconds"].as_f64().unwrap() - solve).abs() < 1e-12,
+        "{w}"
+    );
+    let (_, batches) = app.get(&format!("/v1/jobs/{id}/batches")).await;
+    let retried = batches
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|b| b["id"] == json!(second.batch_id))
+        .unwrap();
+    let outcomes: Vec<&str> = retried["leases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l["outcome"].as_str().unwrap())
+        .collect();
+    assert_eq!(outcomes, ["expired", "released", "merged"], "{retried}");
+    assert_eq!(retried["leases"][0]["stale_posts"], 1);
+    assert_eq!(retried["leases"][2]["build"], this);
     assert_eq!(app.store.config_results(id, 0).await.unwrap(), all);
     // Posting to a finished batch with its stale token: still refused; a late duplicate: fine.
     let (s, _) = post_result(&app, &second, &fake_post(&second, 0.0)).await;
@@ -782,7 +837,7 @@ async fn tokens_guard_clients_and_workers() {
             .0,
         StatusCode::CREATED
     );
-    let lease = Some(json!({ "worker": "w" }).to_string());
+    let lease = Some(json!({ "worker": "w", "build": csm_provenance::this_build() }).to_string());
     assert_eq!(
         app.call(
             "POST",
@@ -865,4 +920,64 @@ async fn plain_endpoints() {
         assert!(m.contains(line), "{line} in\n{m}");
     }
     assert!(m.contains("csm_configurations_per_second "));
+}
+
+/// A worker of another numerics fingerprint or protocol, or one that sends no build, is
+/// refused with 409 naming both builds, and nothing is leased to it.
+#[tokio::test]
+async fn incompatible_workers_are_refused_naming_both_builds() {
+    let app = app().await;
+    app.post("/v1/jobs", job(2, 1)).await;
+    let server = csm_provenance::this_build();
+    let other = csm_shared::service::BuildInfo {
+        numerics: "0123456789abcdef".to_string(),
+        commit: "feedfacefeedfacefeedfacefeedfacefeedface".to_string(),
+        ..server.clone()
+    };
+    let older = csm_shared::service::BuildInfo {
+        protocol: server.protocol - 1,
+        ..server.clone()
+    };
+    for (body, names) in [
+        (
+            json!({ "worker": "old:1/0", "build": other }),
+            vec!["numerics 0123456789abcdef", "feedfacefeed"],
+        ),
+        (
+            json!({ "worker": "old:1/0", "build": older }),
+            vec!["protocol"],
+        ),
+        (json!({ "worker": "old:1/0" }), vec!["sent no build"]),
+    ] {
+        let (s, v) = app.post("/v1/batches/lease", body.clone()).await;
+        assert_eq!(
+            (s, v["code"].as_str()),
+            (StatusCode::CONFLICT, Some("incompatible_worker")),
+            "{v}"
+        );
+        let message = v["message"].as_str().unwrap();
+        assert!(
+            message.contains(&format!("numerics {}", server.numerics)),
+            "{message}"
+        );
+        for n in names {
+            assert!(message.contains(n), "{body}: {message}");
+        }
+    }
+    let mut empty = serde_json::to_value(&server).unwrap();
+    empty["commit"] = json!("");
+    let (s, v) = app
+        .post(
+            "/v1/batches/lease",
+            json!({ "worker": "w", "build": empty }),
+        )
+        .await;
+    assert_eq!(
+        (s, v["field"].as_str()),
+        (StatusCode::UNPROCESSABLE_ENTITY, Some("build.commit")),
+        "{v}"
+    );
+    // Still both batches to hand out, to a compatible worker.
+    assert!(app.lease().await.is_some() && app.lease().await.is_some());
+    assert!(app.lease().await.is_none());
 }

@@ -190,7 +190,10 @@ async fn hostile_strings_are_stored_verbatim() {
         &app,
         "POST",
         "/v1/batches/lease",
-        Some(json!({ "worker": evil }).to_string()),
+        Some(
+            json!({ "worker": evil, "host": evil, "build": csm_provenance::this_build() })
+                .to_string(),
+        ),
         None,
     )
     .await;

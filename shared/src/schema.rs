@@ -31,3 +31,21 @@ pub fn batch_status() -> Schema {
         .description(Some("`pending`, `leased`, `done`, `failed` or `canceled`"))
         .into()
 }
+
+/// How a lease ended (`null` while it holds).
+pub fn lease_outcome() -> Schema {
+    ObjectBuilder::new()
+        .schema_type(SchemaType::from_iter([Type::String, Type::Null]))
+        .enum_values(Some([
+            Some("merged"),
+            Some("released"),
+            Some("failed"),
+            Some("expired"),
+            Some("canceled"),
+            None,
+        ]))
+        .description(Some(
+            "`merged`, `released`, `failed`, `expired` or `canceled`; `null` while the lease holds",
+        ))
+        .into()
+}

@@ -3,6 +3,8 @@
 use std::sync::Arc;
 use std::time::Duration;
 
+use csm_shared::service::BuildInfo;
+
 use crate::fault_hooks::FaultHooks;
 
 /// Settings of a worker process.
@@ -16,6 +18,8 @@ pub struct WorkerOptions {
     pub name: String,
     /// Host recorded in the provenance.
     pub host: String,
+    /// The build sent with every lease request (this binary's; a test may pose as another).
+    pub build: BuildInfo,
     /// Wait between two empty lease answers.
     pub poll: Duration,
     /// Stop once the server has had nothing to hand out for this long (`None`: never).
@@ -36,6 +40,7 @@ impl WorkerOptions {
             threads: threads.max(1),
             name: format!("{host}:{}", std::process::id()),
             host,
+            build: csm_provenance::this_build(),
             poll: Duration::from_millis(500),
             exit_when_idle: None,
             faults: FaultHooks::from_env(),

@@ -11,7 +11,9 @@ use std::time::{Duration, Instant};
 
 use csm_client::{Client, ClientError};
 use csm_compute::{LevelJob, SolveFailure, pair_cache};
-use csm_shared::service::{BatchPhase, ConfigObservables, Lease, Partial, ResultPost};
+use csm_shared::service::{
+    BatchPhase, ConfigObservables, ErrorCode, Lease, LeaseRequest, Partial, ResultPost,
+};
 
 use crate::nap::nap;
 use crate::options::WorkerOptions;
@@ -57,8 +59,46 @@ struct Counters {
 
 #[derive(Debug, thiserror::Error)]
 pub enum WorkerError {
+    /// A missing or wrong worker token.
     #[error("the server refuses this worker: {0}")]
     Refused(ClientError),
+    /// The server computes other numbers, or speaks another protocol: retrying cannot help.
+    #[error("the server at {server} refuses this worker's build: {message}")]
+    Incompatible { server: String, message: String },
+    /// The server does not understand the lease request at all (a server older than this
+    /// worker's protocol answers 400 to its fields).
+    #[error(
+        "the server at {server} does not understand this worker's lease request ({error}); it is probably older than this worker (worker build {build})"
+    )]
+    NotUnderstood {
+        server: String,
+        error: ClientError,
+        build: String,
+    },
+}
+
+/// The end of the lease loop for an answer that retrying cannot change; `Err(e)` gives back
+/// an error worth retrying (the server unreachable, or failing for now).
+fn refusal(options: &WorkerOptions, e: ClientError) -> Result<WorkerError, ClientError> {
+    if let ClientError::Api { status: 409, body } = &e
+        && body.code == ErrorCode::IncompatibleWorker
+    {
+        return Ok(WorkerError::Incompatible {
+            server: options.server.clone(),
+            message: body.message.clone(),
+        });
+    }
+    match e.status() {
+        Some(401) | Some(403) => Ok(WorkerError::Refused(e)),
+        Some(400) | Some(404) | Some(405) | Some(409) | Some(422) => {
+            Ok(WorkerError::NotUnderstood {
+                server: options.server.clone(),
+                error: e,
+                build: options.build.describe(),
+            })
+        }
+        _ => Err(e),
+    }
 }
 
 /// Runs `options.threads` batch loops until `stop` rises (or the server stays idle for
@@ -97,12 +137,16 @@ fn worker_loop(
     stop: &AtomicBool,
     counters: &Counters,
 ) -> Result<(), WorkerError> {
-    let name = format!("{}/{thread}", options.name);
+    let request = LeaseRequest {
+        worker: format!("{}/{thread}", options.name),
+        host: Some(options.host.clone()),
+        build: Some(options.build.clone()),
+    };
     let mut idle_since = Instant::now();
     let mut backoff = Duration::from_millis(200);
     while !stop.load(Ordering::Relaxed) {
         let asked = Instant::now();
-        match client.lease(&name) {
+        match client.lease(&request) {
             Ok(Some(lease)) => {
                 if let Some(latencies) = &options.lease_latencies {
                     latencies
@@ -123,10 +167,11 @@ fn worker_loop(
                 }
                 nap(options.poll, stop);
             }
-            Err(e) if matches!(e.status(), Some(401) | Some(403)) => {
-                return Err(WorkerError::Refused(e));
-            }
             Err(e) => {
+                let e = match refusal(options, e) {
+                    Ok(refused) => return Err(refused),
+                    Err(e) => e,
+                };
                 tracing::warn!(error = %e, "lease failed; retrying");
                 nap(backoff, stop);
                 backoff = (backoff * 2).min(Duration::from_secs(5));

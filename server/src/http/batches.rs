@@ -15,14 +15,17 @@ use tracing::Instrument;
 use super::error::ApiError;
 use super::extract::{ApiJson, parse_id};
 use super::state::AppState;
-use crate::job::post::check_name;
+use crate::job::fleet::{LeaseRefusal, check_lease_request};
+use crate::store::leases::LeaseBy;
 use crate::time::{now_ms, rfc3339};
 
 /// Lease a batch (workers).
 ///
 /// The next pending batch of the oldest job with work, for `lease_seconds` from now;
 /// heartbeats extend the lease, and an expired lease is re-queued (three failures or
-/// expiries fail the batch and its job). 204: nothing to do, ask again later.
+/// expiries fail the batch and its job). 204: nothing to do, ask again later. Only a worker
+/// of the server's protocol and numerics fingerprint is leased to (409 otherwise): values
+/// of another build never merge with this server's.
 #[utoipa::path(post, path = "/v1/batches/lease", operation_id = "leaseBatch", tag = "workers", security(("workerToken" = [])),
     request_body(content = LeaseRequest, description = "Who asks."),
     responses(
@@ -30,15 +33,33 @@ use crate::time::{now_ms, rfc3339};
         (status = 204, description = "Nothing to do."),
         (status = 400, description = "Malformed body or unknown field.", body = ApiErrorBody),
         (status = 401, description = "Missing or wrong worker token.", body = ApiErrorBody),
+        (status = 409, description = "The worker's build speaks another protocol or has another numerics fingerprint than the server's, or names none (`incompatible_worker`; the message names both builds).", body = ApiErrorBody),
         (status = 413, description = "Body larger than 1 MiB.", body = ApiErrorBody),
-        (status = 422, description = "`worker` is empty or longer than 256 bytes.", body = ApiErrorBody)))]
+        (status = 422, description = "`worker` or `host` is empty or longer than 256 bytes, or a field of `build` is empty or longer than 64 bytes.", body = ApiErrorBody)))]
 pub(crate) async fn lease(
     State(s): State<AppState>,
     body: Result<ApiJson<LeaseRequest>, ApiError>,
 ) -> Result<Response, ApiError> {
     let ApiJson(req) = body?;
-    check_name("worker", &req.worker)?;
-    let Some(l) = s.store.lease(&req.worker, now_ms(), s.lease_ms()).await? else {
+    let server = csm_provenance::this_build();
+    if let Err(refused) = check_lease_request(
+        &req.worker,
+        req.host.as_deref(),
+        req.build.as_ref(),
+        &server,
+    ) {
+        if let LeaseRefusal::Incompatible(why) = &refused {
+            tracing::warn!(worker = %req.worker, "{why}");
+            s.metrics.leases_refused.fetch_add(1, Ordering::Relaxed);
+        }
+        return Err(refused.into());
+    }
+    let by = LeaseBy {
+        worker: &req.worker,
+        host: req.host.as_deref(),
+        build: req.build.as_ref(),
+    };
+    let Some(l) = s.store.lease(&by, now_ms(), s.lease_ms()).await? else {
         s.heard_from(&req.worker, None);
         return Ok(StatusCode::NO_CONTENT.into_response());
     };
@@ -130,7 +151,7 @@ pub(crate) async fn release(
 ) -> Result<Response, ApiError> {
     let id = parse_id(path, "batch")?;
     let ApiJson(b) = body?;
-    s.store.release(id, &b.token).await?;
+    s.store.release(id, &b.token, now_ms()).await?;
     tracing::info_span!("batch", batch_id = id).in_scope(|| tracing::info!("batch released"));
     s.heard_about(id, true);
     Ok(axum::Json(Released { released: true }).into_response())

@@ -7,6 +7,7 @@ use axum::response::{IntoResponse, Response};
 use csm_shared::service::{ApiErrorBody, ErrorCode};
 
 use crate::job::Invalid;
+use crate::job::fleet::LeaseRefusal;
 use crate::store::StoreError;
 
 #[derive(Debug, thiserror::Error)]
@@ -45,6 +46,18 @@ impl From<Invalid> for ApiError {
         ApiError::Invalid {
             field: e.field,
             message: e.message,
+        }
+    }
+}
+
+impl From<LeaseRefusal> for ApiError {
+    fn from(e: LeaseRefusal) -> ApiError {
+        match e {
+            LeaseRefusal::Invalid(i) => i.into(),
+            LeaseRefusal::Incompatible(message) => ApiError::Conflict {
+                code: ErrorCode::IncompatibleWorker,
+                message,
+            },
         }
     }
 }

@@ -56,7 +56,7 @@ offending field."
     components(schemas(
         JobStatus, LevelSpec, JobRequest, JobSpec, SubmitResponse, LevelProgress, Progress,
         JobView, SiValues, JobList, Estimate, Summary, LevelResult, Coefficients, Extrapolation,
-        Provenance, JobResult, BatchView, LevelConfigs, WorkerList, WorkerSeen, Health,
+        Provenance, BuildInfo, WorkerContribution, JobResult, BatchView, BatchLease, LevelConfigs, WorkerList, WorkerSeen, Health,
         LeaseRequest, Lease, TokenBody, BatchPhase, HeartbeatBody, HeartbeatResponse,
         ConfigObservables, Welford, Comoment, Partial, ResultPost, ResultAck, FailPost, Released, Recorded,
         ApiErrorBody, ErrorCode, SingleParticleAnswer, PlanChoice, PlanAlternative, PredictedError

@@ -15,6 +15,8 @@ use crate::time::{now_ms, rfc3339};
 #[derive(Default)]
 pub struct Metrics {
     pub batches_leased: AtomicU64,
+    /// Lease requests refused for an incompatible build.
+    pub leases_refused: AtomicU64,
     pub batches_expired: AtomicU64,
     pub batches_failed: AtomicU64,
     pub results_accepted: AtomicU64,

@@ -10,10 +10,12 @@
 //! * [`rounds`] — a target job's next round (stop, grow, escalate) from its estimate;
 //! * [`result`] — the estimate of a complete plan, the decision taken on it, and the result;
 //! * [`post`] — a worker's result post checked against its batch;
+//! * [`fleet`] — who computed a job (its leases grouped by worker), and the build handshake;
 //! * [`cost`] — the cost model of a configuration (batch sizes, the rounds' predictions).
 
 pub mod cost;
 pub mod error;
+pub mod fleet;
 pub mod limits;
 pub mod planner;
 pub mod post;

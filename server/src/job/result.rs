@@ -24,6 +24,7 @@ use csm_shared::service::{
     LevelResult, Partial, Plan, Provenance,
 };
 
+use super::fleet::Fleet;
 use super::rounds::{Round, judge, next_round};
 
 /// How configuration k of a level is made (recorded in every result).
@@ -322,20 +323,24 @@ pub fn particle_coefficients(gamma: f64, y: f64) -> Result<Arc<ParticleCoefficie
 /// The result of a job. `finished`: for a job whose plan is complete, its estimate (or why
 /// there is none) and why its rounds stopped ([`Decision::Finish`]); `None` while it runs or
 /// once it failed or was canceled (no coefficients). `hq_configs`: the per-configuration
-/// `H(q)` of the base and last difference levels, for the peak's errors.
+/// `H(q)` of the base and last difference levels, for the peak's errors. `fleet`: who
+/// computed it.
 pub fn build_result(
     spec: &JobSpec,
     merged: Merged,
     finished: Option<Finished>,
     hq_configs: Option<&ConfigValues>,
-    worker_hosts: Vec<String>,
+    fleet: Fleet,
 ) -> JobResult {
     let provenance = Provenance {
         code_version: csm_shared::CODE_VERSION.to_string(),
+        build: Some(csm_provenance::this_build()),
         seed: spec.seed,
         configurations: CONFIGURATIONS.to_string(),
         counts: merged.levels.iter().map(|l| l.configs).collect(),
-        worker_hosts,
+        worker_builds: fleet.merged_builds(),
+        worker_hosts: fleet.hosts,
+        workers: fleet.workers,
         ewald_tolerance: spec.ewald_tolerance,
     };
     let complete = finished.is_some();

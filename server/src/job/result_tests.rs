@@ -46,7 +46,7 @@ fn result(complete: bool, levels: Vec<(LevelResult, Partial)>) -> JobResult {
         Decision::Finish(f) => *f,
         Decision::Continue(r) => panic!("a job without a target has no rounds: {r:?}"),
     });
-    build_result(&spec, merged, finished, None, vec![])
+    build_result(&spec, merged, finished, None, Fleet::default())
 }
 
 fn spec(plan: Vec<LevelSpec>) -> JobSpec {

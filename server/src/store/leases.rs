@@ -1,7 +1,7 @@
 //! The lease state machine: a batch is leased under a fresh token, kept by heartbeats, given
 //! back, failed, or expired; every change checks the token in the statement that makes it.
 
-use csm_shared::service::{ErrorCode, JobSpec};
+use csm_shared::service::{BuildInfo, ErrorCode, JobSpec};
 use subtle::ConstantTimeEq;
 
 use super::rows::LeasedRow;
@@ -24,6 +24,54 @@ pub struct Leased {
     pub deadline_ms: i64,
 }
 
+/// Who asks for a lease (checked by [`crate::job::fleet::check_lease_request`]).
+#[derive(Debug, Clone, Copy)]
+pub struct LeaseBy<'a> {
+    pub worker: &'a str,
+    pub host: Option<&'a str>,
+    pub build: Option<&'a BuildInfo>,
+}
+
+/// How a lease ended (the `outcome` of its `batch_attempts` row).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LeaseEnd {
+    Merged,
+    Released,
+    Failed,
+    Expired,
+    Canceled,
+}
+
+impl LeaseEnd {
+    fn as_str(self) -> &'static str {
+        match self {
+            LeaseEnd::Merged => "merged",
+            LeaseEnd::Released => "released",
+            LeaseEnd::Failed => "failed",
+            LeaseEnd::Expired => "expired",
+            LeaseEnd::Canceled => "canceled",
+        }
+    }
+}
+
+/// Closes the open lease record of a batch (at most one is open: the lease that holds it).
+pub(super) async fn end_lease(
+    conn: &mut sqlx::SqliteConnection,
+    batch_id: i64,
+    end: LeaseEnd,
+    error: Option<&str>,
+    now: i64,
+) -> StoreResult<()> {
+    sqlx::query("UPDATE batch_attempts SET outcome = ?2, error = ?3, ended_at = ?4 WHERE batch_id = ?1 AND outcome IS NULL")
+        .bind(batch_id)
+        .bind(end.as_str())
+        .bind(error)
+        .bind(now)
+        .execute(&mut *conn)
+        .await?;
+    Ok(())
+}
+
 /// What the upkeep did.
 #[derive(Debug, Default, Clone, Copy, PartialEq)]
 pub struct Upkeep {
@@ -40,15 +88,21 @@ fn new_token() -> String {
 }
 
 impl Store {
-    /// Leases the oldest pending batch of a live job to `worker`, in one statement.
+    /// Leases the oldest pending batch of a live job to `by`, and records the lease.
     pub async fn lease(
         &self,
-        worker: &str,
+        by: &LeaseBy<'_>,
         now: i64,
         lease_ms: i64,
     ) -> StoreResult<Option<Leased>> {
         let token = new_token();
         let deadline = now + lease_ms;
+        let build = by
+            .build
+            .map(serde_json::to_string)
+            .transpose()
+            .map_err(|e| StoreError::Corrupt(format!("build not serializable: {e}")))?;
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let row: Option<LeasedRow> = sqlx::query_as(
             "UPDATE batches SET status = 'leased', token = ?1, deadline = ?2, worker = ?3, leased_at = ?4, attempts = attempts + 1, phase = NULL
              WHERE id = (SELECT b.id FROM batches b JOIN jobs j ON j.id = b.job_id
@@ -58,22 +112,34 @@ impl Store {
         )
         .bind(&token)
         .bind(deadline)
-        .bind(worker)
+        .bind(by.worker)
         .bind(now)
-        .fetch_optional(&self.pool)
+        .fetch_optional(&mut *tx)
         .await?;
         let Some(row) = row else {
             return Ok(None);
         };
+        sqlx::query("INSERT INTO batch_attempts (batch_id, attempt, job_id, worker, host, build, token, leased_at) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)")
+            .bind(row.id)
+            .bind(row.attempts)
+            .bind(row.job_id)
+            .bind(by.worker)
+            .bind(by.host)
+            .bind(build)
+            .bind(&token)
+            .bind(now)
+            .execute(&mut *tx)
+            .await?;
         sqlx::query("UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, ?2) WHERE id = ?1 AND status = 'queued'")
             .bind(row.job_id)
             .bind(now)
-            .execute(&self.pool)
+            .execute(&mut *tx)
             .await?;
         let (spec,): (String,) = sqlx::query_as("SELECT spec FROM jobs WHERE id = ?1")
             .bind(row.job_id)
-            .fetch_one(&self.pool)
+            .fetch_one(&mut *tx)
             .await?;
+        tx.commit().await?;
         Ok(Some(Leased {
             batch_id: row.id,
             job_id: row.job_id,
@@ -85,6 +151,16 @@ impl Store {
             token,
             deadline_ms: deadline,
         }))
+    }
+
+    /// Counts a result post refused because its lease is no longer current, on that lease.
+    pub(super) async fn count_stale_post(&self, batch_id: i64, token: &str) -> StoreResult<()> {
+        sqlx::query("UPDATE batch_attempts SET stale_posts = stale_posts + 1 WHERE batch_id = ?1 AND token = ?2")
+            .bind(batch_id)
+            .bind(token)
+            .execute(&self.pool)
+            .await?;
+        Ok(())
     }
 
     /// Why a token is not current for `batch_id`: not found for an unknown batch, else a
@@ -145,17 +221,21 @@ impl Store {
     }
 
     /// Gives a leased batch back without counting a failure (a worker shutting down).
-    pub async fn release(&self, batch_id: i64, token: &str) -> StoreResult<()> {
+    pub async fn release(&self, batch_id: i64, token: &str, now: i64) -> StoreResult<()> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let row: Option<(i64,)> =
             sqlx::query_as("UPDATE batches SET status = 'pending', token = NULL, deadline = NULL WHERE id = ?1 AND token = ?2 AND status = 'leased' RETURNING id")
                 .bind(batch_id)
                 .bind(token)
-                .fetch_optional(&self.pool)
+                .fetch_optional(&mut *tx)
                 .await?;
-        match row {
-            Some(_) => Ok(()),
-            None => Err(self.not_current(batch_id).await),
+        if row.is_none() {
+            drop(tx);
+            return Err(self.not_current(batch_id).await);
         }
+        end_lease(&mut tx, batch_id, LeaseEnd::Released, None, now).await?;
+        tx.commit().await?;
+        Ok(())
     }
 
     /// Records a failure of a leased batch: re-queued, or failed with its job at the third
@@ -183,6 +263,7 @@ impl Store {
             drop(tx);
             return Err(self.not_current(batch_id).await);
         };
+        end_lease(&mut tx, batch_id, LeaseEnd::Failed, Some(error), now).await?;
         let for_good = status == "failed";
         if for_good {
             fail_job(
@@ -212,6 +293,7 @@ impl Store {
         .await?;
         let mut up = Upkeep::default();
         for (batch_id, job_id, status) in rows {
+            end_lease(&mut tx, batch_id, LeaseEnd::Expired, None, now).await?;
             if status == "failed" {
                 up.failed += 1;
                 fail_job(&mut tx, job_id, &format!("batch {batch_id} expired or failed {MAX_FAILURES} times; last: lease expired"), now).await?;
@@ -224,8 +306,14 @@ impl Store {
     }
 
     /// Re-queues every leased batch at once (a local run that owns its store).
-    pub async fn requeue_all_leased(&self) -> StoreResult<u64> {
-        let r = sqlx::query("UPDATE batches SET status = 'pending', token = NULL, deadline = NULL WHERE status = 'leased'").execute(&self.pool).await?;
+    pub async fn requeue_all_leased(&self, now: i64) -> StoreResult<u64> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        sqlx::query("UPDATE batch_attempts SET outcome = 'released', error = 'the server restarted and re-queued every lease', ended_at = ?1 WHERE outcome IS NULL")
+            .bind(now)
+            .execute(&mut *tx)
+            .await?;
+        let r = sqlx::query("UPDATE batches SET status = 'pending', token = NULL, deadline = NULL WHERE status = 'leased'").execute(&mut *tx).await?;
+        tx.commit().await?;
         Ok(r.rows_affected())
     }
 
@@ -250,7 +338,7 @@ impl Store {
                 ),
             });
         }
-        close_batches(&mut tx, job_id).await?;
+        close_batches(&mut tx, job_id, now).await?;
         tx.commit().await?;
         Ok(())
     }
@@ -269,11 +357,20 @@ async fn fail_job(
         .bind(now)
         .execute(&mut **tx)
         .await?;
-    close_batches(tx, job_id).await
+    close_batches(tx, job_id, now).await
 }
 
 /// Cancels a job's pending and leased batches (its job failed or was canceled).
-async fn close_batches(conn: &mut sqlx::SqliteConnection, job_id: i64) -> StoreResult<()> {
+async fn close_batches(
+    conn: &mut sqlx::SqliteConnection,
+    job_id: i64,
+    now: i64,
+) -> StoreResult<()> {
+    sqlx::query("UPDATE batch_attempts SET outcome = 'canceled', ended_at = ?2 WHERE job_id = ?1 AND outcome IS NULL")
+        .bind(job_id)
+        .bind(now)
+        .execute(&mut *conn)
+        .await?;
     sqlx::query("UPDATE batches SET status = 'canceled', token = NULL WHERE job_id = ?1 AND status IN ('pending', 'leased')").bind(job_id).execute(&mut *conn).await?;
     Ok(())
 }

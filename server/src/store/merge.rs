@@ -82,6 +82,7 @@ impl Store {
         }
         if batch.status != "leased" || !current {
             drop(tx);
+            self.count_stale_post(batch_id, &post.token).await?;
             return Err(self.not_current(batch_id).await);
         }
         let job_id = batch.job_id;
@@ -183,6 +184,15 @@ async fn merge_batch(
         .bind(batch_id)
         .bind(&post.host)
         .bind(now)
+        .execute(&mut *conn)
+        .await?;
+    let batch_seconds: f64 = post.configs.iter().map(|c| c.seconds).sum();
+    sqlx::query("UPDATE batch_attempts SET outcome = 'merged', ended_at = ?2, host = ?3, configs = ?4, solve_seconds = ?5 WHERE batch_id = ?1 AND outcome IS NULL")
+        .bind(batch_id)
+        .bind(now)
+        .bind(&post.host)
+        .bind(post.configs.len() as i64)
+        .bind(batch_seconds)
         .execute(&mut *conn)
         .await?;
     Ok(())

@@ -5,15 +5,18 @@
 use csm_physics::extrapolation::CoStats;
 use csm_physics::hq_estimate::{ConfigShells, ConfigValues};
 use csm_physics::precision::Observables;
+use std::collections::HashMap;
+
 use csm_shared::service::{
-    BatchView, ConfigObservables, JobList, JobResult, JobSpec, JobStatus, JobView, LevelConfigs,
-    LevelProgress, LevelResult, Plan, Progress, Summary, Welford,
+    BatchLease, BatchView, ConfigObservables, JobList, JobResult, JobSpec, JobStatus, JobView,
+    LevelConfigs, LevelProgress, LevelResult, Plan, Progress, Summary, Welford,
 };
 use sqlx::SqliteConnection;
 
-use super::rows::{BatchRow, ConfigRow, JobRow, LevelRow, SeriesPair};
+use super::rows::{BatchRow, ConfigRow, JobRow, LeaseRow, LevelRow, SeriesPair};
 use super::{Store, StoreError, StoreResult, parse_spec, parse_stats, status_of};
 use crate::job::Invalid;
+use crate::job::fleet::{Fleet, LeaseRecord, contributions};
 use crate::job::result::{Decision, Finished, Merged, build_result, decide, estimate};
 use crate::time::rfc3339;
 
@@ -49,8 +52,8 @@ impl Store {
                 r
             }
             None => {
-                let hosts = worker_hosts(&mut tx, job_id).await?;
-                build_result(&spec, merged, None, None, hosts)
+                let fleet = fleet(&mut tx, job_id).await?;
+                build_result(&spec, merged, None, None, fleet)
             }
         };
         tx.commit().await?;
@@ -131,9 +134,24 @@ impl Store {
         .bind(job_id)
         .fetch_all(&self.pool)
         .await?;
+        let mut conn = self.pool.acquire().await?;
+        let mut leases: HashMap<i64, Vec<BatchLease>> = HashMap::new();
+        for (row, record) in lease_records(&mut conn, job_id).await? {
+            leases.entry(row.batch_id).or_default().push(BatchLease {
+                attempt: row.attempt.max(0) as u32,
+                worker: record.worker,
+                host: record.host,
+                build: record.build,
+                outcome: record.outcome,
+                error: row.error,
+                solve_seconds: row.solve_seconds,
+                stale_posts: record.stale_posts as u32,
+            });
+        }
         Ok(Some(
             rows.into_iter()
                 .map(|r| BatchView {
+                    leases: leases.remove(&r.id).unwrap_or_default(),
                     id: r.id,
                     level: r.level as u32,
                     first_index: r.first_index as u64,
@@ -308,18 +326,56 @@ pub(super) async fn merged(
     Ok((merged, progress))
 }
 
-/// The hosts that posted a job's results, sorted.
-pub(super) async fn worker_hosts(
-    conn: &mut SqliteConnection,
-    job_id: i64,
-) -> StoreResult<Vec<String>> {
+/// Who contributed to a job: the hosts that posted its merged results, and every lease of
+/// its batches grouped by worker.
+pub(super) async fn fleet(conn: &mut SqliteConnection, job_id: i64) -> StoreResult<Fleet> {
     let hosts: Vec<(String,)> = sqlx::query_as(
         "SELECT DISTINCT host FROM batches WHERE job_id = ?1 AND host IS NOT NULL ORDER BY host",
     )
     .bind(job_id)
     .fetch_all(&mut *conn)
     .await?;
-    Ok(hosts.into_iter().map(|h| h.0).collect())
+    let leases = lease_records(conn, job_id).await?;
+    let records: Vec<LeaseRecord> = leases.into_iter().map(|(_, r)| r).collect();
+    Ok(Fleet {
+        hosts: hosts.into_iter().map(|h| h.0).collect(),
+        workers: contributions(&records),
+    })
+}
+
+/// Every lease of a job's batches, in batch and attempt order, with its batch id and row.
+async fn lease_records(
+    conn: &mut SqliteConnection,
+    job_id: i64,
+) -> StoreResult<Vec<(LeaseRow, LeaseRecord)>> {
+    let rows: Vec<LeaseRow> = sqlx::query_as(
+        "SELECT batch_id, attempt, worker, host, build, outcome, error, configs, solve_seconds, stale_posts FROM batch_attempts WHERE job_id = ?1 ORDER BY batch_id, attempt",
+    )
+    .bind(job_id)
+    .fetch_all(&mut *conn)
+    .await?;
+    rows.into_iter()
+        .map(|r| {
+            let build = r
+                .build
+                .as_deref()
+                .map(serde_json::from_str)
+                .transpose()
+                .map_err(|e| {
+                    StoreError::Corrupt(format!("batch {}: stored build: {e}", r.batch_id))
+                })?;
+            let record = LeaseRecord {
+                worker: r.worker.clone(),
+                host: r.host.clone(),
+                build,
+                outcome: r.outcome.clone(),
+                configs: r.configs.unwrap_or(0).max(0) as u64,
+                solve_seconds: r.solve_seconds.unwrap_or(0.0),
+                stale_posts: r.stale_posts.max(0) as u64,
+            };
+            Ok((r, record))
+        })
+        .collect()
 }
 
 /// The result of a finished job from the decision on its merged levels: what the merge
@@ -335,13 +391,13 @@ pub(super) async fn finished_result(
         Some(_) => hq_configs(conn, job_id, spec).await?,
         None => None,
     };
-    let hosts = worker_hosts(conn, job_id).await?;
+    let fleet = fleet(conn, job_id).await?;
     Ok(build_result(
         spec,
         merged,
         Some(finished),
         hq_configs.as_ref(),
-        hosts,
+        fleet,
     ))
 }
 

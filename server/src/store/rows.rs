@@ -88,3 +88,19 @@ pub struct SeriesPair {
     pub d_k: f64,
     pub d_eta: Option<f64>,
 }
+
+/// One lease of a job's batch.
+#[derive(sqlx::FromRow)]
+pub struct LeaseRow {
+    pub batch_id: i64,
+    pub attempt: i64,
+    pub worker: String,
+    pub host: Option<String>,
+    /// JSON of the worker's [`csm_shared::service::BuildInfo`].
+    pub build: Option<String>,
+    pub outcome: Option<String>,
+    pub error: Option<String>,
+    pub configs: Option<i64>,
+    pub solve_seconds: Option<f64>,
+    pub stale_posts: i64,
+}

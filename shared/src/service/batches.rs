@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::fleet::BuildInfo;
 use super::plan::{JobStatus, LevelSpec};
 use super::stats::{ConfigObservables, Partial};
 
@@ -17,6 +18,17 @@ pub struct LeaseRequest {
     /// Who asks (host name and process id), recorded with the lease; 1 to 256 bytes.
     #[schema(min_length = 1, max_length = 256)]
     pub worker: String,
+    /// The machine it runs on (recorded with the lease); 1 to 256 bytes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false, min_length = 1, max_length = 256)]
+    pub host: Option<String>,
+    /// The worker's build. The server leases only to a build of its own protocol and numerics
+    /// fingerprint and answers 409 (`incompatible_worker`, naming both builds) otherwise; a
+    /// request without it comes from a worker older than the handshake and is refused the
+    /// same way.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub build: Option<BuildInfo>,
 }
 
 /// A leased batch: configurations `first_index .. first_index + count` of one level. Valid

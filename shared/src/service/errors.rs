@@ -39,6 +39,9 @@ pub enum ErrorCode {
     BatchFailed,
     /// The job is already final.
     JobFinished,
+    /// The worker's build does not match the server's (another protocol or numerics
+    /// fingerprint): the message names both builds.
+    IncompatibleWorker,
     /// Missing or wrong bearer token.
     Unauthorized,
     /// The body exceeds the limit.
@@ -51,7 +54,7 @@ pub enum ErrorCode {
 
 impl ErrorCode {
     /// Every code, in the order of the API document.
-    pub const ALL: [ErrorCode; 19] = [
+    pub const ALL: [ErrorCode; 20] = [
         ErrorCode::UnreadableBody,
         ErrorCode::MalformedJson,
         ErrorCode::InvalidType,
@@ -67,6 +70,7 @@ impl ErrorCode {
         ErrorCode::JobCanceled,
         ErrorCode::BatchFailed,
         ErrorCode::JobFinished,
+        ErrorCode::IncompatibleWorker,
         ErrorCode::Unauthorized,
         ErrorCode::PayloadTooLarge,
         ErrorCode::MethodNotAllowed,
@@ -91,6 +95,7 @@ impl ErrorCode {
             ErrorCode::JobCanceled => "job_canceled",
             ErrorCode::BatchFailed => "batch_failed",
             ErrorCode::JobFinished => "job_finished",
+            ErrorCode::IncompatibleWorker => "incompatible_worker",
             ErrorCode::Unauthorized => "unauthorized",
             ErrorCode::PayloadTooLarge => "payload_too_large",
             ErrorCode::MethodNotAllowed => "method_not_allowed",

@@ -11,6 +11,7 @@
 
 mod batches;
 mod errors;
+mod fleet;
 mod plan;
 mod results;
 mod stats;
@@ -18,6 +19,7 @@ mod views;
 
 pub use batches::*;
 pub use errors::*;
+pub use fleet::*;
 pub use plan::*;
 pub use results::*;
 pub use stats::*;

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::fleet::{BuildInfo, WorkerContribution};
 use super::plan::LevelSpec;
 use super::stats::Welford;
 
@@ -154,6 +155,11 @@ pub struct Extrapolation {
 pub struct Provenance {
     /// Version of the code that computed the result.
     pub code_version: String,
+    /// The server's build: its commit (marked dirty when the tree differed) and numerics
+    /// fingerprint, which every contributing worker shared (the lease handshake); `null` in
+    /// results stored before builds were recorded.
+    #[serde(default)]
+    pub build: Option<BuildInfo>,
     /// Seed of the configuration streams.
     pub seed: u64,
     /// How configuration k of a level is made.
@@ -162,6 +168,12 @@ pub struct Provenance {
     pub counts: Vec<u64>,
     /// Hosts of the workers whose results were merged.
     pub worker_hosts: Vec<String>,
+    /// The distinct builds of the workers whose results were merged.
+    #[serde(default)]
+    pub worker_builds: Vec<BuildInfo>,
+    /// Every worker that leased a batch of the job, with what it contributed, by name.
+    #[serde(default)]
+    pub workers: Vec<WorkerContribution>,
     /// Relative tolerance of the Ewald sums.
     pub ewald_tolerance: f64,
 }

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::fleet::BuildInfo;
 use super::plan::{JobSpec, JobStatus, LevelSpec};
 use super::results::{Estimate, JobResult};
 use super::stats::ConfigObservables;
@@ -136,6 +137,32 @@ pub struct BatchView {
     pub worker: Option<String>,
     /// The last failure reported or recorded.
     pub last_error: Option<String>,
+    /// Every lease of the batch, first to last: who held it, with which build, and how it
+    /// ended (empty for batches leased before leases were recorded).
+    #[serde(default)]
+    pub leases: Vec<BatchLease>,
+}
+
+/// One lease of a batch.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+pub struct BatchLease {
+    /// Which lease of the batch (1 = first).
+    pub attempt: u32,
+    /// The lease loop that held it (`NAME/K`: loop K of worker `NAME`).
+    pub worker: String,
+    /// The host named in the lease request, or the one that posted the merged result.
+    pub host: Option<String>,
+    /// The worker's build.
+    pub build: Option<BuildInfo>,
+    /// `merged`, `released`, `failed`, `expired` or `canceled`; `null` while it holds.
+    #[schema(schema_with = crate::schema::lease_outcome)]
+    pub outcome: Option<String>,
+    /// The failure reported, for a failed lease.
+    pub error: Option<String>,
+    /// Solver seconds of its configurations, for a merged lease.
+    pub solve_seconds: Option<f64>,
+    /// Result posts refused because it was no longer current.
+    pub stale_posts: u32,
 }
 
 /// `GET /v1/jobs/{id}/configs?level=`: the stored values of one level's merged
