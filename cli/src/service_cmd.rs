@@ -158,11 +158,76 @@ pub struct WorkArgs {
     /// Batches solved at once, and solver threads (default: the number of cores).
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
     threads: Option<u16>,
+    /// Name recorded with each lease, 1 to 200 bytes (or CSM_WORKER_NAME; default HOST:PID).
+    #[arg(long, value_parser = worker_name)]
+    name: Option<String>,
+    /// Exit (status 0) once the server has had nothing to hand out for this many seconds,
+    /// 1 to 604800 (or CSM_MAX_IDLE; default: never).
+    #[arg(long, value_name = "SECONDS", value_parser = max_idle)]
+    max_idle: Option<u64>,
 }
 
-/// `csm work`: a worker until SIGTERM (which releases the batch in progress).
+/// The longest `--name`: the server takes worker names of up to 256 bytes, and each solving
+/// loop appends `/T` (its index) to the process's name.
+const MAX_WORKER_NAME_BYTES: usize = 200;
+
+/// The longest `--max-idle`: a week.
+const MAX_IDLE_SECONDS: u64 = 7 * 24 * 3600;
+
+/// `--name` / CSM_WORKER_NAME: 1 to 200 bytes, no control characters.
+fn worker_name(s: &str) -> Result<String, String> {
+    if s.is_empty() || s.len() > MAX_WORKER_NAME_BYTES {
+        return Err(format!(
+            "the worker name must be 1 to {MAX_WORKER_NAME_BYTES} bytes, got {}",
+            s.len()
+        ));
+    }
+    if s.chars().any(char::is_control) {
+        return Err(format!(
+            "the worker name must not contain control characters, got {s:?}"
+        ));
+    }
+    Ok(s.to_string())
+}
+
+/// `--max-idle` / CSM_MAX_IDLE: whole seconds in 1..=604800.
+fn max_idle(s: &str) -> Result<u64, String> {
+    let n: u64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("expected whole seconds from 1 to {MAX_IDLE_SECONDS}, got {s:?}"))?;
+    if !(1..=MAX_IDLE_SECONDS).contains(&n) {
+        return Err(format!(
+            "expected whole seconds from 1 to {MAX_IDLE_SECONDS} (a week), got {n}"
+        ));
+    }
+    Ok(n)
+}
+
+/// A flag's value, else its environment variable's (checked by the flag's own parser, so the
+/// two are refused with the same message).
+fn flag_or_env<T>(
+    flag: Option<T>,
+    var: &str,
+    parse: impl Fn(&str) -> Result<T, String>,
+) -> Result<Option<T>> {
+    if flag.is_some() {
+        return Ok(flag);
+    }
+    match std::env::var(var) {
+        Ok(v) if !v.is_empty() => parse(&v)
+            .map(Some)
+            .map_err(|e| anyhow::anyhow!("{var}: {e}")),
+        _ => Ok(None),
+    }
+}
+
+/// `csm work`: a worker until SIGTERM (which releases the batch in progress) or, with
+/// `--max-idle`, until the server has had nothing to hand out for that long.
 pub fn run_work(args: WorkArgs) -> Result<()> {
     init_tracing("info");
+    let name = flag_or_env(args.name, "CSM_WORKER_NAME", worker_name)?;
+    let idle = flag_or_env(args.max_idle, "CSM_MAX_IDLE", max_idle)?;
     let server =
         env_or(args.server, "CSM_SERVER").unwrap_or_else(|| "http://127.0.0.1:8080".to_string());
     let threads = args.threads.map_or_else(cores, |t| t as usize);
@@ -170,10 +235,20 @@ pub fn run_work(args: WorkArgs) -> Result<()> {
         .num_threads(threads)
         .build_global();
     let stop = csm_worker::stop_on_signals()?;
-    let options = WorkerOptions::new(&server, env_or(args.token, "CSM_WORKER_TOKEN"), threads);
-    tracing::info!(server = %server, threads, name = %options.name, "worker started");
-    let report = csm_worker::run(&options, stop)?;
-    tracing::info!(?report, "worker stopped");
+    let mut options = WorkerOptions::new(&server, env_or(args.token, "CSM_WORKER_TOKEN"), threads);
+    if let Some(name) = name {
+        options.name = name;
+    }
+    options.exit_when_idle = idle.map(Duration::from_secs);
+    tracing::info!(server = %server, threads, name = %options.name, max_idle = ?idle, "worker started");
+    let report = csm_worker::run(&options, Arc::clone(&stop))?;
+    // The lease loops return on a signal (the stop flag) or, with --max-idle, when idle.
+    match idle {
+        Some(s) if !stop.load(Ordering::Relaxed) => {
+            tracing::info!(?report, "no work for {s} s: exiting (--max-idle)")
+        }
+        _ => tracing::info!(?report, "stopped by a signal: exiting"),
+    }
     Ok(())
 }
 
