@@ -230,7 +230,9 @@ fn max_idle_makes_a_worker_without_work_exit_0_and_say_why() {
 #[test]
 fn bad_name_and_max_idle_are_refused_with_a_message() {
     let long = "x".repeat(201);
-    let cases: [(&[&str], &[(&str, &str)], &str); 7] = [
+    // (flags, environment, what the message must say)
+    type Case<'a> = (&'a [&'a str], &'a [(&'a str, &'a str)], &'a str);
+    let cases: [Case; 7] = [
         (&["--max-idle", "0"], &[], "1 to 604800"),
         (&["--max-idle", "604801"], &[], "1 to 604800"),
         (&["--max-idle", "soon"], &[], "\"soon\""),
