@@ -10,6 +10,7 @@ mod configs_cmd;
 mod coverage;
 mod error_model;
 mod figures;
+mod fleet_output;
 mod hq_output;
 mod models;
 mod reproduce;

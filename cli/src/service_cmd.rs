@@ -665,6 +665,7 @@ fn print_job(job: &JobView, json: bool) -> Result<()> {
     if let Some(e) = &job.error {
         println!("error: {e}");
     }
+    crate::fleet_output::print(&job.result.provenance);
     Ok(())
 }
 

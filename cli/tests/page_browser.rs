@@ -187,6 +187,26 @@ fn the_page_renders_jobs_levels_workers_and_plots_in_a_real_browser() {
         "Dc in the H(q) section"
     );
 
+    // ... and the workers that computed it: each with its build, batches and retries.
+    let fleet = &done.result.provenance.workers;
+    assert!(!fleet.is_empty(), "the finished job names its workers");
+    assert!(
+        dom.contains("<table class=\"fleet\">"),
+        "the workers' table:\n{dom}"
+    );
+    for w in fleet {
+        let b = w.build.as_ref().expect("a recorded build");
+        assert!(
+            dom.contains(&format!("<tr class=\"fleet-worker\"><td>{}</td>", w.worker))
+                && dom.contains(&b.commit[..12.min(b.commit.len())])
+                && dom.contains(&format!(
+                    "<td>{}</td><td>{}</td>",
+                    w.batches, w.configurations
+                )),
+            "worker {w:?} on the page:\n{dom}"
+        );
+    }
+
     let artifacts = std::env::var_os("CSM_ARTIFACT_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_TARGET_TMPDIR")));
@@ -207,5 +227,19 @@ fn the_page_renders_jobs_levels_workers_and_plots_in_a_real_browser() {
         "{} bytes",
         png.len()
     );
+    eprintln!("screenshot: {}", shot.display());
+    // The finished job's detail down to its workers' table.
+    let shot = artifacts.join("page-workers.png");
+    let _ = std::fs::remove_file(&shot);
+    chromium(
+        browser,
+        &format!("{url}/#job={done_id}"),
+        &[
+            "--window-size=1300,2600".into(),
+            format!("--screenshot={}", shot.display()),
+        ],
+    );
+    let png = std::fs::read(&shot).expect("the screenshot is written");
+    assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000);
     eprintln!("screenshot: {}", shot.display());
 }

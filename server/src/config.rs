@@ -4,6 +4,8 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
 
+use csm_shared::service::BuildInfo;
+
 /// Settings of one server.
 #[derive(Clone, Debug)]
 pub struct ServerConfig {
@@ -20,6 +22,10 @@ pub struct ServerConfig {
     /// Re-queue every leased batch at start-up (for a local run that owns its store: its
     /// previous workers are gone).
     pub requeue_on_start: bool,
+    /// The build workers must match to be leased to: this binary's
+    /// ([`csm_provenance::this_build`]); a test may pose as another build to see workers
+    /// refused.
+    pub build: BuildInfo,
 }
 
 impl ServerConfig {
@@ -32,6 +38,7 @@ impl ServerConfig {
             lease: Duration::from_secs(60),
             upkeep_interval: Duration::from_secs(1),
             requeue_on_start: false,
+            build: csm_provenance::this_build(),
         }
     }
 }

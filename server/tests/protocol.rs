@@ -653,8 +653,8 @@ async fn results_are_merged_once_and_stale_posts_refused() {
         view["result"]["provenance"]["worker_hosts"],
         json!(["host-a"])
     );
-    // Who computed it: one worker (its lease loop "test:1"), with this build; of its seven
-    // leases four merged, one expired (its late post refused), one was released.
+    // Who computed it: one worker (its lease loop "test:1"), with this build; of its five
+    // leases three merged, one expired (its late post refused), one was released.
     let this = serde_json::to_value(csm_provenance::this_build()).unwrap();
     let provenance = &view["result"]["provenance"];
     assert_eq!(provenance["build"], this);
@@ -705,6 +705,23 @@ async fn results_are_merged_once_and_stale_posts_refused() {
     assert_eq!(outcomes, ["expired", "released", "merged"], "{retried}");
     assert_eq!(retried["leases"][0]["stale_posts"], 1);
     assert_eq!(retried["leases"][2]["build"], this);
+    // The worker's counters in /metrics, labelled with its build.
+    let b = csm_provenance::this_build();
+    let commit: String =
+        b.commit.chars().take(12).collect::<String>() + if b.dirty { "-dirty" } else { "" };
+    let labels = format!(
+        "{{worker=\"test:1\",version=\"{}\",commit=\"{commit}\"}}",
+        b.version
+    );
+    let (_, m) = app.get("/metrics").await;
+    let m = m.as_str().unwrap();
+    for line in [
+        format!("csm_worker_leases_total{labels} 5"),
+        format!("csm_worker_batches_total{labels} 3"),
+        format!("csm_worker_configurations_total{labels} 5"),
+    ] {
+        assert!(m.contains(&line), "{line} in\n{m}");
+    }
     assert_eq!(app.store.config_results(id, 0).await.unwrap(), all);
     // Posting to a finished batch with its stale token: still refused; a late duplicate: fine.
     let (s, _) = post_result(&app, &second, &fake_post(&second, 0.0)).await;
@@ -976,6 +993,11 @@ async fn incompatible_workers_are_refused_naming_both_builds() {
         (s, v["field"].as_str()),
         (StatusCode::UNPROCESSABLE_ENTITY, Some("build.commit")),
         "{v}"
+    );
+    let (_, m) = app.get("/metrics").await;
+    assert!(
+        m.as_str().unwrap().contains("csm_leases_refused_total 3"),
+        "{m}"
     );
     // Still both batches to hand out, to a compatible worker.
     assert!(app.lease().await.is_some() && app.lease().await.is_some());

@@ -14,7 +14,7 @@ use tracing::Instrument;
 
 use super::error::ApiError;
 use super::extract::{ApiJson, parse_id};
-use super::state::AppState;
+use super::state::{AppState, FleetKey};
 use crate::job::fleet::{LeaseRefusal, check_lease_request};
 use crate::store::leases::LeaseBy;
 use crate::time::{now_ms, rfc3339};
@@ -41,12 +41,11 @@ pub(crate) async fn lease(
     body: Result<ApiJson<LeaseRequest>, ApiError>,
 ) -> Result<Response, ApiError> {
     let ApiJson(req) = body?;
-    let server = csm_provenance::this_build();
     if let Err(refused) = check_lease_request(
         &req.worker,
         req.host.as_deref(),
         req.build.as_ref(),
-        &server,
+        &s.config.build,
     ) {
         if let LeaseRefusal::Incompatible(why) = &refused {
             tracing::warn!(worker = %req.worker, "{why}");
@@ -60,10 +59,14 @@ pub(crate) async fn lease(
         build: req.build.as_ref(),
     };
     let Some(l) = s.store.lease(&by, now_ms(), s.lease_ms()).await? else {
-        s.heard_from(&req.worker, None);
+        s.heard_from(&req.worker, req.build.as_ref(), None);
         return Ok(StatusCode::NO_CONTENT.into_response());
     };
-    s.heard_from(&req.worker, Some((l.batch_id, l.job_id)));
+    s.heard_from(
+        &req.worker,
+        req.build.as_ref(),
+        Some((l.batch_id, l.job_id)),
+    );
     s.metrics.batches_leased.fetch_add(1, Ordering::Relaxed);
     let level = l.spec.plan[l.level];
     tracing::info_span!("batch", batch_id = l.batch_id, job_id = l.job_id)
@@ -219,7 +222,12 @@ pub(crate) async fn post_result(
         .instrument(span.clone())
         .await;
     match &ack {
-        Ok(a) if a.accepted => {
+        Ok((a, by)) if a.accepted => {
+            if let Some(by) = by {
+                let seconds = post.configs.iter().map(|c| c.seconds).sum();
+                let key = FleetKey::of(&by.worker, by.build.as_ref());
+                s.merged_by(&key, post.configs.len() as u64, seconds);
+            }
             s.metrics.results_accepted.fetch_add(1, Ordering::Relaxed);
             s.metrics
                 .configurations
@@ -235,5 +243,5 @@ pub(crate) async fn post_result(
             span.in_scope(|| tracing::warn!(error = %e, "result rejected"));
         }
     }
-    Ok(axum::Json(ack?).into_response())
+    Ok(axum::Json(ack?.0).into_response())
 }

@@ -9,7 +9,7 @@ use axum::response::{IntoResponse, Response};
 use csm_shared::service::{ApiErrorBody, JobStatus};
 
 use super::error::ApiError;
-use super::state::AppState;
+use super::state::{AppState, FleetCounters, FleetKey};
 use crate::time::now_ms;
 
 /// Service metrics.
@@ -64,6 +64,11 @@ pub(crate) async fn metrics(State(s): State<AppState>) -> Result<Response, ApiEr
             &m.batches_failed,
         ),
         (
+            "csm_leases_refused_total",
+            "Lease requests refused since start-up because the worker's build speaks another protocol or has another numerics fingerprint.",
+            &m.leases_refused,
+        ),
+        (
             "csm_results_accepted_total",
             "Result posts merged since start-up.",
             &m.results_accepted,
@@ -106,5 +111,65 @@ pub(crate) async fn metrics(State(s): State<AppState>) -> Result<Response, ApiEr
         "# HELP csm_configurations_per_second Configurations merged per second over the last minute.\n# TYPE csm_configurations_per_second gauge\ncsm_configurations_per_second {}",
         recent as f64 * 1000.0 / window_ms as f64
     );
+    write_fleet(&mut out, &s.fleet_counters(), now);
     Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out).into_response())
+}
+
+/// A label value in the text format: backslash, double quote and newline escaped.
+fn label(v: &str) -> String {
+    v.replace('\\', "\\\\")
+        .replace('"', "\\\"")
+        .replace('\n', "\\n")
+}
+
+/// The `csm_worker_*` families: per worker process and build (`worker`, `version`, `commit`
+/// labels), what it did since start-up.
+fn write_fleet(out: &mut String, fleet: &[(FleetKey, FleetCounters)], now: i64) {
+    use std::fmt::Write;
+    type Value = fn(&FleetCounters, i64) -> f64;
+    let families: [(&str, &str, &str, Value); 5] = [
+        (
+            "csm_worker_leases_total",
+            "counter",
+            "Batches leased to the worker since start-up.",
+            |c, _| c.leases as f64,
+        ),
+        (
+            "csm_worker_batches_total",
+            "counter",
+            "The worker's batches merged since start-up.",
+            |c, _| c.batches as f64,
+        ),
+        (
+            "csm_worker_configurations_total",
+            "counter",
+            "Configurations of the worker's merged batches since start-up.",
+            |c, _| c.configurations as f64,
+        ),
+        (
+            "csm_worker_solve_seconds_total",
+            "counter",
+            "Solver seconds of those configurations (the worker's clock).",
+            |c, _| c.solve_seconds,
+        ),
+        (
+            "csm_worker_last_seen_seconds",
+            "gauge",
+            "Seconds since the worker last called.",
+            |c, now| (now - c.last_seen_ms).max(0) as f64 / 1000.0,
+        ),
+    ];
+    for (name, kind, help, value) in families {
+        let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} {kind}");
+        for (k, c) in fleet {
+            let _ = writeln!(
+                out,
+                "{name}{{worker=\"{}\",version=\"{}\",commit=\"{}\"}} {}",
+                label(&k.worker),
+                label(&k.version),
+                label(&k.commit),
+                value(c, now)
+            );
+        }
+    }
 }

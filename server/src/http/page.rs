@@ -1,6 +1,6 @@
 //! The plain web page at `/`: the jobs with their plan, progress and results, the workers seen
-//! in the last minute, and per job (on a click, or `/#job=ID`) its levels and a plot of the
-//! base level's running means, all refreshed every few seconds. The page itself holds no data
+//! in the last minute, and per job (on a click, or `/#job=ID`) its levels, a plot of the
+//! base level's running means and the workers that computed it (builds, batches, retries), all refreshed every few seconds. The page itself holds no data
 //! and is served without a token; it reads `/v1/jobs`, `/v1/workers` and
 //! `/v1/jobs/{id}/configs` with the client token typed into it, kept in the browser's session
 //! storage for that tab (shown as "in use" after a reload; "forget" drops it). No external
@@ -94,6 +94,16 @@ function levels(j){
   return '<table class="levels"><thead><tr><th>level</th><th>theory</th><th>configs</th><th>Dt/D0t</th><th>Dr/D0r</th><th>K</th><th>eta/eta0</th><th>max residual</th><th>solve s</th></tr></thead><tbody>'+rows+'</tbody></table>'+
     '<p class="small">Level averages are of the finite periodic system (no finite-size term); a difference level averages X(L) &minus; X(reference L) per configuration.</p>';
 }
+function build(b){return b?esc(b.version)+' <span class="small">'+esc(b.commit.slice(0,12))+(b.dirty?' (dirty)':'')+', numerics '+esc(b.numerics)+'</span>':'<span class="small">not recorded</span>';}
+function fleet(j){
+  // Who computed the job: per worker its build, merged batches, solve time and retried leases.
+  const p=j.result.provenance,ws=p.workers||[];
+  const head='<h3>Workers</h3><p class="small">Server build '+build(p.build)+'. A retry is a lease that did not end merged: released (the worker stopped), failed, expired (no heartbeat: the worker died or its link was cut) or canceled; a stale post is a late result refused.</p>';
+  if(!ws.length)return head+'<p class="small">no lease handed out yet</p>';
+  const rows=ws.map(w=>'<tr class="fleet-worker"><td>'+esc(w.worker)+'</td><td>'+esc(w.host||'')+'</td><td>'+build(w.build)+'</td><td>'+w.batches+'</td><td>'+w.configurations+'</td><td>'+num(w.solve_seconds,2)+'</td>'+
+    '<td>'+w.retries+(w.retries?' <span class="small">('+[['released',w.released],['failed',w.failed],['expired',w.expired],['canceled',w.canceled]].filter(x=>x[1]).map(x=>x[1]+' '+x[0]).join(', ')+')</span>':'')+'</td><td>'+w.stale_posts+'</td></tr>').join('');
+  return head+'<table class="fleet"><thead><tr><th>worker</th><th>host</th><th>build</th><th>batches</th><th>configs</th><th>solve s</th><th>retries</th><th>stale posts</th></tr></thead><tbody>'+rows+'</tbody></table>';
+}
 async function show(id){selected=id;history.replaceState(null,'','#job='+id);await detail();}
 function pm(e){if(!e)return '&ndash;';return e.systematic==null?e.value.toFixed(4)+' &plusmn; '+(e.stderr||0).toFixed(4)+' (systematic unknown)':e.value.toFixed(4)+' &plusmn; '+Math.hypot(e.stderr||0,e.systematic).toFixed(4);}
 function hqPlot(h){
@@ -134,7 +144,7 @@ async function detail(){
   d.innerHTML='<h2>job '+id+' <span class="status-'+j.status+'">'+j.status+'</span> <a class="small" href="/v1/jobs/'+id+'">JSON</a> '+
     '<a class="small" href="/v1/jobs/'+id+'/batches">batches</a> <a class="small" href="#" onclick="closeDetail();return false">close</a></h2>'+
     levels(j)+'<h3>Base level: running mean &plusmn; standard error against configurations done</h3><div class="plots">'+
-    (plots||'<span class="small">no configuration merged yet</span>')+'</div>'+hqSection(j.result.hq)+
+    (plots||'<span class="small">no configuration merged yet</span>')+'</div>'+hqSection(j.result.hq)+fleet(j)+
     '<details><summary>JSON</summary><pre>'+esc(JSON.stringify(j,null,1))+'</pre></details>';
 }
 function closeDetail(){selected=null;history.replaceState(null,'','#');document.getElementById('detail').hidden=true;}

@@ -5,9 +5,10 @@ use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
-use csm_shared::service::WorkerSeen;
+use csm_shared::service::{BuildInfo, WorkerSeen};
 
 use crate::config::ServerConfig;
+use crate::job::fleet::worker_of;
 use crate::store::Store;
 use crate::time::{now_ms, rfc3339};
 
@@ -35,6 +36,7 @@ pub struct AppState {
     pub config: Arc<ServerConfig>,
     pub metrics: Arc<Metrics>,
     workers: Arc<Mutex<HashMap<String, Heard>>>,
+    fleet: Arc<Mutex<HashMap<FleetKey, FleetCounters>>>,
     pub(crate) started_ms: i64,
 }
 
@@ -45,11 +47,52 @@ struct Heard {
     batch: Option<(i64, i64)>,
 }
 
+/// A worker process and its build, as the `csm_worker_*` metrics label it.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub(crate) struct FleetKey {
+    /// The worker's name (its lease loops `NAME/K` together).
+    pub worker: String,
+    /// Its crate version.
+    pub version: String,
+    /// Its commit (12 hex digits, `-dirty` when the tree differed).
+    pub commit: String,
+}
+
+impl FleetKey {
+    pub(crate) fn of(lease_loop: &str, build: Option<&BuildInfo>) -> FleetKey {
+        FleetKey {
+            worker: worker_of(lease_loop).to_string(),
+            version: build.map_or_else(|| "unknown".to_string(), |b| b.version.clone()),
+            commit: build.map_or_else(
+                || "unknown".to_string(),
+                |b| {
+                    let c: String = b.commit.chars().take(12).collect();
+                    if b.dirty { c + "-dirty" } else { c }
+                },
+            ),
+        }
+    }
+}
+
+/// What one worker process of one build did since start-up.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct FleetCounters {
+    pub leases: u64,
+    pub batches: u64,
+    pub configurations: u64,
+    pub solve_seconds: f64,
+    pub last_seen_ms: i64,
+}
+
 /// How far back `GET /v1/workers` looks.
 pub const WORKER_WINDOW_MS: i64 = 60_000;
 
 /// Workers not heard from for this long are forgotten (bounds the table).
 const WORKER_FORGET_MS: i64 = 10 * WORKER_WINDOW_MS;
+
+/// At most this many worker-and-build counters are kept for `/metrics`; once full, those not
+/// heard from for `WORKER_FORGET_MS` make room, and a new worker beyond that is not counted.
+const MAX_FLEET: usize = 4096;
 
 impl AppState {
     pub fn new(store: Store, config: Arc<ServerConfig>) -> AppState {
@@ -58,13 +101,23 @@ impl AppState {
             config,
             metrics: Arc::new(Metrics::default()),
             workers: Arc::default(),
+            fleet: Arc::default(),
             started_ms: now_ms(),
         }
     }
 
-    /// Records a lease request: the worker is idle (`None`) or holds `(batch, job)`.
-    pub(crate) fn heard_from(&self, worker: &str, batch: Option<(i64, i64)>) {
+    /// Records a lease request of a compatible worker: it is idle (`None`) or was leased
+    /// `(batch, job)`.
+    pub(crate) fn heard_from(
+        &self,
+        worker: &str,
+        build: Option<&BuildInfo>,
+        batch: Option<(i64, i64)>,
+    ) {
         let now = now_ms();
+        self.count(&FleetKey::of(worker, build), now, |c| {
+            c.leases += u64::from(batch.is_some())
+        });
         let mut w = self.workers.lock().unwrap_or_else(|p| p.into_inner());
         w.retain(|_, h| now - h.at_ms < WORKER_FORGET_MS);
         w.insert(worker.to_string(), Heard { at_ms: now, batch });
@@ -84,6 +137,37 @@ impl AppState {
                 h.batch = None;
             }
         }
+    }
+
+    /// A merged batch of `by`'s: its configurations and solver seconds.
+    pub(crate) fn merged_by(&self, by: &FleetKey, configurations: u64, solve_seconds: f64) {
+        self.count(by, now_ms(), |c| {
+            c.batches += 1;
+            c.configurations += configurations;
+            c.solve_seconds += solve_seconds;
+        });
+    }
+
+    fn count(&self, key: &FleetKey, now: i64, f: impl FnOnce(&mut FleetCounters)) {
+        let mut fleet = self.fleet.lock().unwrap_or_else(|p| p.into_inner());
+        if fleet.len() >= MAX_FLEET && !fleet.contains_key(key) {
+            fleet.retain(|_, c| now - c.last_seen_ms < WORKER_FORGET_MS);
+        }
+        if fleet.len() >= MAX_FLEET && !fleet.contains_key(key) {
+            return;
+        }
+        let c = fleet.entry(key.clone()).or_default();
+        c.last_seen_ms = now;
+        f(c);
+    }
+
+    /// Every worker's counters since start-up, sorted by worker and build.
+    pub(crate) fn fleet_counters(&self) -> Vec<(FleetKey, FleetCounters)> {
+        let fleet = self.fleet.lock().unwrap_or_else(|p| p.into_inner());
+        let mut all: Vec<(FleetKey, FleetCounters)> =
+            fleet.iter().map(|(k, c)| (k.clone(), *c)).collect();
+        all.sort_by(|a, b| a.0.cmp(&b.0));
+        all
     }
 
     /// The workers heard from in the last `WORKER_WINDOW_MS`, most recent first.

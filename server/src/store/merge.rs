@@ -3,7 +3,9 @@
 //! job layer's decision applied: another round's levels and batches, or the finished result
 //! stored. The decision is taken there, once; reads only show it.
 
-use csm_shared::service::{JobSpec, JobStatus, LevelSpec, Partial, Plan, ResultAck, ResultPost};
+use csm_shared::service::{
+    BuildInfo, JobSpec, JobStatus, LevelSpec, Partial, Plan, ResultAck, ResultPost,
+};
 use sqlx::SqliteConnection;
 
 use super::leases::tokens_equal;
@@ -48,13 +50,14 @@ impl Store {
     }
 
     /// Accepts the result of a batch once, under its current token; a repeat of the accepted
-    /// post is acknowledged as a duplicate and merged no second time.
+    /// post is acknowledged as a duplicate and merged no second time. With the ack: for a
+    /// merged post, the lease loop that held the batch and its build.
     pub async fn post_result(
         &self,
         batch_id: i64,
         post: &ResultPost,
         now: i64,
-    ) -> StoreResult<ResultAck> {
+    ) -> StoreResult<(ResultAck, Option<MergedBy>)> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let batch: Option<PostedBatch> = sqlx::query_as(
             "SELECT status, token, job_id, level, first_index, count FROM batches WHERE id = ?1",
@@ -74,11 +77,12 @@ impl Store {
                 .bind(batch.job_id)
                 .fetch_one(&mut *tx)
                 .await?;
-            return Ok(ResultAck {
+            let ack = ResultAck {
                 accepted: false,
                 duplicate: true,
                 job_status: status_of(&js)?,
-            });
+            };
+            return Ok((ack, None));
         }
         if batch.status != "leased" || !current {
             drop(tx);
@@ -91,7 +95,7 @@ impl Store {
             .fetch_one(&mut *tx)
             .await?;
         let spec = parse_spec(&spec)?;
-        merge_batch(&mut tx, batch_id, &batch, &spec, post, now).await?;
+        let by = merge_batch(&mut tx, batch_id, &batch, &spec, post, now).await?;
         let (left,): (i64,) =
             sqlx::query_as("SELECT COUNT(*) FROM batches WHERE job_id = ?1 AND status != 'done'")
                 .bind(job_id)
@@ -103,16 +107,25 @@ impl Store {
             JobStatus::Running
         };
         tx.commit().await?;
-        Ok(ResultAck {
+        let ack = ResultAck {
             accepted: true,
             duplicate: false,
             job_status,
-        })
+        };
+        Ok((ack, by))
     }
 }
 
+/// The lease loop whose post was merged, and its build.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MergedBy {
+    pub worker: String,
+    pub build: Option<BuildInfo>,
+}
+
 /// Checks a post against its batch and merges it: every configuration stored, the level's
-/// statistics merged (Chan), the batch done.
+/// statistics merged (Chan), the batch done, its lease closed as merged. Returns who held
+/// the lease (`None` for a lease from before leases were recorded).
 async fn merge_batch(
     conn: &mut SqliteConnection,
     batch_id: i64,
@@ -120,7 +133,7 @@ async fn merge_batch(
     spec: &JobSpec,
     post: &ResultPost,
     now: i64,
-) -> StoreResult<()> {
+) -> StoreResult<Option<MergedBy>> {
     let (job_id, level) = (batch.job_id, batch.level);
     let Some(level_spec) = spec.plan.get(level as usize).copied() else {
         return Err(StoreError::Corrupt(format!(
@@ -187,15 +200,23 @@ async fn merge_batch(
         .execute(&mut *conn)
         .await?;
     let batch_seconds: f64 = post.configs.iter().map(|c| c.seconds).sum();
-    sqlx::query("UPDATE batch_attempts SET outcome = 'merged', ended_at = ?2, host = ?3, configs = ?4, solve_seconds = ?5 WHERE batch_id = ?1 AND outcome IS NULL")
+    let by: Option<(String, Option<String>)> = sqlx::query_as("UPDATE batch_attempts SET outcome = 'merged', ended_at = ?2, host = ?3, configs = ?4, solve_seconds = ?5 WHERE batch_id = ?1 AND outcome IS NULL RETURNING worker, build")
         .bind(batch_id)
         .bind(now)
         .bind(&post.host)
         .bind(post.configs.len() as i64)
         .bind(batch_seconds)
-        .execute(&mut *conn)
+        .fetch_optional(&mut *conn)
         .await?;
-    Ok(())
+    by.map(|(worker, build)| {
+        let build = build
+            .as_deref()
+            .map(serde_json::from_str)
+            .transpose()
+            .map_err(|e| StoreError::Corrupt(format!("batch {batch_id}: stored build: {e}")))?;
+        Ok(MergedBy { worker, build })
+    })
+    .transpose()
 }
 
 fn stats_text(p: &Partial) -> StoreResult<String> {
