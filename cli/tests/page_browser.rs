@@ -235,7 +235,7 @@ fn the_page_renders_jobs_levels_workers_and_plots_in_a_real_browser() {
         browser,
         &format!("{url}/#job={done_id}"),
         &[
-            "--window-size=1300,2600".into(),
+            "--window-size=1300,2000".into(),
             format!("--screenshot={}", shot.display()),
         ],
     );
