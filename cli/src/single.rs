@@ -120,6 +120,7 @@ fn wire(c: &ScatteringCoefficients) -> OrderCoefficients {
 pub fn build_report(c: &Coefficients) -> SingleParticleReport {
     SingleParticleReport {
         code_version: csm_shared::CODE_VERSION.to_string(),
+        build: Some(csm_provenance::this_build()),
         gamma: c.particle.gamma(),
         y: c.particle.y(),
         lmax: c.orders.len(),

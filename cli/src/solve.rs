@@ -113,6 +113,7 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
     let t = transport(&sol, &coefficients, phi);
     let report = SolveReport {
         code_version: csm_shared::CODE_VERSION.to_string(),
+        build: Some(csm_provenance::this_build()),
         config: args.config.display().to_string(),
         n: np,
         box_length: config.box_length,
@@ -217,6 +218,7 @@ pub fn run_virial(args: VirialArgs) -> Result<()> {
     let v = virial(&c, order, args.points as usize)?;
     let report = VirialReport {
         code_version: csm_shared::CODE_VERSION.to_string(),
+        build: Some(csm_provenance::this_build()),
         gamma: args.gamma,
         y: args.y,
         order,

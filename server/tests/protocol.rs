@@ -876,9 +876,11 @@ async fn tokens_guard_clients_and_workers() {
         app.call("GET", "/metrics", None, None).await.0,
         StatusCode::UNAUTHORIZED
     );
+    let (s, health) = app.call("GET", "/healthz", None, None).await;
+    assert_eq!(s, StatusCode::OK);
     assert_eq!(
-        app.call("GET", "/healthz", None, None).await.0,
-        StatusCode::OK
+        health["build"],
+        serde_json::to_value(csm_provenance::this_build()).unwrap()
     );
     // No tokens: refuse a non-loopback address.
     let config = ServerConfig::new(

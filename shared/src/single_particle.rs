@@ -55,6 +55,10 @@ pub struct PhysicalReport {
 #[serde(deny_unknown_fields)]
 pub struct SingleParticleReport {
     pub code_version: String,
+    /// The build that wrote it (commit, dirty mark, numerics fingerprint); absent in reports
+    /// written before builds were recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub build: Option<crate::service::BuildInfo>,
     /// a/b.
     pub gamma: f64,
     /// kappa b; `"inf"` for an impermeable shell.

@@ -7,6 +7,10 @@ use serde::{Deserialize, Serialize};
 #[serde(deny_unknown_fields)]
 pub struct SolveReport {
     pub code_version: String,
+    /// The build that wrote it (commit, dirty mark, numerics fingerprint); absent in reports
+    /// written before builds were recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub build: Option<crate::service::BuildInfo>,
     pub config: String,
     pub n: usize,
     /// Cube edge in units of b; 0 = unbounded fluid.
@@ -77,6 +81,10 @@ pub struct HqShell {
 #[serde(deny_unknown_fields)]
 pub struct VirialReport {
     pub code_version: String,
+    /// The build that wrote it (commit, dirty mark, numerics fingerprint); absent in reports
+    /// written before builds were recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub build: Option<crate::service::BuildInfo>,
     pub gamma: f64,
     #[serde(with = "crate::extended_f64")]
     pub y: f64,

@@ -212,6 +212,9 @@ pub struct Health {
     pub status: String,
     /// Version of the server's code.
     pub code_version: String,
+    /// The server's build: commit, dirty mark, numerics fingerprint and worker protocol
+    /// (a worker must match its fingerprint and protocol to be leased to).
+    pub build: BuildInfo,
 }
 
 /// `GET /v1/single-particle?gamma=&y=`: the isolated core-shell particle.
