@@ -158,6 +158,14 @@ pub struct WorkArgs {
     /// Batches solved at once, and solver threads (default: the number of cores).
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
     threads: Option<u16>,
+    /// Longest time one request to the server may take, in seconds (1 to 600): a server that
+    /// accepts connections but never answers stalls the worker at most this long.
+    #[arg(long, value_name = "SECONDS", default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=600))]
+    request_timeout: u64,
+    /// Longest wait between two retries while the server is unreachable, in seconds (1 to
+    /// 3600; the waits double from 0.2 s, each drawn at random in its upper half).
+    #[arg(long, value_name = "SECONDS", default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=3600))]
+    backoff_cap: u64,
 }
 
 /// `csm work`: a worker until SIGTERM (which releases the batch in progress).
@@ -170,7 +178,9 @@ pub fn run_work(args: WorkArgs) -> Result<()> {
         .num_threads(threads)
         .build_global();
     let stop = csm_worker::stop_on_signals()?;
-    let options = WorkerOptions::new(&server, env_or(args.token, "CSM_WORKER_TOKEN"), threads);
+    let mut options = WorkerOptions::new(&server, env_or(args.token, "CSM_WORKER_TOKEN"), threads);
+    options.request_timeout = Duration::from_secs(args.request_timeout);
+    options.backoff_cap = Duration::from_secs(args.backoff_cap);
     tracing::info!(server = %server, threads, name = %options.name, "worker started");
     let report = csm_worker::run(&options, stop)?;
     tracing::info!(?report, "worker stopped");

@@ -53,11 +53,36 @@ pub struct Client {
 }
 
 impl Client {
-    /// A client of the server at `base` (`http://host:port`), sending `token` as bearer.
+    /// A client of the server at `base` (`http://host:port`), sending `token` as bearer; each
+    /// request may take at most 30 s in all.
     pub fn new(base: &str, token: Option<String>) -> Client {
+        Client::build(base, token, Duration::from_secs(30), None)
+    }
+
+    /// A client like [`Client::new`] whose requests each give up after `request` in all
+    /// (connecting, sending, waiting for and reading the answer: a server that accepts the
+    /// connection but never answers costs at most that), and whose connection attempts give up
+    /// after `connect` (at most `request`). A request that times out is a
+    /// [`ClientError::Transport`], like any other unreachable server.
+    pub fn with_timeouts(
+        base: &str,
+        token: Option<String>,
+        request: Duration,
+        connect: Duration,
+    ) -> Client {
+        Client::build(base, token, request, Some(connect.min(request)))
+    }
+
+    fn build(
+        base: &str,
+        token: Option<String>,
+        request: Duration,
+        connect: Option<Duration>,
+    ) -> Client {
         let agent: ureq::Agent = ureq::Agent::config_builder()
             .http_status_as_error(false)
-            .timeout_global(Some(Duration::from_secs(30)))
+            .timeout_global(Some(request))
+            .timeout_connect(connect)
             .build()
             .into();
         Client {

@@ -8,14 +8,17 @@
 //! progress, releases its batch to the server (no failure counted) and returns.
 //!
 //! Modules: [`protocol`] (the lease loop, heartbeats, retries, release and failure reports),
+//! [`backoff`] (the jittered, capped back-off of the retries and the one-line outage log),
 //! [`options`] (a worker process's settings), [`fault_hooks`] (fault injection for the
 //! reliability tests, compiled only with the `fault-hooks` feature).
 
+pub mod backoff;
 pub mod fault_hooks;
 pub mod nap;
 pub mod options;
 pub mod protocol;
 
+pub use backoff::{Backoff, Link};
 pub use fault_hooks::FaultHooks;
 pub use options::{WorkerOptions, hostname};
 pub use protocol::{WorkerError, WorkerReport, run, stop_on_signals};

@@ -20,6 +20,13 @@ pub struct WorkerOptions {
     pub poll: Duration,
     /// Stop once the server has had nothing to hand out for this long (`None`: never).
     pub exit_when_idle: Option<Duration>,
+    /// Longest time one request to the server may take in all (connecting, sending, waiting
+    /// for the answer, reading it): a server that accepts connections but never answers (a
+    /// half-open link) costs a loop at most this before it retries.
+    pub request_timeout: Duration,
+    /// Longest wait between two retries while the server is unreachable (the back-off doubles
+    /// from 200 ms up to this, each wait drawn at random in its upper half).
+    pub backoff_cap: Duration,
     /// The faults injected for reliability tests (none unless built with `fault-hooks`).
     pub faults: FaultHooks,
     /// Where to record how long each granted lease request took (load tests); `None`: not
@@ -28,6 +35,11 @@ pub struct WorkerOptions {
 }
 
 impl WorkerOptions {
+    /// The time a connection attempt may take: the request timeout, at most 5 s.
+    pub fn connect_timeout(&self) -> Duration {
+        self.request_timeout.min(Duration::from_secs(5))
+    }
+
     pub fn new(server: &str, token: Option<String>, threads: usize) -> WorkerOptions {
         let host = hostname();
         WorkerOptions {
@@ -38,6 +50,8 @@ impl WorkerOptions {
             host,
             poll: Duration::from_millis(500),
             exit_when_idle: None,
+            request_timeout: Duration::from_secs(30),
+            backoff_cap: Duration::from_secs(30),
             faults: FaultHooks::from_env(),
             lease_latencies: None,
         }

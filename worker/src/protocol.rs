@@ -1,8 +1,10 @@
-//! The queue protocol of a worker: the lease loop (with back-off while the server is
-//! unreachable), the heartbeat thread that keeps a lease while its batch runs, and the end of
-//! each batch: its result posted, or the batch released (stopping) or failed (a solve error or
-//! a caught panic), each retried across a server restart. What a batch computes is
-//! `csm_compute::LevelJob`'s.
+//! The queue protocol of a worker: the lease loop (with a jittered, capped back-off while the
+//! server is unreachable), the heartbeat thread that keeps a lease while its batch runs, and
+//! the end of each batch: its result posted, or the batch released (stopping) or failed (a
+//! solve error or a caught panic), each retried across a server restart or a cut link. Every
+//! request is bounded by `WorkerOptions::request_timeout`, so a half-open link (a server that
+//! accepts but never answers) stalls a loop, or the end of a batch waiting for its heartbeat
+//! thread, for at most that. What a batch computes is `csm_compute::LevelJob`'s.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -13,8 +15,27 @@ use csm_client::{Client, ClientError};
 use csm_compute::{LevelJob, SolveFailure, pair_cache};
 use csm_shared::service::{BatchPhase, ConfigObservables, Lease, Partial, ResultPost};
 
+use crate::backoff::{Backoff, Link};
 use crate::nap::nap;
 use crate::options::WorkerOptions;
+
+/// The server as a worker's loops see it: the client (with the request timeout) and whether
+/// it answers (one log line per outage).
+struct Server {
+    client: Client,
+    link: Link,
+    backoff_cap: Duration,
+}
+
+impl Server {
+    /// Records how a request ended: reachable unless it could not reach the server.
+    fn heard<T>(&self, what: &str, r: &Result<T, ClientError>) {
+        match r {
+            Err(e) if e.is_transport() => self.link.unreachable(what, e),
+            _ => self.link.reachable(),
+        }
+    }
+}
 
 /// Why a batch failed: a configuration could not be computed, or its solve panicked.
 #[derive(Debug, thiserror::Error)]
@@ -65,11 +86,20 @@ pub enum WorkerError {
 /// `exit_when_idle`).
 pub fn run(options: &WorkerOptions, stop: Arc<AtomicBool>) -> Result<WorkerReport, WorkerError> {
     let counters = Counters::default();
-    let client = Client::new(&options.server, options.token.clone());
+    let server = Server {
+        client: Client::with_timeouts(
+            &options.server,
+            options.token.clone(),
+            options.request_timeout,
+            options.connect_timeout(),
+        ),
+        link: Link::new(&options.server, options.backoff_cap),
+        backoff_cap: options.backoff_cap,
+    };
     let result: Result<(), WorkerError> = std::thread::scope(|scope| {
-        let (client, stop, counters) = (&client, &stop, &counters);
+        let (server, stop, counters) = (&server, &stop, &counters);
         let handles: Vec<_> = (0..options.threads)
-            .map(|t| scope.spawn(move || worker_loop(t, options, client, stop, counters)))
+            .map(|t| scope.spawn(move || worker_loop(t, options, server, stop, counters)))
             .collect();
         let mut out = Ok(());
         for h in handles {
@@ -93,16 +123,21 @@ pub fn run(options: &WorkerOptions, stop: Arc<AtomicBool>) -> Result<WorkerRepor
 fn worker_loop(
     thread: usize,
     options: &WorkerOptions,
-    client: &Client,
+    server: &Server,
     stop: &AtomicBool,
     counters: &Counters,
 ) -> Result<(), WorkerError> {
     let name = format!("{}/{thread}", options.name);
     let mut idle_since = Instant::now();
-    let mut backoff = Duration::from_millis(200);
+    let mut backoff = Backoff::new(Duration::from_millis(200), server.backoff_cap);
     while !stop.load(Ordering::Relaxed) {
         let asked = Instant::now();
-        match client.lease(&name) {
+        let answer = server.client.lease(&name);
+        server.heard("lease", &answer);
+        if answer.is_ok() {
+            backoff.reset();
+        }
+        match answer {
             Ok(Some(lease)) => {
                 if let Some(latencies) = &options.lease_latencies {
                     latencies
@@ -110,8 +145,7 @@ fn worker_loop(
                         .unwrap_or_else(|p| p.into_inner())
                         .push(asked.elapsed());
                 }
-                backoff = Duration::from_millis(200);
-                run_batch(&lease, options, client, stop, counters);
+                run_batch(&lease, options, server, stop, counters);
                 idle_since = Instant::now();
             }
             Ok(None) => {
@@ -127,9 +161,10 @@ fn worker_loop(
                 return Err(WorkerError::Refused(e));
             }
             Err(e) => {
-                tracing::warn!(error = %e, "lease failed; retrying");
-                nap(backoff, stop);
-                backoff = (backoff * 2).min(Duration::from_secs(5));
+                if !e.is_transport() {
+                    tracing::warn!(error = %e, "lease failed; retrying");
+                }
+                nap(backoff.next_delay(), stop);
             }
         }
     }
@@ -137,38 +172,47 @@ fn worker_loop(
 }
 
 /// Keeps the lease alive until told to stop; raises `lost` when the server says it is gone.
-fn heartbeat_loop(client: &Client, lease: &Lease, done: mpsc::Receiver<()>, lost: &AtomicBool) {
+/// A heartbeat in flight when the batch ends delays the end by at most the request timeout.
+fn heartbeat_loop(server: &Server, lease: &Lease, done: mpsc::Receiver<()>, lost: &AtomicBool) {
     let every = Duration::from_secs_f64((lease.lease_seconds as f64 / 4.0).clamp(0.2, 15.0));
     loop {
         match done.recv_timeout(every) {
             Err(mpsc::RecvTimeoutError::Timeout) => {}
             _ => return,
         }
-        match client.heartbeat(lease.batch_id, &lease.token, None) {
+        let beat = server.client.heartbeat(lease.batch_id, &lease.token, None);
+        server.heard("heartbeat", &beat);
+        match beat {
             Ok(_) => {}
             Err(e) if matches!(e.status(), Some(404) | Some(409)) => {
                 tracing::warn!(error = %e, "lease lost");
                 lost.store(true, Ordering::Relaxed);
                 return;
             }
+            // An outage is logged once, by `heard`.
+            Err(e) if e.is_transport() => {}
             Err(e) => tracing::warn!(error = %e, "heartbeat failed; retrying"),
         }
     }
 }
 
-/// Retries `f` while the server is unreachable (a restart), for at most `patience`.
+/// Retries `f` (the request `what`) while the server is unreachable (a restart, a cut link),
+/// with the jittered back-off from 100 ms up to the cap, for at most `patience`.
 fn with_retries<T>(
+    server: &Server,
+    what: &str,
     patience: Duration,
     mut f: impl FnMut() -> Result<T, ClientError>,
 ) -> Result<T, ClientError> {
     let end = Instant::now() + patience;
-    let mut wait = Duration::from_millis(100);
+    let mut backoff = Backoff::new(Duration::from_millis(100), server.backoff_cap);
     loop {
-        match f() {
-            Err(e) if e.is_transport() && Instant::now() < end => {
-                tracing::warn!(error = %e, "server unreachable; retrying");
-                std::thread::sleep(wait);
-                wait = (wait * 2).min(Duration::from_secs(2));
+        let r = f();
+        server.heard(what, &r);
+        let now = Instant::now();
+        match r {
+            Err(e) if e.is_transport() && now < end => {
+                std::thread::sleep(backoff.next_delay().min(end - now));
             }
             other => return other,
         }
@@ -178,7 +222,7 @@ fn with_retries<T>(
 fn run_batch(
     lease: &Lease,
     options: &WorkerOptions,
-    client: &Client,
+    server: &Server,
     stop: &AtomicBool,
     counters: &Counters,
 ) {
@@ -196,8 +240,8 @@ fn run_batch(
     let lost = AtomicBool::new(false);
     let (done_tx, done_rx) = mpsc::channel();
     std::thread::scope(|scope| {
-        let hb = scope.spawn(|| heartbeat_loop(client, lease, done_rx, &lost));
-        let outcome = solve_batch(lease, options, client, stop, &lost);
+        let hb = scope.spawn(|| heartbeat_loop(server, lease, done_rx, &lost));
+        let outcome = solve_batch(lease, options, &server.client, stop, &lost);
         let _ = done_tx.send(());
         let _ = hb.join();
         if lost.load(Ordering::Relaxed) {
@@ -205,7 +249,7 @@ fn run_batch(
             tracing::warn!("batch abandoned: the lease was lost");
             return;
         }
-        finish_batch(lease, options, client, counters, outcome);
+        finish_batch(lease, options, server, counters, outcome);
     });
 }
 
@@ -256,7 +300,7 @@ fn solve_batch(
 fn finish_batch(
     lease: &Lease,
     options: &WorkerOptions,
-    client: &Client,
+    server: &Server,
     counters: &Counters,
     outcome: Result<Option<Vec<ConfigObservables>>, BatchFailure>,
 ) {
@@ -269,7 +313,9 @@ fn finish_batch(
                 partial: Partial::of(&configs),
                 configs,
             };
-            match with_retries(patience, || client.post_result(lease.batch_id, &post)) {
+            match with_retries(server, "result post", patience, || {
+                server.client.post_result(lease.batch_id, &post)
+            }) {
                 Ok(ack) => {
                     counters.batches.fetch_add(1, Ordering::Relaxed);
                     counters
@@ -289,8 +335,8 @@ fn finish_batch(
         }
         Ok(None) => {
             counters.released.fetch_add(1, Ordering::Relaxed);
-            match with_retries(Duration::from_secs(5), || {
-                client.release(lease.batch_id, &lease.token)
+            match with_retries(server, "release", Duration::from_secs(5), || {
+                server.client.release(lease.batch_id, &lease.token)
             }) {
                 Ok(_) => tracing::info!("batch released (stopping)"),
                 Err(e) => tracing::warn!(error = %e, "release failed; the lease will expire"),
@@ -299,8 +345,8 @@ fn finish_batch(
         Err(failure) => {
             counters.failed.fetch_add(1, Ordering::Relaxed);
             tracing::error!(error = %failure, "batch failed");
-            if let Err(e) = with_retries(patience, || {
-                client.fail(lease.batch_id, &lease.token, &failure.to_string())
+            if let Err(e) = with_retries(server, "failure report", patience, || {
+                server.client.fail(lease.batch_id, &lease.token, &failure.to_string())
             }) {
                 tracing::warn!(error = %e, "failure report refused");
             }
