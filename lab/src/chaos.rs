@@ -18,13 +18,12 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use csm_client::Client;
-use csm_shared::service::{
-    BatchView, ConfigObservables, JobRequest, JobStatus, JobView, LevelSpec, Partial,
-};
+use csm_shared::service::{BatchView, ConfigObservables, JobRequest, JobStatus, JobView};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
+use crate::runs::{batches, compare, one_level_job, wait_terminal};
 use csm_shared::args as parse;
 
 #[derive(Args, Debug)]
@@ -235,11 +234,6 @@ fn free_port() -> Result<u16> {
         .port())
 }
 
-fn batches(client: &Client, id: i64) -> Result<Vec<BatchView>> {
-    let (_, text) = client.raw("GET", &format!("/v1/jobs/{id}/batches"), None)?;
-    Ok(serde_json::from_str(&text)?)
-}
-
 /// The per-configuration rows of level 0, read from the store file (its server stopped).
 fn rows(db: &Path, id: i64) -> Result<Vec<ConfigObservables>> {
     let rt = tokio::runtime::Builder::new_current_thread()
@@ -251,36 +245,6 @@ fn rows(db: &Path, id: i64) -> Result<Vec<ConfigObservables>> {
         store.close().await;
         Ok(rows)
     })
-}
-
-fn rel(a: f64, b: f64) -> f64 {
-    if a == b {
-        0.0
-    } else {
-        (a - b).abs() / a.abs().max(b.abs()).max(1e-300)
-    }
-}
-
-/// Polls until the job is terminal (a server that is down is waited for).
-fn wait_terminal(
-    client: &Client,
-    id: i64,
-    timeout: Duration,
-    mut tick: impl FnMut() -> Result<()>,
-) -> Result<JobView> {
-    let start = Instant::now();
-    loop {
-        if let Ok(job) = client.job(id)
-            && job.status.is_terminal()
-        {
-            return Ok(job);
-        }
-        if start.elapsed() > timeout {
-            bail!("job {id} did not finish within {} s", timeout.as_secs());
-        }
-        tick()?;
-        std::thread::sleep(Duration::from_millis(50));
-    }
 }
 
 pub fn run(args: ChaosArgs) -> Result<()> {
@@ -389,13 +353,13 @@ fn chaos(args: &ChaosArgs, dir: &Path) -> Result<ChaosReport> {
     report.chaos_seconds = start.elapsed().as_secs_f64();
     count_batches(&batch_list, &mut report);
     let chaos_rows = rows(&chaos_db, id)?;
-    compare(
+    report.max_relative_difference = compare(
         &reference,
         &reference_rows,
         &job,
         &chaos_rows,
         &batch_list,
-        &mut report,
+        &mut report.violations,
     );
 
     // 3. A poisoned batch.
@@ -426,26 +390,14 @@ fn csm_exe(args: &ChaosArgs) -> Result<PathBuf> {
 
 /// The job run fault-free and under faults: one level of `--configs` configurations.
 fn job_request(args: &ChaosArgs) -> JobRequest {
-    JobRequest {
-        hq_qmax: None,
-        gamma: 0.9,
-        y: 10.0,
-        phi: args.phi,
-        target: None,
-        max_configs: None,
-        max_cpu_seconds: None,
-        targets: None,
-        quantities: None,
-        plan: Some(vec![LevelSpec {
-            n: args.n,
-            order: args.order,
-            configs: args.configs,
-            two_body: false,
-            reference_order: None,
-        }]),
-        seed: Some(args.seed),
-        batch_size: Some(args.batch_size),
-    }
+    one_level_job(
+        args.n,
+        args.order,
+        args.configs,
+        args.phi,
+        args.seed,
+        args.batch_size,
+    )
 }
 
 /// The instant of the next fault: in half to one and a half times `--fault-every-ms`.
@@ -557,119 +509,12 @@ fn count_batches(batch_list: &[BatchView], report: &mut ChaosReport) {
     report.expiries = batch_list.iter().map(|b| b.failures as u64).sum();
 }
 
-/// The chaos run against the fault-free one: same values, each configuration merged once.
-fn compare(
-    reference: &JobView,
-    reference_rows: &[ConfigObservables],
-    job: &JobView,
-    rows: &[ConfigObservables],
-    batch_list: &[BatchView],
-    report: &mut ChaosReport,
-) {
-    let v = &mut report.violations;
-    let mut worst = 0.0f64;
-    if job.status != JobStatus::Succeeded {
-        v.push(format!(
-            "the chaos job is {} ({:?})",
-            job.status.as_str(),
-            job.error
-        ));
-        return;
-    }
-    let m = job.spec.plan[0].configs as usize;
-    if rows.len() != m || rows.iter().enumerate().any(|(i, c)| c.index != i as u64) {
-        v.push(format!(
-            "stored configurations are not exactly 0..{m} ({} rows)",
-            rows.len()
-        ));
-    }
-    if reference_rows.len() != rows.len() {
-        v.push(format!(
-            "{} configurations in the chaos run, {} in the fault-free run",
-            rows.len(),
-            reference_rows.len()
-        ));
-    }
-    for (a, b) in reference_rows.iter().zip(rows) {
-        for (name, x, y) in [
-            ("dt", a.dt, b.dt),
-            ("dr", a.dr, b.dr),
-            ("k", a.k, b.k),
-            ("eta", a.eta.unwrap_or(0.0), b.eta.unwrap_or(0.0)),
-        ] {
-            let d = rel(x, y);
-            worst = worst.max(d);
-            if d > 1e-12 {
-                v.push(format!(
-                    "configuration {}: {name} {y} vs {x} fault-free",
-                    b.index
-                ));
-            }
-        }
-    }
-    let (lr, lc) = (&reference.result.levels[0], &job.result.levels[0]);
-    let direct = Partial::of(rows);
-    for (name, r, c, d) in [
-        ("dt", lr.dt, lc.dt, direct.dt),
-        ("dr", lr.dr, lc.dr, direct.dr),
-        ("k", lr.k, lc.k, direct.k),
-        ("eta", lr.eta, lc.eta, direct.eta.unwrap_or_default()),
-    ] {
-        let (Some(r), Some(c)) = (r, c) else {
-            v.push(format!("{name}: missing summary"));
-            continue;
-        };
-        // Counted once: the merged count and mean are those of the stored rows.
-        if c.count != m as u64 || d.count != m as u64 || rel(c.mean, d.mean) > 1e-12 {
-            v.push(format!(
-                "{name}: merged count {} / mean {} but {} stored rows with mean {}",
-                c.count, c.mean, d.count, d.mean
-            ));
-        }
-        for (what, x, y) in [
-            ("mean", r.mean, c.mean),
-            ("stderr", r.stderr.unwrap_or(0.0), c.stderr.unwrap_or(0.0)),
-        ] {
-            let d = rel(x, y);
-            worst = worst.max(d);
-            if d > 1e-12 {
-                v.push(format!(
-                    "{name} {what}: {y} vs {x} fault-free (relative {d:.2e})"
-                ));
-            }
-        }
-    }
-    if let Some(b) = batch_list.iter().find(|b| b.status != "done") {
-        v.push(format!("batch {} is {}", b.id, b.status));
-    }
-    report.max_relative_difference = worst;
-}
-
 fn poison(args: &ChaosArgs, lab: &Lab, violations: &mut Vec<String>) -> Result<PoisonReport> {
     let seed = args.seed + 1_000;
     let batch_size = 2u32;
     let configs = 12u32;
     let poisoned = 5u64; // in the third batch (indices 4 and 5)
-    let request = JobRequest {
-        hq_qmax: None,
-        gamma: 0.9,
-        y: 10.0,
-        phi: args.phi,
-        target: None,
-        max_configs: None,
-        max_cpu_seconds: None,
-        targets: None,
-        quantities: None,
-        plan: Some(vec![LevelSpec {
-            n: args.n,
-            order: args.order,
-            configs,
-            two_body: false,
-            reference_order: None,
-        }]),
-        seed: Some(seed),
-        batch_size: Some(batch_size),
-    };
+    let request = one_level_job(args.n, args.order, configs, args.phi, seed, batch_size);
     let db = lab.dir.join("poison.sqlite");
     let client = Client::new(&lab.url(), None);
     let _server = lab.serve(&db)?;

@@ -21,6 +21,7 @@ use csm_shared::service::{JobRequest, JobStatus, LevelSpec, Partial};
 use csm_worker::{WorkerError, WorkerOptions, WorkerReport};
 use serde::Serialize;
 
+use crate::runs::{metric, rel};
 use csm_shared::args as parse;
 
 #[derive(Args, Debug)]
@@ -115,15 +116,6 @@ fn init_tracing(warnings: Arc<AtomicU64>) {
         .try_init();
 }
 
-/// The value of a counter in a Prometheus text page.
-pub fn metric(page: &str, name: &str) -> Option<f64> {
-    page.lines().find_map(|l| {
-        l.strip_prefix(name)
-            .and_then(|rest| rest.strip_prefix(' '))
-            .and_then(|v| v.trim().parse().ok())
-    })
-}
-
 fn quantile(sorted: &[Duration], q: f64) -> f64 {
     if sorted.is_empty() {
         return 0.0;
@@ -131,10 +123,6 @@ fn quantile(sorted: &[Duration], q: f64) -> f64 {
     // Nearest rank: the smallest value with at least a fraction q of the sample at or below it.
     let rank = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
     sorted[rank - 1].as_secs_f64() * 1e3
-}
-
-fn rel(a: f64, b: f64) -> f64 {
-    (a - b).abs() / a.abs().max(b.abs()).max(1e-300)
 }
 
 pub fn run(args: LoadtestArgs) -> Result<()> {
@@ -480,12 +468,5 @@ mod tests {
         assert_eq!(quantile(&v, 0.99), 99.0);
         assert_eq!(quantile(&v, 1.0), 100.0);
         assert_eq!(quantile(&v[..1], 0.99), 1.0);
-    }
-
-    #[test]
-    fn reads_prometheus_counters() {
-        let page = "# HELP x\ncsm_results_accepted_total 12\ncsm_results_accepted_total_other 3\n";
-        assert_eq!(metric(page, "csm_results_accepted_total"), Some(12.0));
-        assert_eq!(metric(page, "missing"), None);
     }
 }

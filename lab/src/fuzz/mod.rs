@@ -165,7 +165,7 @@ fn fuzz(args: &FuzzArgs) -> Result<FuzzReport> {
     check_stored(&Client::new(&url, client_token.clone()), &mut report)?;
     if let Ok((_, page)) = Client::new(&url, client_token).raw("GET", "/metrics", None)
         && let Some(n) =
-            crate::loadtest::metric(&page, "csm_http_server_errors_total").filter(|n| *n > 0.0)
+            crate::runs::metric(&page, "csm_http_server_errors_total").filter(|n| *n > 0.0)
     {
         report
             .findings
