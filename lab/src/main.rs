@@ -10,6 +10,7 @@
 mod chaos;
 mod fuzz;
 mod loadtest;
+mod proxy;
 mod runs;
 
 use clap::{Parser, Subcommand};
