@@ -5,11 +5,15 @@
 //!   throughput, lease latency, exact bookkeeping;
 //! * `chaos`: a job run while `csm work` processes and the `csm serve` process are killed
 //!   (SIGKILL), against the fault-free run; a poisoned batch;
-//! * `fuzz`: requests generated from the server's own OpenAPI document, valid and invalid.
+//! * `fuzz`: requests generated from the server's own OpenAPI document, valid and invalid;
+//! * `partition`: a job run while the links between in-process workers and the server are
+//!   cut, delayed or half-open (each worker behind its own loopback fault proxy), against the
+//!   fault-free run.
 
 mod chaos;
 mod fuzz;
 mod loadtest;
+mod partition;
 mod proxy;
 mod runs;
 
@@ -34,6 +38,8 @@ enum Command {
     Chaos(chaos::ChaosArgs),
     /// Schema-driven fuzzing of the HTTP API from its OpenAPI document.
     Fuzz(fuzz::FuzzArgs),
+    /// Network faults: each worker behind its own fault proxy (cut, delayed, half-open links, the server unreachable), against the fault-free run.
+    Partition(partition::PartitionArgs),
 }
 
 fn main() {
@@ -42,6 +48,7 @@ fn main() {
         Command::Loadtest(args) => loadtest::run(args),
         Command::Chaos(args) => chaos::run(args),
         Command::Fuzz(args) => fuzz::run(args),
+        Command::Partition(args) => partition::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

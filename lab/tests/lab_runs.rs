@@ -1,6 +1,7 @@
 //! The short, CI-sized runs of `csm-lab` (the full ones are on demand, see docs/service.md
 //! §8, "Reliability runs"): a load test, a chaos run against the `csm` binary's server and
-//! workers, and a schema-driven fuzz run.
+//! workers, a schema-driven fuzz run, and a partition run (cut, delayed and half-open links
+//! between in-process workers and the server).
 
 use std::process::Command;
 use std::time::Instant;
@@ -109,4 +110,63 @@ fn fuzz_short() {
     }
     assert!(r["invalid_requests"].as_u64().unwrap() >= 200, "{r}");
     assert!(r["operations"].as_object().unwrap().len() >= 13);
+}
+
+#[test]
+fn partition_short() {
+    let start = Instant::now();
+    let r = report(&["partition"]);
+    assert_eq!(r["violations"], serde_json::json!([]));
+    assert!(
+        r["max_relative_difference"].as_f64().unwrap() <= 1e-12,
+        "{r}"
+    );
+    let scenarios = r["scenarios"].as_array().unwrap();
+    let names: Vec<&str> = scenarios
+        .iter()
+        .map(|s| s["scenario"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "cut-expire",
+            "cut-heal",
+            "delay",
+            "server-down",
+            "half-open"
+        ]
+    );
+    for s in scenarios {
+        assert_eq!(s["passed"], true, "{s}");
+        assert_eq!(s["violations"], serde_json::json!([]), "{s}");
+        assert!(
+            s["max_relative_difference"].as_f64().unwrap() <= 1e-12,
+            "{s}"
+        );
+        eprintln!(
+            "  {:<11} {:>6.2} s ({:.1}x the fault-free run), retried batches {}, stale posts refused {}",
+            s["scenario"].as_str().unwrap(),
+            s["seconds"].as_f64().unwrap(),
+            s["slowdown"].as_f64().unwrap(),
+            s["retried_batches"],
+            s["stale_posts_refused"]
+        );
+    }
+    let by_name = |n: &str| scenarios.iter().find(|s| s["scenario"] == n).unwrap();
+    // The late result of the worker cut past its lease is refused; the batch was recomputed.
+    assert!(
+        by_name("cut-expire")["stale_posts_refused"]
+            .as_u64()
+            .unwrap()
+            >= 1
+    );
+    assert!(by_name("cut-expire")["retried_batches"].as_u64().unwrap() >= 1);
+    // Healed in time: no second lease, nothing refused.
+    assert_eq!(by_name("cut-heal")["retried_batches"], 0);
+    assert_eq!(by_name("cut-heal")["stale_posts_refused"], 0);
+    assert_eq!(by_name("delay")["retried_batches"], 0);
+    assert!(by_name("half-open")["half_open_timeouts"].as_u64().unwrap() >= 1);
+    let total = start.elapsed().as_secs_f64();
+    eprintln!("partition_short: {total:.1} s in all");
+    assert!(total < 150.0, "the partition run took {total:.1} s");
 }

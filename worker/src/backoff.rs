@@ -117,7 +117,11 @@ mod tests {
         for high in highs {
             let d = b.next_delay();
             let high = Duration::from_millis(high);
-            assert!(d >= high / 2 && d <= high, "{d:?} not in [{:?}, {high:?}]", high / 2);
+            assert!(
+                d >= high / 2 && d <= high,
+                "{d:?} not in [{:?}, {high:?}]",
+                high / 2
+            );
         }
         b.reset();
         let d = b.next_delay();

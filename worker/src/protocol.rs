@@ -346,7 +346,9 @@ fn finish_batch(
             counters.failed.fetch_add(1, Ordering::Relaxed);
             tracing::error!(error = %failure, "batch failed");
             if let Err(e) = with_retries(server, "failure report", patience, || {
-                server.client.fail(lease.batch_id, &lease.token, &failure.to_string())
+                server
+                    .client
+                    .fail(lease.batch_id, &lease.token, &failure.to_string())
             }) {
                 tracing::warn!(error = %e, "failure report refused");
             }
