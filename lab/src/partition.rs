@@ -86,8 +86,9 @@ pub struct PartitionArgs {
     /// Configurations of the job.
     #[arg(long, default_value_t = 24, value_parser = clap::value_parser!(u32).range(4..=100_000))]
     configs: u32,
-    /// Particles per configuration.
-    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(2..=256))]
+    /// Particles per configuration (enough that a batch takes a while: a fault must find
+    /// batches in flight).
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(2..=256))]
     n: u32,
     /// Multipole order (2 or more, so that eta is compared too).
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(2..=4))]
@@ -164,6 +165,9 @@ pub struct ScenarioReport {
     pub reachable_again: u64,
     /// Requests the workers gave up on (timed out) while their link was half-open.
     pub half_open_timeouts: u64,
+    /// Leases whose answer a cut lost before the worker got it (granted, never held: they
+    /// expire and are leased again); the fault then waits for the worker's next lease.
+    pub lost_lease_answers: u64,
     /// The batch the fault hit (the scenarios that fault one lease).
     pub faulted_batch: Option<i64>,
     /// From the heal until every faulted link carried an answer again (its worker came back).
@@ -477,29 +481,54 @@ impl<'rt> Run<'rt> {
     }
 
     /// Waits until worker `w` holds a lease, breaks its link with `mode`, and returns the
-    /// batch it holds, checked again once the fault took hold (so that its result cannot have
-    /// reached the server just before); when it had, heals and tries the next lease.
-    fn fault_a_lease(&self, w: usize, mode: Mode) -> Result<BatchView> {
+    /// batch it holds. Checked twice once the fault took hold: the worker tries a request of
+    /// that batch (its result or a heartbeat, seen by the proxy), so the lease's answer did
+    /// reach it; and the server still has the batch leased to it, so its result did not get
+    /// through just before. Otherwise (counted in `lost_answers` when the worker asks for a
+    /// lease again: the answer of the one granted was lost) heals and tries the next lease.
+    fn fault_a_lease(&self, w: usize, mode: Mode, lost_answers: &mut u64) -> Result<BatchView> {
         let prefix = format!("w{w}/");
         let held = |b: &BatchView| {
             b.status == "leased" && b.worker.as_deref().is_some_and(|n| n.starts_with(&prefix))
         };
+        let proxy = &self.proxies[w];
+        let bound = self.args.request_timeout() + self.args.backoff_cap() + Duration::from_secs(1);
         for _ in 0..20 {
-            let list =
-                self.wait_batches(&format!("worker {w} holds a lease"), |l| l.iter().any(held))?;
+            let list = self.wait_batches(&format!("worker {w} holds a lease"), |l| {
+                l.iter().any(held) || l.iter().all(|b| b.status == "done")
+            })?;
             let Some(batch) = list.into_iter().find(|b| held(b)) else {
-                continue;
+                bail!("the job ended before worker {w} held a lease that could be faulted");
             };
-            self.proxies[w].set_mode(mode);
-            std::thread::sleep(Duration::from_millis(100));
-            let now = self.batches()?;
-            if now
-                .iter()
-                .any(|b| b.id == batch.id && held(b) && b.attempts == batch.attempts)
+            // Room for the lease's answer to reach the worker (its batch takes longer).
+            std::thread::sleep(Duration::from_millis(10));
+            let mark = proxy.request_count();
+            proxy.set_mode(mode);
+            let own = format!("/v1/batches/{}/", batch.id);
+            let since = Instant::now();
+            let holds = loop {
+                let tried = proxy.requests_after(mark);
+                if tried.iter().any(|r| r.contains(&own)) {
+                    break true;
+                }
+                if tried.iter().any(|r| r.contains("/v1/batches/lease")) {
+                    *lost_answers += 1;
+                    break false;
+                }
+                if since.elapsed() > bound || Instant::now() >= self.deadline {
+                    break false;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            };
+            if holds
+                && self
+                    .batches()?
+                    .iter()
+                    .any(|b| b.id == batch.id && held(b) && b.attempts == batch.attempts)
             {
                 return Ok(batch);
             }
-            self.proxies[w].set_mode(Mode::Pass);
+            proxy.set_mode(Mode::Pass);
         }
         bail!("worker {w} never held a lease long enough to fault it")
     }
@@ -656,7 +685,7 @@ fn run_scenario(
         }
     }
     run.submit(request)?;
-    let outcome = drive(&run, scenario, &mut faulted);
+    let outcome = drive(&run, scenario, &mut faulted, &mut report.lost_lease_answers);
     let half_open_timeouts: u64 = run.proxies.iter().map(|p| p.stats().abandoned).sum();
     if let Ok(Some(back)) = &outcome {
         report.recovery_seconds = *back;
@@ -723,13 +752,14 @@ fn drive(
     run: &Run,
     scenario: Scenario,
     faulted: &mut Option<BatchView>,
+    lost_answers: &mut u64,
 ) -> Result<Option<Option<f64>>> {
     let args = run.args;
     let lease = args.lease();
     let all: Vec<usize> = (0..run.proxies.len()).collect();
     let recovery = match scenario {
         Scenario::CutExpire => {
-            let b = run.fault_a_lease(0, Mode::Cut)?;
+            let b = run.fault_a_lease(0, Mode::Cut, lost_answers)?;
             let attempts = b.attempts;
             *faulted = Some(b.clone());
             // Healed once the lease expired and someone else leased the batch.
@@ -745,7 +775,7 @@ fn drive(
             Some(back)
         }
         Scenario::CutHeal => {
-            let b = run.fault_a_lease(0, Mode::Cut)?;
+            let b = run.fault_a_lease(0, Mode::Cut, lost_answers)?;
             *faulted = Some(b);
             // Cut for about a sixth of the lease in all (the check above took 0.1 s).
             run.hold(lease / 10);
@@ -763,7 +793,7 @@ fn drive(
             Some(run.heal_and_wait(&all))
         }
         Scenario::HalfOpen => {
-            let b = run.fault_a_lease(0, Mode::Drop)?;
+            let b = run.fault_a_lease(0, Mode::Drop, lost_answers)?;
             *faulted = Some(b);
             run.hold(args.request_timeout() * 2 + args.backoff_cap());
             Some(run.heal_and_wait(&[0]))

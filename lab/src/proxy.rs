@@ -34,6 +34,10 @@ pub const QUEUE: usize = 64;
 pub const TICK: Duration = Duration::from_millis(20);
 /// How long connecting to the server may take.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(1);
+/// Request lines remembered ([`Proxy::requests_after`]).
+pub const REQUEST_LOG: usize = 256;
+/// How long a connection reset on a cut link is read first (for its request line).
+const CUT_READ: Duration = Duration::from_millis(200);
 
 /// What the proxy does to the link.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -76,11 +80,34 @@ struct Shared {
     shutdown: AtomicBool,
     conns: Mutex<Vec<Arc<Conn>>>,
     counters: Counters,
+    /// The request lines the workers sent (forwarded or not): how many in all, the last
+    /// [`REQUEST_LOG`].
+    requests: Mutex<(u64, std::collections::VecDeque<String>)>,
     /// Threads of this proxy alive (the acceptor included).
     threads: AtomicUsize,
 }
 
 impl Shared {
+    /// Remembers the request line at the start of `chunk`, if it starts one.
+    fn note_request(&self, chunk: &[u8]) {
+        const METHODS: [&[u8]; 4] = [b"GET ", b"POST ", b"PUT ", b"DELETE "];
+        if !METHODS.iter().any(|m| chunk.starts_with(m)) {
+            return;
+        }
+        let end = chunk
+            .iter()
+            .position(|&b| b == b'\r' || b == b'\n')
+            .unwrap_or(chunk.len())
+            .min(200);
+        let line = String::from_utf8_lossy(&chunk[..end]).into_owned();
+        let mut r = self.requests.lock().unwrap_or_else(|p| p.into_inner());
+        r.0 += 1;
+        if r.1.len() == REQUEST_LOG {
+            r.1.pop_front();
+        }
+        r.1.push_back(line);
+    }
+
     fn mode(&self) -> Mode {
         *self.mode.lock().unwrap_or_else(|p| p.into_inner())
     }
@@ -172,6 +199,7 @@ impl Proxy {
             shutdown: AtomicBool::new(false),
             conns: Mutex::new(Vec::new()),
             counters: Counters::default(),
+            requests: Mutex::new((0, std::collections::VecDeque::new())),
             threads: AtomicUsize::new(0),
         });
         let me = Arc::clone(&shared);
@@ -211,6 +239,30 @@ impl Proxy {
                 c.close();
             }
         }
+    }
+
+    /// Request lines seen so far (`POST /v1/batches/lease HTTP/1.1`, ...).
+    pub fn request_count(&self) -> u64 {
+        self.shared
+            .requests
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .0
+    }
+
+    /// The request lines seen after the first `n` (those still remembered), oldest first:
+    /// what a worker tried to send, whether or not the link let it through.
+    pub fn requests_after(&self, n: u64) -> Vec<String> {
+        let r = self
+            .shared
+            .requests
+            .lock()
+            .unwrap_or_else(|p| p.into_inner());
+        let first = r.0 - r.1.len() as u64;
+        r.1.iter()
+            .skip(n.saturating_sub(first) as usize)
+            .cloned()
+            .collect()
     }
 
     pub fn stats(&self) -> ProxyStats {
@@ -284,13 +336,23 @@ fn admit(shared: &Arc<Shared>, client: TcpStream, handles: &mut Vec<JoinHandle<(
     let counters = &shared.counters;
     let open = shared.conns.lock().unwrap_or_else(|p| p.into_inner()).len();
     let mode = shared.mode();
-    if mode == Mode::Cut || open >= MAX_CONNECTIONS || client.set_nonblocking(false).is_err() {
+    if open >= MAX_CONNECTIONS || client.set_nonblocking(false).is_err() {
         counters.refused.fetch_add(1, Ordering::SeqCst);
         reset_on_close(&client);
         return;
     }
     let _ = client.set_nodelay(true);
     let _ = client.set_read_timeout(Some(TICK));
+    if mode == Mode::Cut {
+        // Read the request line (so that the caller sees what was tried), then reset.
+        counters.refused.fetch_add(1, Ordering::SeqCst);
+        reset_on_close(&client);
+        let me = Arc::clone(shared);
+        if let Ok(h) = shared.spawn(move || read_then_reset(&me, client)) {
+            handles.push(h);
+        }
+        return;
+    }
     if mode == Mode::Drop {
         counters.black_holed.fetch_add(1, Ordering::SeqCst);
         let Ok(reader) = client.try_clone() else {
@@ -376,12 +438,29 @@ fn read_chunk(stream: &mut TcpStream, buf: &mut [u8]) -> Option<std::io::Result<
     }
 }
 
+/// A connection on a cut link: its first chunk noted, then reset (the socket is dropped).
+fn read_then_reset(shared: &Shared, mut client: TcpStream) {
+    let mut buf = vec![0u8; CHUNK];
+    let end = Instant::now() + CUT_READ;
+    while Instant::now() < end && !shared.shutdown.load(Ordering::SeqCst) {
+        match read_chunk(&mut client, &mut buf) {
+            None => {}
+            Some(Ok(n @ 1..)) => {
+                shared.note_request(&buf[..n]);
+                break;
+            }
+            Some(_) => break,
+        }
+    }
+}
+
 /// A half-open connection: reads and discards until the client gives up or the mode changes.
 fn black_hole(shared: &Shared, conn: &Conn, mut client: TcpStream) {
     let mut buf = vec![0u8; CHUNK];
     while !over(shared, conn) {
         match read_chunk(&mut client, &mut buf) {
-            None | Some(Ok(1..)) => {}
+            None => {}
+            Some(Ok(n @ 1..)) => shared.note_request(&buf[..n]),
             Some(Ok(0)) | Some(Err(_)) => {
                 if !over(shared, conn) && shared.mode() == Mode::Drop {
                     shared.counters.abandoned.fetch_add(1, Ordering::SeqCst);
@@ -407,6 +486,7 @@ fn to_server(shared: &Shared, conn: &Conn, mut client: TcpStream, mut server: Tc
             }
             Some(Ok(n)) => n,
         };
+        shared.note_request(&buf[..n]);
         match shared.mode() {
             Mode::Cut => break,
             Mode::Drop => continue,
@@ -576,9 +656,16 @@ mod tests {
         assert!(round_trip(&mut open, b"y").is_err());
         let t = Instant::now();
         let mut fresh = connect(&proxy);
-        assert!(round_trip(&mut fresh, b"z").is_err());
+        let seen = proxy.request_count();
+        assert!(round_trip(&mut fresh, b"GET /z HTTP/1.1\r\n\r\n").is_err());
         assert!(t.elapsed() < Duration::from_secs(1), "{:?}", t.elapsed());
         assert!(proxy.stats().refused >= 1);
+        // What was tried on the cut link is noted.
+        let t = Instant::now();
+        while proxy.request_count() == seen && t.elapsed() < Duration::from_secs(1) {
+            std::thread::sleep(TICK);
+        }
+        assert_eq!(proxy.requests_after(seen), ["GET /z HTTP/1.1"]);
         proxy.set_mode(Mode::Pass);
         let mut healed = connect(&proxy);
         assert_eq!(round_trip(&mut healed, b"back").unwrap(), b"back");
