@@ -165,6 +165,14 @@ pub struct WorkArgs {
     /// 1 to 604800 (or CSM_MAX_IDLE; default: never).
     #[arg(long, value_name = "SECONDS", value_parser = max_idle)]
     max_idle: Option<u64>,
+    /// Longest time one request to the server may take, in seconds (1 to 600): a server that
+    /// accepts connections but never answers stalls the worker at most this long.
+    #[arg(long, value_name = "SECONDS", default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=600))]
+    request_timeout: u64,
+    /// Longest wait between two retries while the server is unreachable, in seconds (1 to
+    /// 3600; the waits double from 0.2 s, each drawn at random in its upper half).
+    #[arg(long, value_name = "SECONDS", default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=3600))]
+    backoff_cap: u64,
 }
 
 /// The longest `--name`: the server takes worker names of up to 256 bytes, and each solving
@@ -240,6 +248,8 @@ pub fn run_work(args: WorkArgs) -> Result<()> {
         options.name = name;
     }
     options.exit_when_idle = idle.map(Duration::from_secs);
+    options.request_timeout = Duration::from_secs(args.request_timeout);
+    options.backoff_cap = Duration::from_secs(args.backoff_cap);
     tracing::info!(server = %server, threads, name = %options.name, max_idle = ?idle, "worker started");
     let report = csm_worker::run(&options, Arc::clone(&stop))?;
     // The lease loops return on a signal (the stop flag) or, with --max-idle, when idle.
