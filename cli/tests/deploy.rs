@@ -8,17 +8,15 @@
 //! checked by scripts/check_compose.py (run by .ci/run), not here.
 
 use std::collections::BTreeSet;
-use std::io::{BufRead, BufReader};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{Proc, until};
+use common::{Proc, serve_env, small_job, until};
 use csm_client::Client;
-use csm_shared::service::{BatchView, JobRequest, JobStatus, LevelSpec};
+use csm_shared::service::{BatchView, JobStatus};
 
 const CSM: &str = env!("CARGO_BIN_EXE_csm");
 const SCRIPT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/csm-workers.slurm");
@@ -90,60 +88,15 @@ done
 
 /// `csm serve` on a free loopback port with both tokens; returns it with its URL.
 fn serve(db: &Path) -> (Proc, String) {
-    let mut child = Command::new(CSM)
-        .args([
-            "serve",
-            "--listen",
-            "127.0.0.1:0",
-            "--lease-seconds",
-            "2",
-            "--db",
-        ])
-        .arg(db)
-        .env("CSM_CLIENT_TOKEN", CLIENT_TOKEN)
-        .env("CSM_WORKER_TOKEN", WORKER_TOKEN)
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("csm serve starts");
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if let Some(url) = line.split("listening on ").nth(1) {
-                let _ = tx.send(url.trim().to_string());
-            }
-        }
-    });
-    let url = rx
-        .recv_timeout(Duration::from_secs(30))
-        .expect("the server says where it listens");
-    (Proc(child), url)
-}
-
-/// A job of `configs` configurations at N = 8, L = 2, two to a batch.
-fn request(configs: u32, seed: u64) -> JobRequest {
-    JobRequest {
-        hq_qmax: None,
-        gamma: 0.9,
-        y: 10.0,
-        phi: 0.2,
-        target: None,
-        max_configs: None,
-        max_cpu_seconds: None,
-        targets: None,
-        quantities: None,
-        plan: Some(vec![LevelSpec {
-            n: 8,
-            order: 2,
-            configs,
-            two_body: false,
-            reference_order: None,
-        }]),
-        seed: Some(seed),
-        batch_size: Some(2),
-    }
+    serve_env(
+        db,
+        "127.0.0.1:0",
+        2,
+        &[
+            ("CSM_CLIENT_TOKEN", CLIENT_TOKEN),
+            ("CSM_WORKER_TOKEN", WORKER_TOKEN),
+        ],
+    )
 }
 
 fn batches(client: &Client, id: i64) -> Vec<BatchView> {
@@ -356,7 +309,7 @@ fn a_slurm_array_finishes_a_job_and_its_tasks_exit_when_idle() {
     let slurm = StubSlurm::new();
     let (_server, url) = serve(&slurm.path("jobs.sqlite"));
     let client = Client::new(&url, Some(CLIENT_TOKEN.to_string()));
-    let id = client.submit(&request(6, 5)).unwrap().id;
+    let id = client.submit(&small_job(6, 5, 2)).unwrap().id;
     let start = Instant::now();
     // One core a task (overriding the script's 8), exiting 2 s after the queue empties.
     let sbatch = slurm.sbatch(
@@ -509,7 +462,7 @@ fn sigterm_makes_a_slurm_task_release_its_batch_and_exit_0() {
     let slurm = StubSlurm::new();
     let (_server, url) = serve(&slurm.path("jobs.sqlite"));
     let client = Client::new(&url, Some(CLIENT_TOKEN.to_string()));
-    let id = client.submit(&request(2, 6)).unwrap().id;
+    let id = client.submit(&small_job(2, 6, 2)).unwrap().id;
     // The worker's delay hook holds the lease (heartbeating) until the signal.
     let sbatch = slurm.sbatch(
         &["--array=3", "--cpus-per-task=1"],

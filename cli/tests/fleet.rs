@@ -7,34 +7,11 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{serve, until};
+use common::{serve, small_job, until};
 use csm_client::Client;
-use csm_shared::service::{BuildInfo, JobRequest, JobStatus, JobView, LevelSpec};
+use csm_shared::service::{BuildInfo, JobStatus, JobView};
 
 const CSM: &str = env!("CARGO_BIN_EXE_csm");
-
-fn small_job(configs: u32, seed: u64) -> JobRequest {
-    JobRequest {
-        gamma: 0.9,
-        y: 10.0,
-        phi: 0.2,
-        target: None,
-        max_configs: None,
-        max_cpu_seconds: None,
-        targets: None,
-        quantities: None,
-        hq_qmax: None,
-        plan: Some(vec![LevelSpec {
-            n: 8,
-            order: 2,
-            configs,
-            two_body: false,
-            reference_order: None,
-        }]),
-        batch_size: Some(1),
-        seed: Some(seed),
-    }
-}
 
 #[test]
 fn a_worker_of_another_numerics_fingerprint_is_refused_and_exits_naming_both_builds() {
@@ -54,7 +31,7 @@ fn a_worker_of_another_numerics_fingerprint_is_refused_and_exits_naming_both_bui
     let server = rt.block_on(csm_server::start(config)).unwrap();
     let url = format!("http://{}", server.addr);
     let client = Client::new(&url, None);
-    let id = client.submit(&small_job(2, 3)).unwrap().id;
+    let id = client.submit(&small_job(2, 3, 1)).unwrap().id;
 
     let start = Instant::now();
     let out = Command::new(CSM)
@@ -97,7 +74,7 @@ fn a_finished_job_names_its_workers_and_their_builds() {
     let dir = tempfile::tempdir().unwrap();
     let (_server, url) = serve(&dir.path().join("jobs.sqlite"), "127.0.0.1:0", 30);
     let client = Client::new(&url, None);
-    let id = client.submit(&small_job(8, 5)).unwrap().id;
+    let id = client.submit(&small_job(8, 5, 1)).unwrap().id;
     let workers: Vec<_> = ["lab-a", "lab-b"]
         .iter()
         .map(|name| {

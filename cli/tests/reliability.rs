@@ -8,9 +8,9 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 mod common;
-use common::{Proc, until};
+use common::{Proc, small_job, until};
 use csm_client::Client;
-use csm_shared::service::{JobRequest, JobStatus, LevelSpec};
+use csm_shared::service::JobStatus;
 
 const CSM: &str = env!("CARGO_BIN_EXE_csm");
 
@@ -54,29 +54,6 @@ fn serve(
     (Proc(child), url, lines)
 }
 
-fn request(configs: u32) -> JobRequest {
-    JobRequest {
-        hq_qmax: None,
-        gamma: 0.9,
-        y: 10.0,
-        phi: 0.2,
-        target: None,
-        max_configs: None,
-        max_cpu_seconds: None,
-        targets: None,
-        quantities: None,
-        plan: Some(vec![LevelSpec {
-            n: 8,
-            order: 2,
-            configs,
-            two_body: false,
-            reference_order: None,
-        }]),
-        seed: Some(21),
-        batch_size: Some(2),
-    }
-}
-
 #[test]
 #[cfg_attr(
     not(feature = "fault-hooks"),
@@ -87,7 +64,7 @@ fn serve_resumes_a_job_from_an_online_backup() {
     let db = dir.path().join("live.sqlite");
     let (server, url, _) = serve(&db, "127.0.0.1:0", "2", &[]);
     let client = Client::new(&url, None);
-    let id = client.submit(&request(12)).unwrap().id;
+    let id = client.submit(&small_job(12, 21, 2)).unwrap().id;
     let worker = Proc(
         Command::new(CSM)
             .args(["work", "--server", &url, "--threads", "1"])
@@ -157,7 +134,7 @@ fn tokens_never_reach_the_logs() {
         ],
     );
     let client = Client::new(&url, Some(client_token.to_string()));
-    let id = client.submit(&request(2)).unwrap().id;
+    let id = client.submit(&small_job(2, 21, 2)).unwrap().id;
     let mut worker = Command::new(CSM)
         .args(["work", "--server", &url, "--threads", "1"])
         .env("RUST_LOG", "trace")
@@ -211,7 +188,7 @@ fn a_solver_panic_fails_the_batch_at_once() {
     let db = dir.path().join("panic.sqlite");
     let (_server, url, _) = serve(&db, "127.0.0.1:0", "600", &[]);
     let client = Client::new(&url, None);
-    let id = client.submit(&request(2)).unwrap().id;
+    let id = client.submit(&small_job(2, 21, 2)).unwrap().id;
     let mut worker = Proc(
         Command::new(CSM)
             .args(["work", "--server", &url, "--threads", "1"])

@@ -8,7 +8,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{serve, until, work};
+use common::{serve, small_job, until, work};
 use csm_client::Client;
 use csm_compute::LevelJob;
 use csm_shared::service::{BatchView, JobRequest, JobStatus, JobView, LevelSpec, Partial};
@@ -75,29 +75,6 @@ fn check_against_direct(job: &JobView) {
     assert!(!job.result.provenance.worker_hosts.is_empty());
 }
 
-fn request(configs: u32, seed: u64) -> JobRequest {
-    JobRequest {
-        hq_qmax: None,
-        gamma: 0.9,
-        y: 10.0,
-        phi: 0.2,
-        target: None,
-        max_configs: None,
-        max_cpu_seconds: None,
-        targets: None,
-        quantities: None,
-        plan: Some(vec![LevelSpec {
-            n: 8,
-            order: 2,
-            configs,
-            two_body: false,
-            reference_order: None,
-        }]),
-        seed: Some(seed),
-        batch_size: Some(2),
-    }
-}
-
 #[test]
 #[cfg_attr(
     not(feature = "fault-hooks"),
@@ -107,7 +84,7 @@ fn two_workers_finish_a_job_after_one_is_killed_mid_batch() {
     let dir = tempfile::tempdir().unwrap();
     let (_server, url) = serve(&dir.path().join("jobs.sqlite"), "127.0.0.1:0", 2);
     let client = Client::new(&url, None);
-    let id = client.submit(&request(6, 3)).unwrap().id;
+    let id = client.submit(&small_job(6, 3, 2)).unwrap().id;
     // A worker that leases a batch and then sits on it (heartbeating) until killed.
     let mut stuck = work(&url, 600_000);
     let held = until("a batch leased", Duration::from_secs(30), || {
@@ -133,7 +110,7 @@ fn two_workers_finish_a_job_after_one_is_killed_mid_batch() {
     assert_eq!(again.status, "done");
     assert!(again.attempts >= 2 && again.failures >= 1, "{again:?}");
     // Resubmitting the same job returns it.
-    let dup = client.submit(&request(6, 3)).unwrap();
+    let dup = client.submit(&small_job(6, 3, 2)).unwrap();
     assert!(dup.deduplicated && dup.id == id);
     // SIGTERM stops the idle workers cleanly.
     for w in [a, b] {
@@ -163,7 +140,7 @@ fn a_server_restart_mid_job_loses_nothing() {
     let db = dir.path().join("jobs.sqlite");
     let (server, url) = serve(&db, "127.0.0.1:0", 5);
     let client = Client::new(&url, None);
-    let id = client.submit(&request(10, 11)).unwrap().id;
+    let id = client.submit(&small_job(10, 11, 2)).unwrap().id;
     let _worker = work(&url, 150);
     until("some progress", Duration::from_secs(60), || {
         client.job(id).ok().filter(|j| j.progress.done >= 2)
@@ -196,7 +173,7 @@ fn two_body_workers_share_the_table_cache() {
             two_body: true,
             reference_order: None,
         }]),
-        ..request(2, seed)
+        ..small_job(2, seed, 2)
     };
     let run_one = |seed: u64| -> String {
         let id = client.submit(&two_body(seed)).unwrap().id;

@@ -5,6 +5,8 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+use csm_shared::service::{JobRequest, LevelSpec};
+
 const CSM: &str = env!("CARGO_BIN_EXE_csm");
 
 /// Polls `f` every 50 ms until it yields a value; fails the test after `timeout`.
@@ -32,10 +34,22 @@ impl Drop for Proc {
 /// Starts `csm serve` on `listen` and returns it with its URL (read from its stderr).
 #[allow(dead_code)] // not every test binary starts its own server this way
 pub fn serve(db: &std::path::Path, listen: &str, lease_seconds: u32) -> (Proc, String) {
+    serve_env(db, listen, lease_seconds, &[])
+}
+
+/// [`serve`] with environment variables set (the tokens, for example).
+#[allow(dead_code)]
+pub fn serve_env(
+    db: &std::path::Path,
+    listen: &str,
+    lease_seconds: u32,
+    env: &[(&str, &str)],
+) -> (Proc, String) {
     let mut child = Command::new(CSM)
         .args(["serve", "--listen", listen, "--db"])
         .arg(db)
         .args(["--lease-seconds", &lease_seconds.to_string()])
+        .envs(env.iter().copied())
         .env("RUST_LOG", "warn")
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -54,6 +68,32 @@ pub fn serve(db: &std::path::Path, listen: &str, lease_seconds: u32) -> (Proc, S
         .recv_timeout(Duration::from_secs(30))
         .expect("the server says where it listens");
     (Proc(child), url)
+}
+
+/// A job of `configs` configurations at N = 8, L = 2 (gamma 0.9, y 10, phi 0.2), `batch_size`
+/// to a batch: seconds to solve.
+#[allow(dead_code)]
+pub fn small_job(configs: u32, seed: u64, batch_size: u32) -> JobRequest {
+    JobRequest {
+        hq_qmax: None,
+        gamma: 0.9,
+        y: 10.0,
+        phi: 0.2,
+        target: None,
+        max_configs: None,
+        max_cpu_seconds: None,
+        targets: None,
+        quantities: None,
+        plan: Some(vec![LevelSpec {
+            n: 8,
+            order: 2,
+            configs,
+            two_body: false,
+            reference_order: None,
+        }]),
+        seed: Some(seed),
+        batch_size: Some(batch_size),
+    }
 }
 
 /// `csm work` with one solver thread; `delay_ms > 0` sleeps before each configuration, through
