@@ -15,8 +15,9 @@ use sha2::{Digest, Sha256};
 /// so they are not part of it.
 const NUMERIC_CRATES: [&str; 4] = ["observables", "physics", "configs", "compute"];
 
-/// Every crate of the workspace, watched so that the dirty mark follows edits.
-const WATCHED: [&str; 13] = [
+/// Every tracked folder of the repository, watched so that the dirty mark follows edits (the
+/// build folder `target/` is not among them).
+const WATCHED: [&str; 21] = [
     "observables",
     "physics",
     "configs",
@@ -30,6 +31,25 @@ const WATCHED: [&str; 13] = [
     "models",
     "provenance",
     "migrations",
+    "docs",
+    "scripts",
+    "deploy",
+    "tests",
+    "clients",
+    "results",
+    ".ci",
+    ".github",
+];
+
+/// Tracked files at the top of the repository, watched likewise.
+const WATCHED_FILES: [&str; 7] = [
+    "Cargo.toml",
+    "Cargo.lock",
+    "README.md",
+    "ARCHITECTURE.md",
+    "docker-compose.yml",
+    "rust-toolchain.toml",
+    ".gitignore",
 ];
 
 fn main() {
@@ -41,7 +61,7 @@ fn main() {
     for dir in WATCHED {
         println!("cargo:rerun-if-changed={}", root.join(dir).display());
     }
-    for file in ["Cargo.toml", "Cargo.lock"] {
+    for file in WATCHED_FILES {
         println!("cargo:rerun-if-changed={}", root.join(file).display());
     }
     println!("cargo:rerun-if-env-changed=CSM_BUILD_COMMIT");

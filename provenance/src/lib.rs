@@ -33,6 +33,7 @@ mod tests {
     #[test]
     fn the_build_names_a_commit_and_a_fingerprint() {
         let b = this_build();
+        eprintln!("this build: {}", b.describe());
         assert_eq!(b.numerics.len(), 16, "{b:?}");
         assert!(b.numerics.bytes().all(|c| c.is_ascii_hexdigit()));
         assert!(b.commit == "unknown" || b.commit.len() == 40, "{b:?}");
