@@ -17,7 +17,7 @@ const NUMERIC_CRATES: [&str; 4] = ["observables", "physics", "configs", "compute
 
 /// Every tracked folder of the repository, watched so that the dirty mark follows edits (the
 /// build folder `target/` is not among them).
-const WATCHED: [&str; 21] = [
+const WATCHED: [&str; 20] = [
     "observables",
     "physics",
     "configs",
@@ -38,7 +38,6 @@ const WATCHED: [&str; 21] = [
     "clients",
     "results",
     ".ci",
-    ".github",
 ];
 
 /// Tracked files at the top of the repository, watched likewise.
