@@ -17,15 +17,27 @@
 //!    its return once;
 //! 5. `half-open`: one worker's link accepts connections but never answers for longer than
 //!    twice the request timeout and the lease, then heals: the worker's requests must time out
-//!    (not hang) and the job end.
+//!    (not hang) and the job end;
+//! 6. `drain`: SIGTERM-style draining on a slow link: while one worker holds a lease its link
+//!    is delayed (longer than the heartbeat interval, shorter than the lease) and its stop flag
+//!    raised (what SIGTERM does in `csm work`): it must finish the configuration in progress,
+//!    release the batch through the delayed link (released once, no failure counted on the
+//!    batch) and return within a bound, while the other worker finishes the job.
 //!
 //! Each scenario must end with the job succeeded, every batch done, every configuration
 //! stored exactly once and every value, mean and standard error equal to the fault-free run's
 //! to 1e-12 relative ([`crate::runs::compare`]), every worker stopped within a bound once
 //! told to, and every wait bounded (`--timeout` per run). Reported per scenario: wall time and
 //! its ratio to the fault-free run, batches leased more than once, extra leases, stale posts
-//! refused, the outage log lines and the requests that timed out on a half-open link. Any
-//! violation is listed and makes the command fail.
+//! refused, the outage log lines and the requests that timed out on a half-open link.
+//!
+//! Every scenario's bookkeeping is checked against the server's own record of every lease
+//! (`result.provenance.workers` of the finished job and the `leases` of each batch): the
+//! workers' merged batches and configurations add up to the job's, their retries to the extra
+//! leases counted from the batches' attempts, their stale posts to the refusals the server's
+//! counter saw, their expiries to the failures counted on the batches, their releases to the
+//! ones the workers report; and every batch has exactly one merged lease. Any violation is
+//! listed and makes the command fail.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, OnceLock};
@@ -35,7 +47,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use csm_client::Client;
-use csm_shared::service::{BatchView, ConfigObservables, JobRequest, JobView};
+use csm_shared::service::{BatchView, ConfigObservables, JobRequest, JobView, WorkerContribution};
 use csm_worker::{WorkerError, WorkerOptions, WorkerReport};
 use serde::Serialize;
 
@@ -56,15 +68,18 @@ pub enum Scenario {
     ServerDown,
     /// One link accepting but never answering for a while.
     HalfOpen,
+    /// One worker told to stop (SIGTERM) mid-batch while its link is delayed.
+    Drain,
 }
 
 impl Scenario {
-    const ALL: [Scenario; 5] = [
+    const ALL: [Scenario; 6] = [
         Scenario::CutExpire,
         Scenario::CutHeal,
         Scenario::Delay,
         Scenario::ServerDown,
         Scenario::HalfOpen,
+        Scenario::Drain,
     ];
 
     fn name(self) -> &'static str {
@@ -74,6 +89,7 @@ impl Scenario {
             Scenario::Delay => "delay",
             Scenario::ServerDown => "server-down",
             Scenario::HalfOpen => "half-open",
+            Scenario::Drain => "drain",
         }
     }
 }
@@ -176,6 +192,25 @@ pub struct ScenarioReport {
     pub worker_stop_seconds: f64,
     /// Batches the workers reported lost (a refused late post, a lost lease) and released.
     pub worker_lost: u64,
+    /// Batches the workers report they released (stopping mid-batch).
+    pub released: u64,
+    /// `drain`: from the stop flag to the drained worker's release request (the configuration
+    /// in progress finished first).
+    pub drain_release_seconds: Option<f64>,
+    /// `drain`: from the stop flag until the drained worker returned (its release answered
+    /// through the delayed link).
+    pub drain_stop_seconds: Option<f64>,
+    /// The server's record (`result.provenance.workers`, all workers together): merged
+    /// batches and configurations, leases not merged, and those by how they ended, and result
+    /// posts refused as stale.
+    pub fleet_batches: u64,
+    pub fleet_configurations: u64,
+    pub fleet_retries: u64,
+    pub fleet_released: u64,
+    pub fleet_failed: u64,
+    pub fleet_expired: u64,
+    pub fleet_canceled: u64,
+    pub fleet_stale_posts: u64,
     pub max_relative_difference: f64,
     pub passed: bool,
     pub violations: Vec<String>,
@@ -289,6 +324,23 @@ fn print_report(r: &PartitionReport) {
             s.worker_stop_seconds,
             if s.passed { "ok" } else { "FAILED" }
         );
+        println!(
+            "  {:<11} released {}{}; server's record: retries {} (released {}, expired {}, failed {}), stale posts {}, {} batches / {} configurations merged",
+            "",
+            s.released,
+            match (s.drain_release_seconds, s.drain_stop_seconds) {
+                (Some(r), Some(t)) =>
+                    format!(" (release sent {r:.2} s after the stop flag, worker back {t:.2} s)"),
+                _ => String::new(),
+            },
+            s.fleet_retries,
+            s.fleet_released,
+            s.fleet_expired,
+            s.fleet_failed,
+            s.fleet_stale_posts,
+            s.fleet_batches,
+            s.fleet_configurations
+        );
     }
     println!(
         "  largest relative difference to the fault-free run: {:.3e}; {:.1} s in all",
@@ -379,6 +431,8 @@ struct Ended {
     rejected: u64,
     duplicate: u64,
     worker_lost: u64,
+    /// Batches the workers report they released.
+    released: u64,
     stop_seconds: f64,
     violations: Vec<String>,
 }
@@ -587,11 +641,41 @@ impl<'rt> Run<'rt> {
     }
 
     /// Heals every link, stops the workers (each within a bound), reads what the run ended
-    /// with and shuts everything down.
+    /// with (once they stopped: no late post is missed by one read and seen by another) and
+    /// shuts everything down.
     fn finish(mut self, job: JobView) -> Result<Ended> {
         self.heal_all();
         let mut violations = Vec::new();
+        for s in &self.stops {
+            s.store(true, Ordering::Relaxed);
+        }
+        let told = Instant::now();
+        let bound = self.args.stop_bound();
+        while self.workers.iter().any(|h| !h.is_finished()) && told.elapsed() < bound {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let stop_seconds = told.elapsed().as_secs_f64();
+        let (mut worker_lost, mut released) = (0, 0);
+        for (i, h) in self.workers.drain(..).enumerate() {
+            if !h.is_finished() {
+                violations.push(format!(
+                    "worker {i} did not stop within {:.1} s of being told to",
+                    bound.as_secs_f64()
+                ));
+                continue; // left running: joining it would hang the run
+            }
+            match h.join() {
+                Ok(Ok(r)) => {
+                    worker_lost += r.lost + r.released;
+                    released += r.released;
+                }
+                Ok(Err(e)) => violations.push(format!("worker {i} stopped: {e}")),
+                Err(_) => violations.push(format!("worker {i} panicked")),
+            }
+        }
+
         let list = self.batches()?;
+        let job = self.direct.job(self.id).unwrap_or(job);
         let page = self
             .direct
             .raw("GET", "/metrics", None)
@@ -604,31 +688,6 @@ impl<'rt> Run<'rt> {
         );
         let server = self.server.take().expect("a running server");
         let rows = self.rt.block_on(server.store.config_results(self.id, 0))?;
-
-        for s in &self.stops {
-            s.store(true, Ordering::Relaxed);
-        }
-        let told = Instant::now();
-        let bound = self.args.stop_bound();
-        while self.workers.iter().any(|h| !h.is_finished()) && told.elapsed() < bound {
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        let stop_seconds = told.elapsed().as_secs_f64();
-        let mut worker_lost = 0;
-        for (i, h) in self.workers.drain(..).enumerate() {
-            if !h.is_finished() {
-                violations.push(format!(
-                    "worker {i} did not stop within {:.1} s of being told to",
-                    bound.as_secs_f64()
-                ));
-                continue; // left running: joining it would hang the run
-            }
-            match h.join() {
-                Ok(Ok(r)) => worker_lost += r.lost + r.released,
-                Ok(Err(e)) => violations.push(format!("worker {i} stopped: {e}")),
-                Err(_) => violations.push(format!("worker {i} panicked")),
-            }
-        }
         for p in self.proxies.drain(..) {
             p.shutdown();
         }
@@ -640,6 +699,7 @@ impl<'rt> Run<'rt> {
             rejected,
             duplicate,
             worker_lost,
+            released,
             stop_seconds,
             violations,
         })
@@ -685,7 +745,16 @@ fn run_scenario(
         }
     }
     run.submit(request)?;
-    let outcome = drive(&run, scenario, &mut faulted, &mut report.lost_lease_answers);
+    // One configuration's wall time in the fault-free run, every worker busy.
+    let config_seconds = reference_seconds * f64::from(args.workers) / f64::from(args.configs);
+    let outcome = drive(
+        &run,
+        scenario,
+        &mut faulted,
+        &mut report,
+        config_seconds,
+        &mut violations,
+    );
     let half_open_timeouts: u64 = run.proxies.iter().map(|p| p.stats().abandoned).sum();
     if let Ok(Some(back)) = &outcome {
         report.recovery_seconds = *back;
@@ -733,6 +802,8 @@ fn run_scenario(
     report.faulted_batch = faulted.as_ref().map(|b| b.id);
     report.worker_stop_seconds = ended.stop_seconds;
     report.worker_lost = ended.worker_lost;
+    report.released = ended.released;
+    check_fleet(&mut report, &ended.job, list, &mut violations);
     check_scenario(
         args,
         scenario,
@@ -752,9 +823,12 @@ fn drive(
     run: &Run,
     scenario: Scenario,
     faulted: &mut Option<BatchView>,
-    lost_answers: &mut u64,
+    report: &mut ScenarioReport,
+    config_seconds: f64,
+    violations: &mut Vec<String>,
 ) -> Result<Option<Option<f64>>> {
     let args = run.args;
+    let lost_answers = &mut report.lost_lease_answers;
     let lease = args.lease();
     let all: Vec<usize> = (0..run.proxies.len()).collect();
     let recovery = match scenario {
@@ -797,6 +871,85 @@ fn drive(
             *faulted = Some(b);
             run.hold(args.request_timeout() * 2 + args.backoff_cap());
             Some(run.heal_and_wait(&[0]))
+        }
+        Scenario::Drain => {
+            // Longer than the heartbeat interval (a quarter of the lease), shorter than the
+            // lease.
+            let delay = lease * 3 / 8;
+            let prefix = "w0/";
+            let held = |b: &BatchView| {
+                b.status == "leased" && b.worker.as_deref().is_some_and(|n| n.starts_with(prefix))
+            };
+            let list = run.wait_batches("worker 0 holds a lease", |l| {
+                l.iter().any(held) || l.iter().all(|b| b.status == "done")
+            })?;
+            let Some(batch) = list.into_iter().find(|b| held(b)) else {
+                bail!("the job ended before worker 0 held a lease that could be drained");
+            };
+            // Room for the lease's answer to reach the worker: it is then in its batch's first
+            // configuration (each takes far longer).
+            std::thread::sleep(Duration::from_millis(10));
+            let proxy = &run.proxies[0];
+            let mark = proxy.request_count();
+            proxy.set_mode(Mode::Delay(delay));
+            *faulted = Some(batch.clone());
+            // What SIGTERM does in `csm work`: the stop flag of this worker alone.
+            run.stops[0].store(true, Ordering::Relaxed);
+            let told = Instant::now();
+            // The configuration in progress, the release answered through the delayed link,
+            // a request timeout, and room.
+            let bound = Duration::from_secs_f64(config_seconds * 3.0)
+                + delay
+                + args.request_timeout()
+                + Duration::from_secs(1);
+            let (release, post) = (
+                format!("/v1/batches/{}/release", batch.id),
+                format!("/v1/batches/{}/result", batch.id),
+            );
+            let mut released_at = None;
+            let mut posted = false;
+            while !run.workers[0].is_finished() && told.elapsed() <= bound {
+                let tried = proxy.requests_after(mark);
+                if released_at.is_none() && tried.iter().any(|r| r.contains(&release)) {
+                    released_at = Some(told.elapsed().as_secs_f64());
+                }
+                posted |= tried.iter().any(|r| r.contains(&post));
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            let tried = proxy.requests_after(mark);
+            if released_at.is_none() && tried.iter().any(|r| r.contains(&release)) {
+                released_at = Some(told.elapsed().as_secs_f64());
+            }
+            posted |= tried.iter().any(|r| r.contains(&post));
+            report.drain_release_seconds = released_at;
+            if run.workers[0].is_finished() {
+                let t = told.elapsed().as_secs_f64();
+                report.drain_stop_seconds = Some(t);
+                if t < delay.as_secs_f64() {
+                    violations.push(format!(
+                        "the drained worker returned {t:.2} s after its stop flag, before a delayed answer ({:.2} s) could reach it",
+                        delay.as_secs_f64()
+                    ));
+                }
+            } else {
+                violations.push(format!(
+                    "the drained worker did not return within {:.2} s of its stop flag",
+                    bound.as_secs_f64()
+                ));
+            }
+            if posted {
+                violations.push(format!(
+                    "the drained worker posted batch {}'s result instead of releasing it (the stop came during its last configuration)",
+                    batch.id
+                ));
+            }
+            if released_at.is_none() {
+                violations.push(format!(
+                    "the drained worker sent no release of batch {} through its link",
+                    batch.id
+                ));
+            }
+            None
         }
     };
     Ok(recovery)
@@ -863,6 +1016,47 @@ fn check_scenario(
                 ));
             }
         }
+        (Scenario::Drain, Some(b)) => {
+            match now_of(b) {
+                Some(x) if x.status == "done" && x.failures == 0 && x.attempts > b.attempts => {
+                    let drained = x.leases.iter().find(|l| l.attempt == b.attempts);
+                    if !drained.is_some_and(|l| {
+                        l.outcome.as_deref() == Some("released") && l.worker.starts_with("w0/")
+                    }) {
+                        v.push(format!(
+                            "the drained lease of batch {} (attempt {}) is not recorded released by worker 0: {drained:?}",
+                            b.id, b.attempts
+                        ));
+                    }
+                    if x
+                        .leases
+                        .iter()
+                        .any(|l| l.outcome.as_deref() == Some("merged") && l.worker.starts_with("w0/"))
+                    {
+                        v.push(format!(
+                            "the drained batch {} was merged from the stopped worker",
+                            b.id
+                        ));
+                    }
+                }
+                other => v.push(format!(
+                    "the drained batch {} was not leased again and done with no failure counted: {other:?}",
+                    b.id
+                )),
+            }
+            if r.released != 1 || r.fleet_released != 1 {
+                v.push(format!(
+                    "{} releases reported by the workers, {} recorded by the server (want 1 each)",
+                    r.released, r.fleet_released
+                ));
+            }
+            if r.expiries > 0 || r.stale_posts_refused > 0 {
+                v.push(format!(
+                    "{} expiries or failures and {} stale posts although no lease was lost",
+                    r.expiries, r.stale_posts_refused
+                ));
+            }
+        }
         (Scenario::HalfOpen, _) => {
             if r.half_open_timeouts == 0 {
                 v.push(
@@ -872,5 +1066,145 @@ fn check_scenario(
             }
         }
         (_, None) => v.push("no batch was faulted".to_string()),
+    }
+}
+
+/// The server's record of every lease against the driver's own bookkeeping: from the finished
+/// job's `result.provenance.workers`, the merged batches and configurations add up to the
+/// job's, the retries to the extra leases counted from the batches' attempts, the stale posts
+/// to the refusals of `csm_results_rejected_total`, the expiries and failures to those counted
+/// on the batches, the releases to those the workers report; each worker's retries are its
+/// leases not merged; and from `/batches`, every batch has one lease per attempt, each ended,
+/// exactly one merged, their outcomes adding up to the same totals. Fills the `fleet_*`
+/// figures of `r`.
+fn check_fleet(r: &mut ScenarioReport, job: &JobView, list: &[BatchView], v: &mut Vec<String>) {
+    let workers = &job.result.provenance.workers;
+    let sum = |f: fn(&WorkerContribution) -> u64| workers.iter().map(f).sum::<u64>();
+    r.fleet_batches = sum(|w| w.batches);
+    r.fleet_configurations = sum(|w| w.configurations);
+    r.fleet_retries = sum(|w| w.retries);
+    r.fleet_released = sum(|w| w.released);
+    r.fleet_failed = sum(|w| w.failed);
+    r.fleet_expired = sum(|w| w.expired);
+    r.fleet_canceled = sum(|w| w.canceled);
+    r.fleet_stale_posts = sum(|w| w.stale_posts);
+    let configs: u64 = job.spec.plan.iter().map(|l| u64::from(l.configs)).sum();
+    for (what, fleet, driver, how) in [
+        (
+            "merged batches",
+            r.fleet_batches,
+            list.len() as u64,
+            "batches of the job",
+        ),
+        (
+            "merged configurations",
+            r.fleet_configurations,
+            configs,
+            "configurations of the job",
+        ),
+        (
+            "retries",
+            r.fleet_retries,
+            r.extra_leases,
+            "extra leases counted from the batches' attempts",
+        ),
+        (
+            "stale posts",
+            r.fleet_stale_posts,
+            r.stale_posts_refused,
+            "result posts refused (csm_results_rejected_total)",
+        ),
+        (
+            "expired + failed leases",
+            r.fleet_expired + r.fleet_failed,
+            r.expiries,
+            "expiries and failures counted on the batches",
+        ),
+        (
+            "released leases",
+            r.fleet_released,
+            r.released,
+            "releases the workers report",
+        ),
+    ] {
+        if fleet != driver {
+            v.push(format!(
+                "fleet record: {what} {fleet} but {driver} {how} (workers {workers:?})"
+            ));
+        }
+    }
+    for w in workers {
+        if w.worker.contains('/') {
+            v.push(format!(
+                "fleet record names a lease loop, not a worker: {}",
+                w.worker
+            ));
+        }
+        if w.retries != w.released + w.failed + w.expired + w.canceled {
+            v.push(format!(
+                "fleet record of {}: retries {} but released {} + failed {} + expired {} + canceled {}",
+                w.worker, w.retries, w.released, w.failed, w.expired, w.canceled
+            ));
+        }
+    }
+    let describe = |b: &BatchView| {
+        b.leases
+            .iter()
+            .map(|l| {
+                format!(
+                    "#{} {} {} (stale posts {})",
+                    l.attempt,
+                    l.worker,
+                    l.outcome.as_deref().unwrap_or("holding"),
+                    l.stale_posts
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let (mut outcomes, mut stale) = (std::collections::BTreeMap::<&str, u64>::new(), 0u64);
+    for b in list {
+        let merged = b
+            .leases
+            .iter()
+            .filter(|l| l.outcome.as_deref() == Some("merged"))
+            .count();
+        if merged != 1 || b.leases.len() != b.attempts as usize {
+            v.push(format!(
+                "batch {} ({} attempts): {merged} merged leases of {} recorded: {}",
+                b.id,
+                b.attempts,
+                b.leases.len(),
+                describe(b)
+            ));
+        }
+        for l in &b.leases {
+            *outcomes
+                .entry(l.outcome.as_deref().unwrap_or("holding"))
+                .or_default() += 1;
+            stale += u64::from(l.stale_posts);
+        }
+    }
+    let count = |o: &str| outcomes.get(o).copied().unwrap_or(0);
+    let by_lease = (
+        count("merged"),
+        count("released"),
+        count("failed"),
+        count("expired"),
+        count("canceled"),
+        stale,
+    );
+    let by_worker = (
+        r.fleet_batches,
+        r.fleet_released,
+        r.fleet_failed,
+        r.fleet_expired,
+        r.fleet_canceled,
+        r.fleet_stale_posts,
+    );
+    if by_lease != by_worker {
+        v.push(format!(
+            "the batches' leases (merged, released, failed, expired, canceled, stale posts) {by_lease:?} disagree with the fleet record's {by_worker:?}"
+        ));
     }
 }

@@ -133,7 +133,8 @@ fn partition_short() {
             "cut-heal",
             "delay",
             "server-down",
-            "half-open"
+            "half-open",
+            "drain"
         ]
     );
     for s in scenarios {
@@ -143,13 +144,23 @@ fn partition_short() {
             s["max_relative_difference"].as_f64().unwrap() <= 1e-12,
             "{s}"
         );
+        // The server's record of the leases agrees with the driver's count.
+        assert_eq!(s["fleet_retries"], s["extra_leases"], "{s}");
+        assert_eq!(s["fleet_stale_posts"], s["stale_posts_refused"], "{s}");
+        assert_eq!(s["fleet_released"], s["released"], "{s}");
+        assert_eq!(s["fleet_batches"], r["batches"], "{s}");
         eprintln!(
-            "  {:<11} {:>6.2} s ({:.1}x the fault-free run), retried batches {}, stale posts refused {}",
+            "  {:<11} {:>6.2} s ({:.1}x the fault-free run), retried batches {}, stale posts refused {}, released {}; server's record: retries {}, expired {}, released {}, stale posts {}",
             s["scenario"].as_str().unwrap(),
             s["seconds"].as_f64().unwrap(),
             s["slowdown"].as_f64().unwrap(),
             s["retried_batches"],
-            s["stale_posts_refused"]
+            s["stale_posts_refused"],
+            s["released"],
+            s["fleet_retries"],
+            s["fleet_expired"],
+            s["fleet_released"],
+            s["fleet_stale_posts"]
         );
     }
     let by_name = |n: &str| scenarios.iter().find(|s| s["scenario"] == n).unwrap();
@@ -166,7 +177,16 @@ fn partition_short() {
     assert_eq!(by_name("cut-heal")["stale_posts_refused"], 0);
     assert_eq!(by_name("delay")["retried_batches"], 0);
     assert!(by_name("half-open")["half_open_timeouts"].as_u64().unwrap() >= 1);
+    // Drained: the batch released once (through the delayed link), leased again, no failure.
+    let drain = by_name("drain");
+    assert_eq!(drain["released"], 1, "{drain}");
+    assert_eq!(drain["fleet_released"], 1, "{drain}");
+    assert_eq!(drain["expiries"], 0, "{drain}");
+    assert!(drain["retried_batches"].as_u64().unwrap() >= 1, "{drain}");
     let total = start.elapsed().as_secs_f64();
     eprintln!("partition_short: {total:.1} s in all");
-    assert!(total < 150.0, "the partition run took {total:.1} s");
+    assert!(
+        total < 60.0,
+        "the partition run took {total:.1} s (want under 60 s)"
+    );
 }
