@@ -194,6 +194,9 @@ pub struct ScenarioReport {
     pub worker_lost: u64,
     /// Batches the workers report they released (stopping mid-batch).
     pub released: u64,
+    /// `cut-expire`: the job's status just before the late post's refusal was seen (a
+    /// `succeeded` job's stored provenance was written before it).
+    pub job_status_at_stale_post: Option<String>,
     /// `drain`: from the stop flag to the drained worker's release request (the configuration
     /// in progress finished first).
     pub drain_release_seconds: Option<f64>,
@@ -843,9 +846,16 @@ fn drive(
             let back = run.heal_and_wait(&[0]);
             // Its late post, still retried, reaches the server (and must be refused).
             let bound = Instant::now() + args.request_timeout() + args.backoff_cap() * 2;
-            while run.rejected() == 0 && Instant::now() < bound.min(run.deadline) {
+            let mut status = None;
+            while Instant::now() < bound.min(run.deadline) {
+                let now = run.direct.job(run.id).ok().map(|j| j.status);
+                if run.rejected() > 0 {
+                    status = now;
+                    break;
+                }
                 std::thread::sleep(Duration::from_millis(10));
             }
+            report.job_status_at_stale_post = status.map(|s| s.as_str().to_string());
             Some(back)
         }
         Scenario::CutHeal => {
@@ -1075,7 +1085,7 @@ fn check_scenario(
 /// to the refusals of `csm_results_rejected_total`, the expiries and failures to those counted
 /// on the batches, the releases to those the workers report; each worker's retries are its
 /// leases not merged; and from `/batches`, every batch has one lease per attempt, each ended,
-/// exactly one merged, their outcomes adding up to the same totals. Fills the `fleet_*`
+/// exactly one merged, and each worker's leases there add up to its record. Fills the `fleet_*`
 /// figures of `r`.
 fn check_fleet(r: &mut ScenarioReport, job: &JobView, list: &[BatchView], v: &mut Vec<String>) {
     let workers = &job.result.provenance.workers;
@@ -1128,8 +1138,26 @@ fn check_fleet(r: &mut ScenarioReport, job: &JobView, list: &[BatchView], v: &mu
         ),
     ] {
         if fleet != driver {
+            let per_worker: Vec<String> = workers
+                .iter()
+                .map(|w| {
+                    format!(
+                        "{}: {} batches, {} configurations, retries {} (released {}, failed {}, expired {}, canceled {}), stale posts {}",
+                        w.worker,
+                        w.batches,
+                        w.configurations,
+                        w.retries,
+                        w.released,
+                        w.failed,
+                        w.expired,
+                        w.canceled,
+                        w.stale_posts
+                    )
+                })
+                .collect();
             v.push(format!(
-                "fleet record: {what} {fleet} but {driver} {how} (workers {workers:?})"
+                "the job's provenance: {what} {fleet} but {driver} {how} ({})",
+                per_worker.join("; ")
             ));
         }
     }
@@ -1162,7 +1190,11 @@ fn check_fleet(r: &mut ScenarioReport, job: &JobView, list: &[BatchView], v: &mu
             .collect::<Vec<_>>()
             .join(", ")
     };
-    let (mut outcomes, mut stale) = (std::collections::BTreeMap::<&str, u64>::new(), 0u64);
+    // Per worker, from the batches' leases: (merged, released, failed, expired, canceled,
+    // stale posts), and the batches it leased.
+    type Tally = (u64, u64, u64, u64, u64, u64);
+    let mut by_lease: std::collections::BTreeMap<String, (Tally, Vec<&BatchView>)> =
+        std::collections::BTreeMap::new();
     for b in list {
         let merged = b
             .leases
@@ -1179,32 +1211,81 @@ fn check_fleet(r: &mut ScenarioReport, job: &JobView, list: &[BatchView], v: &mu
             ));
         }
         for l in &b.leases {
-            *outcomes
-                .entry(l.outcome.as_deref().unwrap_or("holding"))
-                .or_default() += 1;
-            stale += u64::from(l.stale_posts);
+            let (t, batches) = by_lease
+                .entry(worker_of(&l.worker).to_string())
+                .or_default();
+            match l.outcome.as_deref() {
+                Some("merged") => t.0 += 1,
+                Some("released") => t.1 += 1,
+                Some("failed") => t.2 += 1,
+                Some("expired") => t.3 += 1,
+                Some("canceled") => t.4 += 1,
+                _ => {}
+            }
+            t.5 += u64::from(l.stale_posts);
+            if batches.last().is_none_or(|x| x.id != b.id) {
+                batches.push(b);
+            }
         }
     }
-    let count = |o: &str| outcomes.get(o).copied().unwrap_or(0);
-    let by_lease = (
-        count("merged"),
-        count("released"),
-        count("failed"),
-        count("expired"),
-        count("canceled"),
-        stale,
-    );
-    let by_worker = (
-        r.fleet_batches,
-        r.fleet_released,
-        r.fleet_failed,
-        r.fleet_expired,
-        r.fleet_canceled,
-        r.fleet_stale_posts,
-    );
-    if by_lease != by_worker {
-        v.push(format!(
-            "the batches' leases (merged, released, failed, expired, canceled, stale posts) {by_lease:?} disagree with the fleet record's {by_worker:?}"
-        ));
+    let mut names: Vec<&str> = workers.iter().map(|w| w.worker.as_str()).collect();
+    names.extend(by_lease.keys().map(String::as_str));
+    names.sort_unstable();
+    names.dedup();
+    for name in names {
+        let fleet: Tally = workers
+            .iter()
+            .filter(|w| w.worker == name)
+            .map(|w| {
+                (
+                    w.batches,
+                    w.released,
+                    w.failed,
+                    w.expired,
+                    w.canceled,
+                    w.stale_posts,
+                )
+            })
+            .fold(Tally::default(), |a, b| {
+                (
+                    a.0 + b.0,
+                    a.1 + b.1,
+                    a.2 + b.2,
+                    a.3 + b.3,
+                    a.4 + b.4,
+                    a.5 + b.5,
+                )
+            });
+        let (leases, batches) = by_lease
+            .get(name)
+            .map_or((Tally::default(), Vec::new()), |(t, b)| (*t, b.clone()));
+        if fleet != leases {
+            // The batches where they can differ: those with a lease of this worker not
+            // merged, or refused a post.
+            let shown: Vec<String> = batches
+                .iter()
+                .filter(|b| {
+                    b.leases.iter().any(|l| {
+                        worker_of(&l.worker) == name
+                            && (l.outcome.as_deref() != Some("merged") || l.stale_posts > 0)
+                    })
+                })
+                .map(|b| format!("batch {}: {}", b.id, describe(b)))
+                .collect();
+            v.push(format!(
+                "worker {name}: the job's provenance (merged, released, failed, expired, canceled, stale posts) {fleet:?} but its leases in /batches {leases:?}; job {} finished at {}; {}",
+                job.status.as_str(),
+                job.finished_at.as_deref().unwrap_or("-"),
+                shown.join("; ")
+            ));
+        }
+    }
+}
+
+/// The worker a lease loop belongs to: `NAME/K` (K digits) is loop K of worker `NAME`.
+fn worker_of(lease_loop: &str) -> &str {
+    match lease_loop.rsplit_once('/') {
+        Some((name, k)) if !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()) => name,
+        _ => lease_loop,
     }
 }

@@ -1,7 +1,7 @@
 //! The short, CI-sized runs of `csm-lab` (the full ones are on demand, see docs/service.md
 //! §8, "Reliability runs"): a load test, a chaos run against the `csm` binary's server and
 //! workers, a schema-driven fuzz run, and a partition run (cut, delayed and half-open links
-//! between in-process workers and the server).
+//! between in-process workers and the server, and a worker drained on a delayed link).
 
 use std::process::Command;
 use std::time::Instant;
