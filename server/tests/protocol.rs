@@ -759,9 +759,12 @@ async fn results_are_merged_once_and_stale_posts_refused() {
             "{query}: {v}"
         );
     }
-    // The finished job's result was stored on its first read and is served as stored: the
-    // same answer, from the jobs table's result column.
+    // The finished job's result is served as stored, from the jobs table's result column: the
+    // same answer, but for the late post refused above, counted in its provenance (stored
+    // with it).
     let (_, again) = app.get(&format!("/v1/jobs/{id}")).await;
+    let mut view = view;
+    view["result"]["provenance"]["workers"][0]["stale_posts"] = json!(2);
     assert_eq!(again, view);
     let db = sqlx::SqlitePool::connect(&format!(
         "sqlite://{}",
@@ -1004,4 +1007,66 @@ async fn incompatible_workers_are_refused_naming_both_builds() {
     // Still both batches to hand out, to a compatible worker.
     assert!(app.lease().await.is_some() && app.lease().await.is_some());
     assert!(app.lease().await.is_none());
+}
+
+/// A late worker's post refused after its job succeeded is counted in the job's stored
+/// provenance too (its record of the workers agrees with the batches' leases); the numbers of
+/// the stored result are untouched.
+#[tokio::test]
+async fn a_stale_post_after_the_job_succeeded_is_in_its_provenance() {
+    let app = app().await;
+    let (_, a) = app.post("/v1/jobs", job(2, 1)).await;
+    let id = a["id"].as_i64().unwrap();
+    // The first lease expires (its worker cut off); the batch is leased again and the job ends.
+    let late = app.lease().await.unwrap();
+    let up = app
+        .store
+        .requeue_expired(csm_server::time::now_ms() + 3_600_000)
+        .await
+        .unwrap();
+    assert_eq!(up.requeued, 1);
+    while let Some(l) = app.lease().await {
+        let (s, v) = post_result(&app, &l, &fake_post(&l, 0.0)).await;
+        assert_eq!(s, StatusCode::OK, "{v}");
+    }
+    let (_, before) = app.get(&format!("/v1/jobs/{id}")).await;
+    assert_eq!(before["status"], "succeeded", "{before}");
+    let w = &before["result"]["provenance"]["workers"][0];
+    assert_eq!(
+        (w["expired"].as_u64(), w["stale_posts"].as_u64()),
+        (Some(1), Some(0)),
+        "{w}"
+    );
+    // The cut worker comes back: its post is refused, and counted on its lease and the job.
+    let (s, v) = post_result(&app, &late, &fake_post(&late, 0.0)).await;
+    assert_eq!(
+        (s, v["code"].clone()),
+        (StatusCode::CONFLICT, json!("stale_lease"))
+    );
+    let (_, after) = app.get(&format!("/v1/jobs/{id}")).await;
+    let w = &after["result"]["provenance"]["workers"];
+    assert_eq!(w.as_array().map(Vec::len), Some(1), "{w}");
+    assert_eq!(
+        (
+            w[0]["batches"].as_u64(),
+            w[0]["retries"].as_u64(),
+            w[0]["expired"].as_u64(),
+            w[0]["stale_posts"].as_u64()
+        ),
+        (Some(2), Some(1), Some(1), Some(1)),
+        "{w}"
+    );
+    let (_, batches) = app.get(&format!("/v1/jobs/{id}/batches")).await;
+    let stale: u64 = batches
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|b| b["leases"].as_array().unwrap())
+        .map(|l| l["stale_posts"].as_u64().unwrap())
+        .sum();
+    assert_eq!(stale, 1, "{batches}");
+    for key in ["levels", "coefficients", "extrapolation"] {
+        assert_eq!(after["result"][key], before["result"][key], "{key}");
+    }
+    assert_eq!(after["finished_at"], before["finished_at"]);
 }

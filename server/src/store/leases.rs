@@ -1,9 +1,10 @@
 //! The lease state machine: a batch is leased under a fresh token, kept by heartbeats, given
 //! back, failed, or expired; every change checks the token in the statement that makes it.
 
-use csm_shared::service::{BuildInfo, ErrorCode, JobSpec};
+use csm_shared::service::{BuildInfo, ErrorCode, JobResult, JobSpec};
 use subtle::ConstantTimeEq;
 
+use super::reads::{fleet, result_text};
 use super::rows::LeasedRow;
 use super::{Store, StoreError, StoreResult, parse_spec};
 
@@ -153,13 +154,39 @@ impl Store {
         }))
     }
 
-    /// Counts a result post refused because its lease is no longer current, on that lease.
+    /// Counts a result post refused because its lease is no longer current, on that lease. A
+    /// post refused after its job succeeded (a late worker) is counted in the job's stored
+    /// result too: its provenance's record of the workers is rebuilt from the leases, so that
+    /// it agrees with the batches' leases.
     pub(super) async fn count_stale_post(&self, batch_id: i64, token: &str) -> StoreResult<()> {
-        sqlx::query("UPDATE batch_attempts SET stale_posts = stale_posts + 1 WHERE batch_id = ?1 AND token = ?2")
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let counted = sqlx::query("UPDATE batch_attempts SET stale_posts = stale_posts + 1 WHERE batch_id = ?1 AND token = ?2")
             .bind(batch_id)
             .bind(token)
-            .execute(&self.pool)
-            .await?;
+            .execute(&mut *tx)
+            .await?
+            .rows_affected();
+        let stored: Option<(i64, Option<String>)> = if counted > 0 {
+            sqlx::query_as(
+                "SELECT jobs.id, jobs.result FROM jobs JOIN batches ON batches.job_id = jobs.id WHERE batches.id = ?1",
+            )
+            .bind(batch_id)
+            .fetch_optional(&mut *tx)
+            .await?
+        } else {
+            None
+        };
+        if let Some((job_id, Some(text))) = stored {
+            let mut result: JobResult = serde_json::from_str(&text)
+                .map_err(|e| StoreError::Corrupt(format!("job {job_id}: stored result: {e}")))?;
+            result.provenance.workers = fleet(&mut tx, job_id).await?.workers;
+            sqlx::query("UPDATE jobs SET result = ?2 WHERE id = ?1")
+                .bind(job_id)
+                .bind(result_text(job_id, &result)?)
+                .execute(&mut *tx)
+                .await?;
+        }
+        tx.commit().await?;
         Ok(())
     }
 

@@ -1,6 +1,7 @@
 //! The projections the API shows. Reads never decide anything: a finished job's result was
 //! built and stored by the transaction that merged its last batch ([`super::merge`]), and is
-//! read back as stored.
+//! read back as stored (a result post refused as stale later updates the stored provenance's
+//! record of the workers, in the transaction that counts it on its lease).
 
 use csm_physics::extrapolation::CoStats;
 use csm_physics::hq_estimate::{ConfigShells, ConfigValues};
