@@ -224,9 +224,8 @@ pub(crate) async fn post_result(
     match &ack {
         Ok((a, by)) if a.accepted => {
             if let Some(by) = by {
-                let seconds = post.configs.iter().map(|c| c.seconds).sum();
                 let key = FleetKey::of(&by.worker, by.build.as_ref());
-                s.merged_by(&key, post.configs.len() as u64, seconds);
+                s.merged_by(&key, by.configurations, by.solve_seconds);
             }
             s.metrics.results_accepted.fetch_add(1, Ordering::Relaxed);
             s.metrics

@@ -65,10 +65,7 @@ impl FleetKey {
             version: build.map_or_else(|| "unknown".to_string(), |b| b.version.clone()),
             commit: build.map_or_else(
                 || "unknown".to_string(),
-                |b| {
-                    let c: String = b.commit.chars().take(12).collect();
-                    if b.dirty { c + "-dirty" } else { c }
-                },
+                |b| b.short_commit() + if b.dirty { "-dirty" } else { "" },
             ),
         }
     }

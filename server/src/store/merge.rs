@@ -11,7 +11,7 @@ use sqlx::SqliteConnection;
 use super::leases::tokens_equal;
 use super::reads::{finished_result, merged, result_text};
 use super::rows::PostedBatch;
-use super::{Store, StoreError, StoreResult, parse_spec, parse_stats, status_of};
+use super::{Store, StoreError, StoreResult, parse_build, parse_spec, parse_stats, status_of};
 use crate::job::post::check_post;
 use crate::job::result::Decision;
 use crate::job::rounds::Round;
@@ -116,11 +116,14 @@ impl Store {
     }
 }
 
-/// The lease loop whose post was merged, and its build.
+/// The lease loop whose post was merged, its build, and what the post held.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MergedBy {
     pub worker: String,
     pub build: Option<BuildInfo>,
+    pub configurations: u64,
+    /// The solver seconds of the post's configurations.
+    pub solve_seconds: f64,
 }
 
 /// Checks a post against its batch and merges it: every configuration stored, the level's
@@ -183,7 +186,8 @@ async fn merge_batch(
     let merged = parse_stats(&stats)?.merge(&partial);
     let batch_residual = post.configs.iter().map(|c| c.residual).fold(0.0, f64::max);
     let residual_max = Some(residual_max.map_or(batch_residual, |r| r.max(batch_residual)));
-    let seconds = solve_seconds + post.configs.iter().map(|c| c.seconds).sum::<f64>();
+    let batch_seconds: f64 = post.configs.iter().map(|c| c.seconds).sum();
+    let seconds = solve_seconds + batch_seconds;
     sqlx::query("UPDATE levels SET stats = ?3, done = done + ?4, residual_max = ?5, solve_seconds = ?6 WHERE job_id = ?1 AND level = ?2")
         .bind(job_id)
         .bind(level)
@@ -199,7 +203,6 @@ async fn merge_batch(
         .bind(now)
         .execute(&mut *conn)
         .await?;
-    let batch_seconds: f64 = post.configs.iter().map(|c| c.seconds).sum();
     let by: Option<(String, Option<String>)> = sqlx::query_as("UPDATE batch_attempts SET outcome = 'merged', ended_at = ?2, host = ?3, configs = ?4, solve_seconds = ?5 WHERE batch_id = ?1 AND outcome IS NULL RETURNING worker, build")
         .bind(batch_id)
         .bind(now)
@@ -209,12 +212,12 @@ async fn merge_batch(
         .fetch_optional(&mut *conn)
         .await?;
     by.map(|(worker, build)| {
-        let build = build
-            .as_deref()
-            .map(serde_json::from_str)
-            .transpose()
-            .map_err(|e| StoreError::Corrupt(format!("batch {batch_id}: stored build: {e}")))?;
-        Ok(MergedBy { worker, build })
+        Ok(MergedBy {
+            worker,
+            build: parse_build(batch_id, build.as_deref())?,
+            configurations: post.configs.len() as u64,
+            solve_seconds: batch_seconds,
+        })
     })
     .transpose()
 }

@@ -21,7 +21,7 @@ mod rows;
 use std::path::Path;
 use std::time::Duration;
 
-use csm_shared::service::{ErrorCode, JobSpec, JobStatus, Partial};
+use csm_shared::service::{BuildInfo, ErrorCode, JobSpec, JobStatus, Partial};
 use sqlx::sqlite::{
     SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
 };
@@ -84,6 +84,13 @@ fn parse_spec(s: &str) -> StoreResult<JobSpec> {
 
 fn parse_stats(s: &str) -> StoreResult<Partial> {
     serde_json::from_str(s).map_err(|e| StoreError::Corrupt(format!("level statistics: {e}")))
+}
+
+/// A lease's stored build (JSON of [`BuildInfo`]), if it names one.
+fn parse_build(batch_id: i64, s: Option<&str>) -> StoreResult<Option<BuildInfo>> {
+    s.map(serde_json::from_str)
+        .transpose()
+        .map_err(|e| StoreError::Corrupt(format!("batch {batch_id}: stored build: {e}")))
 }
 
 fn status_of(s: &str) -> StoreResult<JobStatus> {

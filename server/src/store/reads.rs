@@ -15,7 +15,7 @@ use csm_shared::service::{
 use sqlx::SqliteConnection;
 
 use super::rows::{BatchRow, ConfigRow, JobRow, LeaseRow, LevelRow, SeriesPair};
-use super::{Store, StoreError, StoreResult, parse_spec, parse_stats, status_of};
+use super::{Store, StoreError, StoreResult, parse_build, parse_spec, parse_stats, status_of};
 use crate::job::Invalid;
 use crate::job::fleet::{Fleet, LeaseRecord, contributions};
 use crate::job::result::{Decision, Finished, Merged, build_result, decide, estimate};
@@ -357,14 +357,7 @@ async fn lease_records(
     .await?;
     rows.into_iter()
         .map(|r| {
-            let build = r
-                .build
-                .as_deref()
-                .map(serde_json::from_str)
-                .transpose()
-                .map_err(|e| {
-                    StoreError::Corrupt(format!("batch {}: stored build: {e}", r.batch_id))
-                })?;
+            let build = parse_build(r.batch_id, r.build.as_deref())?;
             let record = LeaseRecord {
                 worker: r.worker.clone(),
                 host: r.host.clone(),

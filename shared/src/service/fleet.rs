@@ -30,9 +30,14 @@ pub struct BuildInfo {
 }
 
 impl BuildInfo {
+    /// The commit's first 12 characters, as builds are named to people.
+    pub fn short_commit(&self) -> String {
+        self.commit.chars().take(12).collect()
+    }
+
     /// `0.1.0 (abc1234, dirty; numerics 0123456789abcdef)`.
     pub fn describe(&self) -> String {
-        let commit: String = self.commit.chars().take(12).collect();
+        let commit = self.short_commit();
         format!(
             "{} ({commit}{}; numerics {}; protocol {})",
             self.version,
