@@ -12,7 +12,7 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 mod common;
-use common::{serve, until, work};
+use common::{serve, small_job, until, work};
 use csm_client::Client;
 use csm_shared::service::{JobRequest, JobStatus, JobView, LevelSpec};
 
@@ -31,15 +31,6 @@ fn browser() -> Option<&'static str> {
 
 fn plan(levels: &[(u32, u32, u32, Option<u32>)], seed: u64) -> JobRequest {
     JobRequest {
-        hq_qmax: None,
-        gamma: 0.9,
-        y: 10.0,
-        phi: 0.2,
-        target: None,
-        max_configs: None,
-        max_cpu_seconds: None,
-        targets: None,
-        quantities: None,
         plan: Some(
             levels
                 .iter()
@@ -52,8 +43,7 @@ fn plan(levels: &[(u32, u32, u32, Option<u32>)], seed: u64) -> JobRequest {
                 })
                 .collect(),
         ),
-        seed: Some(seed),
-        batch_size: Some(2),
+        ..small_job(0, seed, 2)
     }
 }
 

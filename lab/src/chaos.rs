@@ -299,13 +299,7 @@ pub fn run(args: ChaosArgs) -> Result<()> {
             );
         }
     }
-    if !report.violations.is_empty() {
-        bail!(
-            "the chaos run found {} problem(s):\n  {}",
-            report.violations.len(),
-            report.violations.join("\n  ")
-        );
-    }
+    crate::runs::no_problems("the chaos run", &report.violations)?;
     if !args.json {
         println!(
             "  every configuration counted exactly once; results identical to the fault-free run"

@@ -14,7 +14,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::Args;
 use csm_client::Client;
 use csm_shared::service::{JobRequest, JobStatus, LevelSpec, Partial};
@@ -160,13 +160,7 @@ pub fn run(args: LoadtestArgs) -> Result<()> {
             report.server_errors, report.worker_warnings, report.worker_lost, report.worker_failed
         );
     }
-    if !report.violations.is_empty() {
-        bail!(
-            "the load test found {} problem(s):\n  {}",
-            report.violations.len(),
-            report.violations.join("\n  ")
-        );
-    }
+    crate::runs::no_problems("the load test", &report.violations)?;
     if !args.json {
         println!("  no result lost or counted twice; no error reached a worker");
     }

@@ -283,13 +283,7 @@ pub fn run(args: PartitionArgs) -> Result<()> {
     } else {
         print_report(&report);
     }
-    if !report.violations.is_empty() {
-        bail!(
-            "the partition run found {} problem(s):\n  {}",
-            report.violations.len(),
-            report.violations.join("\n  ")
-        );
-    }
+    crate::runs::no_problems("the partition run", &report.violations)?;
     if !args.json {
         println!(
             "  every configuration merged exactly once; results identical to the fault-free run"

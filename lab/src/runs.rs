@@ -178,6 +178,18 @@ pub fn compare(
     worst
 }
 
+/// Fails a run that found problems, listing them one per line (`what`: "the chaos run").
+pub fn no_problems(what: &str, problems: &[String]) -> anyhow::Result<()> {
+    if problems.is_empty() {
+        return Ok(());
+    }
+    anyhow::bail!(
+        "{what} found {} problem(s):\n  {}",
+        problems.len(),
+        problems.join("\n  ")
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

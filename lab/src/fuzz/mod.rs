@@ -79,13 +79,7 @@ pub fn run(args: FuzzArgs) -> Result<()> {
             report.jobs_stored, report.results_merged
         );
     }
-    if !report.findings.is_empty() {
-        bail!(
-            "the fuzzer found {} problem(s):\n  {}",
-            report.findings.len(),
-            report.findings.join("\n  ")
-        );
-    }
+    crate::runs::no_problems("the fuzzer", &report.findings)?;
     if !args.json {
         println!(
             "  no 5xx, every status documented, every invalid request refused, no invalid job stored"
