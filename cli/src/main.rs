@@ -3,11 +3,13 @@
 //! range, unparsable, missing) exit 2, every other error prints `error: ...` and exits 1.
 
 mod accuracy_cost;
+mod atlas_cmd;
 mod bench;
 mod bench_planner;
 mod cache_cmd;
 mod configs_cmd;
 mod coverage;
+mod embedded;
 mod error_model;
 mod figures;
 mod fleet_output;
@@ -72,6 +74,8 @@ enum Command {
     ErrorModel(error_model::ErrorModelArgs),
     /// Closed-form models (hydrodynamic radius, effective hard spheres, Stokes–Einstein) against our precise values: CSV, SVG heat maps, summary.
     Models(models::ModelsArgs),
+    /// The atlas of precise values: `csm atlas build` (its nodes, computed by the job service).
+    Atlas(atlas_cmd::AtlasArgs),
     /// Job-store maintenance: `csm db backup DEST`.
     Db(service_cmd::DbArgs),
     /// The stored two-body tables: `csm cache list`, `csm cache clear`, `csm cache build --gamma G --y Y`.
@@ -127,6 +131,7 @@ fn main() {
         Command::Coverage(args) => coverage::run(args),
         Command::Models(args) => models::run(args),
         Command::ErrorModel(args) => error_model::run(args),
+        Command::Atlas(args) => atlas_cmd::run(args),
         Command::Db(args) => service_cmd::run_db(args),
         Command::Bench(args) => bench::run(args),
         Command::Run(args) => service_cmd::run_run(args),

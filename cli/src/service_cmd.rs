@@ -57,11 +57,11 @@ fn env_or(flag: Option<String>, var: &str) -> Option<String> {
         .filter(|s| !s.is_empty())
 }
 
-fn cores() -> usize {
+pub(crate) fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-fn runtime() -> Result<tokio::runtime::Runtime> {
+pub(crate) fn runtime() -> Result<tokio::runtime::Runtime> {
     tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -410,35 +410,8 @@ pub fn run_run(args: RunArgs) -> Result<()> {
     init_tracing("warn");
     let started = Instant::now();
     let threads = args.threads.map_or_else(cores, |t| t as usize);
-    let _ = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build_global();
-    let rt = runtime()?;
-    let mut config = csm_server::ServerConfig::new(
-        "127.0.0.1:0".parse().expect("literal address"),
-        args.db.clone(),
-    );
-    config.requeue_on_start = true;
-    let running = rt
-        .block_on(csm_server::start(config))
-        .with_context(|| format!("starting the embedded server on {}", args.db.display()))?;
-    let url = format!("http://{}", running.addr);
-    let stop = csm_worker::stop_on_signals()?;
-    let done = Arc::new(AtomicBool::new(false));
-    let mut options = WorkerOptions::new(&url, None, threads);
-    options.poll = Duration::from_millis(100);
-    let worker_stop = Arc::new(AtomicBool::new(false));
-    let ws = Arc::clone(&worker_stop);
-    let (st, dn) = (Arc::clone(&stop), Arc::clone(&done));
-    let watcher = std::thread::spawn(move || {
-        while !st.load(Ordering::Relaxed) && !dn.load(Ordering::Relaxed) {
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        ws.store(true, Ordering::Relaxed);
-    });
-    let ws2 = Arc::clone(&worker_stop);
-    let workers = std::thread::spawn(move || csm_worker::run(&options, ws2));
-    let client = Client::new(&url, None);
+    let service = crate::embedded::Embedded::start(&args.db, threads)?;
+    let client = Client::new(&service.url, None);
     let outcome = (|| -> Result<JobView> {
         let submitted = client.submit(&args.job.request())?;
         if submitted.deduplicated {
@@ -449,12 +422,9 @@ pub fn run_run(args: RunArgs) -> Result<()> {
                 submitted.status.as_str()
             );
         }
-        follow(&client, submitted.id, &stop, None)
+        follow(&client, submitted.id, &service.stop, None)
     })();
-    done.store(true, Ordering::Relaxed);
-    let _ = watcher.join();
-    let _ = workers.join();
-    let _ = rt.block_on(running.shutdown());
+    service.stop();
     let job = outcome?;
     print_job(&job, args.json)?;
     if job.status == JobStatus::Succeeded {

@@ -1,0 +1,129 @@
+//! The atlas file (`atlas/data/atlas.json`, format 1): the nodes with the job that computed
+//! each, and the table of the coordinate the particle models are interpolated in. Written by
+//! `csm atlas build`, read here; every number is in the units of the API (b = 1, eta0 = 1,
+//! coefficients normalized as in the job results).
+
+use std::collections::BTreeMap;
+
+use csm_shared::service::{BuildInfo, LevelSpec};
+use serde::{Deserialize, Serialize};
+
+/// The format this crate reads and writes.
+pub const FORMAT: u32 = 1;
+
+/// The whole atlas file.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AtlasFile {
+    /// [`FORMAT`].
+    pub format: u32,
+    /// The per-coefficient targets every node's job was run at (relative total errors).
+    pub targets: BTreeMap<String, f64>,
+    /// The cap on a node job's base-level configurations.
+    pub max_configs: u32,
+    /// How the file was made: the command, and the server build the jobs ran under.
+    pub made_by: MadeBy,
+    /// The hydrodynamic-ratio table the particle coordinate is read from.
+    pub coordinate: CoordinateTable,
+    /// The nodes, in the order they were listed.
+    pub nodes: Vec<Node>,
+}
+
+/// How an atlas file was made.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MadeBy {
+    /// The command line, as it would be typed again.
+    pub command: String,
+    /// The server the node jobs ran on.
+    pub server: String,
+    /// The build of the server (`null` when it did not say).
+    pub server_build: Option<BuildInfo>,
+    /// When the file was written (UTC, RFC 3339).
+    pub written_at: String,
+}
+
+/// `Omega_t(gamma, y) = D0t(hard sphere) / D0t`, the isolated particle's translational
+/// friction relative to a hard sphere of radius b, on a grid in `gamma` and
+/// `t = y / (1 + y)` (`t = 1`: y = inf). Tabulated once by `csm atlas build` from the exact
+/// single-particle solution, because that solution costs about a millisecond at small y and
+/// an answer must cost less; nodes and queries read the same table, so the table's own
+/// interpolation error only bends the coordinate, the same way for both.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CoordinateTable {
+    /// Increasing, from 0 to 1.
+    pub gamma: Vec<f64>,
+    /// Increasing, from 0 to 1.
+    pub t: Vec<f64>,
+    /// `omega[i][j]` at `gamma[i]`, `t[j]`.
+    pub omega: Vec<Vec<f64>>,
+}
+
+/// One node: a state point's coefficients from one job of the service.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Node {
+    pub gamma: f64,
+    /// `"inf"` for an impermeable shell.
+    #[serde(with = "csm_shared::extended_f64")]
+    pub y: f64,
+    pub phi: f64,
+    /// The job's seed ([`crate::node_seed`]).
+    pub seed: u64,
+    /// Per coefficient (`dt`, `dr`, `k`, `eta`): the job's value and errors.
+    pub values: BTreeMap<String, NodeValue>,
+    /// How it was obtained: `"job"` (a job of the service) or `"exact"` (a particle that does
+    /// not disturb the flow: every coefficient is 1 with no error).
+    pub source: String,
+    /// The job's id on the server that ran it (absent for an exact node).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub job: Option<i64>,
+    /// The job's final plan (absent for an exact node).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub plan: Vec<LevelSpec>,
+    /// Configurations solved, all levels together.
+    #[serde(default)]
+    pub configurations: u64,
+    /// Solver seconds, summed over the configurations.
+    #[serde(default)]
+    pub solve_seconds: f64,
+    /// The 12-character commit of the server build the result was computed under.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub commit: Option<String>,
+    /// That build's numerics fingerprint.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub numerics: Option<String>,
+}
+
+/// One coefficient at a node.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NodeValue {
+    pub value: f64,
+    /// The job's total error `sqrt(stderr^2 + systematic^2)` (absolute).
+    pub total: f64,
+    /// Its standard error, the part that differs from seed to seed.
+    pub stderr: f64,
+}
+
+/// The seed of a node's job, derived from its state point so that every node's
+/// configurations are independent of every other's (a fluctuation of one seed does not run
+/// through a column of the atlas) and a rebuilt node gets its own seed back: SplitMix64
+/// (Steele, Lea & Flood 2014) over the bit patterns of gamma, y and phi and a stream tag
+/// (`0` for atlas nodes, `1` for the held-out validation points), kept below 2^53 so that
+/// every JSON reader holds it exactly.
+pub fn node_seed(gamma: f64, y: f64, phi: f64, stream: u64) -> u64 {
+    let mut state = 0x63_73_6d_61_74_6c_61_73u64 ^ stream; // "csmatlas"
+    for bits in [gamma.to_bits(), y.to_bits(), phi.to_bits()] {
+        state = splitmix64(state ^ bits);
+    }
+    state >> 11
+}
+
+fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}

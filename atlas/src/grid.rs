@@ -1,0 +1,61 @@
+//! Which state points are nodes of the atlas of record: lines of constant gamma, each with
+//! its own values of y, every particle at the same volume fractions.
+//!
+//! The published grid of Abade et al. (J. Chem. Phys. 136, 104902, 2012; Tables I-II:
+//! gamma in {0, 0.6, 0.8, 0.9, 0.95, 0.97, 1}, y in {0, 10, 20, 50, 100}) leaves the
+//! strongest variation of a particle with y, between y = 0 and y = 10, and with gamma,
+//! between 0 and 0.6, without a node; the extra nodes at y = 3 and on the line gamma = 0.3
+//! are there for it.
+
+/// A particle model: `(gamma, y)`.
+pub type Particle = (f64, f64);
+
+/// The node plan: particle models and volume fractions.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NodeGrid {
+    /// Lines of constant gamma below 1, each with its values of y (y = inf is the hard
+    /// sphere, one node shared by every line).
+    pub lines: Vec<(f64, Vec<f64>)>,
+    /// Volume fractions of every particle (phi = 0 is not listed: it is exact).
+    pub phis: Vec<f64>,
+}
+
+impl NodeGrid {
+    /// The atlas of record's nodes.
+    pub fn of_record() -> NodeGrid {
+        let published_y = vec![0.0, 3.0, 10.0, 20.0, 50.0, 100.0];
+        let mut lines = vec![
+            (0.0, published_y.clone()),
+            (0.3, vec![0.0, 3.0, 10.0, 50.0]),
+        ];
+        for gamma in [0.6, 0.8, 0.9, 0.95, 0.97] {
+            lines.push((gamma, published_y.clone()));
+        }
+        NodeGrid {
+            lines,
+            phis: vec![0.05, 0.15, 0.25, 0.35, 0.45],
+        }
+    }
+
+    /// Every particle model of the grid: the lines' particles, then the hard sphere
+    /// `(1, inf)`.
+    pub fn particles(&self) -> Vec<Particle> {
+        let mut out: Vec<Particle> = self
+            .lines
+            .iter()
+            .flat_map(|(g, ys)| ys.iter().map(move |&y| (*g, y)))
+            .collect();
+        out.push((1.0, f64::INFINITY));
+        out
+    }
+
+    /// Every node, volume fraction by volume fraction (the dilute ones first, so that an
+    /// interrupted build has covered the dilute range of every particle).
+    pub fn points(&self) -> Vec<(f64, f64, f64)> {
+        let particles = self.particles();
+        self.phis
+            .iter()
+            .flat_map(|&phi| particles.iter().map(move |&(g, y)| (g, y, phi)))
+            .collect()
+    }
+}

@@ -1,0 +1,10 @@
+//! The atlas: precise transport coefficients stored at nodes over (gamma, y, phi), computed by
+//! the job service (`csm atlas build`), and their interpolation with a measured error, so that
+//! an answer anywhere in the covered range costs microseconds and says how good it is
+//! (docs/atlas.md).
+
+mod file;
+mod grid;
+
+pub use file::*;
+pub use grid::*;

@@ -1,0 +1,418 @@
+//! `csm atlas build`: the atlas's nodes computed by the job service (one target job per node,
+//! through `--server` or the embedded service), written to the atlas file as they finish, so
+//! that an interrupted build resumes where it stopped; `csm atlas validate`: held-out points
+//! off every node, computed the same way and compared with the atlas's answers.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand};
+use csm_atlas::{AtlasFile, CoordinateTable, MadeBy, Node, NodeGrid, NodeValue, node_seed};
+use csm_client::Client;
+use csm_shared::service::{JobRequest, JobStatus, JobView};
+use rayon::prelude::*;
+
+#[derive(Args, Debug)]
+pub struct AtlasArgs {
+    #[command(subcommand)]
+    command: AtlasCommand,
+}
+
+#[derive(Subcommand, Debug)]
+enum AtlasCommand {
+    /// Compute the atlas's nodes through the job service and write the atlas file (resumes).
+    Build(BuildArgs),
+}
+
+/// Where the jobs run: a server, or the embedded one.
+#[derive(Args, Debug)]
+pub struct ServiceArgs {
+    /// Server URL: its workers compute the jobs (default: an embedded server on `--db` with
+    /// local workers).
+    #[arg(long)]
+    pub server: Option<String>,
+    /// Client bearer token (or CSM_CLIENT_TOKEN).
+    #[arg(long)]
+    pub token: Option<String>,
+    /// SQLite file of the embedded server.
+    #[arg(long, default_value = "csm-atlas.sqlite")]
+    pub db: PathBuf,
+    /// Local solver threads of the embedded server (default: the number of cores).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
+    pub threads: Option<u16>,
+}
+
+#[derive(Args, Debug)]
+pub struct BuildArgs {
+    #[command(flatten)]
+    service: ServiceArgs,
+    /// The atlas file written (read first: nodes already in it with the same seed and
+    /// targets are kept).
+    #[arg(long, default_value = "atlas/data/atlas.json")]
+    out: PathBuf,
+    /// Only these volume fractions of the node plan (comma-separated; default: all).
+    #[arg(long, value_delimiter = ',')]
+    phis: Option<Vec<f64>>,
+}
+
+/// The per-coefficient targets of every node: the accuracy at which the published
+/// tables quote D_t, D_r and eta_inf (0.5 %) relaxed to 1 %, and K's 1 % to 2 %, so that the
+/// 200 nodes fit a working day of two cores.
+pub fn node_targets() -> BTreeMap<String, f64> {
+    [("dt", 0.01), ("dr", 0.01), ("k", 0.02), ("eta", 0.01)]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect()
+}
+
+/// The cap on a node job's base-level configurations.
+pub const NODE_MAX_CONFIGS: u32 = 256;
+
+pub fn run(args: AtlasArgs) -> Result<()> {
+    match args.command {
+        AtlasCommand::Build(a) => build(a),
+    }
+}
+
+/// A client of the service the jobs run on, and what stops following them.
+pub struct Service {
+    pub client: Client,
+    pub stop: std::sync::Arc<AtomicBool>,
+    pub label: String,
+    embedded: Option<crate::embedded::Embedded>,
+}
+
+impl Service {
+    pub fn open(args: &ServiceArgs) -> Result<Service> {
+        match &args.server {
+            Some(url) => Ok(Service {
+                client: Client::new(
+                    url,
+                    args.token
+                        .clone()
+                        .or_else(|| std::env::var("CSM_CLIENT_TOKEN").ok()),
+                ),
+                stop: csm_worker::stop_on_signals()?,
+                label: url.clone(),
+                embedded: None,
+            }),
+            None => {
+                let threads = args
+                    .threads
+                    .map_or_else(crate::service_cmd::cores, |t| t as usize);
+                let e = crate::embedded::Embedded::start(&args.db, threads)?;
+                Ok(Service {
+                    client: Client::new(&e.url, None),
+                    stop: std::sync::Arc::clone(&e.stop),
+                    label: format!("embedded ({})", args.db.display()),
+                    embedded: Some(e),
+                })
+            }
+        }
+    }
+
+    pub fn close(self) {
+        if let Some(e) = self.embedded {
+            e.stop();
+        }
+    }
+}
+
+/// A target job at one state point with the nodes' targets and the given seed.
+pub fn point_request(gamma: f64, y: f64, phi: f64, seed: u64) -> JobRequest {
+    JobRequest {
+        gamma,
+        y,
+        phi,
+        target: None,
+        targets: Some(node_targets()),
+        quantities: None,
+        max_configs: Some(NODE_MAX_CONFIGS),
+        max_cpu_seconds: None,
+        hq_qmax: None,
+        plan: None,
+        seed: Some(seed),
+        batch_size: None,
+    }
+}
+
+/// Submits the jobs of `points` (`(gamma, y, phi, seed)`) and calls `finished` with each
+/// terminal job as it ends; prints progress. Returns the failed jobs' messages.
+pub fn run_jobs(
+    service: &Service,
+    points: &[(f64, f64, f64, u64)],
+    mut finished: impl FnMut(usize, &JobView) -> Result<()>,
+) -> Result<Vec<String>> {
+    let mut pending: Vec<(usize, i64)> = Vec::new();
+    for (i, &(g, y, phi, seed)) in points.iter().enumerate() {
+        let r = service
+            .client
+            .submit(&point_request(g, y, phi, seed))
+            .with_context(|| format!("submitting gamma {g}, y {y}, phi {phi}"))?;
+        pending.push((i, r.id));
+    }
+    let total = pending.len();
+    let start = Instant::now();
+    let mut last = Instant::now();
+    let mut failures = Vec::new();
+    while !pending.is_empty() {
+        let mut still = Vec::new();
+        for &(i, id) in &pending {
+            let job = service.client.job(id)?;
+            if !job.status.is_terminal() {
+                still.push((i, id));
+                continue;
+            }
+            if job.status == JobStatus::Succeeded {
+                finished(i, &job)?;
+            } else {
+                let (g, y, phi, _) = points[i];
+                failures.push(format!(
+                    "job {id} (gamma {g}, y {y}, phi {phi}) {}: {}",
+                    job.status.as_str(),
+                    job.error.as_deref().unwrap_or("no error recorded")
+                ));
+            }
+        }
+        pending = still;
+        if last.elapsed() >= Duration::from_secs(10) || pending.is_empty() {
+            eprintln!(
+                "{}/{total} jobs finished after {:.0} s ({} failed)",
+                total - pending.len(),
+                start.elapsed().as_secs_f64(),
+                failures.len()
+            );
+            last = Instant::now();
+        }
+        if service.stop.load(Ordering::Relaxed) {
+            bail!("interrupted: the jobs stay on the server; the same command resumes them");
+        }
+        if !pending.is_empty() {
+            std::thread::sleep(Duration::from_millis(500));
+        }
+    }
+    Ok(failures)
+}
+
+/// The node a finished job gives.
+pub fn node_of(job: &JobView) -> Result<Node> {
+    let c = job
+        .result
+        .coefficients
+        .as_ref()
+        .with_context(|| format!("job {} succeeded without coefficients", job.id))?;
+    let mut values = BTreeMap::new();
+    let mut put = |name: &str, e: &csm_shared::service::Estimate| {
+        let stderr = e.stderr.unwrap_or(0.0);
+        let total = e
+            .total
+            .unwrap_or_else(|| stderr.hypot(e.systematic.unwrap_or(0.0)));
+        values.insert(
+            name.to_string(),
+            NodeValue {
+                value: e.value,
+                total,
+                stderr,
+            },
+        );
+    };
+    put("dt", &c.dt);
+    put("dr", &c.dr);
+    put("k", &c.k);
+    if let Some(eta) = &c.eta {
+        put("eta", eta);
+    }
+    let build = job.result.provenance.build.as_ref();
+    Ok(Node {
+        gamma: job.spec.gamma,
+        y: job.spec.y,
+        phi: job.spec.phi,
+        seed: job.spec.seed,
+        values,
+        source: "job".into(),
+        job: Some(job.id),
+        plan: job.spec.plan.clone(),
+        configurations: job.result.provenance.counts.iter().sum(),
+        solve_seconds: job.result.levels.iter().map(|l| l.solve_seconds).sum(),
+        commit: build.map(|b| b.short_commit().to_string()),
+        numerics: build.map(|b| b.numerics.clone()),
+    })
+}
+
+/// The exact node of a particle that does not disturb the flow.
+fn exact_node(gamma: f64, y: f64, phi: f64) -> Node {
+    let one = NodeValue {
+        value: 1.0,
+        total: 0.0,
+        stderr: 0.0,
+    };
+    Node {
+        gamma,
+        y,
+        phi,
+        seed: node_seed(gamma, y, phi, 0),
+        values: csm_shared::service::COEFFICIENTS
+            .iter()
+            .map(|q| (q.to_string(), one))
+            .collect(),
+        source: "exact".into(),
+        job: None,
+        plan: Vec::new(),
+        configurations: 0,
+        solve_seconds: 0.0,
+        commit: None,
+        numerics: None,
+    }
+}
+
+/// The hydrodynamic-ratio table on 41 values of gamma and 81 of t = y / (1 + y), from the
+/// exact single-particle solution (a few seconds).
+pub fn coordinate_table() -> Result<CoordinateTable> {
+    let gamma: Vec<f64> = (0..=40).map(|i| i as f64 / 40.0).collect();
+    let t: Vec<f64> = (0..=80).map(|j| j as f64 / 80.0).collect();
+    let omega = gamma
+        .par_iter()
+        .map(|&g| {
+            t.iter()
+                .map(|&tj| {
+                    let y = if tj >= 1.0 {
+                        f64::INFINITY
+                    } else {
+                        tj / (1.0 - tj)
+                    };
+                    if csm_physics::single_particle::is_invisible(g, y) {
+                        Ok(0.0)
+                    } else {
+                        csm_models::closed_form::hydrodynamic_ratio(g, y)
+                            .map_err(|e| anyhow::anyhow!("Omega_t at gamma {g}, y {y}: {e}"))
+                    }
+                })
+                .collect::<Result<Vec<f64>>>()
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(CoordinateTable { gamma, t, omega })
+}
+
+/// Writes `file` to `path` through a temporary file in the same folder (a crash leaves the
+/// old file or the new one, never half of one).
+pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let tmp = tempfile::NamedTempFile::new_in(dir)?;
+    std::fs::write(tmp.path(), text)?;
+    tmp.persist(path)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+fn build(args: BuildArgs) -> Result<()> {
+    crate::service_cmd::init_tracing("warn");
+    let mut grid = NodeGrid::of_record();
+    if let Some(phis) = &args.phis {
+        for p in phis {
+            if !grid.phis.contains(p) {
+                bail!(
+                    "--phis: {p} is not a volume fraction of the node plan {:?}",
+                    grid.phis
+                );
+            }
+        }
+        grid.phis.retain(|p| phis.contains(p));
+    }
+    let targets = node_targets();
+    let old: Option<AtlasFile> = match std::fs::read_to_string(&args.out) {
+        Ok(text) => Some(
+            serde_json::from_str(&text)
+                .with_context(|| format!("reading the atlas {}", args.out.display()))?,
+        ),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => return Err(e).with_context(|| format!("reading {}", args.out.display())),
+    };
+    let mut kept: Vec<Node> = old
+        .as_ref()
+        .filter(|f| f.targets == targets && f.max_configs == NODE_MAX_CONFIGS)
+        .map(|f| f.nodes.clone())
+        .unwrap_or_default();
+    let coordinate = match &old {
+        Some(f) => f.coordinate.clone(),
+        None => {
+            eprintln!("tabulating the hydrodynamic ratio Omega_t(gamma, y) ...");
+            coordinate_table()?
+        }
+    };
+    let mut todo = Vec::new();
+    for (g, y, phi) in grid.points() {
+        let seed = node_seed(g, y, phi, 0);
+        if kept
+            .iter()
+            .any(|n| n.gamma == g && n.y == y && n.phi == phi && n.seed == seed)
+        {
+            continue;
+        }
+        if csm_physics::single_particle::is_invisible(g, y) {
+            kept.push(exact_node(g, y, phi));
+        } else {
+            todo.push((g, y, phi, seed));
+        }
+    }
+    let service = Service::open(&args.service)?;
+    let command = std::iter::once("csm".to_string())
+        .chain(std::env::args().skip(1))
+        .collect::<Vec<_>>()
+        .join(" ");
+    let server = service.label.clone();
+    eprintln!(
+        "atlas: {} nodes kept, {} jobs to run on {server}",
+        kept.len(),
+        todo.len()
+    );
+    let mut server_build = old.as_ref().and_then(|f| f.made_by.server_build.clone());
+    let write =
+        |nodes: &[Node], server_build: &Option<csm_shared::service::BuildInfo>| -> Result<()> {
+            let mut nodes = nodes.to_vec();
+            nodes.sort_by(|a, b| {
+                (a.phi, a.gamma, a.y)
+                    .partial_cmp(&(b.phi, b.gamma, b.y))
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            });
+            let file = AtlasFile {
+                format: csm_atlas::FORMAT,
+                targets: node_targets(),
+                max_configs: NODE_MAX_CONFIGS,
+                made_by: MadeBy {
+                    command: command.clone(),
+                    server: server.clone(),
+                    server_build: server_build.clone(),
+                    written_at: csm_server::time::rfc3339(csm_server::time::now_ms()),
+                },
+                coordinate: coordinate.clone(),
+                nodes,
+            };
+            write_atomic(&args.out, &(serde_json::to_string_pretty(&file)? + "\n"))
+        };
+    write(&kept, &server_build)?;
+    let outcome = run_jobs(&service, &todo, |_, job| {
+        kept.push(node_of(job)?);
+        if let Some(b) = &job.result.provenance.build {
+            server_build = Some(b.clone());
+        }
+        write(&kept, &server_build)
+    });
+    service.close();
+    let failures = outcome?;
+    eprintln!("atlas: {} nodes in {}", kept.len(), args.out.display());
+    if !failures.is_empty() {
+        bail!(
+            "{} node jobs did not succeed:\n{}",
+            failures.len(),
+            failures.join("\n")
+        );
+    }
+    Ok(())
+}
