@@ -3,8 +3,14 @@
 //! an answer anywhere in the covered range costs microseconds and says how good it is
 //! (docs/atlas.md).
 
+mod atlas;
+mod coordinate;
 mod file;
 mod grid;
+mod loo;
+mod weights;
 
+pub use atlas::{Atlas, AtlasError};
 pub use file::*;
 pub use grid::*;
+pub use weights::local_weights;

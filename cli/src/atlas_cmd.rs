@@ -25,6 +25,9 @@ pub struct AtlasArgs {
 enum AtlasCommand {
     /// Compute the atlas's nodes through the job service and write the atlas file (resumes).
     Build(BuildArgs),
+    /// Held-out points off every node, computed by jobs with their own seeds, against the
+    /// atlas's answers: CSV and summary.
+    Validate(crate::atlas_validate::ValidateArgs),
 }
 
 /// Where the jobs run: a server, or the embedded one.
@@ -74,6 +77,7 @@ pub const NODE_MAX_CONFIGS: u32 = 256;
 pub fn run(args: AtlasArgs) -> Result<()> {
     match args.command {
         AtlasCommand::Build(a) => build(a),
+        AtlasCommand::Validate(a) => crate::atlas_validate::run(a),
     }
 }
 
@@ -136,6 +140,7 @@ pub fn point_request(gamma: f64, y: f64, phi: f64, seed: u64) -> JobRequest {
         plan: None,
         seed: Some(seed),
         batch_size: None,
+        compute: Some(true),
     }
 }
 

@@ -94,6 +94,18 @@ enum BenchKind {
         #[arg(long)]
         no_dense: bool,
     },
+    /// Cost of one atlas answer (`csm estimate`, `GET /v1/estimate` without HTTP): per call
+    /// over random points covering the atlas (gamma uniform, y = 3u/(1-u), phi uniform up
+    /// to the atlas's largest), median and tail; the atlas's parsing and leave-one-out
+    /// measurement once, apart.
+    Atlas {
+        /// Random points.
+        #[arg(long, default_value_t = 10_000)]
+        points: usize,
+        /// An atlas file instead of the embedded atlas of record.
+        #[arg(long)]
+        atlas: Option<std::path::PathBuf>,
+    },
     /// Cost of H(q) per configuration against the periodic solve it is computed from, in the
     /// same run: the median over configurations of each.
     Hq {
@@ -183,6 +195,7 @@ fn bench_hq(
 
 pub fn run(args: BenchArgs) -> Result<()> {
     match args.what {
+        BenchKind::Atlas { points, atlas } => bench_atlas(points, atlas.as_ref()),
         BenchKind::Hq {
             n,
             phi,
@@ -561,6 +574,51 @@ fn bench_two_body(models: &[String], orders: &[usize], dense: bool) -> Result<()
     }
     println!(
         "ratio = dense / coaxial; the order-1 correction is coaxial in both rows (it needs no strain problem); \"table\" rows include the corrections; warm = read back from disk (checked)"
+    );
+    Ok(())
+}
+
+fn bench_atlas(points: usize, path: Option<&std::path::PathBuf>) -> Result<()> {
+    let start = Instant::now();
+    let atlas = crate::estimate::load(path)?;
+    let load = start.elapsed().as_secs_f64();
+    let phi_max = atlas.info().phi_max;
+    // SplitMix64: the points are the same in every run.
+    let mut state = 0x6174_6c61_735f_6265u64;
+    let mut uniform = move || {
+        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut times = Vec::with_capacity(points);
+    let mut checksum = 0.0;
+    for _ in 0..points {
+        let (g, u, phi) = (uniform(), uniform(), phi_max * uniform());
+        let y = 3.0 * u / (1.0 - u);
+        let t = Instant::now();
+        let e = atlas.estimate(g, y, phi, Some(0.01))?;
+        times.push(t.elapsed().as_secs_f64());
+        checksum += e.coefficients.get("dt").map_or(0.0, |v| v.value);
+    }
+    times.sort_by(f64::total_cmp);
+    let pick = |q: f64| times[((times.len() - 1) as f64 * q).round() as usize];
+    println!(
+        "csm bench atlas: {points} random points (phi <= {phi_max}), one thread; atlas of {} nodes",
+        atlas.info().nodes
+    );
+    println!(
+        "  loading the atlas (parse + leave-one-out measurement, once per process): {:.1} ms",
+        1e3 * load
+    );
+    println!(
+        "  per answer: median {:.2} us, 90 % {:.2} us, 99 % {:.2} us, largest {:.2} us (mean Dt over the points {:.5})",
+        1e6 * median(&times),
+        1e6 * pick(0.9),
+        1e6 * pick(0.99),
+        1e6 * times[times.len() - 1],
+        checksum / points as f64
     );
     Ok(())
 }

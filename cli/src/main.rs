@@ -4,6 +4,7 @@
 
 mod accuracy_cost;
 mod atlas_cmd;
+mod atlas_validate;
 mod bench;
 mod bench_planner;
 mod cache_cmd;
@@ -11,6 +12,7 @@ mod configs_cmd;
 mod coverage;
 mod embedded;
 mod error_model;
+mod estimate;
 mod figures;
 mod fleet_output;
 mod hq_output;
@@ -76,6 +78,8 @@ enum Command {
     Models(models::ModelsArgs),
     /// The atlas of precise values: `csm atlas build` (its nodes, computed by the job service).
     Atlas(atlas_cmd::AtlasArgs),
+    /// The atlas's answer at one state point, at once: value, error, nodes, whether a job is needed for --target.
+    Estimate(estimate::EstimateArgs),
     /// Job-store maintenance: `csm db backup DEST`.
     Db(service_cmd::DbArgs),
     /// The stored two-body tables: `csm cache list`, `csm cache clear`, `csm cache build --gamma G --y Y`.
@@ -132,6 +136,7 @@ fn main() {
         Command::Models(args) => models::run(args),
         Command::ErrorModel(args) => error_model::run(args),
         Command::Atlas(args) => atlas_cmd::run(args),
+        Command::Estimate(args) => estimate::run(args),
         Command::Db(args) => service_cmd::run_db(args),
         Command::Bench(args) => bench::run(args),
         Command::Run(args) => service_cmd::run_run(args),

@@ -343,6 +343,10 @@ pub struct JobArgs {
     /// ratio (`csm run` prints them and writes hq-JOB.csv and hq-JOB.svg next to the JSON).
     #[arg(long, value_name = "QMAX", num_args = 0..=1, default_missing_value = "12", value_parser = parse::positive)]
     hq: Option<f64>,
+    /// With a target: compute the point even when the atlas already meets the target (by
+    /// default such a job is answered from the atlas at once, with no configuration).
+    #[arg(long, conflicts_with = "level")]
+    compute: bool,
 }
 
 /// `q=t`: a coefficient's target.
@@ -383,6 +387,7 @@ impl JobArgs {
             plan,
             seed: self.seed,
             batch_size: self.batch_size,
+            compute: self.compute.then_some(true),
         }
     }
 }
@@ -574,11 +579,17 @@ fn print_job(job: &JobView, json: bool) -> Result<()> {
         s.phi,
         s.seed
     );
-    // Order-difference levels show `L-R`: their columns are X(L) - X(R); `+2b`: two-body.
-    println!(
-        "  {:>4} {:>6} {:>8}  {:>22} {:>22} {:>22} {:>22}",
-        "N", "L", "configs", "Dt/D0t", "Dr/D0r", "K", "eta_inf/eta0"
-    );
+    if let Some(by) = &s.answered_by {
+        println!(
+            "answered from the {by}: no configuration computed (--compute computes the point)"
+        );
+    } else {
+        // Order-difference levels show `L-R`: their columns are X(L) - X(R); `+2b`: two-body.
+        println!(
+            "  {:>4} {:>6} {:>8}  {:>22} {:>22} {:>22} {:>22}",
+            "N", "L", "configs", "Dt/D0t", "Dr/D0r", "K", "eta_inf/eta0"
+        );
+    }
     for (l, p) in job.result.levels.iter().zip(&job.progress.levels) {
         let spec = &l.level;
         let order = match spec.reference_order {

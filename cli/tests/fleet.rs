@@ -65,7 +65,13 @@ fn a_worker_of_another_numerics_fingerprint_is_refused_and_exits_naming_both_bui
     let job = client.job(id).unwrap();
     assert_eq!(job.status, JobStatus::Queued, "nothing was leased to it");
     let metrics = client.raw("GET", "/metrics", None).unwrap().1;
-    assert!(metrics.contains("csm_leases_refused_total 2"), "{metrics}");
+    // Each of the two lease loops is refused at its first request, and the first refusal
+    // ends the process: the second loop may or may not have asked by then.
+    assert!(
+        metrics.contains("csm_leases_refused_total 1")
+            || metrics.contains("csm_leases_refused_total 2"),
+        "{metrics}"
+    );
     rt.block_on(server.shutdown()).unwrap();
 }
 

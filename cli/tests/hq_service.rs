@@ -42,6 +42,7 @@ fn h_of_q_jobs_merge_exactly_and_their_self_part_is_dt() {
         plan: Some(vec![base, diff]),
         seed: Some(5),
         batch_size: Some(2),
+        compute: None,
     };
     let id = client.submit(&request).unwrap().id;
     let _a = work(&url, 0);

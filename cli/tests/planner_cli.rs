@@ -36,6 +36,8 @@ fn run(gamma: f64, y: &str, phi: f64, target: f64, dir: &std::path::Path) -> (Jo
     let out = Command::new(CSM)
         .args(["run", "--gamma", &gamma.to_string(), "--y", y])
         .args(["--phi", &phi.to_string(), "--target", &target.to_string()])
+        // The planner's choice is what is tested: never an answer from the atlas.
+        .arg("--compute")
         .arg("--db")
         .arg(dir.join("jobs.sqlite"))
         .arg("--out")

@@ -5,9 +5,9 @@
 use std::time::Duration;
 
 use csm_shared::service::{
-    ApiErrorBody, BatchPhase, FailPost, HeartbeatBody, HeartbeatResponse, JobList, JobRequest,
-    JobView, Lease, LeaseRequest, LevelConfigs, Recorded, Released, ResultAck, ResultPost,
-    SubmitResponse, TokenBody, WorkerList,
+    ApiErrorBody, AtlasEstimate, BatchPhase, EstimateList, EstimateRequest, FailPost,
+    HeartbeatBody, HeartbeatResponse, JobList, JobRequest, JobView, Lease, LeaseRequest,
+    LevelConfigs, Recorded, Released, ResultAck, ResultPost, SubmitResponse, TokenBody, WorkerList,
 };
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -253,5 +253,31 @@ impl Client {
 
     pub fn cancel(&self, id: i64) -> Result<JobView, ClientError> {
         self.call::<(), _>("POST", &format!("/v1/jobs/{id}/cancel"), None)
+    }
+
+    /// The atlas's estimate at one state point (`GET /v1/estimate`; y = inf travels as
+    /// `inf`).
+    pub fn estimate(
+        &self,
+        gamma: f64,
+        y: f64,
+        phi: f64,
+        target: Option<f64>,
+    ) -> Result<AtlasEstimate, ClientError> {
+        let y = if y == f64::INFINITY {
+            "inf".to_string()
+        } else {
+            y.to_string()
+        };
+        let mut path = format!("/v1/estimate?gamma={gamma}&y={y}&phi={phi}");
+        if let Some(t) = target {
+            path += &format!("&target={t}");
+        }
+        self.call::<(), _>("GET", &path, None)
+    }
+
+    /// The atlas's estimates at many state points (`POST /v1/estimates`, at most 10 000).
+    pub fn estimates(&self, request: &EstimateRequest) -> Result<EstimateList, ClientError> {
+        self.call("POST", "/v1/estimates", Some(request))
     }
 }

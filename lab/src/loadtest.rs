@@ -278,6 +278,7 @@ fn submit_jobs(args: &LoadtestArgs, client: &Client) -> Result<Vec<(i64, u32)>> 
             }]),
             seed: Some(1_000 + j as u64),
             batch_size: Some(1),
+            compute: None,
         };
         let r = client
             .submit(&request)

@@ -38,6 +38,7 @@ pub fn one_level_job(
         }]),
         seed: Some(seed),
         batch_size: Some(batch_size),
+        compute: None,
     }
 }
 

@@ -26,6 +26,9 @@ pub struct ServerConfig {
     /// ([`csm_provenance::this_build`]); a test may pose as another build to see workers
     /// refused.
     pub build: BuildInfo,
+    /// The atlas answering `/v1/estimate` and target jobs it meets (`None`: the embedded
+    /// atlas of record).
+    pub atlas: Option<std::sync::Arc<csm_atlas::Atlas>>,
 }
 
 impl ServerConfig {
@@ -39,6 +42,7 @@ impl ServerConfig {
             upkeep_interval: Duration::from_secs(1),
             requeue_on_start: false,
             build: csm_provenance::this_build(),
+            atlas: None,
         }
     }
 }

@@ -26,6 +26,7 @@ fn spec(seed: u64) -> JobSpec {
         }],
         batch_size: 2,
         ewald_tolerance: 1e-10,
+        answered_by: None,
     }
 }
 

@@ -140,7 +140,7 @@ async fn target_jobs_grow_in_rounds_until_the_cap() {
     let (s, t) = app
         .post(
             "/v1/jobs",
-            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "target": 0.01, "max_configs": 48 }),
+            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "target": 0.01, "max_configs": 48, "compute": true }),
         )
         .await;
     assert_eq!(s, StatusCode::CREATED, "{t}");
@@ -176,7 +176,7 @@ async fn target_jobs_grow_in_rounds_until_the_cap() {
     let (s, again) = app
         .post(
             "/v1/jobs",
-            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "target": 0.01, "max_configs": 48 }),
+            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "target": 0.01, "max_configs": 48, "compute": true }),
         )
         .await;
     assert_eq!((s, again["id"].as_i64()), (StatusCode::OK, Some(id)));
@@ -437,7 +437,7 @@ async fn submit_dedups_and_lists() {
     let (_, t) = app
         .post(
             "/v1/jobs",
-            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "target": 0.01 }),
+            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "target": 0.01, "compute": true }),
         )
         .await;
     let (_, tv) = app.get(&format!("/v1/jobs/{}", t["id"])).await;
@@ -1069,4 +1069,110 @@ async fn a_stale_post_after_the_job_succeeded_is_in_its_provenance() {
         assert_eq!(after["result"][key], before["result"][key], "{key}");
     }
     assert_eq!(after["finished_at"], before["finished_at"]);
+}
+
+/// The atlas's answers: `GET /v1/estimate` with strict input, `POST /v1/estimates` in order,
+/// and a target job the atlas meets stored succeeded at once (no batch to lease), while
+/// `"compute": true` makes the same request a computed job.
+#[tokio::test]
+async fn the_atlas_answers_estimates_and_the_target_jobs_it_meets() {
+    let app = app().await;
+    let (s, one) = app
+        .get("/v1/estimate?gamma=0.85&y=15&phi=0.12&target=0.2")
+        .await;
+    assert_eq!(s, StatusCode::OK, "{one}");
+    assert_eq!(one["job_needed"], false);
+    let weights: f64 = one["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n["weight"].as_f64().unwrap())
+        .sum();
+    assert!((weights - 1.0).abs() < 1e-12);
+    let (s, hs) = app.get("/v1/estimate?gamma=0.3&y=inf&phi=0.1").await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(hs["y"], "inf");
+    for (query, status, field) in [
+        ("gamma=0.85&y=15", 400, "phi"),
+        ("gamma=0.85&y=15&phi=0.1&colour=1", 400, "colour"),
+        ("gamma=0.85&gamma=0.8&y=15&phi=0.1", 400, "gamma"),
+        ("gamma=1.5&y=15&phi=0.1", 422, "gamma"),
+        ("gamma=0.5&y=-1&phi=0.1", 422, "y"),
+        ("gamma=0.5&y=x&phi=0.1", 422, "y"),
+        ("gamma=0.5&y=1&phi=0.9", 422, "phi"),
+        ("gamma=0.5&y=1&phi=0.1&target=0.9", 422, "target"),
+    ] {
+        let (s, v) = app.get(&format!("/v1/estimate?{query}")).await;
+        assert_eq!(
+            (s.as_u16(), v["field"].as_str()),
+            (status, Some(field)),
+            "{query}: {v}"
+        );
+    }
+    let (s, many) = app
+        .post(
+            "/v1/estimates",
+            json!({ "points": [{ "gamma": 0.85, "y": 15, "phi": 0.12 }, { "gamma": 0.3, "y": "inf", "phi": 0.1 }], "target": 0.2 }),
+        )
+        .await;
+    assert_eq!(s, StatusCode::OK, "{many}");
+    assert_eq!(many["estimates"][0]["coefficients"], one["coefficients"]);
+    assert_eq!(many["estimates"][1]["coefficients"], hs["coefficients"]);
+    let (s, v) = app
+        .post("/v1/estimates", json!({ "points": [{ "gamma": 0.5, "y": 1, "phi": 0.1 }, { "gamma": 0.5, "y": 1, "phi": 0.9 }] }))
+        .await;
+    assert_eq!(
+        (s.as_u16(), v["field"].as_str()),
+        (422, Some("points[1].phi")),
+        "{v}"
+    );
+    let too_many: Vec<Value> = (0..10_001)
+        .map(|_| json!({ "gamma": 0.5, "y": 1, "phi": 0.1 }))
+        .collect();
+    let (s, v) = app
+        .post("/v1/estimates", json!({ "points": too_many }))
+        .await;
+    assert_eq!(
+        (s.as_u16(), v["field"].as_str()),
+        (422, Some("points")),
+        "{v}"
+    );
+
+    // A target job the atlas meets: succeeded at once, from the atlas, nothing to lease.
+    let request = json!({ "gamma": 0.85, "y": 15, "phi": 0.12, "target": 0.2 });
+    let (s, created) = app.post("/v1/jobs", request.clone()).await;
+    assert_eq!(s, StatusCode::CREATED, "{created}");
+    assert_eq!(created["status"], "succeeded");
+    let (_, view) = app.get(&format!("/v1/jobs/{}", created["id"])).await;
+    assert_eq!(view["result"]["source"], "atlas");
+    assert_eq!(view["spec"]["answered_by"], "atlas");
+    assert_eq!(view["spec"]["plan"], json!([]));
+    assert_eq!(view["progress"]["total"], 0);
+    assert_eq!(
+        view["result"]["coefficients"]["dt"]["value"],
+        one["coefficients"]["dt"]["value"]
+    );
+    assert_eq!(view["result"]["coefficients"]["k"]["met"], true);
+    assert!(app.lease().await.is_none(), "an atlas answer has no batch");
+    let (s, again) = app.post("/v1/jobs", request.clone()).await;
+    assert_eq!(
+        (s, &again["id"], &again["deduplicated"]),
+        (StatusCode::OK, &created["id"], &json!(true))
+    );
+    // The same request with a computation asked for is another job, computed.
+    let mut compute = request.clone();
+    compute["compute"] = json!(true);
+    let (s, computed) = app.post("/v1/jobs", compute).await;
+    assert_eq!(s, StatusCode::CREATED, "{computed}");
+    assert_ne!(computed["id"], created["id"]);
+    assert_eq!(computed["status"], "queued");
+    assert!(app.lease().await.is_some(), "a computed job has batches");
+    // A target the atlas does not meet is computed without asking.
+    let (_, tight) = app
+        .post(
+            "/v1/jobs",
+            json!({ "gamma": 0.85, "y": 15, "phi": 0.12, "target": 0.002 }),
+        )
+        .await;
+    assert_eq!(tight["status"], "queued", "{tight}");
 }

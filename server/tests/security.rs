@@ -253,6 +253,7 @@ async fn the_store_is_wal_normal_and_owner_only() {
         }],
         batch_size: 1,
         ewald_tolerance: 1e-10,
+        answered_by: None,
     };
     store.submit(&spec, 0).await.unwrap();
     // The WAL and shared-memory files exist while the store is open, and are owner-only too.

@@ -10,6 +10,7 @@ use csm_shared::service::{JobRequest, LevelSpec};
 const CSM: &str = env!("CARGO_BIN_EXE_csm");
 
 /// Polls `f` every 50 ms until it yields a value; fails the test after `timeout`.
+#[allow(dead_code)] // not every test binary polls
 pub fn until<T>(what: &str, timeout: Duration, mut f: impl FnMut() -> Option<T>) -> T {
     let start = Instant::now();
     loop {
@@ -93,6 +94,7 @@ pub fn small_job(configs: u32, seed: u64, batch_size: u32) -> JobRequest {
         }]),
         seed: Some(seed),
         batch_size: Some(batch_size),
+        compute: None,
     }
 }
 

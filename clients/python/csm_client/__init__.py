@@ -58,6 +58,14 @@ def _wire(v):
     return "inf" if isinstance(v, float) and math.isinf(v) and v > 0 else v
 
 
+def _numbers(estimate):
+    """An atlas estimate with its y values (``"inf"`` on the wire) as floats."""
+    estimate["y"] = _number(estimate["y"])
+    for node in estimate["nodes"]:
+        node["y"] = _number(node["y"])
+    return estimate
+
+
 class Client:
     """A csm server at ``url`` (default ``$CSM_SERVER`` or http://127.0.0.1:8080), with the
     client bearer ``token`` (default ``$CSM_CLIENT_TOKEN``; none on an open loopback server)."""
@@ -91,15 +99,18 @@ class Client:
         return json.loads(text) if text else None
 
     def submit(self, gamma, y, phi, target=None, plan=None, seed=None, batch_size=None,
-               targets=None, quantities=None, max_configs=None, hq_qmax=None, max_cpu_seconds=None):
+               targets=None, quantities=None, max_configs=None, hq_qmax=None, max_cpu_seconds=None,
+               compute=None):
         """Posts a job; returns its id (an identical job already stored returns its id).
         ``quantities`` may include ``"H(q)"`` (the hydrodynamic function up to ``hq_qmax``,
         default 12; see ``hq_rows``). ``max_cpu_seconds`` caps a target job's solving time;
-        the planner's choice and its alternatives are in ``job(id)["spec"]["planner"]``."""
+        the planner's choice and its alternatives are in ``job(id)["spec"]["planner"]``.
+        A target job the atlas already meets succeeds at once from it (``result["source"]``
+        is ``"atlas"``, no configuration); ``compute=True`` computes it anyway."""
         body = {"gamma": gamma, "y": _wire(float(y)), "phi": phi}
         for key, value in (("target", target), ("plan", plan), ("seed", seed), ("batch_size", batch_size),
                            ("targets", targets), ("quantities", quantities), ("max_configs", max_configs),
-                           ("hq_qmax", hq_qmax), ("max_cpu_seconds", max_cpu_seconds)):
+                           ("hq_qmax", hq_qmax), ("max_cpu_seconds", max_cpu_seconds), ("compute", compute)):
             if value is not None:
                 body[key] = value
         return self._call("POST", "/v1/jobs", body)["id"]
@@ -133,6 +144,34 @@ class Client:
     def single_particle(self, gamma, y):
         """The isolated particle: D0t and D0r relative to a hard sphere of radius b, [eta]."""
         return self._call("GET", "/v1/single-particle", query={"gamma": gamma, "y": _wire(float(y))})
+
+    def estimate(self, gamma, y, phi, target=None):
+        """The atlas's estimate, at once (no job): per coefficient ``value``, ``total`` error
+        and its parts, the nodes used, and with ``target`` whether a job is needed.
+
+        Scalars give one estimate (a dict, the JSON of ``GET /v1/estimate``). Sequences (of
+        equal length, or scalars broadcast against them) give a list of estimates in order,
+        fetched 10 000 per request through ``POST /v1/estimates``, so that a fit over a series
+        can call it thousands of times; ``y`` may be ``math.inf``."""
+        columns = [gamma, y, phi]
+        lengths = {len(c) for c in columns if isinstance(c, (list, tuple))}
+        if not lengths:
+            query = {"gamma": gamma, "y": _wire(float(y)), "phi": phi}
+            if target is not None:
+                query["target"] = target
+            return _numbers(self._call("GET", "/v1/estimate", query=query))
+        if len(lengths) > 1:
+            raise ValueError(f"gamma, y and phi have different lengths {sorted(lengths)}")
+        n = lengths.pop()
+        columns = [list(c) if isinstance(c, (list, tuple)) else [c] * n for c in columns]
+        points = [{"gamma": g, "y": _wire(float(yy)), "phi": p} for g, yy, p in zip(*columns)]
+        out = []
+        for start in range(0, len(points), 10_000):
+            body = {"points": points[start:start + 10_000]}
+            if target is not None:
+                body["target"] = target
+            out.extend(_numbers(e) for e in self._call("POST", "/v1/estimates", body)["estimates"])
+        return out
 
     def wait(self, job, timeout=None, poll=1.0, progress=None):
         """Polls until the job is final; returns its view, raises ``JobFailed`` if it failed or

@@ -124,6 +124,38 @@ class AgainstARealServer(unittest.TestCase):
         with self.assertRaises(JobFailed):
             self.client.wait(job, timeout=30, poll=0.2)
 
+    def test_the_atlas(self):
+        one = self.client.estimate(0.85, 15, 0.12, target=0.2)
+        self.assertEqual(sorted(one["coefficients"]), ["dr", "dt", "eta", "k"])
+        self.assertAlmostEqual(sum(n["weight"] for n in one["nodes"]), 1.0, places=12)
+        self.assertFalse(one["job_needed"], "every coefficient of the atlas is within 20 % there")
+        # Vectorized: the same answers, in order, with scalars broadcast and y = inf.
+        phis = [0.02 + 0.005 * i for i in range(40)]
+        many = self.client.estimate(0.85, [15] * 40, phis)
+        self.assertEqual(len(many), 40)
+        self.assertEqual(many[20], self.client.estimate(0.85, 15, phis[20]))
+        hs = self.client.estimate([1.0, 0.3], math.inf, 0.1)
+        self.assertEqual(hs[0]["y"], math.inf)
+        self.assertEqual(hs[0]["coefficients"], hs[1]["coefficients"], "y = inf is the hard sphere for every gamma")
+        with self.assertRaises(CsmError) as e:
+            self.client.estimate(0.5, 1, 0.9)
+        self.assertEqual((e.exception.status, e.exception.field), (422, "phi"))
+        with self.assertRaises(CsmError) as e:
+            self.client.estimate([0.5, 0.5], 1, [0.1, 0.9])
+        self.assertEqual((e.exception.status, e.exception.field), (422, "points[1].phi"))
+        with self.assertRaises(ValueError):
+            self.client.estimate([0.5, 0.6], 1, [0.1, 0.2, 0.3])
+        # A target the atlas meets is answered from it at once; compute=True computes.
+        job = self.client.submit(gamma=0.85, y=15, phi=0.12, target=0.2, seed=11)
+        view = self.client.job(job)
+        self.assertEqual((view["status"], view["result"]["source"]), ("succeeded", "atlas"))
+        self.assertEqual(view["progress"]["total"], 0)
+        self.assertEqual(view["result"]["coefficients"]["dt"]["value"], one["coefficients"]["dt"]["value"])
+        computed = self.client.submit(gamma=0.85, y=15, phi=0.12, target=0.2, seed=11, compute=True)
+        self.assertNotEqual(computed, job)
+        self.assertGreater(len(self.client.job(computed)["spec"]["plan"]), 0)
+        self.client.cancel(computed)
+
     def test_the_command_line(self):
         job = self.client.submit(gamma=0.9, y=10, phi=0.2, plan=PLAN, seed=5)
         self.client.wait(job, timeout=120, poll=0.2)

@@ -35,6 +35,7 @@ pub(super) fn check_stored(client: &Client, report: &mut FuzzReport) -> Result<(
                 },
                 seed: Some(s.seed),
                 batch_size: Some(s.batch_size),
+                compute: None,
             };
             // A target job's plan grows in rounds: its levels keep their theory, their counts
             // only grow from the pilot's, and an escalation appends order-difference levels.
@@ -57,8 +58,16 @@ pub(super) fn check_stored(client: &Client, report: &mut FuzzReport) -> Result<(
                         ..again.clone()
                     } == *s
             };
+            // A job answered from the atlas is stored as the atlas's answer to that spec.
+            let answered = |again: &JobSpec| {
+                s.answered_by.is_some()
+                    && csm_atlas::Atlas::embedded().is_ok_and(|atlas| {
+                        csm_server::job::atlas_answer::answer(again, atlas)
+                            .is_some_and(|(stored, _)| &stored == s)
+                    })
+            };
             match csm_server::job::request::normalize(&request) {
-                Ok(again) if &again == s || grown_from(&again) => {}
+                Ok(again) if &again == s || grown_from(&again) || answered(&again) => {}
                 Ok(again) => report.findings.push(format!(
                     "stored job {} does not normalize to itself: {again:?} vs {s:?}",
                     j.id

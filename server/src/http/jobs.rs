@@ -44,7 +44,15 @@ pub(crate) async fn submit(
 ) -> Result<Response, ApiError> {
     let ApiJson(req) = body?;
     let spec = crate::job::request::normalize(&req)?;
-    let (id, status, created) = s.store.submit(&spec, now_ms()).await?;
+    let answered = match req.compute {
+        Some(true) => None,
+        _ => crate::job::atlas_answer::answer(&spec, super::estimate::atlas_of(&s)?),
+    };
+    let (id, status, created) = match &answered {
+        Some((stored, result)) => s.store.submit_answered(stored, result, now_ms()).await?,
+        None => s.store.submit(&spec, now_ms()).await?,
+    };
+    let spec = answered.map_or(spec, |(stored, _)| stored);
     let span = tracing::info_span!("job", job_id = id);
     span.in_scope(|| {
         tracing::info!(

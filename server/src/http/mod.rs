@@ -8,6 +8,7 @@
 mod auth;
 mod batches;
 pub mod error;
+mod estimate;
 pub mod extract;
 mod jobs;
 mod metrics;

@@ -12,7 +12,7 @@ use utoipa::{Modify, OpenApi};
 use axum::http::header;
 use axum::response::IntoResponse;
 
-use super::{batches, jobs, metrics, service};
+use super::{batches, estimate, jobs, metrics, service};
 use crate::job::limits::{
     DEFAULT_SEED, MAX_BATCH_SIZE, MAX_CONFIGS, MAX_CPU_SECONDS_RANGE, MAX_LEVELS, MAX_N, MAX_ORDER,
     MIN_N, TARGET_RANGE,
@@ -44,6 +44,8 @@ offending field."
         jobs::job_configs,
         jobs::workers,
         jobs::single_particle,
+        estimate::estimate,
+        estimate::estimates,
         batches::lease,
         batches::heartbeat,
         batches::post_result,
@@ -59,7 +61,8 @@ offending field."
         Provenance, BuildInfo, WorkerContribution, JobResult, BatchView, BatchLease, LevelConfigs, WorkerList, WorkerSeen, Health,
         LeaseRequest, Lease, TokenBody, BatchPhase, HeartbeatBody, HeartbeatResponse,
         ConfigObservables, Welford, Comoment, Partial, ResultPost, ResultAck, FailPost, Released, Recorded,
-        ApiErrorBody, ErrorCode, SingleParticleAnswer, PlanChoice, PlanAlternative, PredictedError
+        ApiErrorBody, ErrorCode, SingleParticleAnswer, PlanChoice, PlanAlternative, PredictedError,
+        AtlasEstimate, AtlasValue, AtlasNodeWeight, AtlasInfo, EstimatePoint, EstimateRequest, EstimateList, ResultSource
     )),
     modifiers(&Tokens),
     tags(

@@ -3,7 +3,9 @@
 //! base level's running means and the workers that computed it (builds, batches, retries), all refreshed every few seconds. The page itself holds no data
 //! and is served without a token; it reads `/v1/jobs`, `/v1/workers` and
 //! `/v1/jobs/{id}/configs` with the client token typed into it, kept in the browser's session
-//! storage for that tab (shown as "in use" after a reload; "forget" drops it). No external
+//! storage for that tab (shown as "in use" after a reload; "forget" drops it). A form submits
+//! a new job (particle, phi, a target or per-coefficient targets, H(q)) and shows the atlas's
+//! estimate from `/v1/estimate` as the values are typed. No external
 //! script, style or font: the plots are inline SVG.
 
 pub const PAGE: &str = r##"<!doctype html>
@@ -24,6 +26,17 @@ and the finite-size term included (fs). Fields: <a href="/v1/openapi.json">/v1/o
 <p class="small">Client token (needed when the server was started with one): <input id="token" type="password" size="24">
 <button id="use" onclick="saveToken()">use</button> <button onclick="forgetToken()">forget</button> <span id="tokenstate"></span>
 (kept in this tab's session storage)</p>
+<form id="newjob" onsubmit="submitJob(event)"><fieldset><legend>New job</legend>
+gamma = a/b <input id="f-gamma" name="gamma" size="6" value="0.9" oninput="preview()">
+y = &kappa;b <input id="f-y" name="y" size="6" value="10" oninput="preview()" title="a number >= 0, or inf">
+phi <input id="f-phi" name="phi" size="6" value="0.2" oninput="preview()">
+target <input id="f-target" name="target" size="6" value="0.02" oninput="preview()" title="relative total error of every coefficient">
+per coefficient <input id="f-targets" name="targets" size="18" placeholder="dt=0.005,k=0.02" oninput="preview()">
+<label><input id="f-hq" type="checkbox"> H(q)</label>
+<label><input id="f-compute" type="checkbox"> compute even if the atlas meets the target</label>
+<button id="f-submit" type="submit">submit</button>
+<div id="estimate" class="small">the atlas's estimate appears here as you type</div>
+<div id="submitted" class="small"></div></fieldset></form>
 <p id="msg"></p>
 <p id="workers" class="small"></p>
 <table><thead><tr><th>id</th><th>status</th><th>particle</th><th>plan</th><th>progress</th><th>Dt/D0t</th><th>Dr/D0r</th><th>K</th><th>eta/eta0</th><th></th></tr></thead>
@@ -46,6 +59,7 @@ function fmt(e){
   return s;
 }
 function plan(j){
+  if(j.spec.answered_by)return 'answered from the '+esc(j.spec.answered_by)+' (no configuration)<div class="small">seed '+j.spec.seed+(j.spec.target!=null?', target '+j.spec.target:'')+'</div>';
   return j.spec.plan.map(l=>'N '+l.n+', L '+l.order+(l.reference_order!=null?'&minus;'+l.reference_order:'')+', '+l.configs+(l.two_body?', 2b':'')).join('<br>')+
     '<div class="small">seed '+j.spec.seed+(j.spec.target!=null?', target '+j.spec.target:'')+'</div>';
 }
@@ -186,7 +200,39 @@ async function load(){
     await detail();
   }catch(e){document.getElementById('msg').textContent=String(e);}
 }
+function formTargets(){
+  const t=document.getElementById('f-targets').value.trim();if(!t)return null;
+  const out={};for(const part of t.split(',')){const [k,v]=part.split('=');out[k.trim()]=Number(v);}return out;
+}
+function formValue(id){const v=document.getElementById(id).value.trim();return v==='inf'?'inf':Number(v);}
+let previewSeq=0;
+async function preview(){
+  const seq=++previewSeq;const el=document.getElementById('estimate');
+  const q=new URLSearchParams({gamma:document.getElementById('f-gamma').value.trim(),y:document.getElementById('f-y').value.trim(),phi:document.getElementById('f-phi').value.trim()});
+  const t=document.getElementById('f-target').value.trim();if(t)q.set('target',t);
+  try{
+    const r=await fetch('/v1/estimate?'+q,{headers:headers()});const body=await r.json();
+    if(seq!==previewSeq)return;
+    if(!r.ok){el.textContent='atlas: '+(body.message||r.status);return;}
+    const names={dt:'Dt/D0t',dr:'Dr/D0r',k:'K',eta:'eta_inf/eta0'};
+    el.innerHTML='atlas estimate: '+Object.entries(body.coefficients).map(([k,v])=>'<span class="atlas-value" data-q="'+k+'">'+names[k]+' = '+v.value.toFixed(4)+' &plusmn; '+v.total.toFixed(4)+' ('+(100*v.total/Math.abs(v.value)).toFixed(2)+' %)</span>').join(', ')+
+      (body.job_needed==null?'':body.job_needed?' &mdash; <b class="warn">a job is needed for this target</b>':' &mdash; <b>the atlas meets this target: the job is answered at once</b>');
+  }catch(e){if(seq===previewSeq)el.textContent=String(e);}
+}
+async function submitJob(ev){
+  ev.preventDefault();const el=document.getElementById('submitted');
+  const body={gamma:formValue('f-gamma'),y:formValue('f-y'),phi:formValue('f-phi')};
+  const t=document.getElementById('f-target').value.trim();if(t)body.target=Number(t);
+  const ts=formTargets();if(ts)body.targets=ts;
+  if(document.getElementById('f-hq').checked)body.quantities=['H(q)'];
+  if(document.getElementById('f-compute').checked)body.compute=true;
+  const r=await fetch('/v1/jobs',{method:'POST',headers:Object.assign({'content-type':'application/json'},headers()),body:JSON.stringify(body)});
+  const a=await r.json();
+  if(!r.ok){el.innerHTML='<span class="warn">not submitted: '+esc(a.message)+(a.field?' ('+esc(a.field)+')':'')+'</span>';return;}
+  el.innerHTML='<span id="submitted-job" data-id="'+a.id+'">job '+a.id+' '+(a.deduplicated?'(an identical job existed) ':'')+a.status+'</span> <a href="#job='+a.id+'" onclick="show('+a.id+')">show</a>';
+  selected=a.id;await load();
+}
 const m=location.hash.match(/^#job=(\d+)$/);if(m)selected=Number(m[1]);
-showToken();load();setInterval(load,3000);
+showToken();load();preview();setInterval(load,3000);
 </script></body></html>
 "##;

@@ -10,7 +10,7 @@ use axum::routing::{get, post};
 use tracing::Instrument;
 
 use super::state::AppState;
-use super::{auth, batches, jobs, metrics, openapi, service};
+use super::{auth, batches, estimate, jobs, metrics, openapi, service};
 use crate::job::limits::BODY_LIMIT;
 
 /// The whole API.
@@ -23,6 +23,8 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/jobs/{id}/configs", get(jobs::job_configs))
         .route("/v1/workers", get(jobs::workers))
         .route("/v1/single-particle", get(jobs::single_particle))
+        .route("/v1/estimate", get(estimate::estimate))
+        .route("/v1/estimates", post(estimate::estimates))
         .route("/metrics", get(metrics::metrics))
         .route_layer(middleware::from_fn_with_state(
             state.clone(),

@@ -11,8 +11,10 @@
 //! * [`result`] — the estimate of a complete plan, the decision taken on it, and the result;
 //! * [`post`] — a worker's result post checked against its batch;
 //! * [`fleet`] — who computed a job (its leases grouped by worker), and the build handshake;
+//! * [`atlas_answer`] — a target job answered from the atlas when it meets the targets;
 //! * [`cost`] — the cost model of a configuration (batch sizes, the rounds' predictions).
 
+pub mod atlas_answer;
 pub mod cost;
 pub mod error;
 pub mod fleet;

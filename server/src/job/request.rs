@@ -260,6 +260,7 @@ pub fn normalize(req: &JobRequest) -> Result<JobSpec, Invalid> {
         plan,
         batch_size,
         ewald_tolerance: EWALD_TOLERANCE,
+        answered_by: None,
     })
 }
 

@@ -395,6 +395,8 @@ pub fn build_result(
         levels: merged.levels,
         provenance,
         hq,
+        source: csm_shared::service::ResultSource::Computed,
+        atlas: None,
     }
 }
 

@@ -64,6 +64,7 @@ fn spec(plan: Vec<LevelSpec>) -> JobSpec {
         plan,
         batch_size: 4,
         ewald_tolerance: 1e-10,
+        answered_by: None,
     }
 }
 

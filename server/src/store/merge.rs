@@ -21,20 +21,10 @@ impl Store {
     /// `(id, status, created)`. The batch size is not part of a job's identity: it changes how
     /// the work is cut, not the numbers (configuration k is a function of the seed and k).
     pub async fn submit(&self, spec: &JobSpec, now: i64) -> StoreResult<(i64, JobStatus, bool)> {
-        let json = |s: &JobSpec| {
-            serde_json::to_string(s)
-                .map_err(|e| StoreError::Corrupt(format!("spec not serializable: {e}")))
-        };
-        let stored = json(spec)?;
-        let key = json(&JobSpec {
-            batch_size: 0,
-            ..spec.clone()
-        })?;
+        let (stored, key) = spec_texts(spec)?;
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let existing: Option<(i64, String)> =
-            sqlx::query_as("SELECT id, status FROM jobs WHERE dedup_key = ?1 AND status NOT IN ('failed', 'canceled')").bind(&key).fetch_optional(&mut *tx).await?;
-        if let Some((id, status)) = existing {
-            return Ok((id, status_of(&status)?, false));
+        if let Some(found) = existing_job(&mut tx, &key).await? {
+            return Ok(found);
         }
         let (id,): (i64,) = sqlx::query_as("INSERT INTO jobs (dedup_key, spec, status, created_at) VALUES (?1, ?2, 'queued', ?3) RETURNING id")
             .bind(&key)
@@ -47,6 +37,35 @@ impl Store {
         }
         tx.commit().await?;
         Ok((id, JobStatus::Queued, true))
+    }
+
+    /// Records a job answered without computation (from the atlas): stored succeeded, its
+    /// result with it, no level and no batch. An identical job already stored is returned
+    /// instead, as [`Store::submit`] does.
+    pub async fn submit_answered(
+        &self,
+        spec: &JobSpec,
+        result: &csm_shared::service::JobResult,
+        now: i64,
+    ) -> StoreResult<(i64, JobStatus, bool)> {
+        let (stored, key) = spec_texts(spec)?;
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        if let Some(found) = existing_job(&mut tx, &key).await? {
+            return Ok(found);
+        }
+        let (id,): (i64,) = sqlx::query_as("INSERT INTO jobs (dedup_key, spec, status, created_at, started_at, finished_at) VALUES (?1, ?2, 'succeeded', ?3, ?3, ?3) RETURNING id")
+            .bind(&key)
+            .bind(&stored)
+            .bind(now)
+            .fetch_one(&mut *tx)
+            .await?;
+        sqlx::query("UPDATE jobs SET result = ?2 WHERE id = ?1")
+            .bind(id)
+            .bind(super::reads::result_text(id, result)?)
+            .execute(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        Ok((id, JobStatus::Succeeded, true))
     }
 
     /// Accepts the result of a batch once, under its current token; a repeat of the accepted
@@ -114,6 +133,38 @@ impl Store {
         };
         Ok((ack, by))
     }
+}
+
+/// A spec as stored, and its deduplication key (the spec without its batch size).
+fn spec_texts(spec: &JobSpec) -> StoreResult<(String, String)> {
+    let json = |s: &JobSpec| {
+        serde_json::to_string(s)
+            .map_err(|e| StoreError::Corrupt(format!("spec not serializable: {e}")))
+    };
+    Ok((
+        json(spec)?,
+        json(&JobSpec {
+            batch_size: 0,
+            ..spec.clone()
+        })?,
+    ))
+}
+
+/// The live job (neither failed nor canceled) with this deduplication key, as a submission
+/// answers it.
+async fn existing_job(
+    conn: &mut SqliteConnection,
+    key: &str,
+) -> StoreResult<Option<(i64, JobStatus, bool)>> {
+    let existing: Option<(i64, String)> = sqlx::query_as(
+        "SELECT id, status FROM jobs WHERE dedup_key = ?1 AND status NOT IN ('failed', 'canceled')",
+    )
+    .bind(key)
+    .fetch_optional(&mut *conn)
+    .await?;
+    existing
+        .map(|(id, status)| Ok((id, status_of(&status)?, false)))
+        .transpose()
 }
 
 /// The lease loop whose post was merged, its build, and what the post held.

@@ -11,6 +11,7 @@
 
 mod batches;
 mod errors;
+mod estimate;
 mod fleet;
 mod plan;
 mod results;
@@ -19,6 +20,7 @@ mod views;
 
 pub use batches::*;
 pub use errors::*;
+pub use estimate::*;
 pub use fleet::*;
 pub use plan::*;
 pub use results::*;

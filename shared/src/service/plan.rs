@@ -207,6 +207,12 @@ pub struct JobRequest {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub batch_size: Option<u32>,
+    /// With a target: `true` computes the point even when the atlas already meets the target
+    /// (by default such a job succeeds at once from the atlas, with `result.source: "atlas"`
+    /// and no configurations; docs/atlas.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub compute: Option<bool>,
 }
 
 /// The normalized job as stored: what the result depends on, and how the work is cut into
@@ -254,6 +260,11 @@ pub struct JobSpec {
     pub batch_size: u32,
     /// Relative tolerance of the Ewald sums of the periodic Green's function.
     pub ewald_tolerance: f64,
+    /// `"atlas"` when the job was answered from the atlas (its plan is then empty); absent
+    /// for a computed job.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub answered_by: Option<String>,
 }
 
 impl JobSpec {

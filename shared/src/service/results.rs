@@ -196,6 +196,27 @@ pub struct JobResult {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub hq: Option<HqResult>,
+    /// `computed` (configurations solved by workers) or `atlas` (interpolated from the atlas,
+    /// no configuration solved). Results stored before the atlas read as `computed`.
+    #[serde(default)]
+    pub source: ResultSource,
+    /// For a result from the atlas: the atlas's estimate it was made from (its nodes,
+    /// weights and errors). Its coefficients' `systematic` and `total` are the atlas's total
+    /// error; `stderr` is `null` (nothing in the answer varies from seed to seed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub atlas: Option<super::estimate::AtlasEstimate>,
+}
+
+/// Where a result comes from.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum ResultSource {
+    /// Configurations solved by the workers.
+    #[default]
+    Computed,
+    /// Interpolated from the atlas.
+    Atlas,
 }
 
 /// `H(q)` of a finished job (docs/hydrodynamic-function.md): per shell the base level's

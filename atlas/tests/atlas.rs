@@ -1,0 +1,235 @@
+//! The atlas's interpolation on synthetic nodes whose exact values are known everywhere, and
+//! the embedded atlas of record's own invariants.
+
+use std::collections::BTreeMap;
+
+use csm_atlas::{
+    Atlas, AtlasError, AtlasFile, CoordinateTable, FORMAT, MadeBy, Node, NodeGrid, NodeValue,
+    node_seed,
+};
+
+/// A smooth stand-in for `Omega_t(gamma, y)`: `gamma` at y = 0, 1 at y = inf.
+fn omega(gamma: f64, y: f64) -> f64 {
+    if y == f64::INFINITY {
+        return 1.0;
+    }
+    gamma + (1.0 - gamma) * (y / (2.0 + y)).powf(0.7)
+}
+
+/// A smooth stand-in for a coefficient: 1 at phi = 0 and for the particle that does not
+/// disturb the flow (gamma = s = 0), the hard sphere's at s = 1 and at gamma = 1; of low
+/// degree in s, gamma and phi, but not of the interpolation's.
+fn truth(gamma: f64, s: f64, phi: f64) -> f64 {
+    let h = gamma + (1.0 - gamma) * s;
+    let g = 4.0 * gamma * (1.0 - gamma) * (1.0 - s);
+    1.0 - phi * h * (2.0 + 0.5 * g) + phi * phi * h * (3.0 + s * g) - 2.0 * phi.powi(3) * h
+}
+
+fn synthetic(noise: f64) -> AtlasFile {
+    let gamma: Vec<f64> = (0..=40).map(|i| i as f64 / 40.0).collect();
+    let t: Vec<f64> = (0..=80).map(|j| j as f64 / 80.0).collect();
+    let om = gamma
+        .iter()
+        .map(|&g| {
+            t.iter()
+                .map(|&tj| {
+                    omega(
+                        g,
+                        if tj >= 1.0 {
+                            f64::INFINITY
+                        } else {
+                            tj / (1.0 - tj)
+                        },
+                    )
+                })
+                .collect()
+        })
+        .collect();
+    let coordinate = CoordinateTable {
+        gamma,
+        t,
+        omega: om,
+    };
+    let atlas_s = |g: f64, y: f64| {
+        // The s the atlas reads: the same table, the same bilinear rule (checked below
+        // against the closed form within the table's resolution).
+        if g >= 1.0 || y == f64::INFINITY {
+            1.0
+        } else {
+            (omega(g, y) - g) / (1.0 - g)
+        }
+    };
+    let mut nodes = Vec::new();
+    let mut k = 0u64;
+    for (g, y, phi) in NodeGrid::of_record().points() {
+        let invisible = g == 0.0 && y == 0.0;
+        let s = atlas_s(g, y);
+        let mut values = BTreeMap::new();
+        for q in ["dt", "dr", "k", "eta"] {
+            k += 1;
+            // A deterministic "scatter" of the size of the nodes' errors.
+            let wiggle = if invisible {
+                0.0
+            } else {
+                noise * ((k * 7919 % 13) as f64 / 6.0 - 1.0)
+            };
+            let value = if invisible {
+                1.0
+            } else {
+                truth(g, s, phi) + wiggle
+            };
+            values.insert(
+                q.to_string(),
+                NodeValue {
+                    value,
+                    total: if invisible { 0.0 } else { noise.max(1e-12) },
+                    stderr: 0.0,
+                },
+            );
+        }
+        nodes.push(Node {
+            gamma: g,
+            y,
+            phi,
+            seed: node_seed(g, y, phi, 0),
+            values,
+            source: if invisible {
+                "exact".into()
+            } else {
+                "job".into()
+            },
+            job: None,
+            plan: Vec::new(),
+            configurations: 0,
+            solve_seconds: 0.0,
+            commit: None,
+            numerics: None,
+        });
+    }
+    AtlasFile {
+        format: FORMAT,
+        targets: BTreeMap::new(),
+        max_configs: 0,
+        made_by: MadeBy {
+            command: "synthetic".into(),
+            server: "none".into(),
+            server_build: None,
+            written_at: "2026-12-24T00:00:00Z".into(),
+        },
+        coordinate,
+        nodes,
+    }
+}
+
+#[test]
+fn a_smooth_function_is_interpolated_within_its_reported_error() {
+    let atlas = Atlas::new(synthetic(0.0)).unwrap();
+    assert_eq!(atlas.info().phi_max, 0.45);
+    let mut worst: f64 = 0.0;
+    let mut n = 0;
+    for i in 0..200 {
+        let g = (i as f64 * 0.618_034) % 1.0;
+        let y = 3.0 * ((i as f64 * 0.414_214) % 1.0) / (1.0 - (i as f64 * 0.414_214) % 1.0);
+        let phi = 0.45 * ((i as f64 * 0.732_051) % 1.0);
+        let e = atlas.estimate(g, y, phi, None).unwrap();
+        let s = (omega(g, y) - g) / (1.0 - g);
+        let exact = truth(g, s, phi);
+        let v = e.coefficients["dt"];
+        worst = worst.max((v.value - exact).abs());
+        // Noise-free nodes: the reported error is the leave-out measure of the interpolation
+        // alone, which must cover the actual error nearly everywhere.
+        if (v.value - exact).abs() <= v.total + 1e-3 * exact.abs() {
+            n += 1;
+        }
+        let sum: f64 = e.nodes.iter().map(|w| w.weight).sum();
+        assert!((sum - 1.0).abs() < 1e-9, "weights sum to {sum}");
+    }
+    eprintln!("largest deviation {worst:.2e}, {n} of 200 within the reported error");
+    assert!(worst < 0.02, "largest interpolation error {worst}");
+    assert!(n >= 190, "only {n} of 200 within the reported error");
+}
+
+#[test]
+fn answers_at_nodes_are_the_nodes_and_the_corners_are_exact() {
+    let file = synthetic(0.003);
+    let atlas = Atlas::new(file.clone()).unwrap();
+    for node in file.nodes.iter().step_by(7) {
+        let e = atlas.estimate(node.gamma, node.y, node.phi, None).unwrap();
+        for (q, v) in &node.values {
+            let got = e.coefficients[q];
+            assert_eq!(
+                got.value,
+                v.value,
+                "{q} at {:?}",
+                (node.gamma, node.y, node.phi)
+            );
+            assert_eq!(got.node_error, v.total);
+            assert_eq!(got.interpolation_error, 0.0, "a node is no interpolation");
+        }
+    }
+    // phi = 0: every coefficient 1 exactly; y = inf is the hard sphere for every gamma.
+    let dilute = atlas.estimate(0.37, 4.2, 0.0, Some(0.01)).unwrap();
+    assert!(
+        dilute
+            .coefficients
+            .values()
+            .all(|v| v.value == 1.0 && v.total == 0.0)
+    );
+    assert_eq!(dilute.job_needed, Some(false));
+    let a = atlas.estimate(0.2, f64::INFINITY, 0.2, None).unwrap();
+    let b = atlas.estimate(1.0, 7.0, 0.2, None).unwrap();
+    assert_eq!(a.coefficients, b.coefficients);
+}
+
+#[test]
+fn the_range_is_checked() {
+    let atlas = Atlas::new(synthetic(0.0)).unwrap();
+    for (g, y, phi, name) in [
+        (1.2, 1.0, 0.1, "gamma"),
+        (0.5, -1.0, 0.1, "y"),
+        (0.5, f64::NAN, 0.1, "y"),
+        (0.5, 1.0, 0.5, "phi"),
+        (0.5, 1.0, -0.1, "phi"),
+    ] {
+        match atlas.estimate(g, y, phi, None) {
+            Err(AtlasError::OutOfRange { name: n, .. }) => assert_eq!(n, name),
+            other => panic!("{g} {y} {phi}: {other:?}"),
+        }
+    }
+    // A volume fraction that not every particle has is not covered.
+    let mut partial = synthetic(0.0);
+    partial
+        .nodes
+        .retain(|n| !(n.phi == 0.45 && n.gamma == 0.6 && n.y == 10.0));
+    assert_eq!(Atlas::new(partial).unwrap().info().phi_max, 0.35);
+}
+
+#[test]
+fn the_atlas_of_record_loads_and_answers_within_its_nodes() {
+    let atlas = Atlas::embedded().expect("the embedded atlas parses");
+    let info = atlas.info();
+    assert!(info.phi_max >= 0.25, "covers at least phi 0.25");
+    for node in &atlas.file().nodes {
+        if node.phi > info.phi_max {
+            continue;
+        }
+        let e = atlas.estimate(node.gamma, node.y, node.phi, None).unwrap();
+        assert_eq!(e.coefficients["dt"].value, node.values["dt"].value);
+        assert_eq!(e.coefficients["dt"].interpolation_error, 0.0);
+        assert_eq!(
+            node.seed,
+            node_seed(node.gamma, node.y, node.phi, 0),
+            "each node's own seed"
+        );
+    }
+    // Between nodes every answer is finite with a positive error.
+    for (g, y, phi) in [(0.45, 1.7, 0.11), (0.93, 35.0, 0.2), (0.05, 0.3, 0.08)] {
+        let e = atlas.estimate(g, y, phi, None).unwrap();
+        for (q, v) in &e.coefficients {
+            assert!(
+                v.value.is_finite() && v.value > 0.0 && v.total > 0.0,
+                "{q} at {g}, {y}, {phi}: {v:?}"
+            );
+        }
+    }
+}

@@ -1,0 +1,222 @@
+//! `csm atlas validate`: held-out state points, random in (gamma, y, phi) and off every node,
+//! computed by jobs of the service with their own seeds (the nodes' targets, stream 1 of
+//! `node_seed`), against the atlas's answers; never used to build it. Writes
+//! `validation.csv` (one row per point and coefficient) and `summary.md`.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use csm_atlas::{Atlas, NodeGrid, node_seed};
+use csm_shared::service::{COEFFICIENTS, JobView};
+
+use crate::atlas_cmd::{Service, ServiceArgs, run_jobs, write_atomic};
+
+#[derive(Args, Debug)]
+pub struct ValidateArgs {
+    #[command(flatten)]
+    service: ServiceArgs,
+    /// Points with phi in [0.02, --phi-max].
+    #[arg(long, default_value_t = 40)]
+    points: usize,
+    /// Volume fraction bound of those points.
+    #[arg(long, default_value_t = 0.45)]
+    phi_max: f64,
+    /// Points with phi in (--phi-max, 0.55], reported apart.
+    #[arg(long, default_value_t = 10)]
+    dense_points: usize,
+    /// Seed of the points' draw.
+    #[arg(long, default_value_t = 2026)]
+    draw_seed: u64,
+    /// The atlas compared (default: the embedded atlas of record).
+    #[arg(long)]
+    atlas: Option<PathBuf>,
+    /// Folder of the CSV and the summary.
+    #[arg(long, default_value = "results/atlas")]
+    out: PathBuf,
+}
+
+/// A uniform number in [0, 1) from a SplitMix64 stream (the draw is documented by its seed,
+/// not by a library's generator version).
+struct Draw(u64);
+
+impl Draw {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// The held-out points: gamma uniform in [0, 1], y = 3u / (1 - u) with u uniform in [0, 1)
+/// (median y = 3, every decade of y from 0.03 to 300 drawn), phi uniform in the band; rounded
+/// to 4 digits, and drawn again when a point falls on a node's gamma and y.
+fn held_out(n: usize, phi_lo: f64, phi_hi: f64, draw: &mut Draw) -> Vec<(f64, f64, f64)> {
+    let grid = NodeGrid::of_record();
+    let round = |x: f64| (x * 1e4).round() / 1e4;
+    let mut out = Vec::new();
+    while out.len() < n {
+        let gamma = round(draw.next());
+        let u = draw.next();
+        let y = round(3.0 * u / (1.0 - u));
+        let phi = round(phi_lo + (phi_hi - phi_lo) * draw.next());
+        let on_node = grid
+            .particles()
+            .iter()
+            .any(|&(g, yy)| (g == gamma && yy == y) || gamma == 1.0);
+        if !on_node {
+            out.push((gamma, y, phi));
+        }
+    }
+    out
+}
+
+pub fn run(args: ValidateArgs) -> Result<()> {
+    crate::service_cmd::init_tracing("warn");
+    if !(0.02 < args.phi_max && args.phi_max < 0.55) {
+        bail!("--phi-max must lie in (0.02, 0.55), got {}", args.phi_max);
+    }
+    let atlas = crate::estimate::load(args.atlas.as_ref())?;
+    let mut draw = Draw(args.draw_seed);
+    let mut points = held_out(args.points, 0.02, args.phi_max, &mut draw);
+    points.extend(held_out(args.dense_points, args.phi_max, 0.55, &mut draw));
+    let jobs: Vec<(f64, f64, f64, u64)> = points
+        .iter()
+        .map(|&(g, y, p)| (g, y, p, node_seed(g, y, p, 1)))
+        .collect();
+    let service = Service::open(&args.service)?;
+    eprintln!(
+        "atlas validate: {} held-out jobs on {}",
+        jobs.len(),
+        service.label
+    );
+    let mut views: Vec<Option<JobView>> = vec![None; jobs.len()];
+    let outcome = run_jobs(&service, &jobs, |i, job| {
+        views[i] = Some(job.clone());
+        Ok(())
+    });
+    service.close();
+    let failures = outcome?;
+    let (csv, summary) = compare(&atlas, &jobs, &views, args.phi_max)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    write_atomic(&args.out.join("validation.csv"), &csv)?;
+    write_atomic(&args.out.join("summary.md"), &summary)?;
+    print!("{summary}");
+    if !failures.is_empty() {
+        bail!(
+            "{} held-out jobs did not succeed:\n{}",
+            failures.len(),
+            failures.join("\n")
+        );
+    }
+    Ok(())
+}
+
+/// One coefficient at one held-out point.
+struct Row {
+    band: usize,
+    q: &'static str,
+    dev: Option<f64>,
+    within: Option<bool>,
+}
+
+fn compare(
+    atlas: &Atlas,
+    jobs: &[(f64, f64, f64, u64)],
+    views: &[Option<JobView>],
+    phi_max: f64,
+) -> Result<(String, String)> {
+    let mut csv = String::from(
+        "gamma,y,phi,seed,job,quantity,job_value,job_total,atlas_value,atlas_total,relative_deviation,combined_total,within,configurations\n",
+    );
+    let mut rows = Vec::new();
+    for (&(g, y, phi, seed), view) in jobs.iter().zip(views) {
+        let Some(view) = view else { continue };
+        let c = view
+            .result
+            .coefficients
+            .as_ref()
+            .context("a held-out job without coefficients")?;
+        let est = atlas.estimate(g, y, phi, None).ok();
+        let configurations: u64 = view.result.provenance.counts.iter().sum();
+        for q in COEFFICIENTS {
+            let e = match q {
+                "dt" => Some(&c.dt),
+                "dr" => Some(&c.dr),
+                "k" => Some(&c.k),
+                _ => c.eta.as_ref(),
+            };
+            let Some(e) = e else { continue };
+            let job_total = e.total.unwrap_or(0.0);
+            let a = est.as_ref().and_then(|x| x.coefficients.get(q));
+            let (dev, comb, within) = match a {
+                Some(a) => {
+                    let comb = a.total.hypot(job_total);
+                    let d = a.value - e.value;
+                    (Some(d / e.value), Some(comb), Some(d.abs() <= comb))
+                }
+                None => (None, None, None),
+            };
+            let opt = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v:.6e}"));
+            writeln!(
+                csv,
+                "{g},{y},{phi},{seed},{},{q},{:.8},{:.3e},{},{},{},{},{},{configurations}",
+                view.id,
+                e.value,
+                job_total,
+                a.map_or(String::new(), |a| format!("{:.8}", a.value)),
+                a.map_or(String::new(), |a| format!("{:.3e}", a.total)),
+                opt(dev),
+                opt(comb),
+                within.map_or("outside the atlas".to_string(), |w| w.to_string()),
+            )?;
+            rows.push(Row {
+                band: usize::from(phi > phi_max),
+                q,
+                dev,
+                within,
+            });
+        }
+    }
+    let mut md = format!(
+        "# Atlas validation on held-out points\n\n`csm atlas validate` (atlas of {} nodes, phi <= {}, written {}): jobs at the nodes' targets {:?} with their own seeds, against the atlas's answers. `within`: |atlas - job| <= sqrt(atlas total^2 + job total^2).\n\n",
+        atlas.info().nodes,
+        atlas.info().phi_max,
+        atlas.info().written_at,
+        atlas.info().node_targets
+    );
+    for (band, title) in [
+        (0, format!("phi in [0.02, {phi_max}]")),
+        (1, format!("phi in ({phi_max}, 0.55]")),
+    ] {
+        md += &format!(
+            "## {title}\n\n| coefficient | points | answered | largest |deviation| | within 1 % (K: 2 %) | within the combined error |\n|---|---|---|---|---|---|\n"
+        );
+        for q in COEFFICIENTS {
+            let r: Vec<&Row> = rows.iter().filter(|r| r.band == band && r.q == q).collect();
+            let answered: Vec<f64> = r.iter().filter_map(|r| r.dev).collect();
+            let bound = if q == "k" { 0.02 } else { 0.01 };
+            let within = r.iter().filter(|r| r.within == Some(true)).count();
+            let largest = answered.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+            md += &format!(
+                "| {q} | {} | {} | {:.2} % | {} | {} ({:.0} %) |\n",
+                r.len(),
+                answered.len(),
+                100.0 * largest,
+                answered.iter().filter(|d| d.abs() <= bound).count(),
+                within,
+                if answered.is_empty() {
+                    0.0
+                } else {
+                    100.0 * within as f64 / answered.len() as f64
+                }
+            );
+        }
+        md += "\n";
+    }
+    Ok((csv, md))
+}

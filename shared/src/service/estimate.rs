@@ -1,0 +1,126 @@
+//! The atlas's answers on the wire: `GET /v1/estimate` (one state point) and
+//! `POST /v1/estimates` (many), and a job answered from the atlas.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+/// The atlas's estimate at one state point: per coefficient the interpolated value and its
+/// error, the nodes it was interpolated from, and, with a target, whether a job is needed.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AtlasEstimate {
+    /// gamma = a/b, as asked.
+    pub gamma: f64,
+    /// y = kappa b, as asked (`"inf"`: impermeable shell).
+    #[serde(with = "crate::extended_f64")]
+    #[schema(schema_with = crate::schema::y)]
+    pub y: f64,
+    /// Volume fraction at the outer radius b, as asked.
+    pub phi: f64,
+    /// Per coefficient (`dt` = Dt/D0t, `dr` = Dr/D0r, `k` = K, `eta` = eta_inf/eta0, each
+    /// normalized as in a job's result).
+    pub coefficients: BTreeMap<String, AtlasValue>,
+    /// With a target: whether some coefficient's relative total error exceeds it, so that a
+    /// job must compute the point (absent without a target).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub job_needed: Option<bool>,
+    /// The nodes interpolated from, largest weight first (the weights of a coefficient's value
+    /// are these; they sum to 1).
+    pub nodes: Vec<AtlasNodeWeight>,
+    /// Which atlas answered.
+    pub atlas: AtlasInfo,
+}
+
+/// One coefficient of an atlas estimate. `total = sqrt(node_error^2 +
+/// interpolation_error^2)`, absolute.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AtlasValue {
+    /// The interpolated value.
+    pub value: f64,
+    /// The total error (absolute).
+    pub total: f64,
+    /// The nodes' total errors carried through the interpolation weights (the nodes' seeds
+    /// are independent).
+    pub node_error: f64,
+    /// The interpolation error measured by leaving nodes out (docs/atlas.md).
+    pub interpolation_error: f64,
+    /// With a target: the target this coefficient is judged against (relative).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub target: Option<f64>,
+    /// With a target: whether `total <= target |value|`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub met: Option<bool>,
+}
+
+/// A node of the atlas and its weight in an estimate.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AtlasNodeWeight {
+    pub gamma: f64,
+    #[serde(with = "crate::extended_f64")]
+    #[schema(schema_with = crate::schema::y)]
+    pub y: f64,
+    pub phi: f64,
+    /// Interpolation weight (may be negative: the interpolation in phi is cubic).
+    pub weight: f64,
+}
+
+/// Which atlas: its size, what its nodes were computed at, and when.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AtlasInfo {
+    /// Nodes in the atlas (exact ones included).
+    pub nodes: usize,
+    /// The largest volume fraction it covers.
+    pub phi_max: f64,
+    /// The per-coefficient targets its node jobs were run at.
+    pub node_targets: BTreeMap<String, f64>,
+    /// The commit of the server build its node jobs ran under (12 characters).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub commit: Option<String>,
+    /// When the atlas file was written (RFC 3339, UTC).
+    pub written_at: String,
+}
+
+/// One state point of `POST /v1/estimates`.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EstimatePoint {
+    /// gamma = a/b in [0, 1].
+    pub gamma: f64,
+    /// y = kappa b in [0, inf] (`"inf"`: impermeable shell).
+    #[serde(with = "crate::extended_f64")]
+    #[schema(schema_with = crate::schema::y)]
+    pub y: f64,
+    /// Volume fraction at the outer radius b.
+    pub phi: f64,
+}
+
+/// `POST /v1/estimates`: many state points at once (a fit over a series).
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EstimateRequest {
+    /// The state points, at most 10 000.
+    pub points: Vec<EstimatePoint>,
+    /// Relative total error a job would be run for (judges `job_needed`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub target: Option<f64>,
+}
+
+/// The answer of `POST /v1/estimates`, in the order of the points.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EstimateList {
+    pub estimates: Vec<AtlasEstimate>,
+}
+
+/// Most points of one `POST /v1/estimates`.
+pub const MAX_ESTIMATE_POINTS: usize = 10_000;
