@@ -12,59 +12,16 @@ use std::collections::BTreeMap;
 
 use csm_shared::service::{AtlasEstimate, AtlasInfo, AtlasNodeWeight, AtlasValue, COEFFICIENTS};
 
-use crate::coordinate::Coordinate;
-use crate::file::{AtlasFile, FORMAT};
-use crate::weights::local_weights;
-
-/// Interpolation degrees + 1: points per window in phi, in s, in gamma.
-const PHI_POINTS: usize = 4;
-pub(crate) const S_POINTS: usize = 2;
-const GAMMA_POINTS: usize = 2;
-
-/// Why the atlas cannot answer.
-#[derive(Clone, Debug, thiserror::Error, PartialEq)]
-pub enum AtlasError {
-    #[error("{name} = {value} is outside the atlas ({range})")]
-    OutOfRange {
-        name: &'static str,
-        value: f64,
-        range: String,
-    },
-    #[error("the atlas file is invalid: {0}")]
-    Invalid(String),
-}
-
-/// One particle model of the atlas with its node at each covered volume fraction.
-#[derive(Clone, Debug)]
-pub(crate) struct Particle {
-    pub gamma: f64,
-    pub y: f64,
-    pub s: f64,
-    /// Index into the file's nodes, per covered volume fraction (`phis[1..]`).
-    pub at_phi: Vec<usize>,
-}
-
-/// A line of constant gamma: its particles by increasing `s` (the hard sphere last).
-#[derive(Clone, Debug)]
-pub(crate) struct Line {
-    pub gamma: f64,
-    pub members: Vec<usize>,
-}
-
-/// A weight on a particle at a volume fraction (index into `phis`; 0 is the exact phi = 0).
-pub(crate) type Weights = Vec<(usize, usize, f64)>;
+use crate::arranged::Arranged;
+use crate::error::AtlasError;
+use crate::file::AtlasFile;
 
 /// The atlas, ready to answer.
 #[derive(Clone, Debug)]
 pub struct Atlas {
-    pub(crate) file: AtlasFile,
-    pub(crate) coordinate: Coordinate,
-    /// Covered volume fractions, 0 first.
-    pub(crate) phis: Vec<f64>,
-    pub(crate) particles: Vec<Particle>,
-    pub(crate) lines: Vec<Line>,
+    arranged: Arranged,
     /// Per node and coefficient: the interpolation error measured there (absolute).
-    pub(crate) node_interp: Vec<BTreeMap<String, f64>>,
+    node_interp: Vec<BTreeMap<String, f64>>,
     info: AtlasInfo,
 }
 
@@ -83,120 +40,24 @@ impl Atlas {
             .map_err(Clone::clone)
     }
 
-    /// Arranges a file's nodes. Volume fractions at which some particle has no node are left
-    /// out (a build in progress); a particle is a line's member when its gamma is the line's.
+    /// Arranges a file's nodes (volume fractions at which some particle has no node are left
+    /// out: a build in progress) and measures the interpolation error at each.
     pub fn new(file: AtlasFile) -> Result<Atlas, AtlasError> {
-        if file.format != FORMAT {
-            return Err(AtlasError::Invalid(format!(
-                "format {} (this build reads {FORMAT})",
-                file.format
-            )));
-        }
-        let coordinate = Coordinate::new(&file.coordinate).map_err(AtlasError::Invalid)?;
-        for n in &file.nodes {
-            let ok = (0.0..=1.0).contains(&n.gamma)
-                && n.y >= 0.0
-                && n.phi > 0.0
-                && n.phi < 1.0
-                && n.values
-                    .values()
-                    .all(|v| v.value.is_finite() && v.total.is_finite() && v.total >= 0.0);
-            if !ok {
-                return Err(AtlasError::Invalid(format!(
-                    "node gamma {}, y {}, phi {} is out of range or not finite",
-                    n.gamma, n.y, n.phi
-                )));
-            }
-        }
-        let is_hs = |g: f64, y: f64| g >= 1.0 || y == f64::INFINITY;
-        // Particles, the hard sphere once.
-        let mut keys: Vec<(f64, f64)> = Vec::new();
-        for n in &file.nodes {
-            let key = if is_hs(n.gamma, n.y) {
-                (1.0, f64::INFINITY)
-            } else {
-                (n.gamma, n.y)
-            };
-            if !keys.contains(&key) {
-                keys.push(key);
-            }
-        }
-        let mut all_phis: Vec<f64> = file.nodes.iter().map(|n| n.phi).collect();
-        all_phis.sort_by(f64::total_cmp);
-        all_phis.dedup();
-        let node_at = |key: (f64, f64), phi: f64| {
-            file.nodes.iter().position(|n| {
-                let k = if is_hs(n.gamma, n.y) {
-                    (1.0, f64::INFINITY)
-                } else {
-                    (n.gamma, n.y)
-                };
-                k == key && n.phi == phi
-            })
-        };
-        let covered: Vec<f64> = all_phis
-            .into_iter()
-            .filter(|&p| keys.iter().all(|&k| node_at(k, p).is_some()))
-            .collect();
-        // A covered phi above an uncovered one would leave a hole: cover only the run from
-        // the smallest.
-        let mut phis = vec![0.0];
-        for p in covered {
-            phis.push(p);
-        }
-        let particles: Vec<Particle> = keys
-            .iter()
-            .map(|&(g, y)| Particle {
-                gamma: g,
-                y,
-                s: coordinate.s(g, y),
-                at_phi: phis[1..]
-                    .iter()
-                    .map(|&p| node_at((g, y), p).expect("covered"))
-                    .collect(),
-            })
-            .collect();
-        let hs = keys.iter().position(|&(g, _)| g >= 1.0);
-        let mut gammas: Vec<f64> = keys.iter().map(|k| k.0).filter(|&g| g < 1.0).collect();
-        gammas.sort_by(f64::total_cmp);
-        gammas.dedup();
-        let mut lines: Vec<Line> = gammas
-            .iter()
-            .map(|&g| {
-                let mut members: Vec<usize> = (0..particles.len())
-                    .filter(|&i| particles[i].gamma == g)
-                    .collect();
-                members.extend(hs);
-                members.sort_by(|&a, &b| particles[a].s.total_cmp(&particles[b].s));
-                members.dedup_by(|a, b| particles[*a].s == particles[*b].s);
-                Line { gamma: g, members }
-            })
-            .collect();
-        if let Some(h) = hs {
-            lines.push(Line {
-                gamma: 1.0,
-                members: vec![h],
-            });
-        }
-        let commit = file.nodes.iter().find_map(|n| n.commit.clone());
+        let arranged = Arranged::new(file)?;
+        let node_interp = crate::loo::measure(&arranged);
+        let file = &arranged.file;
         let info = AtlasInfo {
             nodes: file.nodes.len(),
-            phi_max: *phis.last().expect("phi 0"),
+            phi_max: *arranged.phis.last().expect("phi 0"),
             node_targets: file.targets.clone(),
-            commit,
+            commit: file.nodes.iter().find_map(|n| n.commit.clone()),
             written_at: file.made_by.written_at.clone(),
         };
-        let mut atlas = Atlas {
-            node_interp: vec![BTreeMap::new(); file.nodes.len()],
-            file,
-            coordinate,
-            phis,
-            particles,
-            lines,
+        Ok(Atlas {
+            arranged,
+            node_interp,
             info,
-        };
-        atlas.node_interp = crate::loo::measure(&atlas);
-        Ok(atlas)
+        })
     }
 
     /// What the atlas covers: `[0, phi_max]` in phi (every gamma and y).
@@ -206,7 +67,7 @@ impl Atlas {
 
     /// The file it was built from.
     pub fn file(&self) -> &AtlasFile {
-        &self.file
+        &self.arranged.file
     }
 
     /// Validated state point: gamma in [0, 1], y in [0, inf], phi in [0, phi_max].
@@ -226,7 +87,7 @@ impl Atlas {
             });
         }
         let phi_max = self.info.phi_max;
-        if !(0.0..=phi_max).contains(&phi) || self.phis.len() < 2 {
+        if !(0.0..=phi_max).contains(&phi) || self.arranged.phis.len() < 2 {
             return Err(AtlasError::OutOfRange {
                 name: "phi",
                 value: phi,
@@ -234,82 +95,6 @@ impl Atlas {
             });
         }
         Ok(())
-    }
-
-    /// The interpolation weights at `(gamma, s)` and the phi weights `phi_w`, leaving out
-    /// particle `skip_particle` and line `skip_line`.
-    pub(crate) fn weights(
-        &self,
-        gamma: f64,
-        s: f64,
-        phi_w: &[(usize, f64)],
-        skip_particle: Option<usize>,
-        skip_line: Option<usize>,
-    ) -> Weights {
-        let lines: Vec<usize> = (0..self.lines.len())
-            .filter(|&l| Some(l) != skip_line)
-            .collect();
-        let line_gammas: Vec<f64> = lines.iter().map(|&l| self.lines[l].gamma).collect();
-        let mut out: Weights = Vec::new();
-        for (li, wg) in local_weights(&line_gammas, gamma, GAMMA_POINTS) {
-            let line = &self.lines[lines[li]];
-            let members: Vec<usize> = line
-                .members
-                .iter()
-                .copied()
-                .filter(|&p| Some(p) != skip_particle)
-                .collect();
-            let ss: Vec<f64> = members.iter().map(|&p| self.particles[p].s).collect();
-            for (pi, ws) in local_weights(&ss, s, S_POINTS) {
-                for &(fi, wf) in phi_w {
-                    let w = wg * ws * wf;
-                    let p = members[pi];
-                    match out.iter_mut().find(|e| e.0 == p && e.1 == fi) {
-                        Some(e) => e.2 += w,
-                        None => out.push((p, fi, w)),
-                    }
-                }
-            }
-        }
-        out
-    }
-
-    /// The phi weights at `phi`, leaving out covered fraction `skip` (an index into `phis`).
-    pub(crate) fn phi_weights(&self, phi: f64, skip: Option<usize>) -> Vec<(usize, f64)> {
-        let idx: Vec<usize> = (0..self.phis.len()).filter(|&i| Some(i) != skip).collect();
-        let xs: Vec<f64> = idx.iter().map(|&i| self.phis[i]).collect();
-        local_weights(&xs, phi, PHI_POINTS)
-            .into_iter()
-            .map(|(i, w)| (idx[i], w))
-            .collect()
-    }
-
-    /// The node behind a weight (`None`: the exact dilute limit).
-    pub(crate) fn node_of(&self, particle: usize, phi_index: usize) -> Option<usize> {
-        phi_index
-            .checked_sub(1)
-            .map(|i| self.particles[particle].at_phi[i])
-    }
-
-    /// Value and node error of coefficient `q` under `weights` (`None` when a node used
-    /// lacks it).
-    pub(crate) fn apply(&self, weights: &Weights, q: &str) -> Option<(f64, f64)> {
-        if weights.iter().all(|w| w.1 == 0) {
-            // phi = 0: exactly 1, whatever the particle.
-            return Some((1.0, 0.0));
-        }
-        let (mut value, mut var) = (0.0, 0.0);
-        for &(p, f, w) in weights {
-            match self.node_of(p, f) {
-                None => value += w,
-                Some(n) => {
-                    let v = self.file.nodes[n].values.get(q)?;
-                    value += w * v.value;
-                    var += (w * v.total).powi(2);
-                }
-            }
-        }
-        Some((value, var.sqrt()))
     }
 
     /// The atlas's estimate at `(gamma, y, phi)`; with `target`, whether a job is needed.
@@ -321,8 +106,10 @@ impl Atlas {
         target: Option<f64>,
     ) -> Result<AtlasEstimate, AtlasError> {
         self.check(gamma, y, phi)?;
-        let s = self.coordinate.s(gamma, y);
-        let weights = self.weights(gamma, s, &self.phi_weights(phi, None), None, None);
+        let s = self.arranged.coordinate.s(gamma, y);
+        let weights =
+            self.arranged
+                .weights(gamma, s, &self.arranged.phi_weights(phi, None), None, None);
         let mut coefficients = BTreeMap::new();
         let norm: f64 = weights.iter().map(|w| w.2.abs()).sum();
         // The interpolation error vanishes at a node and is what leaving nodes out measured
@@ -331,13 +118,13 @@ impl Atlas {
         let largest = weights.iter().map(|w| w.2.abs()).fold(0.0, f64::max);
         let shape = (2.0 * (norm - largest)).clamp(0.0, 1.0);
         for q in COEFFICIENTS {
-            let Some((value, node_error)) = self.apply(&weights, q) else {
+            let Some((value, node_error)) = self.arranged.apply(&weights, q) else {
                 continue;
             };
             let interp2: f64 = weights
                 .iter()
                 .filter_map(|&(p, f, w)| {
-                    let n = self.node_of(p, f)?;
+                    let n = self.arranged.node_of(p, f)?;
                     Some(w.abs() * self.node_interp[n].get(q).copied().unwrap_or(0.0).powi(2))
                 })
                 .sum::<f64>()
@@ -360,9 +147,9 @@ impl Atlas {
         let mut nodes: Vec<AtlasNodeWeight> = weights
             .iter()
             .map(|&(p, f, w)| AtlasNodeWeight {
-                gamma: self.particles[p].gamma,
-                y: self.particles[p].y,
-                phi: self.phis[f],
+                gamma: self.arranged.particles[p].gamma,
+                y: self.arranged.particles[p].y,
+                phi: self.arranged.phis[f],
                 weight: w,
             })
             .collect();

@@ -3,14 +3,17 @@
 //! an answer anywhere in the covered range costs microseconds and says how good it is
 //! (docs/atlas.md).
 
+mod arranged;
 mod atlas;
 mod coordinate;
+mod error;
 mod file;
 mod grid;
 mod loo;
 mod weights;
 
-pub use atlas::{Atlas, AtlasError};
+pub use atlas::Atlas;
+pub use error::AtlasError;
 pub use file::*;
 pub use grid::*;
 pub use weights::local_weights;

@@ -9,11 +9,11 @@ use std::collections::BTreeMap;
 
 use csm_shared::service::COEFFICIENTS;
 
-use crate::atlas::{Atlas, Weights};
+use crate::arranged::{Arranged, S_POINTS, Weights};
 use crate::weights::local_weights;
 
 /// Per node and coefficient, the measured interpolation error (absolute).
-pub(crate) fn measure(atlas: &Atlas) -> Vec<BTreeMap<String, f64>> {
+pub(crate) fn measure(atlas: &Arranged) -> Vec<BTreeMap<String, f64>> {
     let n_nodes = atlas.file.nodes.len();
     let mut out: Vec<Option<BTreeMap<String, f64>>> = vec![None; n_nodes];
     for (p, particle) in atlas.particles.iter().enumerate() {
@@ -43,7 +43,7 @@ pub(crate) fn measure(atlas: &Atlas) -> Vec<BTreeMap<String, f64>> {
                         line.members.iter().copied().filter(|&m| m != p).collect();
                     let ss: Vec<f64> = others.iter().map(|&m| atlas.particles[m].s).collect();
                     predictions.push(
-                        local_weights(&ss, particle.s, crate::atlas::S_POINTS)
+                        local_weights(&ss, particle.s, S_POINTS)
                             .into_iter()
                             .map(|(i, w)| (others[i], f, w))
                             .collect(),

@@ -11,7 +11,7 @@ use clap::Args;
 use csm_atlas::{Atlas, NodeGrid, node_seed};
 use csm_shared::service::{COEFFICIENTS, JobView};
 
-use crate::atlas_cmd::{Service, ServiceArgs, run_jobs, write_atomic};
+use crate::atlas_jobs::{Service, ServiceArgs, run_jobs, write_atomic};
 
 #[derive(Args, Debug)]
 pub struct ValidateArgs {

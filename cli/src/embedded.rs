@@ -10,6 +10,20 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use csm_worker::WorkerOptions;
 
+/// The machine's cores: the default number of solver threads.
+pub(crate) fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// The async runtime of a server in this process (two threads: it only routes requests).
+pub(crate) fn runtime() -> Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the async runtime")
+}
+
 /// A running embedded service; [`Embedded::stop`] ends its workers and server.
 pub struct Embedded {
     pub url: String,
@@ -29,7 +43,7 @@ impl Embedded {
         let _ = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build_global();
-        let rt = super::service_cmd::runtime()?;
+        let rt = runtime()?;
         let mut config = csm_server::ServerConfig::new(
             "127.0.0.1:0".parse().expect("literal address"),
             db.into(),

@@ -4,6 +4,7 @@
 
 mod accuracy_cost;
 mod atlas_cmd;
+mod atlas_jobs;
 mod atlas_validate;
 mod bench;
 mod bench_planner;

@@ -16,6 +16,8 @@ use csm_client::Client;
 use csm_shared::service::{Estimate, JobRequest, JobStatus, JobView, LevelSpec, Summary};
 use csm_worker::WorkerOptions;
 
+use crate::embedded::{cores, runtime};
+
 use csm_shared::args as parse;
 
 /// When the logs have colours (`--color`).
@@ -55,18 +57,6 @@ pub(crate) fn init_tracing(default: &str) {
 fn env_or(flag: Option<String>, var: &str) -> Option<String> {
     flag.or_else(|| std::env::var(var).ok())
         .filter(|s| !s.is_empty())
-}
-
-pub(crate) fn cores() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
-}
-
-pub(crate) fn runtime() -> Result<tokio::runtime::Runtime> {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .context("starting the async runtime")
 }
 
 #[derive(Args, Debug)]

@@ -15,7 +15,7 @@ fn the_python_client_drives_a_real_server() {
     eprintln!("{}{stderr}", String::from_utf8_lossy(&out.stdout));
     assert!(out.status.success(), "the Python client's tests failed");
     assert!(
-        stderr.contains("Ran 5 tests") && !stderr.contains("skipped"),
+        stderr.contains("Ran 6 tests") && !stderr.contains("skipped"),
         "every test of the Python client ran"
     );
 }

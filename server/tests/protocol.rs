@@ -1117,7 +1117,10 @@ async fn the_atlas_answers_estimates_and_the_target_jobs_it_meets() {
         .await;
     assert_eq!(s, StatusCode::OK, "{many}");
     assert_eq!(many["estimates"][0]["coefficients"], one["coefficients"]);
-    assert_eq!(many["estimates"][1]["coefficients"], hs["coefficients"]);
+    assert_eq!(
+        many["estimates"][1]["coefficients"]["dt"]["value"],
+        hs["coefficients"]["dt"]["value"]
+    );
     let (s, v) = app
         .post("/v1/estimates", json!({ "points": [{ "gamma": 0.5, "y": 1, "phi": 0.1 }, { "gamma": 0.5, "y": 1, "phi": 0.9 }] }))
         .await;

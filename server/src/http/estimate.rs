@@ -50,18 +50,16 @@ fn one(
 }
 
 fn check_target(target: Option<f64>) -> Result<Option<f64>, ApiError> {
-    if let Some(t) = target {
-        if !(TARGET_RANGE.0..=TARGET_RANGE.1).contains(&t) {
-            return Err(ApiError::invalid(
-                "target",
-                format!(
-                    "target must lie in [{}, {}], got {t}",
-                    TARGET_RANGE.0, TARGET_RANGE.1
-                ),
-            ));
-        }
+    match target {
+        Some(t) if !(TARGET_RANGE.0..=TARGET_RANGE.1).contains(&t) => Err(ApiError::invalid(
+            "target",
+            format!(
+                "target must lie in [{}, {}], got {t}",
+                TARGET_RANGE.0, TARGET_RANGE.1
+            ),
+        )),
+        _ => Ok(target),
     }
-    Ok(target)
 }
 
 /// The atlas's estimate at one state point.

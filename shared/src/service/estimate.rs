@@ -62,10 +62,12 @@ pub struct AtlasValue {
 #[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct AtlasNodeWeight {
+    /// The node's gamma = a/b.
     pub gamma: f64,
     #[serde(with = "crate::extended_f64")]
     #[schema(schema_with = crate::schema::y)]
     pub y: f64,
+    /// The node's volume fraction (0: the exact dilute limit, every coefficient 1).
     pub phi: f64,
     /// Interpolation weight (may be negative: the interpolation in phi is cubic).
     pub weight: f64,
@@ -119,6 +121,7 @@ pub struct EstimateRequest {
 #[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct EstimateList {
+    /// One estimate per point, in the order of the request.
     pub estimates: Vec<AtlasEstimate>,
 }
 

@@ -1,0 +1,229 @@
+//! The atlas's nodes arranged for interpolation: particles on lines of constant gamma, each
+//! at every covered volume fraction, and the tensor-product weights over them (cubic in phi
+//! through the exact phi = 0, linear in the particle coordinate `s` along each line, linear
+//! across the lines in gamma: higher degrees there magnified the nodes' noise where nodes
+//! lie close in `s`, docs/atlas.md §4). The estimate (`atlas`) and the leave-out error
+//! measure (`loo`) both build on it.
+
+use crate::coordinate::Coordinate;
+use crate::error::AtlasError;
+use crate::file::{AtlasFile, FORMAT};
+use crate::weights::local_weights;
+
+/// Interpolation degrees + 1: points per window in phi, in s, in gamma.
+pub(crate) const PHI_POINTS: usize = 4;
+pub(crate) const S_POINTS: usize = 2;
+pub(crate) const GAMMA_POINTS: usize = 2;
+
+/// One particle model of the atlas with its node at each covered volume fraction.
+#[derive(Clone, Debug)]
+pub(crate) struct Particle {
+    pub gamma: f64,
+    pub y: f64,
+    pub s: f64,
+    /// Index into the file's nodes, per covered volume fraction (`phis[1..]`).
+    pub at_phi: Vec<usize>,
+}
+
+/// A line of constant gamma: its particles by increasing `s` (the hard sphere last).
+#[derive(Clone, Debug)]
+pub(crate) struct Line {
+    pub gamma: f64,
+    pub members: Vec<usize>,
+}
+
+/// A weight on a particle at a volume fraction (index into `phis`; 0 is the exact phi = 0).
+pub(crate) type Weights = Vec<(usize, usize, f64)>;
+
+/// The nodes arranged.
+#[derive(Clone, Debug)]
+pub(crate) struct Arranged {
+    pub file: AtlasFile,
+    pub coordinate: Coordinate,
+    /// Covered volume fractions, 0 first.
+    pub phis: Vec<f64>,
+    pub particles: Vec<Particle>,
+    pub lines: Vec<Line>,
+}
+
+impl Arranged {
+    /// Arranges a file's nodes. Volume fractions at which some particle has no node are left
+    /// out (a build in progress); a particle is a line's member when its gamma is the line's.
+    pub fn new(file: AtlasFile) -> Result<Arranged, AtlasError> {
+        if file.format != FORMAT {
+            return Err(AtlasError::Invalid(format!(
+                "format {} (this build reads {FORMAT})",
+                file.format
+            )));
+        }
+        let coordinate = Coordinate::new(&file.coordinate).map_err(AtlasError::Invalid)?;
+        for n in &file.nodes {
+            let ok = (0.0..=1.0).contains(&n.gamma)
+                && n.y >= 0.0
+                && n.phi > 0.0
+                && n.phi < 1.0
+                && n.values
+                    .values()
+                    .all(|v| v.value.is_finite() && v.total.is_finite() && v.total >= 0.0);
+            if !ok {
+                return Err(AtlasError::Invalid(format!(
+                    "node gamma {}, y {}, phi {} is out of range or not finite",
+                    n.gamma, n.y, n.phi
+                )));
+            }
+        }
+        let is_hs = |g: f64, y: f64| g >= 1.0 || y == f64::INFINITY;
+        // Particles, the hard sphere once.
+        let mut keys: Vec<(f64, f64)> = Vec::new();
+        for n in &file.nodes {
+            let key = if is_hs(n.gamma, n.y) {
+                (1.0, f64::INFINITY)
+            } else {
+                (n.gamma, n.y)
+            };
+            if !keys.contains(&key) {
+                keys.push(key);
+            }
+        }
+        let mut all_phis: Vec<f64> = file.nodes.iter().map(|n| n.phi).collect();
+        all_phis.sort_by(f64::total_cmp);
+        all_phis.dedup();
+        let node_at = |key: (f64, f64), phi: f64| {
+            file.nodes.iter().position(|n| {
+                let k = if is_hs(n.gamma, n.y) {
+                    (1.0, f64::INFINITY)
+                } else {
+                    (n.gamma, n.y)
+                };
+                k == key && n.phi == phi
+            })
+        };
+        let covered: Vec<f64> = all_phis
+            .into_iter()
+            .filter(|&p| keys.iter().all(|&k| node_at(k, p).is_some()))
+            .collect();
+        // A covered phi above an uncovered one would leave a hole: cover only the run from
+        // the smallest.
+        let mut phis = vec![0.0];
+        for p in covered {
+            phis.push(p);
+        }
+        let particles: Vec<Particle> = keys
+            .iter()
+            .map(|&(g, y)| Particle {
+                gamma: g,
+                y,
+                s: coordinate.s(g, y),
+                at_phi: phis[1..]
+                    .iter()
+                    .map(|&p| node_at((g, y), p).expect("covered"))
+                    .collect(),
+            })
+            .collect();
+        let hs = keys.iter().position(|&(g, _)| g >= 1.0);
+        let mut gammas: Vec<f64> = keys.iter().map(|k| k.0).filter(|&g| g < 1.0).collect();
+        gammas.sort_by(f64::total_cmp);
+        gammas.dedup();
+        let mut lines: Vec<Line> = gammas
+            .iter()
+            .map(|&g| {
+                let mut members: Vec<usize> = (0..particles.len())
+                    .filter(|&i| particles[i].gamma == g)
+                    .collect();
+                members.extend(hs);
+                members.sort_by(|&a, &b| particles[a].s.total_cmp(&particles[b].s));
+                members.dedup_by(|a, b| particles[*a].s == particles[*b].s);
+                Line { gamma: g, members }
+            })
+            .collect();
+        if let Some(h) = hs {
+            lines.push(Line {
+                gamma: 1.0,
+                members: vec![h],
+            });
+        }
+        Ok(Arranged {
+            file,
+            coordinate,
+            phis,
+            particles,
+            lines,
+        })
+    }
+
+    /// The interpolation weights at `(gamma, s)` and the phi weights `phi_w`, leaving out
+    /// particle `skip_particle` and line `skip_line`.
+    pub(crate) fn weights(
+        &self,
+        gamma: f64,
+        s: f64,
+        phi_w: &[(usize, f64)],
+        skip_particle: Option<usize>,
+        skip_line: Option<usize>,
+    ) -> Weights {
+        let lines: Vec<usize> = (0..self.lines.len())
+            .filter(|&l| Some(l) != skip_line)
+            .collect();
+        let line_gammas: Vec<f64> = lines.iter().map(|&l| self.lines[l].gamma).collect();
+        let mut out: Weights = Vec::new();
+        for (li, wg) in local_weights(&line_gammas, gamma, GAMMA_POINTS) {
+            let line = &self.lines[lines[li]];
+            let members: Vec<usize> = line
+                .members
+                .iter()
+                .copied()
+                .filter(|&p| Some(p) != skip_particle)
+                .collect();
+            let ss: Vec<f64> = members.iter().map(|&p| self.particles[p].s).collect();
+            for (pi, ws) in local_weights(&ss, s, S_POINTS) {
+                for &(fi, wf) in phi_w {
+                    let w = wg * ws * wf;
+                    let p = members[pi];
+                    match out.iter_mut().find(|e| e.0 == p && e.1 == fi) {
+                        Some(e) => e.2 += w,
+                        None => out.push((p, fi, w)),
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The phi weights at `phi`, leaving out covered fraction `skip` (an index into `phis`).
+    pub(crate) fn phi_weights(&self, phi: f64, skip: Option<usize>) -> Vec<(usize, f64)> {
+        let idx: Vec<usize> = (0..self.phis.len()).filter(|&i| Some(i) != skip).collect();
+        let xs: Vec<f64> = idx.iter().map(|&i| self.phis[i]).collect();
+        local_weights(&xs, phi, PHI_POINTS)
+            .into_iter()
+            .map(|(i, w)| (idx[i], w))
+            .collect()
+    }
+
+    /// The node behind a weight (`None`: the exact dilute limit).
+    pub(crate) fn node_of(&self, particle: usize, phi_index: usize) -> Option<usize> {
+        phi_index
+            .checked_sub(1)
+            .map(|i| self.particles[particle].at_phi[i])
+    }
+
+    /// Value and node error of coefficient `q` under `weights` (`None` when a node used
+    /// lacks it).
+    pub(crate) fn apply(&self, weights: &Weights, q: &str) -> Option<(f64, f64)> {
+        if weights.iter().all(|w| w.1 == 0) {
+            // phi = 0: exactly 1, whatever the particle.
+            return Some((1.0, 0.0));
+        }
+        let (mut value, mut var) = (0.0, 0.0);
+        for &(p, f, w) in weights {
+            match self.node_of(p, f) {
+                None => value += w,
+                Some(n) => {
+                    let v = self.file.nodes[n].values.get(q)?;
+                    value += w * v.value;
+                    var += (w * v.total).powi(2);
+                }
+            }
+        }
+        Some((value, var.sqrt()))
+    }
+}

@@ -1,0 +1,180 @@
+//! The atlas's jobs on the service, shared by `csm atlas build` and `csm atlas validate`: where
+//! they run (`--server` or an embedded server), the request of a state point at the nodes'
+//! targets, and following many jobs to their end.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use csm_client::Client;
+use csm_shared::service::{JobRequest, JobStatus, JobView};
+
+/// Where the jobs run: a server, or the embedded one.
+#[derive(Args, Debug)]
+pub struct ServiceArgs {
+    /// Server URL: its workers compute the jobs (default: an embedded server on `--db` with
+    /// local workers).
+    #[arg(long)]
+    pub server: Option<String>,
+    /// Client bearer token (or CSM_CLIENT_TOKEN).
+    #[arg(long)]
+    pub token: Option<String>,
+    /// SQLite file of the embedded server.
+    #[arg(long, default_value = "csm-atlas.sqlite")]
+    pub db: PathBuf,
+    /// Local solver threads of the embedded server (default: the number of cores).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
+    pub threads: Option<u16>,
+}
+
+/// The per-coefficient targets of every node: the accuracy at which the published
+/// tables quote D_t, D_r and eta_inf (0.5 %) relaxed to 1 %, and K's 1 % to 2 %, so that the
+/// 200 nodes fit a working day of two cores.
+pub fn node_targets() -> BTreeMap<String, f64> {
+    [("dt", 0.01), ("dr", 0.01), ("k", 0.02), ("eta", 0.01)]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect()
+}
+
+/// The cap on a node job's base-level configurations.
+pub const NODE_MAX_CONFIGS: u32 = 256;
+
+/// A client of the service the jobs run on, and what stops following them.
+pub struct Service {
+    pub client: Client,
+    pub stop: std::sync::Arc<AtomicBool>,
+    pub label: String,
+    embedded: Option<crate::embedded::Embedded>,
+}
+
+impl Service {
+    pub fn open(args: &ServiceArgs) -> Result<Service> {
+        match &args.server {
+            Some(url) => Ok(Service {
+                client: Client::new(
+                    url,
+                    args.token
+                        .clone()
+                        .or_else(|| std::env::var("CSM_CLIENT_TOKEN").ok()),
+                ),
+                stop: csm_worker::stop_on_signals()?,
+                label: url.clone(),
+                embedded: None,
+            }),
+            None => {
+                let threads = args
+                    .threads
+                    .map_or_else(crate::embedded::cores, |t| t as usize);
+                let e = crate::embedded::Embedded::start(&args.db, threads)?;
+                Ok(Service {
+                    client: Client::new(&e.url, None),
+                    stop: std::sync::Arc::clone(&e.stop),
+                    label: format!("embedded ({})", args.db.display()),
+                    embedded: Some(e),
+                })
+            }
+        }
+    }
+
+    pub fn close(self) {
+        if let Some(e) = self.embedded {
+            e.stop();
+        }
+    }
+}
+
+/// A target job at one state point with the nodes' targets and the given seed.
+pub fn point_request(gamma: f64, y: f64, phi: f64, seed: u64) -> JobRequest {
+    JobRequest {
+        gamma,
+        y,
+        phi,
+        target: None,
+        targets: Some(node_targets()),
+        quantities: None,
+        max_configs: Some(NODE_MAX_CONFIGS),
+        max_cpu_seconds: None,
+        hq_qmax: None,
+        plan: None,
+        seed: Some(seed),
+        batch_size: None,
+        compute: Some(true),
+    }
+}
+
+/// Submits the jobs of `points` (`(gamma, y, phi, seed)`) and calls `finished` with each
+/// terminal job as it ends; prints progress. Returns the failed jobs' messages.
+pub fn run_jobs(
+    service: &Service,
+    points: &[(f64, f64, f64, u64)],
+    mut finished: impl FnMut(usize, &JobView) -> Result<()>,
+) -> Result<Vec<String>> {
+    let mut pending: Vec<(usize, i64)> = Vec::new();
+    for (i, &(g, y, phi, seed)) in points.iter().enumerate() {
+        let r = service
+            .client
+            .submit(&point_request(g, y, phi, seed))
+            .with_context(|| format!("submitting gamma {g}, y {y}, phi {phi}"))?;
+        pending.push((i, r.id));
+    }
+    let total = pending.len();
+    let start = Instant::now();
+    let mut last = Instant::now();
+    let mut failures = Vec::new();
+    while !pending.is_empty() {
+        let mut still = Vec::new();
+        for &(i, id) in &pending {
+            let job = service.client.job(id)?;
+            if !job.status.is_terminal() {
+                still.push((i, id));
+                continue;
+            }
+            if job.status == JobStatus::Succeeded {
+                finished(i, &job)?;
+            } else {
+                let (g, y, phi, _) = points[i];
+                failures.push(format!(
+                    "job {id} (gamma {g}, y {y}, phi {phi}) {}: {}",
+                    job.status.as_str(),
+                    job.error.as_deref().unwrap_or("no error recorded")
+                ));
+            }
+        }
+        pending = still;
+        if last.elapsed() >= Duration::from_secs(10) || pending.is_empty() {
+            eprintln!(
+                "{}/{total} jobs finished after {:.0} s ({} failed)",
+                total - pending.len(),
+                start.elapsed().as_secs_f64(),
+                failures.len()
+            );
+            last = Instant::now();
+        }
+        if service.stop.load(Ordering::Relaxed) {
+            bail!("interrupted: the jobs stay on the server; the same command resumes them");
+        }
+        if !pending.is_empty() {
+            std::thread::sleep(Duration::from_millis(500));
+        }
+    }
+    Ok(failures)
+}
+
+/// Writes `file` to `path` through a temporary file in the same folder (a crash leaves the
+/// old file or the new one, never half of one).
+pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let tmp = tempfile::NamedTempFile::new_in(dir)?;
+    std::fs::write(tmp.path(), text)?;
+    tmp.persist(path)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
