@@ -60,6 +60,33 @@ pub struct CoordinateTable {
     pub omega: Vec<Vec<f64>>,
 }
 
+impl CoordinateTable {
+    /// The table of the atlas of record, 41 values of gamma by 81 of `t` (steps 1/40 and
+    /// 1/80), filled by `omega(gamma, y)` (y = inf at t = 1).
+    pub fn tabulate<E>(omega: impl Fn(f64, f64) -> Result<f64, E>) -> Result<CoordinateTable, E> {
+        let gamma: Vec<f64> = (0..=40).map(|i| i as f64 / 40.0).collect();
+        let t: Vec<f64> = (0..=80).map(|j| j as f64 / 80.0).collect();
+        let omega = gamma
+            .iter()
+            .map(|&g| {
+                t.iter()
+                    .map(|&tj| {
+                        omega(
+                            g,
+                            if tj >= 1.0 {
+                                f64::INFINITY
+                            } else {
+                                tj / (1.0 - tj)
+                            },
+                        )
+                    })
+                    .collect()
+            })
+            .collect::<Result<Vec<Vec<f64>>, E>>()?;
+        Ok(CoordinateTable { gamma, t, omega })
+    }
+}
+
 /// One node: a state point's coefficients from one job of the service.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]

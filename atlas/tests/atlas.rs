@@ -26,30 +26,7 @@ fn truth(gamma: f64, s: f64, phi: f64) -> f64 {
 }
 
 fn synthetic(noise: f64) -> AtlasFile {
-    let gamma: Vec<f64> = (0..=40).map(|i| i as f64 / 40.0).collect();
-    let t: Vec<f64> = (0..=80).map(|j| j as f64 / 80.0).collect();
-    let om = gamma
-        .iter()
-        .map(|&g| {
-            t.iter()
-                .map(|&tj| {
-                    omega(
-                        g,
-                        if tj >= 1.0 {
-                            f64::INFINITY
-                        } else {
-                            tj / (1.0 - tj)
-                        },
-                    )
-                })
-                .collect()
-        })
-        .collect();
-    let coordinate = CoordinateTable {
-        gamma,
-        t,
-        omega: om,
-    };
+    let coordinate = CoordinateTable::tabulate(|g, y| Ok::<f64, ()>(omega(g, y))).unwrap();
     let atlas_s = |g: f64, y: f64| {
         // The s the atlas reads: the same table, the same bilinear rule (checked below
         // against the closed form within the table's resolution).

@@ -10,7 +10,6 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use csm_atlas::{AtlasFile, CoordinateTable, MadeBy, Node, NodeGrid, NodeValue, node_seed};
 use csm_shared::service::JobView;
-use rayon::prelude::*;
 
 use crate::atlas_jobs::{
     NODE_MAX_CONFIGS, Service, ServiceArgs, node_targets, run_jobs, write_atomic,
@@ -122,32 +121,17 @@ fn exact_node(gamma: f64, y: f64, phi: f64) -> Node {
     }
 }
 
-/// The hydrodynamic-ratio table on 41 values of gamma and 81 of t = y / (1 + y), from the
-/// exact single-particle solution (a few seconds).
+/// The hydrodynamic-ratio table of the atlas from the exact single-particle solution (a few
+/// seconds).
 pub fn coordinate_table() -> Result<CoordinateTable> {
-    let gamma: Vec<f64> = (0..=40).map(|i| i as f64 / 40.0).collect();
-    let t: Vec<f64> = (0..=80).map(|j| j as f64 / 80.0).collect();
-    let omega = gamma
-        .par_iter()
-        .map(|&g| {
-            t.iter()
-                .map(|&tj| {
-                    let y = if tj >= 1.0 {
-                        f64::INFINITY
-                    } else {
-                        tj / (1.0 - tj)
-                    };
-                    if csm_physics::single_particle::is_invisible(g, y) {
-                        Ok(0.0)
-                    } else {
-                        csm_models::closed_form::hydrodynamic_ratio(g, y)
-                            .map_err(|e| anyhow::anyhow!("Omega_t at gamma {g}, y {y}: {e}"))
-                    }
-                })
-                .collect::<Result<Vec<f64>>>()
-        })
-        .collect::<Result<Vec<_>>>()?;
-    Ok(CoordinateTable { gamma, t, omega })
+    CoordinateTable::tabulate(|g, y| {
+        if csm_physics::single_particle::is_invisible(g, y) {
+            Ok(0.0)
+        } else {
+            csm_models::closed_form::hydrodynamic_ratio(g, y)
+                .map_err(|e| anyhow::anyhow!("Omega_t at gamma {g}, y {y}: {e}"))
+        }
+    })
 }
 
 fn build(args: BuildArgs) -> Result<()> {

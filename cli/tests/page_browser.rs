@@ -7,12 +7,11 @@
 //! Without a browser on PATH the test is skipped with a note, except under
 //! `CSM_REQUIRE_TOOLS=1` (set by `.ci/run`), where it fails.
 
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
 mod common;
-use common::{serve, small_job, until, work};
+use common::{artifact, check_screenshot, serve, small_job, until, work};
 use csm_client::Client;
 use csm_shared::service::{JobRequest, JobStatus, JobView, LevelSpec};
 
@@ -197,12 +196,7 @@ fn the_page_renders_jobs_levels_workers_and_plots_in_a_real_browser() {
         );
     }
 
-    let artifacts = std::env::var_os("CSM_ARTIFACT_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_TARGET_TMPDIR")));
-    std::fs::create_dir_all(&artifacts).unwrap();
-    let shot = artifacts.join("page.png");
-    let _ = std::fs::remove_file(&shot);
+    let shot = artifact("page.png");
     chromium(
         browser,
         &format!("{url}/#job={running_id}"),
@@ -211,16 +205,9 @@ fn the_page_renders_jobs_levels_workers_and_plots_in_a_real_browser() {
             format!("--screenshot={}", shot.display()),
         ],
     );
-    let png = std::fs::read(&shot).expect("the screenshot is written");
-    assert!(
-        png.starts_with(b"\x89PNG") && png.len() > 10_000,
-        "{} bytes",
-        png.len()
-    );
-    eprintln!("screenshot: {}", shot.display());
+    check_screenshot(&shot);
     // The finished job's detail down to its workers' table.
-    let shot = artifacts.join("page-workers.png");
-    let _ = std::fs::remove_file(&shot);
+    let shot = artifact("page-workers.png");
     chromium(
         browser,
         &format!("{url}/#job={done_id}"),
@@ -229,7 +216,5 @@ fn the_page_renders_jobs_levels_workers_and_plots_in_a_real_browser() {
             format!("--screenshot={}", shot.display()),
         ],
     );
-    let png = std::fs::read(&shot).expect("the screenshot is written");
-    assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000);
-    eprintln!("screenshot: {}", shot.display());
+    check_screenshot(&shot);
 }

@@ -7,11 +7,10 @@
 //! Without a browser or the Python package websocket-client the test is skipped with a note,
 //! except under `CSM_REQUIRE_TOOLS=1` (set by `.ci/run`), where it fails.
 
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 
 mod common;
-use common::serve;
+use common::{artifact, check_screenshot, serve};
 use csm_client::Client;
 use csm_shared::service::{JobStatus, ResultSource};
 
@@ -42,12 +41,7 @@ fn typing_a_particle_shows_its_estimate_and_submitting_creates_the_job() {
     };
     let dir = tempfile::tempdir().unwrap();
     let (_server, url) = serve(&dir.path().join("jobs.sqlite"), "127.0.0.1:0", 60);
-    let artifacts = std::env::var_os("CSM_ARTIFACT_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_TARGET_TMPDIR")));
-    std::fs::create_dir_all(&artifacts).unwrap();
-    let shot = artifacts.join("page-form.png");
-    let _ = std::fs::remove_file(&shot);
+    let shot = artifact("page-form.png");
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../scripts/page_form.py");
     let out = Command::new("python3")
         .args([
@@ -92,11 +86,5 @@ fn typing_a_particle_shows_its_estimate_and_submitting_creates_the_job() {
         job.result.coefficients.as_ref().unwrap().dt.value,
         estimate.coefficients["dt"].value
     );
-    let png = std::fs::read(&shot).expect("the screenshot is written");
-    assert!(
-        png.starts_with(b"\x89PNG") && png.len() > 10_000,
-        "{} bytes",
-        png.len()
-    );
-    eprintln!("screenshot: {}", shot.display());
+    check_screenshot(&shot);
 }

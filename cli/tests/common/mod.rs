@@ -112,3 +112,28 @@ pub fn work(url: &str, delay_ms: u64) -> Proc {
     }
     Proc(cmd.spawn().expect("csm work starts"))
 }
+
+/// Where a test's screenshot goes: `$CSM_ARTIFACT_DIR/NAME` (CI collects the folder),
+/// default the target directory's `tmp/`; an old file of that name is removed first.
+#[allow(dead_code)]
+pub fn artifact(name: &str) -> std::path::PathBuf {
+    let dir = std::env::var_os("CSM_ARTIFACT_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    let _ = std::fs::remove_file(&path);
+    path
+}
+
+/// Checks that `path` holds a PNG screenshot of some substance, and says where it is.
+#[allow(dead_code)]
+pub fn check_screenshot(path: &std::path::Path) {
+    let png = std::fs::read(path).expect("the screenshot is written");
+    assert!(
+        png.starts_with(b"\x89PNG") && png.len() > 10_000,
+        "{} bytes",
+        png.len()
+    );
+    eprintln!("screenshot: {}", path.display());
+}
