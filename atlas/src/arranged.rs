@@ -35,6 +35,15 @@ pub(crate) struct Line {
 /// A weight on a particle at a volume fraction (index into `phis`; 0 is the exact phi = 0).
 pub(crate) type Weights = Vec<(usize, usize, f64)>;
 
+/// A particle's identity: every hard sphere (gamma = 1 or y = inf) is `(1, inf)`.
+fn particle_key(gamma: f64, y: f64) -> (f64, f64) {
+    if gamma >= 1.0 || y == f64::INFINITY {
+        (1.0, f64::INFINITY)
+    } else {
+        (gamma, y)
+    }
+}
+
 /// The nodes arranged.
 #[derive(Clone, Debug)]
 pub(crate) struct Arranged {
@@ -72,15 +81,10 @@ impl Arranged {
                 )));
             }
         }
-        let is_hs = |g: f64, y: f64| g >= 1.0 || y == f64::INFINITY;
-        // Particles, the hard sphere once.
+        // Particles, the hard sphere once (gamma = 1 or y = inf: one particle, `particle_key`).
         let mut keys: Vec<(f64, f64)> = Vec::new();
         for n in &file.nodes {
-            let key = if is_hs(n.gamma, n.y) {
-                (1.0, f64::INFINITY)
-            } else {
-                (n.gamma, n.y)
-            };
+            let key = particle_key(n.gamma, n.y);
             if !keys.contains(&key) {
                 keys.push(key);
             }
@@ -89,14 +93,9 @@ impl Arranged {
         all_phis.sort_by(f64::total_cmp);
         all_phis.dedup();
         let node_at = |key: (f64, f64), phi: f64| {
-            file.nodes.iter().position(|n| {
-                let k = if is_hs(n.gamma, n.y) {
-                    (1.0, f64::INFINITY)
-                } else {
-                    (n.gamma, n.y)
-                };
-                k == key && n.phi == phi
-            })
+            file.nodes
+                .iter()
+                .position(|n| particle_key(n.gamma, n.y) == key && n.phi == phi)
         };
         let covered: Vec<f64> = all_phis
             .into_iter()

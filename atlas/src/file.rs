@@ -154,3 +154,22 @@ fn splitmix64(x: u64) -> u64 {
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^ (z >> 31)
 }
+
+/// A SplitMix64 stream (Steele, Lea & Flood 2014) from a seed: the draws of the held-out
+/// points and of `csm bench atlas`, documented by their seed rather than by a library's
+/// generator version.
+#[derive(Clone, Debug)]
+pub struct SplitMix64(u64);
+
+impl SplitMix64 {
+    pub fn new(seed: u64) -> SplitMix64 {
+        SplitMix64(seed)
+    }
+
+    /// A uniform number in [0, 1), from the top 53 bits of the next output.
+    pub fn uniform(&mut self) -> f64 {
+        let out = splitmix64(self.0);
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        (out >> 11) as f64 / (1u64 << 53) as f64
+    }
+}

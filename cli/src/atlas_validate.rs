@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use csm_atlas::{Atlas, NodeGrid, node_seed};
+use csm_atlas::{Atlas, NodeGrid, SplitMix64, node_seed};
 use csm_shared::service::{COEFFICIENTS, JobView};
 
 use crate::atlas_jobs::{Service, ServiceArgs, run_jobs, write_atomic};
@@ -37,32 +37,18 @@ pub struct ValidateArgs {
     out: PathBuf,
 }
 
-/// A uniform number in [0, 1) from a SplitMix64 stream (the draw is documented by its seed,
-/// not by a library's generator version).
-struct Draw(u64);
-
-impl Draw {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 /// The held-out points: gamma uniform in [0, 1], y = 3u / (1 - u) with u uniform in [0, 1)
 /// (median y = 3, every decade of y from 0.03 to 300 drawn), phi uniform in the band; rounded
 /// to 4 digits, and drawn again when a point falls on a node's gamma and y.
-fn held_out(n: usize, phi_lo: f64, phi_hi: f64, draw: &mut Draw) -> Vec<(f64, f64, f64)> {
+fn held_out(n: usize, phi_lo: f64, phi_hi: f64, draw: &mut SplitMix64) -> Vec<(f64, f64, f64)> {
     let grid = NodeGrid::of_record();
     let round = |x: f64| (x * 1e4).round() / 1e4;
     let mut out = Vec::new();
     while out.len() < n {
-        let gamma = round(draw.next());
-        let u = draw.next();
+        let gamma = round(draw.uniform());
+        let u = draw.uniform();
         let y = round(3.0 * u / (1.0 - u));
-        let phi = round(phi_lo + (phi_hi - phi_lo) * draw.next());
+        let phi = round(phi_lo + (phi_hi - phi_lo) * draw.uniform());
         let on_node = grid
             .particles()
             .iter()
@@ -80,7 +66,7 @@ pub fn run(args: ValidateArgs) -> Result<()> {
         bail!("--phi-max must lie in (0.02, 0.55), got {}", args.phi_max);
     }
     let atlas = crate::estimate::load(args.atlas.as_ref())?;
-    let mut draw = Draw(args.draw_seed);
+    let mut draw = SplitMix64::new(args.draw_seed);
     let mut points = held_out(args.points, 0.02, args.phi_max, &mut draw);
     points.extend(held_out(args.dense_points, args.phi_max, 0.55, &mut draw));
     let jobs: Vec<(f64, f64, f64, u64)> = points

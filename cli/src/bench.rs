@@ -583,15 +583,9 @@ fn bench_atlas(points: usize, path: Option<&std::path::PathBuf>) -> Result<()> {
     let atlas = crate::estimate::load(path)?;
     let load = start.elapsed().as_secs_f64();
     let phi_max = atlas.info().phi_max;
-    // SplitMix64: the points are the same in every run.
-    let mut state = 0x6174_6c61_735f_6265u64;
-    let mut uniform = move || {
-        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    };
+    // The same points in every run.
+    let mut draw = csm_atlas::SplitMix64::new(0x6174_6c61_735f_6265);
+    let mut uniform = move || draw.uniform();
     let mut times = Vec::with_capacity(points);
     let mut checksum = 0.0;
     for _ in 0..points {

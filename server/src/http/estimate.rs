@@ -11,8 +11,7 @@ use csm_shared::service::{
 use super::error::ApiError;
 use super::extract::{ApiJson, Params, number, params};
 use super::state::AppState;
-use crate::job::limits::TARGET_RANGE;
-use crate::job::request::{check_gamma, check_y};
+use crate::job::request::{check_gamma, check_y, target_value};
 
 /// The atlas this server answers from: the configured one, else the embedded atlas of record.
 pub(crate) fn atlas_of(s: &AppState) -> Result<&Atlas, ApiError> {
@@ -50,16 +49,7 @@ fn one(
 }
 
 fn check_target(target: Option<f64>) -> Result<Option<f64>, ApiError> {
-    match target {
-        Some(t) if !(TARGET_RANGE.0..=TARGET_RANGE.1).contains(&t) => Err(ApiError::invalid(
-            "target",
-            format!(
-                "target must lie in [{}, {}], got {t}",
-                TARGET_RANGE.0, TARGET_RANGE.1
-            ),
-        )),
-        _ => Ok(target),
-    }
+    Ok(target.map(|t| target_value("target", t)).transpose()?)
 }
 
 /// The atlas's estimate at one state point.

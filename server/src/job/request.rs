@@ -61,8 +61,8 @@ fn finite(field: &str, v: f64) -> Result<f64, Invalid> {
     }
 }
 
-/// One target value, checked.
-fn target_value(field: &str, t: f64) -> Result<f64, Invalid> {
+/// One target value, checked (a request's, and an estimate's `target`).
+pub fn target_value(field: &str, t: f64) -> Result<f64, Invalid> {
     let t = finite(field, t)?;
     if !(TARGET_RANGE.0..=TARGET_RANGE.1).contains(&t) {
         return Err(Invalid::new(
