@@ -5,6 +5,8 @@
 
 use std::collections::BTreeMap;
 
+pub use csm_shared::seeds::SplitMix64;
+use csm_shared::seeds::point_seed;
 use csm_shared::service::{BuildInfo, LevelSpec};
 use serde::{Deserialize, Serialize};
 
@@ -134,42 +136,9 @@ pub struct NodeValue {
     pub stderr: f64,
 }
 
-/// The seed of a node's job, derived from its state point so that every node's
-/// configurations are independent of every other's (a fluctuation of one seed does not run
-/// through a column of the atlas) and a rebuilt node gets its own seed back: SplitMix64
-/// (Steele, Lea & Flood 2014) over the bit patterns of gamma, y and phi and a stream tag
-/// (`0` for atlas nodes, `1` for the held-out validation points), kept below 2^53 so that
-/// every JSON reader holds it exactly.
+/// The seed of a node's job: the service's default seed of its state point (stream `0`,
+/// [`point_seed`]), so that a node is the job a user gets there without a seed; stream `1`
+/// seeds the held-out validation points.
 pub fn node_seed(gamma: f64, y: f64, phi: f64, stream: u64) -> u64 {
-    let mut state = 0x63_73_6d_61_74_6c_61_73u64 ^ stream; // "csmatlas"
-    for bits in [gamma.to_bits(), y.to_bits(), phi.to_bits()] {
-        state = splitmix64(state ^ bits);
-    }
-    state >> 11
-}
-
-fn splitmix64(x: u64) -> u64 {
-    let mut z = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
-/// A SplitMix64 stream (Steele, Lea & Flood 2014) from a seed: the draws of the held-out
-/// points and of `csm bench atlas`, documented by their seed rather than by a library's
-/// generator version.
-#[derive(Clone, Debug)]
-pub struct SplitMix64(u64);
-
-impl SplitMix64 {
-    pub fn new(seed: u64) -> SplitMix64 {
-        SplitMix64(seed)
-    }
-
-    /// A uniform number in [0, 1), from the top 53 bits of the next output.
-    pub fn uniform(&mut self) -> f64 {
-        let out = splitmix64(self.0);
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        (out >> 11) as f64 / (1u64 << 53) as f64
-    }
+    point_seed(gamma, y, phi, stream)
 }

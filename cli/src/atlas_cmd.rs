@@ -184,7 +184,7 @@ fn build(args: BuildArgs) -> Result<()> {
             todo.push((g, y, phi, seed));
         }
     }
-    let service = Service::open(&args.service)?;
+    let service = Service::open(&args.service, "csm-atlas.sqlite")?;
     let command = std::iter::once("csm".to_string())
         .chain(std::env::args().skip(1))
         .collect::<Vec<_>>()

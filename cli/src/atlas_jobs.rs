@@ -1,6 +1,6 @@
-//! The atlas's jobs on the service, shared by `csm atlas build` and `csm atlas validate`: where
-//! they run (`--server` or an embedded server), the request of a state point at the nodes'
-//! targets, and following many jobs to their end.
+//! Many jobs on the service, shared by `csm atlas build`, `csm atlas validate` and
+//! `csm coverage --job-target`: where they run (`--server` or an embedded server), the request
+//! of an atlas node's state point at the nodes' targets, and following many jobs to their end.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -22,9 +22,10 @@ pub struct ServiceArgs {
     /// Client bearer token (or CSM_CLIENT_TOKEN).
     #[arg(long)]
     pub token: Option<String>,
-    /// SQLite file of the embedded server.
-    #[arg(long, default_value = "csm-atlas.sqlite")]
-    pub db: PathBuf,
+    /// SQLite file of the embedded server (default: the command's own, csm-atlas.sqlite for
+    /// the atlas, csm-coverage.sqlite for coverage).
+    #[arg(long)]
+    pub db: Option<PathBuf>,
     /// Local solver threads of the embedded server (default: the number of cores).
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
     pub threads: Option<u16>,
@@ -52,7 +53,8 @@ pub struct Service {
 }
 
 impl Service {
-    pub fn open(args: &ServiceArgs) -> Result<Service> {
+    /// Opens the server of `args`, or an embedded one on `args.db` (else `default_db`).
+    pub fn open(args: &ServiceArgs, default_db: &str) -> Result<Service> {
         match &args.server {
             Some(url) => Ok(Service {
                 client: Client::new(
@@ -69,11 +71,12 @@ impl Service {
                 let threads = args
                     .threads
                     .map_or_else(crate::embedded::cores, |t| t as usize);
-                let e = crate::embedded::Embedded::start(&args.db, threads)?;
+                let db = args.db.clone().unwrap_or_else(|| PathBuf::from(default_db));
+                let e = crate::embedded::Embedded::start(&db, threads)?;
                 Ok(Service {
                     client: Client::new(&e.url, None),
                     stop: std::sync::Arc::clone(&e.stop),
-                    label: format!("embedded ({})", args.db.display()),
+                    label: format!("embedded ({})", db.display()),
                     embedded: Some(e),
                 })
             }
@@ -87,16 +90,17 @@ impl Service {
     }
 }
 
-/// A target job at one state point with the nodes' targets and the given seed.
-pub fn point_request(gamma: f64, y: f64, phi: f64, seed: u64) -> JobRequest {
+/// A request at one state point with the given seed and a computation asked for (not an
+/// atlas answer), everything else at its default: the caller sets the target.
+pub fn computed_request(gamma: f64, y: f64, phi: f64, seed: u64) -> JobRequest {
     JobRequest {
         gamma,
         y,
         phi,
         target: None,
-        targets: Some(node_targets()),
+        targets: None,
         quantities: None,
-        max_configs: Some(NODE_MAX_CONFIGS),
+        max_configs: None,
         max_cpu_seconds: None,
         hq_qmax: None,
         plan: None,
@@ -106,19 +110,43 @@ pub fn point_request(gamma: f64, y: f64, phi: f64, seed: u64) -> JobRequest {
     }
 }
 
-/// Submits the jobs of `points` (`(gamma, y, phi, seed)`) and calls `finished` with each
-/// terminal job as it ends; prints progress. Returns the failed jobs' messages.
+/// A target job at one state point with the nodes' targets and the given seed.
+pub fn point_request(gamma: f64, y: f64, phi: f64, seed: u64) -> JobRequest {
+    JobRequest {
+        targets: Some(node_targets()),
+        max_configs: Some(NODE_MAX_CONFIGS),
+        ..computed_request(gamma, y, phi, seed)
+    }
+}
+
+/// Submits the atlas jobs of `points` (`(gamma, y, phi, seed)`, [`point_request`]) and calls
+/// `finished` with each succeeded job as it ends; prints progress. Returns the failed jobs'
+/// messages.
 pub fn run_jobs(
     service: &Service,
     points: &[(f64, f64, f64, u64)],
+    finished: impl FnMut(usize, &JobView) -> Result<()>,
+) -> Result<Vec<String>> {
+    let requests: Vec<JobRequest> = points
+        .iter()
+        .map(|&(g, y, phi, seed)| point_request(g, y, phi, seed))
+        .collect();
+    run_requests(service, &requests, finished)
+}
+
+/// Submits `requests` (an identical request resumes its stored job) and calls `finished` with
+/// each succeeded job as it ends; prints progress. Returns the failed jobs' messages.
+pub fn run_requests(
+    service: &Service,
+    requests: &[JobRequest],
     mut finished: impl FnMut(usize, &JobView) -> Result<()>,
 ) -> Result<Vec<String>> {
     let mut pending: Vec<(usize, i64)> = Vec::new();
-    for (i, &(g, y, phi, seed)) in points.iter().enumerate() {
+    for (i, q) in requests.iter().enumerate() {
         let r = service
             .client
-            .submit(&point_request(g, y, phi, seed))
-            .with_context(|| format!("submitting gamma {g}, y {y}, phi {phi}"))?;
+            .submit(q)
+            .with_context(|| format!("submitting gamma {}, y {}, phi {}", q.gamma, q.y, q.phi))?;
         pending.push((i, r.id));
     }
     let total = pending.len();
@@ -136,9 +164,12 @@ pub fn run_jobs(
             if job.status == JobStatus::Succeeded {
                 finished(i, &job)?;
             } else {
-                let (g, y, phi, _) = points[i];
+                let q = &requests[i];
                 failures.push(format!(
-                    "job {id} (gamma {g}, y {y}, phi {phi}) {}: {}",
+                    "job {id} (gamma {}, y {}, phi {}) {}: {}",
+                    q.gamma,
+                    q.y,
+                    q.phi,
                     job.status.as_str(),
                     job.error.as_deref().unwrap_or("no error recorded")
                 ));

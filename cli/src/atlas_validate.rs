@@ -73,7 +73,7 @@ pub fn run(args: ValidateArgs) -> Result<()> {
         .iter()
         .map(|&(g, y, p)| (g, y, p, node_seed(g, y, p, 1)))
         .collect();
-    let service = Service::open(&args.service)?;
+    let service = Service::open(&args.service, "csm-atlas.sqlite")?;
     eprintln!(
         "atlas validate: {} held-out jobs on {}",
         jobs.len(),

@@ -29,10 +29,11 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use csm_compute::series::Particle;
-use csm_models::stats::coverage;
+use csm_models::stats::{Coverage, coverage};
 use csm_physics::extrapolation::Estimate;
 
 use crate::accuracy_cost::parse_point;
+use crate::atlas_jobs::ServiceArgs;
 use crate::reproduce::{QUANTITIES, SchemeArgs, run_point};
 
 #[derive(Args, Debug)]
@@ -53,12 +54,19 @@ pub struct CoverageArgs {
     /// The scheme run on every stream (its --seed is replaced by each stream's).
     #[command(flatten)]
     scheme: SchemeArgs,
+    /// Test the planner's target job instead of a fixed scheme: the job a user submits with
+    /// this relative target (and a computation asked for), run through the service on every
+    /// seed, rounds and stopping included (the scheme options are then unused).
+    #[arg(long)]
+    job_target: Option<f64>,
+    /// Where the target jobs run (with `--job-target`).
+    #[command(flatten)]
+    service: ServiceArgs,
     #[arg(long, default_value = "csm-coverage")]
     out: PathBuf,
 }
 
 pub fn run(args: CoverageArgs) -> Result<()> {
-    args.scheme.check()?;
     if args.seeds < 3 {
         bail!("--seeds must be at least 3 (a chi-squared test on seeds - 1 degrees of freedom)");
     }
@@ -67,6 +75,17 @@ pub fn run(args: CoverageArgs) -> Result<()> {
         .iter()
         .map(|p| parse_point(p))
         .collect::<Result<_>>()?;
+    if let Some(target) = args.job_target {
+        return crate::job_coverage::run(
+            &points,
+            args.seeds,
+            args.first_seed,
+            target,
+            &args.service,
+            &args.out,
+        );
+    }
+    args.scheme.check()?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let seeds_path = args.out.join("seeds.csv");
@@ -79,10 +98,7 @@ pub fn run(args: CoverageArgs) -> Result<()> {
     let path = args.out.join("coverage.csv");
     let mut csv =
         std::fs::File::create(&path).with_context(|| format!("writing {}", path.display()))?;
-    writeln!(
-        csv,
-        "gamma,y,phi,quantity,seeds,scheme,mean,reported_stderr,median_stderr_dof,scatter_over_reported,chi2,dof,p,chi2_t,p_t,within_1,within_2"
-    )?;
+    writeln!(csv, "gamma,y,phi,quantity,scheme,{}", Coverage::CSV_HEADER)?;
     let scheme_text = args.scheme.scheme().describe();
     println!(
         "coverage of the reported standard errors: {scheme_text}, seeds {}..{}",
@@ -157,20 +173,9 @@ pub fn run(args: CoverageArgs) -> Result<()> {
             );
             writeln!(
                 csv,
-                "{gamma},{y},{phi},{},{},\"{scheme_text}\",{},{},{},{},{},{},{},{},{},{},{}",
+                "{gamma},{y},{phi},{},\"{scheme_text}\",{}",
                 QUANTITIES[i],
-                c.seeds,
-                c.mean,
-                c.reported,
-                c.median_dof,
-                c.scatter_over_reported,
-                c.chi2,
-                c.dof,
-                c.p,
-                c.chi2_t,
-                c.p_t,
-                c.within_1,
-                c.within_2
+                c.csv_fields()
             )?;
         }
     }

@@ -11,9 +11,10 @@
 //!   - `finite-size-residual.csv` (read by `csm_physics::finite_size_residual`): per volume
 //!     fraction and coefficient the coefficient `c` of the residual of the finite-size law,
 //!     `X_N(corrected) - X_inf = c / N` (the next term of Hasimoto's lattice expansion is of
-//!     order phi / N), relative to `X_inf`, as the largest `(|c| + se(c)) / X_inf` over the
-//!     particles measured at that phi
-//!     on the highest level (order, two-body correction) measured there;
+//!     order phi / N), relative to the interaction strength of `X_inf`
+//!     (`csm_physics::finite_size_residual::strength`, `min(|X|, |1 - X|)`), as the largest
+//!     `(|c| + se(c)) / strength(X_inf)` over the particles measured at that phi on the
+//!     highest level (order, two-body correction) measured there;
 //!   - `theories.csv` (read by the server's planner): per state point, level of theory and
 //!     coefficient, the value, the per-configuration standard deviation of the base level and
 //!     of the last order difference, the systematic error of the truncation in L, and the CPU
@@ -29,6 +30,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use csm_compute::series::Particle;
+use csm_physics::finite_size_residual::strength;
 use csm_shared::service::{Estimate, JobStatus, JobView, LevelResult, Summary};
 
 use crate::accuracy_cost::parse_point;
@@ -219,10 +221,11 @@ fn table(args: TableArgs) -> Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     // The finite-size ladder: one fit per point and coefficient.
     let (rows, level_at) = ladder_rows(&args.finite_size)?;
-    let (fits_path, worst) = write_fits(&args.out, &rows)?;
+    let (fits_path, bounds) = write_fits(&args.out, &rows)?;
+    let worst = residual_bounds(&bounds, &level_at);
     let residual_path = args.residual_table.clone();
     let mut residual = std::fs::File::create(&residual_path)?;
-    writeln!(residual, "phi,quantity,c_relative,particles,order,two_body")?;
+    writeln!(residual, "phi,quantity,c_strength,particles,order,two_body")?;
     for ((phi, q), (c, count)) in &worst {
         let (order, two_body) = level_at[phi];
         writeln!(
@@ -259,7 +262,7 @@ fn phi_key(phi: f64) -> i64 {
 }
 
 /// The rungs of the finite-size ladder files: of two rows of the same level, point, N and
-/// coefficient the one with more configurations, and at each phi only the highest level.
+/// coefficient the one with more configurations; with the highest level at each phi.
 fn ladder_rows(paths: &[PathBuf]) -> Result<LadderRows> {
     // Rows by level (order, two-body), point, N and coefficient.
     type Key = ((usize, bool), String, usize, String);
@@ -285,25 +288,67 @@ fn ladder_rows(paths: &[PathBuf]) -> Result<LadderRows> {
         let e = level_at.entry(phi_key(r.phi)).or_insert(*level);
         *e = (*e).max(*level);
     }
-    let rows: Vec<LadderRow> = chosen
-        .into_iter()
-        .filter(|((level, ..), r)| level_at.get(&phi_key(r.phi)) == Some(level))
-        .map(|(_, r)| r)
-        .collect();
+    let rows: Vec<LadderRow> = chosen.into_values().collect();
     Ok((rows, level_at))
 }
 
-/// Per (phi, coefficient): the largest relative residual bound over particles, and the number
-/// of particles.
+/// Per (phi, coefficient): the residual bound's coefficient, and the number of particles
+/// measured at the highest level.
 type Worst = BTreeMap<(i64, String), (f64, usize)>;
 
-/// Fits every point's ladder of at least three rungs, writes `finite-size-fits.csv` and returns
-/// its path with the largest bound per phi and coefficient.
-fn write_fits(out: &Path, rows: &[LadderRow]) -> Result<(PathBuf, Worst)> {
-    let mut by_point: BTreeMap<(String, String), Vec<&LadderRow>> = BTreeMap::new();
+/// Per (phi, coefficient) and level (order, two-body): each particle's
+/// `(|c| + se(c)) / strength(X_inf)`.
+type Bounds = BTreeMap<(i64, String), BTreeMap<(usize, bool), BTreeMap<String, f64>>>;
+
+/// The table's coefficient per phi and coefficient: the largest bound over the particles of
+/// the highest level measured there. The cheaper lower levels (L = 2) measure more particles,
+/// and where the largest bound over all of them exceeds that over the highest level's
+/// particles on the same level, the ratio is printed: a particle dependence the table does not
+/// carry (docs/precision.md §4).
+fn residual_bounds(bounds: &Bounds, level_at: &BTreeMap<i64, (usize, bool)>) -> Worst {
+    let mut worst = Worst::new();
+    for ((phi, q), by_level) in bounds {
+        let Some(top) = level_at.get(phi).and_then(|l| by_level.get(l)) else {
+            continue;
+        };
+        let largest = |b: &BTreeMap<String, f64>, only: Option<&BTreeMap<String, f64>>| {
+            b.iter()
+                .filter(|(p, _)| only.is_none_or(|o| o.contains_key(*p)))
+                .map(|(_, v)| *v)
+                .fold(0.0, f64::max)
+        };
+        for ((order, two_body), b) in by_level {
+            let shared = largest(b, Some(top));
+            if std::ptr::eq(b, top) || shared <= 0.0 {
+                continue;
+            }
+            let spread = largest(b, None) / shared;
+            if spread > 1.05 {
+                println!(
+                    "finite-size residual, phi {}, {q}: at L = {order} (two-body {two_body}) the largest bound over {} particles is {spread:.2} times that over the {} particles of the table's level",
+                    *phi as f64 / 1000.0,
+                    b.len(),
+                    top.len()
+                );
+            }
+        }
+        worst.insert((*phi, q.clone()), (largest(top, None), top.len()));
+    }
+    worst
+}
+
+/// Fits every point's ladder of at least three rungs at every level, writes
+/// `finite-size-fits.csv` and returns its path with each fit's bound.
+fn write_fits(out: &Path, rows: &[LadderRow]) -> Result<(PathBuf, Bounds)> {
+    type Key = ((usize, bool), String, String);
+    let mut by_point: BTreeMap<Key, Vec<&LadderRow>> = BTreeMap::new();
     for r in rows {
         by_point
-            .entry((format!("{}:{}:{}", r.gamma, r.y, r.phi), r.quantity.clone()))
+            .entry((
+                (r.order, r.two_body),
+                format!("{}:{}:{}", r.gamma, r.y, r.phi),
+                r.quantity.clone(),
+            ))
             .or_default()
             .push(r);
     }
@@ -313,9 +358,8 @@ fn write_fits(out: &Path, rows: &[LadderRow]) -> Result<(PathBuf, Worst)> {
         fits,
         "gamma,y,phi,order,two_body,quantity,ns,configs,x_inf,c,se_c,chi2_inverse_n,chi2_inverse_cube_root,residual_at_64"
     )?;
-    // Per (phi, quantity): the largest |c| + se(c) over particles.
-    let mut worst: Worst = BTreeMap::new();
-    for ((point, q), rs) in &by_point {
+    let mut bounds = Bounds::new();
+    for ((level, point, q), rs) in &by_point {
         if rs.len() < 3 {
             eprintln!("finite-size: {point} {q} has {} rungs, skipped", rs.len());
             continue;
@@ -342,16 +386,20 @@ fn write_fits(out: &Path, rows: &[LadderRow]) -> Result<(PathBuf, Worst)> {
             counts.join(" "),
             -c / 64.0
         )?;
-        let key = ((r0.phi * 1000.0).round() as i64, q.clone());
-        // Relative to the coefficient: particles with a larger coefficient have a larger
-        // residual in proportion (K at phi = 0.45: 0.05 for hard spheres, 0.08 at gamma 0.9,
-        // y 10, with |c| / X_inf 0.6 for both).
-        let bound = (c.abs() + se_c) / a.abs();
-        let entry = worst.entry(key).or_insert((0.0, 0));
-        entry.0 = entry.0.max(bound);
-        entry.1 += 1;
+        let particle = format!("{}:{}", r0.gamma, r0.y);
+        // Relative to the interaction strength: for a coefficient well below 1 that is the
+        // coefficient itself (K at phi = 0.45: 0.05 for hard spheres, 0.08 at gamma 0.9, y 10,
+        // with |c| / X_inf 0.6 for both), for one near 1 its distance from 1, so that a
+        // nearly free-draining particle gets almost no bound.
+        let bound = (c.abs() + se_c) / strength(a).max(f64::MIN_POSITIVE);
+        bounds
+            .entry((phi_key(r0.phi), q.clone()))
+            .or_default()
+            .entry(*level)
+            .or_default()
+            .insert(particle, bound);
     }
-    Ok((fits_path, worst))
+    Ok((fits_path, bounds))
 }
 
 /// Writes `theories.csv` from the job files of `dirs` (in name order) and returns the number

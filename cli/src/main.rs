@@ -17,6 +17,7 @@ mod estimate;
 mod figures;
 mod fleet_output;
 mod hq_output;
+mod job_coverage;
 mod models;
 mod reproduce;
 mod service_cmd;

@@ -97,6 +97,30 @@ pub struct Coverage {
     pub median_dof: f64,
 }
 
+impl Coverage {
+    /// The CSV columns of [`Coverage::csv_fields`], in its order.
+    pub const CSV_HEADER: &'static str = "seeds,mean,reported_stderr,median_stderr_dof,scatter_over_reported,chi2,dof,p,chi2_t,p_t,within_1,within_2";
+
+    /// The statistics as CSV fields (the columns of [`Coverage::CSV_HEADER`]).
+    pub fn csv_fields(&self) -> String {
+        format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            self.seeds,
+            self.mean,
+            self.reported,
+            self.median_dof,
+            self.scatter_over_reported,
+            self.chi2,
+            self.dof,
+            self.p,
+            self.chi2_t,
+            self.p_t,
+            self.within_1,
+            self.within_2
+        )
+    }
+}
+
 /// The coverage of R estimates `(value, standard error, degrees of freedom)`; `None` below
 /// three estimates or with a standard error that is not positive and finite, or negligible
 /// against its value (a coefficient that does not depend on the configuration, like Dr at

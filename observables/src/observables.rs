@@ -1,6 +1,6 @@
 //! The four observables of one configuration, or anything kept per observable.
 
-use crate::stats::{CoStats, Stats};
+use crate::stats::{CoStats, DimensionMismatch, JointStats, Stats};
 
 /// Lowest multipole order with stresslets (and so `eta_inf`): order 1 carries forces and
 /// torques only. The one statement of this fact; every layer asks [`has_stresslets`].
@@ -163,6 +163,50 @@ impl Observables<CoStats> {
                 |a, b| Some(a.merge(b)),
             ),
         }
+    }
+}
+
+/// Joint co-moments of several values of each observable on the same configurations (for the
+/// precision scheme: the base order and the order differences of one configuration).
+impl Observables<JointStats> {
+    /// Empty co-moments of vectors of `dim` values (`eta` only with stresslets).
+    pub fn empty(stresslets: bool, dim: usize) -> Self {
+        Observables {
+            dt: JointStats::new(dim),
+            dr: JointStats::new(dim),
+            k: JointStats::new(dim),
+            eta: stresslets.then(|| JointStats::new(dim)),
+        }
+    }
+
+    /// Adds one configuration's values, one entry of `values` per component; `eta` is kept
+    /// only when every entry has it.
+    pub fn push(&mut self, values: &[Observables<f64>]) -> Result<(), DimensionMismatch> {
+        let column = |f: fn(&Observables<f64>) -> f64| values.iter().map(f).collect::<Vec<_>>();
+        self.dt.push(&column(|v| v.dt))?;
+        self.dr.push(&column(|v| v.dr))?;
+        self.k.push(&column(|v| v.k))?;
+        if let Some(s) = &mut self.eta {
+            match values.iter().map(|v| v.eta).collect::<Option<Vec<f64>>>() {
+                Some(eta) => s.push(&eta)?,
+                None => self.eta = None,
+            }
+        }
+        Ok(())
+    }
+
+    /// The exact union of two disjoint samples; `None` when their dimensions differ.
+    pub fn merge(&self, other: &Self) -> Option<Self> {
+        Some(Observables {
+            dt: self.dt.merge(&other.dt)?,
+            dr: self.dr.merge(&other.dr)?,
+            k: self.k.merge(&other.k)?,
+            eta: merge_present(
+                (self.eta.as_ref(), self.dt.count == 0),
+                (other.eta.as_ref(), other.dt.count == 0),
+                |a, b| a.merge(b),
+            ),
+        })
     }
 }
 

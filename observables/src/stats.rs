@@ -105,6 +105,108 @@ impl CoStats {
     }
 }
 
+/// Count, means and co-moment matrix `c_ij = sum (x_i - mean_i)(x_j - mean_j)` of a sample of
+/// vectors of one dimension: the covariances of several observables of the same
+/// configurations, merged exactly like [`Stats`] (the multivariate form of Chan's formula).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct JointStats {
+    pub count: u64,
+    pub mean: Vec<f64>,
+    /// Row-major `dim x dim`.
+    pub c: Vec<f64>,
+}
+
+impl JointStats {
+    /// An empty sample of vectors of `dim` components.
+    pub fn new(dim: usize) -> JointStats {
+        JointStats {
+            count: 0,
+            mean: vec![0.0; dim],
+            c: vec![0.0; dim * dim],
+        }
+    }
+
+    pub fn dim(&self) -> usize {
+        self.mean.len()
+    }
+
+    /// Adds one vector (Welford's update of every co-moment); a vector of another dimension
+    /// is refused.
+    pub fn push(&mut self, x: &[f64]) -> Result<(), DimensionMismatch> {
+        let d = self.dim();
+        if x.len() != d {
+            return Err(DimensionMismatch);
+        }
+        self.count += 1;
+        let n = self.count as f64;
+        let delta: Vec<f64> = x.iter().zip(&self.mean).map(|(x, m)| x - m).collect();
+        for (m, dx) in self.mean.iter_mut().zip(&delta) {
+            *m += dx / n;
+        }
+        for (row, di) in self.c.chunks_mut(d).zip(&delta) {
+            for ((c, xj), mj) in row.iter_mut().zip(x).zip(&self.mean) {
+                *c += di * (xj - mj);
+            }
+        }
+        Ok(())
+    }
+
+    /// The co-moments of the union of two samples; `None` when their dimensions differ.
+    pub fn merge(&self, other: &JointStats) -> Option<JointStats> {
+        if self.count == 0 {
+            return Some(other.clone());
+        }
+        if other.count == 0 {
+            return Some(self.clone());
+        }
+        let d = self.dim();
+        if other.dim() != d {
+            return None;
+        }
+        let n = self.count + other.count;
+        let (na, nb) = (self.count as f64, other.count as f64);
+        let w = na * nb / n as f64;
+        let delta: Vec<f64> = other
+            .mean
+            .iter()
+            .zip(&self.mean)
+            .map(|(b, a)| b - a)
+            .collect();
+        let mean = self
+            .mean
+            .iter()
+            .zip(&delta)
+            .map(|(a, dx)| a + dx * nb / n as f64)
+            .collect();
+        let c = (0..d * d)
+            .map(|ij| {
+                let (i, j) = (ij / d, ij % d);
+                self.c[ij] + other.c[ij] + delta[i] * delta[j] * w
+            })
+            .collect();
+        Some(JointStats { count: n, mean, c })
+    }
+
+    /// Sample covariance of components `i` and `j` (`n - 1` in the denominator); `None` below
+    /// two vectors or outside the dimension.
+    pub fn covariance(&self, i: usize, j: usize) -> Option<f64> {
+        let d = self.dim();
+        (self.count >= 2 && i < d && j < d).then(|| self.c[i * d + j] / (self.count - 1) as f64)
+    }
+}
+
+/// A vector of another dimension than the sample's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DimensionMismatch;
+
+impl std::fmt::Display for DimensionMismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("a vector of another dimension than the sample's")
+    }
+}
+
+impl std::error::Error for DimensionMismatch {}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -133,6 +235,33 @@ mod tests {
             let co = a.merge(&b);
             assert!((co.c - co_whole.c).abs() < 1e-12 * co_whole.c.abs());
         }
+        // The joint co-moments of (x, y, x + y) merge to the whole sample's, and their
+        // off-diagonal entry is the pairwise co-moment.
+        let rows: Vec<[f64; 3]> = xs.iter().zip(&ys).map(|(x, y)| [*x, *y, x + y]).collect();
+        let mut joint_whole = JointStats::new(3);
+        rows.iter().for_each(|r| joint_whole.push(r).unwrap());
+        assert!((joint_whole.c[1] - co_whole.c).abs() < 1e-12 * co_whole.c.abs());
+        assert!((joint_whole.c[0] - whole.m2).abs() < 1e-12 * whole.m2);
+        for cut in [0, 1, 5, 36, 37] {
+            let (mut a, mut b) = (JointStats::new(3), JointStats::new(3));
+            rows[..cut].iter().for_each(|r| a.push(r).unwrap());
+            rows[cut..].iter().for_each(|r| b.push(r).unwrap());
+            let m = a.merge(&b).unwrap();
+            assert_eq!(m.count, joint_whole.count);
+            for (u, v) in m.c.iter().zip(&joint_whole.c) {
+                assert!((u - v).abs() < 1e-12 * v.abs().max(1e-300));
+            }
+        }
+        assert!(joint_whole.push(&[1.0]).is_err());
+        assert!(
+            joint_whole
+                .merge(&{
+                    let mut t = JointStats::new(2);
+                    t.push(&[1.0, 2.0]).unwrap();
+                    t
+                })
+                .is_none()
+        );
         // Against the textbook two-pass formulas.
         let mean = xs.iter().sum::<f64>() / xs.len() as f64;
         let m2: f64 = xs.iter().map(|x| (x - mean).powi(2)).sum();

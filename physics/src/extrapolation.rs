@@ -11,7 +11,7 @@ use csm_configs::theory::s0_carnahan_starling;
 
 use crate::single_particle::Coefficients;
 
-pub use csm_observables::{CoStats, Stats};
+pub use csm_observables::{CoStats, JointStats, Stats};
 
 /// A value with its statistical standard error and an estimate of the systematic error of
 /// the extrapolation that produced it.

@@ -170,11 +170,15 @@ pub fn finish(
         let pick = |f: fn(&ShellStats) -> Stats| -> Vec<(usize, Stats)> {
             series.iter().map(|(l, level)| (*l, f(&level[i]))).collect()
         };
+        // Only the base–last covariance is known per shell, so the tail's statistical error
+        // is not propagated here.
+        let last = series.len();
         let cov_of = |f: fn(&ShellCovariance) -> CoStats| {
-            covariance
+            let c = covariance
                 .and_then(|c| c.get(i))
                 .and_then(|c| f(c).covariance())
-                .map_or(0.0, |c| c / b.h.count as f64)
+                .map(|c| c / b.h.count as f64);
+            move |i: usize, j: usize| if (i, j) == (0, last) { c } else { None }
         };
         let h = extrapolate_in_order(&b.h, &pick(|s| s.h), cov_of(|c| c.h))
             .ok_or(HqError::TooFewConfigurations)?;

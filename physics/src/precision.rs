@@ -30,7 +30,7 @@
 use std::ops::RangeInclusive;
 
 use crate::extrapolation::{
-    CoStats, Estimate, FiniteSize, Stats, finite_size_terms, welch_satterthwaite,
+    CoStats, Estimate, FiniteSize, JointStats, Stats, finite_size_terms, welch_satterthwaite,
 };
 use crate::finite_size_residual;
 use crate::single_particle::Coefficients;
@@ -158,10 +158,13 @@ pub struct Tally {
     pub base: Observables<Stats>,
     /// `(L, stats of X(L) - X(L_b))` for `L = L_b + 1 ..= L_h`, in increasing order.
     pub series: Vec<(usize, Observables<Stats>)>,
-    /// Per series level, the co-moments of `(X(L_b), X(L) - X(L_b))` over its configurations
-    /// (a subset of the base level's): the base mean and the difference mean share those
-    /// configurations, so their errors are correlated. `None`: not known (taken as zero).
-    pub series_covariance: Vec<Option<Observables<CoStats>>>,
+    /// The joint co-moments of `(X(L_b), X(L_b + 1) - X(L_b), ..., X(L_h) - X(L_b))` over the
+    /// configurations that carry every series order (a subset of the base level's): the base
+    /// mean and the difference means share those configurations, so their errors are
+    /// correlated, and the geometric tail is a function of the last differences. `None`: not
+    /// known (the base and last difference taken as uncorrelated, the tail's statistical error
+    /// not propagated).
+    pub series_joint: Option<Observables<JointStats>>,
     /// Co-moments of `(Dt, eta)` and `(K, eta)` over the base level's configurations: the
     /// finite-size terms are functions of the same configurations' `eta`, so their
     /// statistical error is correlated with that of Dt and K (`None` without stresslets).
@@ -206,10 +209,10 @@ impl Tally {
             .collect();
         Tally {
             base: Observables::<Stats>::empty(stresslets),
-            series_covariance: series
-                .iter()
-                .map(|(_, o)| Some(Observables::<CoStats>::empty(o.eta.is_some())))
-                .collect(),
+            series_joint: (!series.is_empty()).then(|| {
+                let eta = series.iter().all(|(_, o)| o.eta.is_some());
+                Observables::<JointStats>::empty(eta, 1 + series.len())
+            }),
             series,
             finite_size_covariance: stresslets.then(FiniteSizeCovariance::default),
         }
@@ -231,17 +234,16 @@ impl Tally {
         if let Some(c) = &mut self.finite_size_covariance {
             c.push(base);
         }
-        for (((_, stats), co), v) in self
-            .series
-            .iter_mut()
-            .zip(&mut self.series_covariance)
-            .zip(higher)
-        {
+        let mut joint = Vec::with_capacity(1 + higher.len());
+        joint.push(*base);
+        for ((_, stats), v) in self.series.iter_mut().zip(higher) {
             let d = v.difference(base);
             stats.push(&d)?;
-            if let Some(co) = co {
-                co.push_pair(base, &d);
-            }
+            joint.push(d);
+        }
+        if let (Some(j), false) = (&mut self.series_joint, higher.is_empty()) {
+            j.push(&joint)
+                .map_err(|_| PrecisionError::Mismatch("series orders"))?;
         }
         Ok(())
     }
@@ -256,12 +258,11 @@ impl Tally {
                 .zip(&other.series)
                 .map(|((l, a), (_, b))| (*l, a.merge(b)))
                 .collect(),
-            series_covariance: self
-                .series_covariance
-                .iter()
-                .zip(&other.series_covariance)
-                .map(|(a, b)| a.as_ref().zip(b.as_ref()).map(|(a, b)| a.merge(b)))
-                .collect(),
+            series_joint: self
+                .series_joint
+                .as_ref()
+                .zip(other.series_joint.as_ref())
+                .and_then(|(a, b)| a.merge(b)),
             finite_size_covariance: self
                 .finite_size_covariance
                 .zip(other.finite_size_covariance)
@@ -279,10 +280,10 @@ impl Tally {
         n: usize,
     ) -> Result<Extrapolated, PrecisionError> {
         let always = |e: Option<Estimate>| e.ok_or(PrecisionError::Mismatch("no statistics"));
-        let dt = always(self.estimate("Dt", |o| Some(o.dt), |o| Some(o.dt))?)?;
-        let dr = always(self.estimate("Dr", |o| Some(o.dr), |o| Some(o.dr))?)?;
-        let k = always(self.estimate("K", |o| Some(o.k), |o| Some(o.k))?)?;
-        let eta = self.estimate("eta", |o| o.eta, |o| o.eta)?;
+        let dt = always(self.estimate("Dt", |o| Some(o.dt), |o| Some(&o.dt))?)?;
+        let dr = always(self.estimate("Dr", |o| Some(o.dr), |o| Some(&o.dr))?)?;
+        let k = always(self.estimate("K", |o| Some(o.k), |o| Some(&o.k))?)?;
+        let eta = self.estimate("eta", |o| o.eta, |o| o.eta.as_ref())?;
         let e = with_finite_size(
             Observables { dt, dr, k, eta },
             self.finite_size_covariance.as_ref(),
@@ -303,7 +304,7 @@ impl Tally {
         &self,
         name: &'static str,
         pick: fn(&Observables<Stats>) -> Option<Stats>,
-        pick_co: fn(&Observables<CoStats>) -> Option<CoStats>,
+        pick_joint: fn(&Observables<JointStats>) -> Option<&JointStats>,
     ) -> Result<Option<Estimate>, PrecisionError> {
         let Some(base) = pick(&self.base) else {
             return Ok(None);
@@ -317,16 +318,21 @@ impl Tally {
                     .ok_or(PrecisionError::MissingSeries(name))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        // Cov(mean of X(L_b) over the base level, mean of D over the last series level): the
-        // series configurations are among the base level's, so it is cov(X, D) / N_base.
-        let covariance = self
-            .series_covariance
-            .last()
-            .copied()
-            .flatten()
-            .and_then(|o| pick_co(&o))
-            .and_then(|c| c.covariance())
-            .map_or(0.0, |c| c / base.count as f64);
+        // The covariance of two of the means (0: the base level's, i: series level i), from
+        // the joint co-moments over the m configurations that carry every series order: a
+        // mean over n_i configurations and one over n_j, sharing m, covary by
+        // cov(x_i, x_j) m / (n_i n_j) (cov(X, D) / N_base for the base and a series level).
+        let joint = self.series_joint.as_ref().and_then(pick_joint);
+        let counts: Vec<u64> = std::iter::once(base.count)
+            .chain(series.iter().map(|(_, s)| s.count))
+            .collect();
+        let covariance = |i: usize, j: usize| {
+            let joint = joint?;
+            let shared = joint.count as f64;
+            joint
+                .covariance(i, j)
+                .map(|c| c * shared / (counts[i] as f64 * counts[j] as f64))
+        };
         extrapolate_in_order(&base, &series, covariance)
             .map(Some)
             .ok_or(PrecisionError::TooFewConfigurations(name))
@@ -338,14 +344,20 @@ impl Tally {
 pub type OrderSeries = [(usize, Stats)];
 
 /// The L-extrapolated estimate of one observable, or `None` when a level has fewer than two
-/// configurations. `covariance`: that of the base mean and the last series level's mean
-/// (they share configurations), part of the standard error of their sum. The geometric
-/// tail's own statistical error is not propagated (it is a fraction of the last step, whose
-/// size is counted in the systematic error).
+/// configurations. `covariance(i, j)`: the covariance of two of the means it combines
+/// (0: the base level's, i >= 1: that of `series[i - 1]`), `None` where it is not known.
+///
+/// The standard error is that of the estimate as a function of those means, by the delta
+/// method: the base mean, the last difference mean and the geometric tail, which is a
+/// function of the last two steps and so of the last two or three difference means. The
+/// tail's statistical error varies from seed to seed with the few configurations of the
+/// series, so it belongs in the standard error; its size as a model of the truncation stays
+/// in the systematic error. Without the covariances among the series means the tail's
+/// statistical error is not propagated (and an unknown base–series covariance counts as 0).
 pub fn extrapolate_in_order(
     base: &Stats,
     series: &OrderSeries,
-    covariance: f64,
+    covariance: impl Fn(usize, usize) -> Option<f64>,
 ) -> Option<Estimate> {
     let se_base = base.standard_error()?;
     let Some((_, last)) = series.last() else {
@@ -357,7 +369,10 @@ pub fn extrapolate_in_order(
             dof: (base.count - 1) as f64,
         });
     };
-    let se_diff = last.standard_error()?;
+    let variances: Vec<f64> = std::iter::once(Some(se_base))
+        .chain(series.iter().map(|(_, s)| s.standard_error()))
+        .map(|se| se.map(|s| s * s))
+        .collect::<Option<_>>()?;
     // Step means: D(L) - D(L-1), with D(L_b) = 0.
     let cumulative: Vec<(f64, f64)> = std::iter::once((0.0, 0.0))
         .chain(
@@ -370,28 +385,78 @@ pub fn extrapolate_in_order(
         .windows(2)
         .map(|w| (w[1].0 - w[0].0, w[1].1.max(w[0].1)))
         .collect();
-    let (tail, systematic) = match steps.as_slice() {
+    // The tail s2 r / (1 - r) = s2^2 / (s1 - s2) and its derivatives in (s1, s2).
+    let (tail, systematic, tail_gradient) = match steps.as_slice() {
         [.., (s1, se1), (s2, _)] => {
             let r = s2 / s1;
             if s1.abs() > 2.0 * se1 && r > 0.0 && r < GEOMETRIC_RATIO_MAX {
                 let tail = s2 * r / (1.0 - r);
-                (tail, tail.abs())
+                let q = (s1 - s2).powi(2);
+                let gradient = (-s2 * s2 / q, s2 * (2.0 * s1 - s2) / q);
+                (tail, tail.abs(), Some(gradient))
             } else {
-                (0.0, s2.abs())
+                (0.0, s2.abs(), None)
             }
         }
-        [(s, _)] => (0.0, s.abs()),
-        [] => (0.0, f64::INFINITY),
+        [(s, _)] => (0.0, s.abs(), None),
+        [] => (0.0, f64::INFINITY, None),
     };
+    let n = series.len();
+    // The gradient in the means (base, D_1 .. D_n): the base and the last difference with
+    // weight 1, the tail through s2 = D_n - D_(n-1) and s1 = D_(n-1) - D_(n-2) (D_0 = 0 is
+    // the base order's own difference, not a mean).
+    let plain = {
+        let mut g = vec![0.0; n + 1];
+        g[0] = 1.0;
+        g[n] = 1.0;
+        g
+    };
+    let with_tail = tail_gradient.map(|(a1, a2)| {
+        let mut g = plain.clone();
+        g[n] += a2;
+        if n >= 2 {
+            g[n - 1] += a1 - a2;
+        }
+        if n >= 3 {
+            g[n - 2] -= a1;
+        }
+        g
+    });
+    // Variance of g . means, split into the base's own share, the base–series covariance and
+    // the series' share (the first and last for the degrees of freedom); `None` when a
+    // covariance it needs is unknown.
+    let variance_of = |g: &[f64], unknown_as_zero: bool| -> Option<[f64; 3]> {
+        let mut parts = [g[0] * g[0] * variances[0], 0.0, 0.0];
+        for i in 0..=n {
+            for j in 0..=n {
+                if (i, j) == (0, 0) || g[i] == 0.0 || g[j] == 0.0 {
+                    continue;
+                }
+                let c = if i == j {
+                    variances[i]
+                } else {
+                    match covariance(i.min(j), i.max(j)) {
+                        Some(c) => c,
+                        None if unknown_as_zero => 0.0,
+                        None => return None,
+                    }
+                };
+                parts[if i == 0 || j == 0 { 1 } else { 2 }] += g[i] * g[j] * c;
+            }
+        }
+        Some(parts)
+    };
+    let [own, cross, own_series] = with_tail
+        .as_deref()
+        .and_then(|g| variance_of(g, false))
+        .or_else(|| variance_of(&plain, true))?;
     Some(Estimate {
         value: base.mean + last.mean + tail,
-        standard_error: (se_base.powi(2) + se_diff.powi(2) + 2.0 * covariance)
-            .max(0.0)
-            .sqrt(),
+        standard_error: (own + cross + own_series).max(0.0).sqrt(),
         systematic,
         dof: welch_satterthwaite(&[
-            (se_base.powi(2), (base.count - 1) as f64),
-            (se_diff.powi(2), (last.count - 1) as f64),
+            (own, (base.count - 1) as f64),
+            (own_series.max(0.0), (last.count - 1) as f64),
         ]),
     })
 }
@@ -532,7 +597,7 @@ mod tests {
         let series: Vec<(usize, Stats)> = (4..=5)
             .map(|l| (l, stats(&[x(l, 1e-6) - x(3, 0.0), x(l, -1e-6) - x(3, 0.0)])))
             .collect();
-        let e = extrapolate_in_order(&base, &series, 0.0).unwrap();
+        let e = extrapolate_in_order(&base, &series, |_, _| None).unwrap();
         assert!((e.value - x_inf).abs() < 1e-9, "{e:?}");
         assert!((e.systematic - c * q.powi(5)).abs() < 1e-9);
     }
@@ -542,12 +607,93 @@ mod tests {
     fn non_geometric_steps_are_not_extrapolated() {
         let base = stats(&[1.0, 1.1]);
         let series = vec![(4, stats(&[0.01, 0.0101])), (5, stats(&[0.005, 0.0051]))]; // steps 0.01005, -0.005
-        let e = extrapolate_in_order(&base, &series, 0.0).unwrap();
+        let e = extrapolate_in_order(&base, &series, |_, _| None).unwrap();
         assert!((e.value - (1.05 + 0.00505)).abs() < 1e-12);
         assert!((e.systematic - 0.005).abs() < 1e-12);
-        let none = extrapolate_in_order(&base, &[], 0.0).unwrap();
+        let none = extrapolate_in_order(&base, &[], |_, _| None).unwrap();
         assert_eq!(none.systematic, f64::INFINITY);
-        assert!(extrapolate_in_order(&stats(&[1.0]), &series, 0.0).is_none());
+        assert!(extrapolate_in_order(&stats(&[1.0]), &series, |_, _| None).is_none());
+    }
+
+    /// The geometric tail is a function of the few series configurations' steps, so it
+    /// varies from seed to seed: with it propagated, the reported standard error matches the
+    /// scatter of independent estimates; without (the covariances among the series means
+    /// unknown), it does not. Configurations with their own convergence amplitude c_k,
+    /// X_k(L) = 0.5 + e_k + c_k q^L: the tail cancels the q^5 part of the series mean, and the
+    /// estimate's variance is var(c) q^6 (1 / M_d - 1 / M_b), about 1.7 times what the plain
+    /// sum of the two means reports. (c_k spreads by 20 %, so that the steps are resolved and
+    /// the tail is taken on every seed: where it is taken on some seeds only, the switch adds
+    /// a scatter that the systematic error, not the standard error, accounts for.)
+    #[test]
+    fn the_tail_s_statistical_error_is_in_the_standard_error() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut normal = move || {
+            let (u, v) = (uniform().max(1e-300), uniform());
+            (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+        };
+        let scheme = Scheme {
+            n: 64,
+            base_order: 3,
+            high_order: 5,
+            base_configs: 16,
+            series_configs: 4,
+            two_body: true,
+        };
+        let q = 0.5f64;
+        let (mut with, mut without) = (Vec::new(), Vec::new());
+        for _seed in 0..2000 {
+            let mut t = scheme.tally();
+            for k in 0..scheme.base_configs {
+                let (e, c) = (0.001 * normal(), 0.2 + 0.04 * normal());
+                let v: Vec<Observables<f64>> = scheme
+                    .orders_of(k)
+                    .map(|l| {
+                        let x = 0.5 + e + c * q.powi(l as i32);
+                        Observables {
+                            dt: x,
+                            dr: x,
+                            k: x,
+                            eta: Some(x),
+                        }
+                    })
+                    .collect();
+                t.push(&v).unwrap();
+            }
+            with.push(
+                t.estimate("Dt", |o| Some(o.dt), |o| Some(&o.dt))
+                    .unwrap()
+                    .unwrap(),
+            );
+            let plain = extrapolate_in_order(
+                &t.base.dt,
+                &[(4, t.series[0].1.dt), (5, t.series[1].1.dt)],
+                |i, j| {
+                    let c = t.series_joint.as_ref()?.dt.covariance(0, 2)?;
+                    ((i, j) == (0, 2)).then(|| c * 4.0 / (16.0 * 4.0))
+                },
+            )
+            .unwrap();
+            without.push(plain);
+        }
+        let ratio = |e: &[Estimate]| {
+            let values: Vec<f64> = e.iter().map(|e| e.value).collect();
+            let scatter = Stats::from_values(&values).variance().unwrap().sqrt();
+            let reported =
+                (e.iter().map(|e| e.standard_error.powi(2)).sum::<f64>() / e.len() as f64).sqrt();
+            scatter / reported
+        };
+        let (r_with, r_without) = (ratio(&with), ratio(&without));
+        eprintln!("scatter over reported error: with the tail {r_with:.3}, without {r_without:.3}");
+        assert!((0.93..1.07).contains(&r_with), "with the tail: {r_with}");
+        assert!(r_without > 1.2, "without the tail: {r_without}");
+        // The same values either way: only the error bar changes.
+        assert!(with.iter().zip(&without).all(|(a, b)| a.value == b.value));
     }
 
     fn hard_spheres() -> Coefficients {
@@ -593,11 +739,19 @@ mod tests {
         let want = 1.7601 * (0.25f64 / 64.0).cbrt() / 1.625;
         assert!((r.dt.value - 0.42 - want).abs() < 1e-12);
         // Plus the bound on the law's residual at N = 64, in every coefficient.
-        let relative = finite_size_residual::relative_residual(0.25, 64);
         let residual = r.finite_size_residual;
-        assert!(relative.dt > 0.0 && relative.k > 0.0);
-        assert!((residual.dt - relative.dt * r.dt.value).abs() < 1e-15);
-        assert!((residual.dr - relative.dr * 0.8).abs() < 1e-15);
+        let bound = finite_size_residual::residual(
+            &Observables {
+                dt: r.dt.value,
+                dr: 0.8,
+                k: r.k.value,
+                eta: None,
+            },
+            0.25,
+            64,
+        );
+        assert!(residual.dt > 0.0 && residual.k > 0.0);
+        assert_eq!(residual, bound);
         assert!((r.dt.systematic - 0.5 * want - residual.dt).abs() < 1e-12);
         assert!((r.dr.systematic - residual.dr).abs() < 1e-12);
         assert_eq!(r.finite_size_residual, residual);
@@ -654,7 +808,17 @@ mod tests {
             "{} vs {want}",
             a.dr.value
         );
-        let residual = finite_size_residual::relative_residual(0.1, 27).dr * a.dr.value;
+        let residual = finite_size_residual::residual(
+            &Observables {
+                dt: a.dt.value,
+                dr: a.dr.value,
+                k: a.k.value,
+                eta: None,
+            },
+            0.1,
+            27,
+        )
+        .dr;
         assert!((a.dr.systematic - c * 0.5f64.powi(5) - residual).abs() < 1e-12);
         // A configuration of the series with a missing order, and eta on one side, are refused.
         let mut t = scheme.tally();

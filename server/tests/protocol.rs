@@ -1179,3 +1179,93 @@ async fn the_atlas_answers_estimates_and_the_target_jobs_it_meets() {
         .await;
     assert_eq!(tight["status"], "queued", "{tight}");
 }
+
+/// What the server reports for a finished plan is the precision scheme's estimate of the same
+/// configurations, value and error bar: the server rebuilds the joint co-moments of the base
+/// values and the order differences from the stored per-configuration values
+/// (`store::reads::series_joint`), the worker-free path `csm reproduce` and `csm coverage` take
+/// is `Tally::push`. The configurations converge geometrically in L with their own amplitude,
+/// so the tail is taken and its statistical error is part of the standard error.
+#[tokio::test]
+async fn the_server_s_estimate_is_the_precision_scheme_s() {
+    use csm_physics::precision::{Observables, Scheme};
+    let app = app().await;
+    let plan = json!([
+        { "n": 8, "order": 2, "configs": 12, "two_body": true },
+        { "n": 8, "order": 3, "reference_order": 2, "configs": 6, "two_body": true },
+        { "n": 8, "order": 4, "reference_order": 2, "configs": 6, "two_body": true },
+    ]);
+    let (s, t) = app
+        .post(
+            "/v1/jobs",
+            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "plan": plan, "seed": 3, "batch_size": 3 }),
+        )
+        .await;
+    assert_eq!(s, StatusCode::CREATED, "{t}");
+    let id = t["id"].as_i64().unwrap();
+    // Configuration k at order L: X = x0 + e_k + c_k q^L per coefficient.
+    let value = |k: u64, l: u32| {
+        let e = 0.003 * ((k * 7919 % 13) as f64 - 6.0);
+        let c = 0.2 * (1.0 + 0.15 * ((k * 104_729 % 7) as f64 - 3.0) / 3.0);
+        let at = |x0: f64, scale: f64| x0 + e + scale * c * 0.45f64.powi(l as i32);
+        Observables {
+            dt: at(0.6, 1.0),
+            dr: at(0.85, -0.5),
+            k: at(0.3, 0.8),
+            eta: Some(at(1.6, -2.0)),
+        }
+    };
+    while let Some(l) = app.lease().await {
+        let mut post = fake_post(&l, 0.0);
+        for c in &mut post.configs {
+            let v = value(c.index, l.level.order);
+            let v = match l.level.reference_order {
+                Some(r) => v.difference(&value(c.index, r)),
+                None => v,
+            };
+            (c.dt, c.dr, c.k, c.eta) = (v.dt, v.dr, v.k, v.eta);
+        }
+        post.partial = Partial::of(&post.configs);
+        let (s, ack) = post_result(&app, &l, &post).await;
+        assert_eq!(s, StatusCode::OK, "{ack}");
+    }
+    let (_, v) = app.get(&format!("/v1/jobs/{id}")).await;
+    assert_eq!(v["status"], "succeeded", "{v}");
+    let scheme = Scheme {
+        n: 8,
+        base_order: 2,
+        high_order: 4,
+        base_configs: 12,
+        series_configs: 6,
+        two_body: true,
+    };
+    let mut tally = scheme.tally();
+    for k in 0..12 {
+        let values: Vec<_> = scheme
+            .orders_of(k)
+            .map(|l| value(k as u64, l as u32))
+            .collect();
+        tally.push(&values).unwrap();
+    }
+    let coefficients = csm_server::job::result::particle_coefficients(0.9, 10.0).unwrap();
+    let local = tally.finish(&coefficients, 0.2, 8).unwrap();
+    let served = &v["result"]["coefficients"];
+    for (name, e) in local.estimates().named() {
+        let key = match name {
+            "Dt" => "dt",
+            "Dr" => "dr",
+            "K" => "k",
+            _ => "eta",
+        };
+        let field = |f: &str| served[key][f].as_f64().unwrap();
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1e-9);
+        assert!(close(field("value"), e.value), "{name}: {served}");
+        assert!(
+            close(field("stderr"), e.standard_error),
+            "{name}: {} vs {}",
+            field("stderr"),
+            e.standard_error
+        );
+        assert!(close(field("systematic"), e.systematic), "{name}: {served}");
+    }
+}

@@ -11,6 +11,7 @@
 pub mod args;
 pub mod extended_f64;
 pub mod schema;
+pub mod seeds;
 pub mod service;
 pub mod single_particle;
 pub mod solve;

@@ -14,8 +14,8 @@ use axum::response::IntoResponse;
 
 use super::{batches, estimate, jobs, metrics, service};
 use crate::job::limits::{
-    DEFAULT_SEED, MAX_BATCH_SIZE, MAX_CONFIGS, MAX_CPU_SECONDS_RANGE, MAX_LEVELS, MAX_N, MAX_ORDER,
-    MIN_N, TARGET_RANGE,
+    MAX_BATCH_SIZE, MAX_CONFIGS, MAX_CPU_SECONDS_RANGE, MAX_LEVELS, MAX_N, MAX_ORDER, MIN_N,
+    TARGET_RANGE,
 };
 use csm_shared::service::*;
 
@@ -146,7 +146,7 @@ fn limits() -> Vec<(&'static str, &'static str, Value)> {
             "JobRequest",
             "seed",
             // Not int64: a seed takes the whole u64 range.
-            json!({ "maximum": u64::MAX, "default": DEFAULT_SEED, "format": null }),
+            json!({ "maximum": u64::MAX, "format": null }),
         ),
         (
             "JobRequest",

@@ -23,8 +23,12 @@ pub const MAX_BATCH_SIZE: u32 = 1000;
 pub const MAX_BATCHES: u64 = 100_000;
 /// Accepted accuracy targets (relative total error).
 pub const TARGET_RANGE: (f64, f64) = (0.002, 0.2);
-/// Seed used when a request gives none (so identical requests are the same job).
-pub const DEFAULT_SEED: u64 = 1;
+/// The seed of a request that gives none: derived from its state point
+/// (`csm_shared::seeds::point_seed`, stream 0), so that identical requests are the same job
+/// and the jobs of a grid of state points are independent of each other.
+pub fn default_seed(gamma: f64, y: f64, phi: f64) -> u64 {
+    csm_shared::seeds::point_seed(gamma, y, phi, 0)
+}
 /// Ewald tolerance of every periodic solve.
 pub const EWALD_TOLERANCE: f64 = csm_physics::multipole::periodic::DEFAULT_TOLERANCE;
 /// Longest worker or host name.

@@ -15,6 +15,7 @@
 use std::collections::BTreeMap;
 use std::sync::OnceLock;
 
+use csm_physics::precision::Observables;
 use csm_shared::service::{PlanAlternative, PlanChoice, PredictedError};
 
 /// The measured table.
@@ -178,13 +179,27 @@ fn y_coordinate(y: f64) -> f64 {
     if y.is_infinite() { 1.0 } else { y / (y + 10.0) }
 }
 
+/// Where a particle lies for the choice of a tabled neighbour: `(1 - (1 - gamma)(1 - u), u)`
+/// with `u = y / (y + 10)`. The core matters less the less permeable the shell (its flow
+/// penetrates a depth `b / y`), so the distance in gamma shrinks with `1 - u`, and every
+/// particle of an impermeable shell (`y -> inf`) is the hard sphere, whatever its core:
+/// y = 10^6 is read from the hard-sphere rows, not from a y = 100 row.
+fn table_coordinates(gamma: f64, y: f64) -> (f64, f64) {
+    let u = y_coordinate(y);
+    (1.0 - (1.0 - gamma) * (1.0 - u), u)
+}
+
 /// The tabled particle nearest to `(gamma, y)` under `theory`, and its rows.
 fn nearest(theory: Theory, gamma: f64, y: f64) -> Option<&'static ((f64, f64), Vec<Row>)> {
     let list = table().get(&theory)?;
     // Hard spheres do not depend on y.
     let y = if gamma == 1.0 { f64::INFINITY } else { y };
+    let (g, u) = table_coordinates(gamma, y);
     list.iter().min_by(|a, b| {
-        let d = |p: &(f64, f64)| (p.0 - gamma).abs() + (y_coordinate(p.1) - y_coordinate(y)).abs();
+        let d = |p: &(f64, f64)| {
+            let (pg, pu) = table_coordinates(p.0, p.1);
+            (pg - g).abs() + (pu - u).abs()
+        };
         d(&a.0).total_cmp(&d(&b.0))
     })
 }
@@ -239,9 +254,16 @@ pub struct Ask<'a> {
     pub max_cpu_seconds: Option<f64>,
 }
 
-/// The relative residual bound of coefficient `q` at N.
-fn residual_of(q: &str, phi: f64, n: u32) -> f64 {
-    let r = csm_physics::finite_size_residual::relative_residual(phi, n as usize);
+/// The residual bound of coefficient `q` of value `value` at N, relative to the value.
+fn residual_of(q: &str, value: f64, phi: f64, n: u32) -> f64 {
+    let same = Observables {
+        dt: value,
+        dr: value,
+        k: value,
+        eta: Some(value),
+    };
+    let r = csm_physics::finite_size_residual::residual(&same, phi, n as usize)
+        .map(|b| b / value.abs().max(f64::MIN_POSITIVE));
     match q {
         "dt" => r.dt,
         "dr" => r.dr,
@@ -305,7 +327,7 @@ fn predict(theory: Theory, ask: &Ask) -> (PlanAlternative, String) {
             feasible = false;
             continue;
         };
-        let sys = x.systematic + residual_of(q, ask.phi, theory.n);
+        let sys = x.systematic + residual_of(q, x.value, ask.phi, theory.n);
         systematic.insert(q.clone(), (sys, x.sd_base, x.sd_diff));
         if sys >= SYSTEMATIC_SHARE_MAX * t {
             notes.push(format!(
@@ -577,6 +599,26 @@ mod tests {
                 .iter()
                 .all(|x| !x.meets_target || x.base_configs <= tight)
         );
+    }
+
+    #[test]
+    fn extreme_shells_read_their_physical_limit() {
+        let hs = nearest(CANDIDATES[1], 0.0, 1e6).unwrap();
+        assert_eq!(hs.0, (1.0, f64::INFINITY));
+        assert_eq!(
+            nearest(CANDIDATES[1], 0.8, 1e4).unwrap().0,
+            (1.0, f64::INFINITY)
+        );
+        // A tabled particle is its own neighbour.
+        for p in [
+            (0.0, 10.0),
+            (0.9, 10.0),
+            (0.6, 0.0),
+            (0.0, 100.0),
+            (0.97, 50.0),
+        ] {
+            assert_eq!(nearest(CANDIDATES[1], p.0, p.1).unwrap().0, p);
+        }
     }
 
     #[test]

@@ -253,7 +253,7 @@ pub fn normalize(req: &JobRequest) -> Result<JobSpec, Invalid> {
         gamma,
         y,
         phi,
-        seed: req.seed.unwrap_or(DEFAULT_SEED),
+        seed: req.seed.unwrap_or_else(|| default_seed(gamma, y, phi)),
         target: req.target,
         targets,
         max_configs,

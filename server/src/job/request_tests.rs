@@ -49,7 +49,7 @@ fn target_plan_and_batches() {
         assert_eq!(Some(e.field.as_str()), Some(field), "{json}");
     }
     let s = normalize(&req(r#"{"gamma":0.9,"y":10,"phi":0.2,"target":0.01}"#)).unwrap();
-    assert_eq!(s.seed, DEFAULT_SEED);
+    assert_eq!(s.seed, default_seed(s.gamma, s.y, s.phi));
     assert_eq!(s.max_configs, Some(TARGET_DEFAULT_MAX_CONFIGS));
     assert!(s.batch_size >= 1 && s.batch_size <= 8, "{}", s.batch_size);
     for (json, field) in [

@@ -12,7 +12,7 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 
-use csm_physics::extrapolation::CoStats;
+use csm_physics::extrapolation::JointStats;
 use csm_physics::hq_estimate::{self, ConfigValues, ShellStats};
 use csm_physics::multipole::hydrodynamic_function::{shell_counts, wave_number};
 use csm_physics::precision::{
@@ -37,10 +37,10 @@ pub struct Merged {
     pub levels: Vec<LevelResult>,
     /// Per level, its merged statistics.
     pub partials: Vec<Partial>,
-    /// Per level, for an order-difference level with its base in the plan: the co-moments of
-    /// `(X(base order), X(order) - X(base order))` over the configurations both levels have
-    /// merged; `None` for the other levels (and for every level while a job runs).
-    pub series_covariance: Vec<Option<Observables<CoStats>>>,
+    /// The joint co-moments of the base level's values and its order series' differences
+    /// over the configurations that carry them all (`csm_physics::precision::Tally`'s
+    /// `series_joint`); `None` while a job runs and for a plan without a series.
+    pub series_joint: Option<Observables<JointStats>>,
 }
 
 impl Merged {
@@ -135,10 +135,7 @@ fn tally(merged: &Merged, b: usize, series: &[usize]) -> Tally {
             .iter()
             .map(|&i| (merged.levels[i].level.order as usize, level(i)))
             .collect(),
-        series_covariance: series
-            .iter()
-            .map(|&i| merged.series_covariance.get(i).copied().flatten())
-            .collect(),
+        series_joint: merged.series_joint.clone(),
         finite_size_covariance: merged.partials[b].dt_eta.zip(merged.partials[b].k_eta).map(
             |(dt, k)| FiniteSizeCovariance {
                 dt_eta: dt.into(),

@@ -40,7 +40,7 @@ fn result(complete: bool, levels: Vec<(LevelResult, Partial)>) -> JobResult {
     let merged = Merged {
         levels: views,
         partials,
-        series_covariance: Vec::new(),
+        series_joint: None,
     };
     let finished = complete.then(|| match decide(&spec, &merged) {
         Decision::Finish(f) => *f,
@@ -90,13 +90,16 @@ fn levels_are_combined_by_the_precision_scheme() {
         "{c:?}"
     );
     // The systematic error: the tail, plus the finite-size law's residual bound at N = 64.
-    let relative = csm_physics::finite_size_residual::relative_residual(0.25, 64);
-    let residual = Observables {
-        dt: relative.dt * c.dt.value,
-        dr: relative.dr * c.dr.value,
-        k: relative.k * c.k.value,
-        eta: None,
-    };
+    let residual = csm_physics::finite_size_residual::residual(
+        &Observables {
+            dt: c.dt.value,
+            dr: c.dr.value,
+            k: c.k.value,
+            eta: None,
+        },
+        0.25,
+        64,
+    );
     assert!((c.dr.finite_size_residual.unwrap() - residual.dr).abs() < 1e-15);
     assert!(
         (c.dr.systematic.unwrap() - tail.abs() - residual.dr).abs() < 1e-12

@@ -3,7 +3,7 @@
 //! read back as stored (a result post refused as stale later updates the stored provenance's
 //! record of the workers, in the transaction that counts it on its lease).
 
-use csm_physics::extrapolation::CoStats;
+use csm_physics::extrapolation::JointStats;
 use csm_physics::hq_estimate::{ConfigShells, ConfigValues};
 use csm_physics::precision::Observables;
 use std::collections::HashMap;
@@ -14,7 +14,7 @@ use csm_shared::service::{
 };
 use sqlx::SqliteConnection;
 
-use super::rows::{BatchRow, ConfigRow, JobRow, LeaseRow, LevelRow, SeriesPair};
+use super::rows::{BatchRow, ConfigRow, JobRow, LeaseRow, LevelRow, LevelValues};
 use super::{Store, StoreError, StoreResult, parse_build, parse_spec, parse_stats, status_of};
 use crate::job::Invalid;
 use crate::job::fleet::{Fleet, LeaseRecord, contributions};
@@ -322,7 +322,7 @@ pub(super) async fn merged(
         merged.partials.push(stats);
     }
     if covariance {
-        merged.series_covariance = series_covariance(conn, job_id, spec).await?;
+        merged.series_joint = series_joint(conn, job_id, spec).await?;
     }
     Ok((merged, progress))
 }
@@ -489,50 +489,57 @@ async fn hq_configs(
     }))
 }
 
-/// Per level of the plan, for an order-difference level with its base in the plan: the
-/// co-moments of `(X(base order), X(order) - X(base order))` over the configurations both
-/// levels have merged (the precision scheme's covariance of the two means); `None` for the
-/// other levels.
-async fn series_covariance(
+/// The joint co-moments of `(X(base order), X(L) - X(base order)` for every order L of the
+/// order series`)` over the configurations that carry the base level and every level of its
+/// series (the precision scheme's covariances of the means it combines); `None` without a
+/// base level with a series.
+async fn series_joint(
     conn: &mut SqliteConnection,
     job_id: i64,
     spec: &JobSpec,
-) -> StoreResult<Vec<Option<Observables<CoStats>>>> {
-    let mut out = Vec::with_capacity(spec.plan.len());
-    for (this, level) in spec.plan.iter().enumerate() {
-        let Some(base) = spec.plan.iter().position(|b| b.is_base_of(level)) else {
-            out.push(None);
-            continue;
-        };
-        let rows: Vec<SeriesPair> = sqlx::query_as(
-            "SELECT b.dt AS b_dt, b.dr AS b_dr, b.k AS b_k, b.eta AS b_eta, d.dt AS d_dt, d.dr AS d_dr, d.k AS d_k, d.eta AS d_eta FROM config_results d JOIN config_results b ON b.job_id = d.job_id AND b.idx = d.idx AND b.level = ?2 WHERE d.job_id = ?1 AND d.level = ?3 ORDER BY d.idx",
-        )
-        .bind(job_id)
-        .bind(base as i64)
-        .bind(this as i64)
-        .fetch_all(&mut *conn)
-        .await?;
-        let stresslets = rows.iter().all(|r| r.b_eta.is_some() && r.d_eta.is_some());
-        let mut co = Observables::<CoStats>::empty(stresslets);
-        for r in rows {
-            co.push_pair(
-                &Observables {
-                    dt: r.b_dt,
-                    dr: r.b_dr,
-                    k: r.b_k,
-                    eta: r.b_eta,
-                },
-                &Observables {
-                    dt: r.d_dt,
-                    dr: r.d_dr,
-                    k: r.d_k,
-                    eta: r.d_eta,
-                },
-            );
-        }
-        out.push(Some(co));
+) -> StoreResult<Option<Observables<JointStats>>> {
+    let Some(base) = spec.plan.base_level() else {
+        return Ok(None);
+    };
+    let series = spec.plan.series_of(base);
+    if series.is_empty() {
+        return Ok(None);
     }
-    Ok(out)
+    // Position of each level in the joint vector: the base first, then the series by order.
+    let slot = |level: i64| {
+        std::iter::once(base)
+            .chain(series.iter().copied())
+            .position(|l| l as i64 == level)
+    };
+    let rows: Vec<LevelValues> = sqlx::query_as(
+        "SELECT idx, level, dt, dr, k, eta FROM config_results WHERE job_id = ?1 ORDER BY idx, level",
+    )
+    .bind(job_id)
+    .fetch_all(&mut *conn)
+    .await?;
+    let dim = 1 + series.len();
+    let stresslets =
+        spec.plan[base].has_stresslets() && series.iter().all(|&i| spec.plan[i].has_stresslets());
+    let mut joint = Observables::<JointStats>::empty(stresslets, dim);
+    for configuration in rows.chunk_by(|a, b| a.idx == b.idx) {
+        let mut values: Vec<Option<Observables<f64>>> = vec![None; dim];
+        for r in configuration {
+            if let Some(i) = slot(r.level) {
+                values[i] = Some(Observables {
+                    dt: r.dt,
+                    dr: r.dr,
+                    k: r.k,
+                    eta: r.eta,
+                });
+            }
+        }
+        if let Some(values) = values.into_iter().collect::<Option<Vec<_>>>() {
+            joint.push(&values).map_err(|e| {
+                StoreError::Corrupt(format!("job {job_id}: configuration values: {e}"))
+            })?;
+        }
+    }
+    Ok(Some(joint))
 }
 
 fn config_observables(row: ConfigRow) -> StoreResult<ConfigObservables> {

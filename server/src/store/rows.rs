@@ -76,17 +76,15 @@ pub struct ConfigRow {
     pub hq: Option<String>,
 }
 
-/// One configuration's values on a base level and on one of its order-difference levels.
+/// One configuration's four values on one level.
 #[derive(sqlx::FromRow)]
-pub struct SeriesPair {
-    pub b_dt: f64,
-    pub b_dr: f64,
-    pub b_k: f64,
-    pub b_eta: Option<f64>,
-    pub d_dt: f64,
-    pub d_dr: f64,
-    pub d_k: f64,
-    pub d_eta: Option<f64>,
+pub struct LevelValues {
+    pub idx: i64,
+    pub level: i64,
+    pub dt: f64,
+    pub dr: f64,
+    pub k: f64,
+    pub eta: Option<f64>,
 }
 
 /// One lease of a job's batch.

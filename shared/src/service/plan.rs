@@ -198,7 +198,9 @@ pub struct JobRequest {
     #[schema(nullable = false)]
     pub plan: Option<Vec<LevelSpec>>,
     /// Seed of the configuration streams: configuration k of every level is the
-    /// equilibrium hard-sphere configuration of stream (`seed`, k).
+    /// equilibrium hard-sphere configuration of stream (`seed`, k). Default: derived from
+    /// (`gamma`, `y`, `phi`) (SplitMix64 over their bit patterns, recorded in the job's spec),
+    /// so that the jobs of different state points are independent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub seed: Option<u64>,
