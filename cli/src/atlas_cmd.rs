@@ -89,7 +89,7 @@ pub fn node_of(job: &JobView) -> Result<Node> {
         job: Some(job.id),
         plan: job.spec.plan.clone(),
         configurations: job.result.provenance.counts.iter().sum(),
-        solve_seconds: job.result.levels.iter().map(|l| l.solve_seconds).sum(),
+        solve_seconds: job.result.solve_seconds(),
         commit: build.map(|b| b.short_commit().to_string()),
         numerics: build.map(|b| b.numerics.clone()),
     })

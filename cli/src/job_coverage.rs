@@ -15,7 +15,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 use csm_models::stats::{Coverage, coverage};
-use csm_shared::service::{Estimate, JobRequest, JobView};
+use csm_shared::service::{Estimate, JobRequest, JobView, Plan};
 
 use crate::atlas_jobs::{Service, ServiceArgs, computed_request, run_requests};
 
@@ -44,20 +44,18 @@ fn seed_job(seed: u64, job: &JobView) -> Result<SeedJob> {
         .coefficients
         .as_ref()
         .with_context(|| format!("job {} (seed {seed}) has no coefficients", job.id))?;
+    // The precision scheme's base level, the one rule that picks it.
     let base = job
         .spec
         .plan
-        .iter()
-        .zip(&job.result.levels)
-        .filter(|(l, _)| l.reference_order.is_none())
-        .map(|(_, r)| r.configs)
-        .max()
-        .unwrap_or(0);
+        .base_level()
+        .and_then(|b| job.result.levels.get(b))
+        .map_or(0, |l| l.configs);
     Ok(SeedJob {
         seed,
         coefficients: [Some(c.dt), Some(c.dr), Some(c.k), c.eta],
         base_configs: base,
-        cpu_seconds: job.result.levels.iter().map(|l| l.solve_seconds).sum(),
+        cpu_seconds: job.result.solve_seconds(),
     })
 }
 

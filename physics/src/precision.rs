@@ -234,14 +234,14 @@ impl Tally {
         if let Some(c) = &mut self.finite_size_covariance {
             c.push(base);
         }
-        let mut joint = Vec::with_capacity(1 + higher.len());
-        joint.push(*base);
+        let mut joint = vec![*base];
         for ((_, stats), v) in self.series.iter_mut().zip(higher) {
             let d = v.difference(base);
             stats.push(&d)?;
             joint.push(d);
         }
-        if let (Some(j), false) = (&mut self.series_joint, higher.is_empty()) {
+        // A configuration of the base level alone has no differences to add.
+        if let Some(j) = self.series_joint.as_mut().filter(|_| !higher.is_empty()) {
             j.push(&joint)
                 .map_err(|_| PrecisionError::Mismatch("series orders"))?;
         }
@@ -378,7 +378,8 @@ pub fn extrapolate_in_order(
         .chain(
             series
                 .iter()
-                .map(|(_, s)| (s.mean, s.standard_error().unwrap_or(0.0))),
+                .zip(&variances[1..])
+                .map(|((_, s), v)| (s.mean, v.sqrt())),
         )
         .collect();
     let steps: Vec<(f64, f64)> = cumulative

@@ -208,6 +208,13 @@ pub struct JobResult {
     pub atlas: Option<super::estimate::AtlasEstimate>,
 }
 
+impl JobResult {
+    /// Solver seconds summed over the levels (the job's compute cost).
+    pub fn solve_seconds(&self) -> f64 {
+        self.levels.iter().map(|l| l.solve_seconds).sum()
+    }
+}
+
 /// Where a result comes from.
 #[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, Default, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
