@@ -18,7 +18,7 @@ use cpu_time::ProcessTime;
 use csm_compute::series::{Particle, solve_orders};
 use csm_physics::precision::{Extrapolated, Observables, Scheme};
 
-use crate::figures::{Axes, Series, chart};
+use crate::figures::{Axes, Legend, Series, chart};
 use crate::reproduce::{Point, QUANTITIES, published};
 
 /// Per coefficient: the points `(x, y, error)` of one chart line.
@@ -300,7 +300,7 @@ fn charts(
             ),
             "CPU seconds per configuration",
             "relative error (floor 1e-5)",
-            Axes::LogLog,
+            (Axes::LogLog, Legend::UpperRight),
             &series,
         )?;
     }

@@ -143,7 +143,11 @@ fn compare(
                 Some(a) => {
                     let comb = a.total.hypot(job_total);
                     let d = a.value - e.value;
-                    (Some(d / e.value), Some(comb), Some(d.abs() <= comb))
+                    (
+                        Some(d / e.value),
+                        Some(comb),
+                        Some(a.agrees_with(e.value, job_total)),
+                    )
                 }
                 None => (None, None, None),
             };

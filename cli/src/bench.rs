@@ -53,14 +53,15 @@ enum BenchKind {
         #[arg(long, default_value_t = 4)]
         configs: usize,
     },
-    /// Cost of accuracy on demand: `csm run --target T` for every scene and target, CPU
-    /// seconds against the achieved total errors and the published values (CSV and SVG).
+    /// Cost of accuracy on demand: the atlas's answer, then `csm run --target T` for every
+    /// scene and target, CPU seconds against the achieved total errors and the published
+    /// values (CSV and SVG).
     Planner {
         /// Scenes gamma:y:phi (comma-separated).
         #[arg(
             long,
             value_delimiter = ',',
-            default_value = "1:inf:0.45,0.9:10:0.25,0:100:0.15,0.6:100:0.05"
+            default_value = "1:inf:0.45,0.9:10:0.25,0:100:0.15,0.6:100:0.05,0.85:15:0.2"
         )]
         scenes: Vec<String>,
         /// Targets (relative total error).
@@ -77,6 +78,12 @@ enum BenchKind {
         /// Local solver threads of each run (default: the number of cores).
         #[arg(long)]
         threads: Option<u16>,
+        /// Compute every target (`csm run --compute`), also those the atlas already meets.
+        #[arg(long)]
+        compute: bool,
+        /// Run nothing: redraw OUT/planner.svg from the recorded OUT/planner.csv.
+        #[arg(long)]
+        replot: bool,
         #[arg(long, default_value = "csm-bench-planner")]
         out: std::path::PathBuf,
     },
@@ -208,12 +215,30 @@ pub fn run(args: BenchArgs) -> Result<()> {
             .context("a one-thread pool")?
             .install(|| bench_hq(&n, &phi, &q_max, order, configs)),
         BenchKind::Planner {
+            replot: true, out, ..
+        } => {
+            let svg = crate::bench_planner::plot(&out)?;
+            println!("wrote {}", svg.display());
+            Ok(())
+        }
+        BenchKind::Planner {
             scenes,
             targets,
             fixed_targets,
             threads,
+            compute,
+            replot: false,
             out,
-        } => crate::bench_planner::run(&scenes, &targets, &fixed_targets, threads, &out),
+        } => crate::bench_planner::run(
+            &crate::bench_planner::Request {
+                scenes: &scenes,
+                targets: &targets,
+                fixed_targets: &fixed_targets,
+                threads,
+                compute,
+            },
+            &out,
+        ),
         BenchKind::Single {
             gamma,
             y,

@@ -1,20 +1,25 @@
-//! `csm bench planner`: the cost of accuracy on demand. For every scene and target it runs
-//! `csm run --target T` (this binary, a fresh job store, local workers; the two-body tables
-//! from the disk cache once built) and records the CPU seconds of the run, the plan the rounds
-//! reached, and per coefficient the achieved total error, whether the target was met, and
-//! the deviation from the published value. Writes `OUT/planner.csv` and
-//! `OUT/planner.svg` (CPU seconds against the largest relative total error of the four
-//! coefficients, one line per scene). Timings are printed and recorded, never asserted.
+//! `csm bench planner`: the cost of accuracy on demand. For every scene it starts at the atlas
+//! rung (the embedded atlas's answer in this process: its median cost per call and its total
+//! errors; nothing where the scene lies beyond the atlas), then for every target runs
+//! `csm run --target T` as a user would (this binary, a fresh job store, local workers; the
+//! two-body tables from the disk cache once built): the atlas answers the targets it meets,
+//! a job computes the others (`--compute`: every target computed). It records the CPU seconds
+//! of each run, where the answer came from, the plan the rounds reached, and per coefficient
+//! the achieved total error, whether the target was met, and the deviation from the published
+//! value. Writes `OUT/planner.csv` and `OUT/planner.svg` (CPU seconds against the largest
+//! relative total error of the four coefficients, one line per scene, the atlas rung first).
+//! Timings are printed and recorded, never asserted.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use csm_shared::service::{Estimate, JobView};
+use csm_atlas::Atlas;
+use csm_shared::service::{AtlasEstimate, Estimate, JobView, ResultSource};
 
 use crate::accuracy_cost::parse_point;
-use crate::figures::{Axes, Series, chart};
+use crate::figures::{Axes, Legend, Series, chart};
 use crate::reproduce::{Point, published, published_accuracy};
 
 /// CPU seconds (user + system) of the waited-for child processes so far.
@@ -41,9 +46,13 @@ fn fixed_plan(target: f64) -> Vec<String> {
     ]
 }
 
+/// Calls of the atlas timed per scene (the median is recorded).
+const ATLAS_CALLS: usize = 2001;
+
 /// The columns of `planner.csv`.
-const COLUMNS: [&str; 21] = [
+const COLUMNS: [&str; 22] = [
     "plan",
+    "source",
     "gamma",
     "y",
     "phi",
@@ -77,6 +86,30 @@ struct Case<'a> {
     wall: f64,
 }
 
+/// One coefficient of a row of `planner.csv`: its value, errors (absolute; `None` where the
+/// answer states none), whether it met its target.
+struct Answered {
+    quantity: &'static str,
+    value: f64,
+    stderr: Option<f64>,
+    systematic: Option<f64>,
+    total: f64,
+    met: Option<bool>,
+}
+
+/// The published value of a coefficient at a point, if the table has one.
+fn reference(
+    table: &std::collections::BTreeMap<(Point, String), f64>,
+    (gamma, y, phi): (f64, f64, f64),
+    quantity: &str,
+) -> Option<f64> {
+    // The published table lists hard spheres (gamma = 1) once, under y = 0.
+    let key_y = if gamma == 1.0 { 0.0 } else { y };
+    table
+        .get(&(Point::new(key_y, gamma, phi), quantity.to_string()))
+        .copied()
+}
+
 /// What a run's job reached: its plan's N and highest order, its base and order-difference
 /// configuration counts, the largest relative total error, whether every target was met,
 /// and the deviations from the published values.
@@ -87,38 +120,89 @@ struct Outcome {
     md: u32,
     worst: f64,
     all_met: bool,
+    /// The atlas answered (no configuration computed).
+    from_atlas: bool,
     deviations: Vec<String>,
 }
 
-pub fn run(
-    scenes: &[String],
-    targets: &[f64],
-    fixed_targets: &[f64],
-    threads: Option<u16>,
-    out: &Path,
-) -> Result<()> {
+/// What the benchmark runs: its scenes and targets, and how.
+pub struct Request<'a> {
+    pub scenes: &'a [String],
+    pub targets: &'a [f64],
+    /// Targets at which the fixed plan of before the planner also runs.
+    pub fixed_targets: &'a [f64],
+    pub threads: Option<u16>,
+    /// Compute every target (`csm run --compute`), even one the atlas meets.
+    pub compute: bool,
+}
+
+pub fn run(request: &Request, out: &Path) -> Result<()> {
+    let Request {
+        scenes,
+        targets,
+        fixed_targets,
+        threads,
+        compute,
+    } = *request;
     let exe = std::env::current_exe().context("locating the csm binary")?;
     let table = published()?;
+    let atlas = Atlas::embedded()?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let csv_path = out.join("planner.csv");
     let mut csv = csv::Writer::from_path(&csv_path)
         .with_context(|| format!("writing {}", csv_path.display()))?;
     csv.write_record(COLUMNS)?;
-    let mut series = Vec::new();
     println!(
         "{:>14} {:>7} {:>9} {:>8} {:>9} {:>7} {:>10} {:>5}  deviations from the published values",
         "scene", "target", "CPU s", "wall s", "N, L_h", "M/Md", "max total", "met"
     );
-    for (colour, scene) in scenes.iter().enumerate() {
+    for scene in scenes {
         let point = parse_point(scene)?;
-        let mut points = Vec::new();
-        let mut fixed_points = Vec::new();
+        match atlas_rung(atlas, point) {
+            Some((estimate, seconds)) => {
+                let answers = atlas_answers(&estimate);
+                let (worst, deviations) = write_answers(
+                    &mut csv,
+                    &table,
+                    point,
+                    &[
+                        "atlas".to_string(),
+                        "atlas".to_string(),
+                        String::new(),
+                        "0".into(),
+                        "0".into(),
+                        format!("{seconds:.3e}"),
+                        format!("{seconds:.3e}"),
+                        "0".into(),
+                        "0".into(),
+                    ],
+                    &answers,
+                    "",
+                )?;
+                println!(
+                    "{:>14} {:>7} {seconds:>9.1e} {seconds:>8.1e} {:>9} {:>7} {:>9.2}% {:>5}  {}",
+                    scene.as_str(),
+                    "atlas",
+                    "-",
+                    "0/0",
+                    100.0 * worst,
+                    "-",
+                    deviations.join(", ")
+                );
+            }
+            None => println!(
+                "{:>14} {:>7}  beyond the atlas (phi > {})",
+                scene.as_str(),
+                "atlas",
+                atlas.info().phi_max
+            ),
+        }
         let runs = targets
             .iter()
             .map(|&t| (t, false))
             .chain(fixed_targets.iter().map(|&t| (t, true)));
         for (target, fixed) in runs {
-            let (job, cpu, wall) = run_job(&exe, scene, point, target, fixed, threads)?;
+            let (job, cpu, wall) = run_job(&exe, scene, point, target, (fixed, compute), threads)?;
             let case = Case {
                 scene,
                 point,
@@ -131,54 +215,154 @@ pub fn run(
             println!(
                 "{:>14} {target:>7} {cpu:>9.1} {wall:>8.1} {:>9} {:>7} {:>9.2}% {:>5}  {}",
                 if fixed { "fixed plan" } else { scene.as_str() },
-                format!("{}, {}", o.n, o.high),
+                if o.from_atlas {
+                    "atlas".to_string()
+                } else {
+                    format!("{}, {}", o.n, o.high)
+                },
                 format!("{}/{}", o.base, o.md),
                 100.0 * o.worst,
                 if o.all_met { "yes" } else { "no" },
                 o.deviations.join(", ")
             );
-            if fixed {
-                fixed_points.push((cpu, o.worst, 0.0));
-            } else {
-                points.push((cpu, o.worst, 0.0));
-            }
-        }
-        series.push(Series {
-            name: scene.clone(),
-            points,
-            filled: true,
-            colour,
-        });
-        if !fixed_points.is_empty() {
-            series.push(Series {
-                name: format!("{scene} fixed plan"),
-                points: fixed_points,
-                filled: false,
-                colour,
-            });
         }
     }
-    let svg = out.join("planner.svg");
-    chart(
-        &svg,
-        "cost of accuracy on demand (targets 0.2 .. 0.005)",
-        "CPU seconds",
-        "largest relative total error",
-        Axes::LogLog,
-        &series,
-    )?;
+    drop(csv);
+    let svg = plot(out)?;
     println!("wrote {} and {}", csv_path.display(), svg.display());
     Ok(())
 }
 
+/// Draws `OUT/planner.svg` from `OUT/planner.csv` (as written by [`run`], or recorded
+/// earlier: `csm bench planner --replot` redraws without running anything): per scene one
+/// line through the atlas rung and the planner's targets in the order run, and the fixed
+/// plan's runs as crosses; each point the run's CPU seconds and the largest relative total
+/// error of its coefficients.
+pub fn plot(out: &Path) -> Result<PathBuf> {
+    let csv_path = out.join("planner.csv");
+    let mut reader = csv::Reader::from_path(&csv_path)
+        .with_context(|| format!("reading {}", csv_path.display()))?;
+    let header = reader.headers()?.clone();
+    let column = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .with_context(|| format!("{}: no column {name}", csv_path.display()))
+    };
+    let [plan, gamma, y, phi, target, cpu, total] = [
+        "plan",
+        "gamma",
+        "y",
+        "phi",
+        "target",
+        "cpu_seconds",
+        "total_relative",
+    ]
+    .map(column);
+    let (plan, gamma, y, phi, target, cpu, total) =
+        (plan?, gamma?, y?, phi?, target?, cpu?, total?);
+    let mut series: Vec<Series> = Vec::new();
+    let mut scenes: Vec<String> = Vec::new();
+    // The run the previous row belonged to: a run's coefficient rows are consecutive.
+    let mut last: Option<(String, String, String)> = None;
+    for record in reader.records() {
+        let r = record.with_context(|| format!("reading {}", csv_path.display()))?;
+        let number = |i: usize| -> Result<f64> {
+            r[i].parse()
+                .with_context(|| format!("{}: {:?} is not a number", csv_path.display(), &r[i]))
+        };
+        let scene = format!("{}:{}:{}", &r[gamma], &r[y], &r[phi]);
+        let fixed = &r[plan] == "fixed";
+        let run = (scene.clone(), r[plan].to_string(), r[target].to_string());
+        let colour = match scenes.iter().position(|s| *s == scene) {
+            Some(c) => c,
+            None => {
+                scenes.push(scene.clone());
+                scenes.len() - 1
+            }
+        };
+        let name = if fixed {
+            format!("{scene} fixed plan")
+        } else {
+            scene
+        };
+        let index = match series.iter().position(|s| s.name == name) {
+            Some(i) => i,
+            None => {
+                series.push(Series {
+                    name,
+                    points: Vec::new(),
+                    filled: !fixed,
+                    colour,
+                });
+                series.len() - 1
+            }
+        };
+        let (seconds, relative) = (number(cpu)?, number(total)?);
+        let points = &mut series[index].points;
+        match points.last_mut() {
+            Some(p) if last.as_ref() == Some(&run) => p.1 = p.1.max(relative),
+            _ => points.push((seconds, relative, 0.0)),
+        }
+        last = Some(run);
+    }
+    let svg = out.join("planner.svg");
+    chart(
+        &svg,
+        "cost of accuracy on demand: the atlas, then csm run --target 0.2 .. 0.005",
+        "CPU seconds",
+        "largest relative total error",
+        (Axes::LogLog, Legend::UpperLeft),
+        &series,
+    )?;
+    Ok(svg)
+}
+
+/// The atlas's answer at a scene and its median cost per call in seconds (in this process,
+/// the atlas loaded), or `None` beyond the atlas.
+fn atlas_rung(atlas: &Atlas, (gamma, y, phi): (f64, f64, f64)) -> Option<(AtlasEstimate, f64)> {
+    let estimate = atlas.estimate(gamma, y, phi, None).ok()?;
+    let mut seconds: Vec<f64> = (0..ATLAS_CALLS)
+        .map(|_| {
+            let t0 = Instant::now();
+            let e = atlas.estimate(gamma, y, phi, None);
+            let dt = t0.elapsed().as_secs_f64();
+            std::hint::black_box(e).ok();
+            dt
+        })
+        .collect();
+    seconds.sort_by(f64::total_cmp);
+    Some((estimate, seconds[ATLAS_CALLS / 2]))
+}
+
+/// The coefficients of an atlas answer (its total error; no split into standard and
+/// systematic parts: nothing in it varies from seed to seed).
+fn atlas_answers(estimate: &AtlasEstimate) -> Vec<Answered> {
+    [("Dt", "dt"), ("Dr", "dr"), ("K", "k"), ("eta", "eta")]
+        .into_iter()
+        .filter_map(|(quantity, key)| {
+            let a = estimate.coefficients.get(key)?;
+            Some(Answered {
+                quantity,
+                value: a.value,
+                stderr: None,
+                systematic: None,
+                total: a.total,
+                met: None,
+            })
+        })
+        .collect()
+}
+
 /// Runs `csm run` on a fresh store for one scene and target (the planner's plan, or the fixed
-/// one), and returns the job it wrote with the run's CPU and wall seconds.
+/// one; with `compute`, computed even where the atlas meets the target), and returns the job
+/// it wrote with the run's CPU and wall seconds.
 fn run_job(
     exe: &Path,
     scene: &str,
     (gamma, y, phi): (f64, f64, f64),
     target: f64,
-    fixed: bool,
+    (fixed, compute): (bool, bool),
     threads: Option<u16>,
 ) -> Result<(JobView, f64, f64)> {
     let dir = tempfile::tempdir()?;
@@ -197,6 +381,9 @@ fn run_job(
         }
     } else {
         cmd.args(["--target", &target.to_string()]);
+        if compute {
+            cmd.arg("--compute");
+        }
     }
     cmd.arg("--db")
         .arg(dir.path().join("jobs.sqlite"))
@@ -247,67 +434,110 @@ fn write_rows(
     let md = job.spec.plan.get(1).map_or(0, |l| l.configs);
     let n = job.spec.plan.first().map_or(0, |l| l.n);
     let high = job.spec.plan.iter().map(|l| l.order).max().unwrap_or(0);
-    let named: [(&str, Option<&Estimate>); 4] = [
+    let from_atlas = job.result.source == ResultSource::Atlas;
+    let named: [(&'static str, Option<&Estimate>); 4] = [
         ("Dt", Some(&c.dt)),
         ("Dr", Some(&c.dr)),
         ("K", Some(&c.k)),
         ("eta", c.eta.as_ref()),
     ];
-    let mut worst = 0.0f64;
-    let mut all_met = true;
-    let mut deviations = Vec::new();
-    for (q, e) in named {
-        let Some(e) = e else { continue };
-        let total = e.total.unwrap_or_else(|| {
-            e.stderr
-                .unwrap_or(f64::NAN)
-                .hypot(e.systematic.unwrap_or(0.0))
-        });
-        let relative = total / e.value.abs();
-        worst = worst.max(relative);
-        all_met &= e.met.unwrap_or(relative <= target);
-        // The published table lists hard spheres (gamma = 1) once, under y = 0.
-        let key_y = if gamma == 1.0 { 0.0 } else { y };
-        let reference = table.get(&(Point::new(key_y, gamma, phi), q.to_string()));
-        let deviation = reference.map(|p| (e.value - p) / p);
-        let within =
-            reference.map(|p| (e.value - p).abs() <= published_accuracy(q) * p.abs() + 2.0 * total);
-        if let Some(d) = deviation {
-            deviations.push(format!("{q} {:+.2} %", 100.0 * d));
-        }
-        let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
-        csv.write_record([
-            if fixed { "fixed" } else { "planner" }.to_string(),
-            gamma.to_string(),
-            y.to_string(),
-            phi.to_string(),
-            target.to_string(),
-            n.to_string(),
-            high.to_string(),
-            format!("{:.2}", case.cpu),
-            format!("{:.2}", case.wall),
-            base.to_string(),
-            md.to_string(),
-            q.to_string(),
-            e.value.to_string(),
-            opt(e.stderr),
-            opt(e.systematic),
-            relative.to_string(),
-            opt(e.met.map(|m| if m { 1.0 } else { 0.0 })),
-            opt(reference.copied()),
-            opt(deviation),
-            within.map_or(String::new(), |w| w.to_string()),
-            stopping.clone(),
-        ])?;
-    }
-    csv.flush()?;
+    let answers: Vec<Answered> = named
+        .into_iter()
+        .filter_map(|(quantity, e)| {
+            let e = e?;
+            let total = e.total.unwrap_or_else(|| {
+                e.stderr
+                    .unwrap_or(f64::NAN)
+                    .hypot(e.systematic.unwrap_or(0.0))
+            });
+            Some(Answered {
+                quantity,
+                value: e.value,
+                stderr: e.stderr,
+                systematic: e.systematic,
+                total,
+                met: Some(e.met.unwrap_or(total <= target * e.value.abs())),
+            })
+        })
+        .collect();
+    let lead = [
+        if fixed { "fixed" } else { "planner" }.to_string(),
+        if from_atlas { "atlas" } else { "job" }.to_string(),
+        target.to_string(),
+        n.to_string(),
+        high.to_string(),
+        format!("{:.2}", case.cpu),
+        format!("{:.2}", case.wall),
+        base.to_string(),
+        md.to_string(),
+    ];
+    let (worst, deviations) =
+        write_answers(csv, table, (gamma, y, phi), &lead, &answers, &stopping)?;
     Ok(Outcome {
         n,
         high,
         base,
         md,
         worst,
-        all_met,
+        all_met: answers.iter().all(|a| a.met != Some(false)),
+        from_atlas,
         deviations,
     })
+}
+
+/// Writes one row per answered coefficient: the leading fields (plan, source, target, N,
+/// highest order, CPU and wall seconds, configurations), the point, the coefficient against
+/// the published value, and the stopping reason. Returns the largest relative total error
+/// and the deviations from the published values, for the printed table.
+fn write_answers(
+    csv: &mut csv::Writer<std::fs::File>,
+    table: &std::collections::BTreeMap<(Point, String), f64>,
+    point: (f64, f64, f64),
+    lead: &[String; 9],
+    answers: &[Answered],
+    stopping: &str,
+) -> Result<(f64, Vec<String>)> {
+    let (gamma, y, phi) = point;
+    let mut worst = 0.0f64;
+    let mut deviations = Vec::new();
+    let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
+    for a in answers {
+        let relative = a.total / a.value.abs();
+        worst = worst.max(relative);
+        let reference = reference(table, point, a.quantity);
+        let deviation = reference.map(|p| (a.value - p) / p);
+        let within = reference.map(|p| {
+            (a.value - p).abs() <= published_accuracy(a.quantity) * p.abs() + 2.0 * a.total
+        });
+        if let Some(d) = deviation {
+            deviations.push(format!("{} {:+.2} %", a.quantity, 100.0 * d));
+        }
+        let [plan, source, target, n, high, cpu, wall, base, md] = lead.clone();
+        csv.write_record([
+            plan,
+            source,
+            gamma.to_string(),
+            y.to_string(),
+            phi.to_string(),
+            target,
+            n,
+            high,
+            cpu,
+            wall,
+            base,
+            md,
+            a.quantity.to_string(),
+            a.value.to_string(),
+            opt(a.stderr),
+            opt(a.systematic),
+            relative.to_string(),
+            opt(a.met.map(|m| if m { 1.0 } else { 0.0 })),
+            opt(reference),
+            opt(deviation),
+            within.map_or(String::new(), |w| w.to_string()),
+            stopping.to_string(),
+        ])?;
+    }
+    csv.flush()?;
+    Ok((worst, deviations))
 }

@@ -35,6 +35,13 @@ pub enum Axes {
     LogLog,
 }
 
+/// Where the legend goes: the corner the chart's points leave empty.
+#[derive(Clone, Copy, Debug)]
+pub enum Legend {
+    UpperRight,
+    UpperLeft,
+}
+
 fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite() && (!log || *v > 0.0)) {
@@ -53,16 +60,39 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
 }
 
 /// Draws `series` into an SVG file.
+/// An axis label: plain decimals from 0.001 to 10^4 (at most four significant digits, no
+/// trailing zeros), `1e-5` style beyond, so that a log axis over many decades stays readable.
+fn tick(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 {
+        "0".into()
+    } else if (1e-3..1e4).contains(&a) {
+        let digits = (3 - a.log10().floor() as i32).clamp(0, 6) as usize;
+        let s = format!("{v:.digits$}");
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    } else {
+        format!("{v:.0e}")
+    }
+}
+
 pub fn chart(
     path: &Path,
     title: &str,
     x_label: &str,
     y_label: &str,
-    axes: Axes,
+    (axes, legend): (Axes, Legend),
     series: &[Series],
 ) -> Result<()> {
     let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
     let log = matches!(axes, Axes::LogLog);
+    let legend_at = match legend {
+        Legend::UpperRight => SeriesLabelPosition::UpperRight,
+        Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
+    };
     let xs = range(
         series.iter().flat_map(|s| s.points.iter().map(|p| p.0)),
         log,
@@ -88,6 +118,8 @@ pub fn chart(
                 .configure_mesh()
                 .x_desc(x_label)
                 .y_desc(y_label)
+                .x_label_formatter(&|v| tick(*v))
+                .y_label_formatter(&|v| tick(*v))
                 .draw()
                 .map_err(|e| err(&e))?;
             for s in series {
@@ -125,6 +157,7 @@ pub fn chart(
             }
             chart
                 .configure_series_labels()
+                .position(legend_at)
                 .background_style(WHITE.mix(0.85))
                 .border_style(BLACK)
                 .draw()
@@ -146,4 +179,29 @@ pub fn chart(
     }
     root.present().map_err(|e| err(&e))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tick;
+
+    #[test]
+    fn ticks_read_as_numbers_over_many_decades() {
+        let cases = [
+            (1e-6, "1e-6"),
+            (9.999999999999999e-6, "1e-5"),
+            (0.001, "0.001"),
+            (0.09999999999999999, "0.1"),
+            (0.05, "0.05"),
+            (1.0, "1"),
+            (2.5, "2.5"),
+            (100.0, "100"),
+            (0.0, "0"),
+            (-0.02, "-0.02"),
+            (2e4, "2e4"),
+        ];
+        for (v, text) in cases {
+            assert_eq!(tick(v), text, "{v}");
+        }
+    }
 }

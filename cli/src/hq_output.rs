@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use csm_shared::service::{Estimate, HqResult};
 
-use crate::figures::{Axes, Series, chart};
+use crate::figures::{Axes, Legend, Series, chart};
 
 /// `value ± total error`; without an order series the systematic error is unknown (`null`),
 /// and the standard error is shown alone, saying so.
@@ -115,7 +115,7 @@ pub fn write(hq: &HqResult, dir: &Path, job: i64) -> Result<(PathBuf, PathBuf)> 
         &format!("H(q), S(q) and D(q)/D0 of job {job} (shells of q = 2 pi n / L)"),
         "q b",
         "H(q), S(q), D(q)/D0",
-        Axes::Linear,
+        (Axes::Linear, Legend::UpperRight),
         &[
             series("H(q)", 0, |s| &s.h),
             series("S(q)", 1, |s| &s.s),

@@ -25,7 +25,7 @@ use csm_compute::series::{OrderResult, Particle, solve_orders};
 use csm_physics::precision::{Extrapolated, METHOD, Scheme};
 use rayon::prelude::*;
 
-use crate::figures::{Axes, Series, chart};
+use crate::figures::{Axes, Legend, Series, chart};
 
 /// The published table, embedded (source and accuracy in its header lines).
 pub const PUBLISHED: &str = include_str!("../../tests/data/published-transport-coefficients.csv");
@@ -583,7 +583,7 @@ pub fn draw_figures(csv_path: &Path, dir: &Path) -> Result<()> {
             &format!("{label} at y = kappa b = {y}"),
             "volume fraction phi",
             label,
-            Axes::Linear,
+            (Axes::Linear, Legend::UpperRight),
             &series,
         )?;
     }

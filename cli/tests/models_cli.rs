@@ -59,13 +59,50 @@ fn models_on_the_sample_write_the_table_heat_maps_and_summary() {
     let rows = read_rows(&out.join("models.csv"));
     // 13 state points (5 hard-sphere, 3 at gamma 0.9, 3 at gamma 0 y 100, 2 invisible):
     // hydrodynamic radius Dt, K 13 each and eta 11 (none at gamma_h = 0 < 0.7), the two
-    // effective-hard-sphere models 3 x 13 each, Stokes-Einstein 13.
-    assert_eq!(rows.len(), 13 + 13 + 11 + 39 + 39 + 13);
+    // effective-hard-sphere models 3 x 13 each, Stokes-Einstein 13; the atlas all four
+    // coefficients at the points within its range in phi.
+    let phi_max = atlas_phi_max();
+    let phis = [
+        0.05, 0.25, 0.05, 0.15, 0.25, 0.05, 0.15, 0.25, 0.35, 0.45, 0.05, 0.25, 0.45,
+    ];
+    let covered = phis.iter().filter(|&&p| p <= phi_max).count();
+    assert!(covered >= 10, "the atlas of record reaches phi 0.25");
+    assert_eq!(
+        rows.len(),
+        13 + 13 + 11 + 39 + 39 + 13 + 4 * covered,
+        "phi_max {phi_max}"
+    );
     let count = |model: &str| rows.iter().filter(|r| r["model"] == model).count();
     assert_eq!(count("hydrodynamic-radius"), 37);
     assert_eq!(count("hard-sphere-b"), 39);
     assert_eq!(count("hard-sphere-ah"), 39);
     assert_eq!(count("stokes-einstein"), 13);
+    assert_eq!(count("atlas"), 4 * covered);
+
+    // The atlas's rows are its answers (`csm estimate`), with its own total error, and the
+    // agreement column is the held-out validation's rule; closed forms state no error.
+    for r in &rows {
+        if r["model"] != "atlas" {
+            assert!(r["model_total"].is_empty() && r["within_model_and_our_error"].is_empty());
+            continue;
+        }
+        let (value, total) = estimate(&r["gamma"], &r["y"], &r["phi"], &r["quantity"]);
+        assert!((num(r, "model_value") - value).abs() < 1e-6, "{r:?}");
+        assert!((num(r, "model_total") - total).abs() < 1e-6, "{r:?}");
+        let deviation = (num(r, "model_value") - num(r, "ours")).abs();
+        let combined = num(r, "model_total").hypot(num(r, "ours_total"));
+        if (deviation - combined).abs() > 1e-5 {
+            assert_eq!(
+                r["within_model_and_our_error"],
+                (deviation <= combined).to_string(),
+                "{r:?}"
+            );
+        }
+        // The invisible particle's nodes are exact.
+        if r["gamma"] == "0" && r["y"] == "0" {
+            assert_eq!((num(r, "model_value"), num(r, "model_total")), (1.0, 0.0));
+        }
+    }
 
     // gamma_h = Omega_t of gamma 0.9, y 10.
     let r = rows
@@ -128,6 +165,10 @@ fn models_on_the_sample_write_the_table_heat_maps_and_summary() {
 
     // One heat map per (model, quantity).
     let maps = [
+        "atlas_Dt",
+        "atlas_Dr",
+        "atlas_K",
+        "atlas_eta",
         "hydrodynamic-radius_Dt",
         "hydrodynamic-radius_K",
         "hydrodynamic-radius_eta",
@@ -169,6 +210,38 @@ fn models_on_the_sample_write_the_table_heat_maps_and_summary() {
     assert!(summary.contains("- region within 5 %: "));
     assert!(summary.contains("- fails (> 5 %): "));
     assert!(summary.contains("2 more where the model gives no value"));
+    assert!(summary.contains("- within its own total error combined with ours: "));
+    let atlas_dt = std::fs::read_to_string(out.join("atlas_Dt.svg")).unwrap();
+    assert_eq!(atlas_dt.matches(">n/a<").count(), 13 - covered);
+}
+
+/// `csm estimate --json` at a point: the coefficient's value and total error.
+fn estimate_json(gamma: &str, y: &str, phi: &str) -> serde_json::Value {
+    let run = Command::new(env!("CARGO_BIN_EXE_csm"))
+        .args([
+            "estimate", "--json", "--gamma", gamma, "--y", y, "--phi", phi,
+        ])
+        .output()
+        .expect("running csm estimate");
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    serde_json::from_slice(&run.stdout).expect("the estimate's JSON")
+}
+
+fn estimate(gamma: &str, y: &str, phi: &str, quantity: &str) -> (f64, f64) {
+    let e = estimate_json(gamma, y, phi);
+    let c = &e["coefficients"][quantity.to_lowercase()];
+    (c["value"].as_f64().unwrap(), c["total"].as_f64().unwrap())
+}
+
+/// The largest phi of the embedded atlas of record.
+fn atlas_phi_max() -> f64 {
+    estimate_json("1", "0", "0.05")["atlas"]["phi_max"]
+        .as_f64()
+        .unwrap()
 }
 
 fn write_input(dir: &Path, body: &str) -> std::path::PathBuf {
@@ -195,7 +268,8 @@ fn infinite_y_and_empty_published_are_accepted() {
         String::from_utf8_lossy(&run.stderr)
     );
     let rows = read_rows(&out.join("models.csv"));
-    assert_eq!(rows.len(), 3 + 3 + 3 + 1);
+    // The closed forms' 3 + 3 + 3 + 1, and the atlas's three (y = inf is the hard sphere).
+    assert_eq!(rows.len(), 3 + 3 + 3 + 1 + 3);
     for r in &rows {
         assert_eq!(r["y"], "inf");
         assert_eq!(num(r, "gamma_h"), 1.0);

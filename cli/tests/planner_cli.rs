@@ -108,3 +108,100 @@ fn the_cheap_level_is_ruled_out_where_its_systematic_error_is_over_the_target() 
     assert!(planner.alternatives[planner.chosen].n > 27, "{planner:?}");
     check(&job, 1.0, f64::INFINITY, 0.45, 0.05);
 }
+
+/// `planner.csv` of `csm bench planner` as maps from column name to field.
+fn bench_rows(
+    dir: &std::path::Path,
+    extra: &[&str],
+) -> Vec<std::collections::BTreeMap<String, String>> {
+    let out = dir.join("bench");
+    let run = Command::new(CSM)
+        .args([
+            "bench",
+            "planner",
+            "--scenes",
+            "0.9:10:0.25",
+            "--targets",
+            "0.2",
+        ])
+        .args(extra)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("running csm bench planner");
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let mut reader = csv::Reader::from_path(out.join("planner.csv")).unwrap();
+    let header = reader.headers().unwrap().clone();
+    reader
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            header
+                .iter()
+                .map(String::from)
+                .zip(r.iter().map(String::from))
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn the_planner_bench_starts_at_the_atlas_rung() {
+    let dir = tempfile::tempdir().unwrap();
+    let rows = bench_rows(dir.path(), &[]);
+    // The atlas's answer first, then the run of target 0.2, which the atlas meets: answered
+    // from it with no configuration, the same values.
+    assert_eq!(rows.len(), 8, "{rows:?}");
+    let (rung, run) = rows.split_at(4);
+    for (a, r) in rung.iter().zip(run) {
+        assert_eq!(
+            (a["plan"].as_str(), a["source"].as_str()),
+            ("atlas", "atlas")
+        );
+        assert!(a["target"].is_empty() && a["met"].is_empty());
+        assert_eq!(
+            (r["plan"].as_str(), r["source"].as_str()),
+            ("planner", "atlas")
+        );
+        assert_eq!((r["base_configs"].as_str(), r["n"].as_str()), ("0", "0"));
+        assert_eq!(a["quantity"], r["quantity"]);
+        assert_eq!(a["value"], r["value"]);
+        let published = published(&a["quantity"], 0.9, 10.0, 0.25);
+        assert_eq!(a["published"].parse::<f64>().unwrap(), published);
+    }
+    // The chart is drawn from the CSV: --replot, running nothing, draws the same one.
+    let svg = dir.path().join("bench/planner.svg");
+    let drawn = std::fs::read_to_string(&svg).unwrap();
+    assert!(
+        drawn.contains("0.9:10:0.25"),
+        "the scene's line is labelled"
+    );
+    std::fs::remove_file(&svg).unwrap();
+    let replot = Command::new(CSM)
+        .args(["bench", "planner", "--replot", "--out"])
+        .arg(dir.path().join("bench"))
+        .output()
+        .unwrap();
+    assert!(
+        replot.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replot.stderr)
+    );
+    assert_eq!(std::fs::read_to_string(&svg).unwrap(), drawn);
+    // With --compute the same target is computed: the planner's N = 27 level.
+    let rows = bench_rows(dir.path(), &["--compute"]);
+    assert_eq!(rows.len(), 8, "{rows:?}");
+    for r in &rows[4..] {
+        assert_eq!(
+            (r["plan"].as_str(), r["source"].as_str()),
+            ("planner", "job")
+        );
+        assert_eq!(r["n"], "27");
+        assert!(r["base_configs"].parse::<u32>().unwrap() >= 16);
+        assert_eq!(r["met"], "1");
+    }
+}

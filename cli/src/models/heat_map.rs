@@ -4,9 +4,9 @@
 use std::collections::BTreeSet;
 use std::fmt::Write as _;
 
-use csm_models::{Model, Quantity};
+use csm_models::Quantity;
 
-use super::compare::{BANDS, Comparison, Row, Verdict};
+use super::compare::{BANDS, Comparison, Row, Rung, Verdict};
 use super::data::{Key, Particle};
 
 const BAND_COLOURS: [&str; 3] = ["#a6d96a", "#fee08b", "#f46d43"];
@@ -84,21 +84,17 @@ impl Layout {
     }
 }
 
-/// The heat map of one (model, quantity).
-pub(super) fn heat_map(
-    comparison: &Comparison,
-    model: Model,
-    quantity: Quantity,
-) -> Option<String> {
+/// The heat map of one (rung, quantity).
+pub(super) fn heat_map(comparison: &Comparison, rung: Rung, quantity: Quantity) -> Option<String> {
     let rows: Vec<&Row> = comparison
         .rows
         .iter()
-        .filter(|r| r.model == model && r.quantity == quantity)
+        .filter(|r| r.rung == rung && r.quantity == quantity)
         .collect();
     let undefined: Vec<(Particle, Key)> = comparison
         .undefined
         .iter()
-        .filter(|u| u.0 == model && u.1 == quantity)
+        .filter(|u| u.0 == rung && u.1 == quantity)
         .map(|u| (u.2, u.3))
         .collect();
     if rows.is_empty() && undefined.is_empty() {
@@ -118,15 +114,15 @@ pub(super) fn heat_map(
     let phis: Vec<Key> = phis.into_iter().collect();
     let layout = Layout::new(phis.len(), particles.len());
     let mut svg = String::new();
-    header(&mut svg, &layout, model, quantity, &phis);
+    header(&mut svg, &layout, rung, quantity, &phis);
     grid(&mut svg, &layout, &rows, &undefined, &particles, &phis);
-    legend(&mut svg, &layout);
+    legend(&mut svg, &layout, rung);
     let _ = writeln!(svg, "</svg>");
     Some(svg)
 }
 
 /// The SVG element, the background, the titles and the phi labels of the columns.
-fn header(svg: &mut String, layout: &Layout, model: Model, quantity: Quantity, phis: &[Key]) {
+fn header(svg: &mut String, layout: &Layout, rung: Rung, quantity: Quantity, phis: &[Key]) {
     let (width, height) = (layout.width, layout.height);
     let _ = writeln!(svg, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
     let _ = writeln!(
@@ -140,7 +136,7 @@ fn header(svg: &mut String, layout: &Layout, model: Model, quantity: Quantity, p
         22.0,
         15,
         "middle",
-        &format!("{}: {}", model.title(), quantity.long_name()),
+        &format!("{}: {}", rung.title(), quantity.long_name()),
     );
     text(
         svg,
@@ -222,13 +218,20 @@ fn grid(
 }
 
 /// The legend below the grid: the three bands on one line, n/a and undecided on the next.
-fn legend(svg: &mut String, layout: &Layout) {
+fn legend(svg: &mut String, layout: &Layout, rung: Rung) {
     let ly = layout.top + layout.grid_h + 26.0;
     let entries: [(&str, bool, &str); 5] = [
         (BAND_COLOURS[0], false, "|error| < 1 %"),
         (BAND_COLOURS[1], false, "1 % ≤ |error| < 5 %"),
         (BAND_COLOURS[2], false, "|error| ≥ 5 %"),
-        (UNDEFINED_COLOUR, false, "n/a: no model value"),
+        (
+            UNDEFINED_COLOUR,
+            false,
+            match rung {
+                Rung::Closed(_) => "n/a: no model value",
+                Rung::Atlas => "n/a: beyond the atlas",
+            },
+        ),
         (
             "#ffffff",
             true,

@@ -1,5 +1,6 @@
 //! `csm models`: the closed-form ("cheap") models that users pick instead of a multipole code,
-//! charted against our precise values (docs/models.md).
+//! and the atlas, the rung above them (docs/atlas.md), charted against our precise values
+//! (docs/models.md).
 //!
 //! Input: `--precise FILE.csv`, columns `quantity,y,gamma,phi,value,total,published` (extra
 //! columns are ignored; `total` is the absolute total error of our value, `published` may be
@@ -8,7 +9,8 @@
 //! * `models.csv`: one row per (model, quantity, y, gamma, phi) where the model gives a value
 //!   and the input has ours: model value, ours, our total error, published, the relative errors
 //!   of the model against ours and against published, and the verdicts at the 1 % and 5 % band
-//!   edges (`yes`, `no`, `undecided`);
+//!   edges (`yes`, `no`, `undecided`); for the atlas (model `atlas`) also its own total error
+//!   and whether it covers the deviation from ours (combined with ours);
 //! * `<model>_<quantity>.svg`: heat maps of the signed relative error against ours, rows the
 //!   particles (gamma, y), columns phi, cells coloured by band (< 1 %, 1–5 %, > 5 %);
 //! * `summary.md` (also printed): per model and quantity, the fractions within 1 % and 5 % and
@@ -28,9 +30,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use csm_models::MODELS;
-
-use compare::{compare, models_csv};
+use compare::{compare, models_csv, rungs};
 use data::read_precise;
 use heat_map::heat_map;
 use summary::summary;
@@ -46,11 +46,22 @@ pub struct ModelsArgs {
     /// summary.md.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
+    /// An atlas file to compare instead of the embedded atlas of record.
+    #[arg(long, value_name = "FILE.json", conflicts_with = "no_atlas")]
+    atlas: Option<PathBuf>,
+    /// Compare the closed forms only.
+    #[arg(long)]
+    no_atlas: bool,
 }
 
 pub fn run(args: ModelsArgs) -> Result<()> {
     let precise = read_precise(&args.precise)?;
-    let comparison = compare(&precise)?;
+    let atlas = if args.no_atlas {
+        None
+    } else {
+        Some(crate::estimate::load(args.atlas.as_ref())?)
+    };
+    let comparison = compare(&precise, atlas.as_deref())?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let write = |name: &str, body: &str| -> Result<()> {
@@ -58,10 +69,10 @@ pub fn run(args: ModelsArgs) -> Result<()> {
         std::fs::write(&path, body).with_context(|| format!("writing {}", path.display()))
     };
     write("models.csv", &models_csv(&comparison.rows))?;
-    for model in MODELS {
-        for &quantity in model.quantities() {
-            if let Some(svg) = heat_map(&comparison, model, quantity) {
-                write(&format!("{}_{}.svg", model.slug(), quantity.name()), &svg)?;
+    for rung in rungs() {
+        for &quantity in rung.quantities() {
+            if let Some(svg) = heat_map(&comparison, rung, quantity) {
+                write(&format!("{}_{}.svg", rung.slug(), quantity.name()), &svg)?;
             }
         }
     }

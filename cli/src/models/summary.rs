@@ -5,9 +5,9 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::path::Path;
 
-use csm_models::{LAMBDA_V_MIN_GAMMA_H, MODELS, Model, Quantity};
+use csm_models::Quantity;
 
-use super::compare::{BANDS, Comparison, Row, Verdict};
+use super::compare::{BANDS, Comparison, Row, Rung, Verdict, rungs};
 use super::data::{Key, Particle};
 use super::heat_map::percent;
 
@@ -154,7 +154,10 @@ fn first_failure(cells: &[(f64, Verdict)]) -> Option<(Key, bool)> {
 
 pub(super) fn summary(comparison: &Comparison, input: &Path) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "# Closed-form models against our precise values\n");
+    let _ = writeln!(
+        s,
+        "# Closed-form models and the atlas against our precise values\n"
+    );
     let _ = writeln!(
         s,
         "Input: `{}`. Relative error = (model − ours)/ours. A verdict at band edge e is \
@@ -170,41 +173,58 @@ undecided where the model lies within twice our relative total error of the edge
         let _ = writeln!(s, "| {} | {} | {g:.6} |", p.gamma(), p.y());
     }
     let _ = writeln!(s);
-    for model in MODELS {
-        for &quantity in model.quantities() {
-            section(&mut s, comparison, model, quantity);
+    match &comparison.atlas {
+        Some(a) => {
+            let _ = writeln!(
+                s,
+                "The atlas: {} nodes, phi <= {}, written {} (docs/atlas.md). Where a point of \
+the input is one of its nodes, the atlas answers with that node's own job (its own seed and \
+plan, not the input's), so the deviation there is two independent computations apart and says \
+what `csm estimate` gives at that point; the interpolation between nodes is measured by the \
+held-out validation (results/atlas). `within_model_and_our_error`: |atlas - ours| <= \
+sqrt(atlas total^2 + our total^2).\n",
+                a.nodes, a.phi_max, a.written_at
+            );
+        }
+        None => {
+            let _ = writeln!(s, "No atlas compared.\n");
+        }
+    }
+    for rung in rungs() {
+        if rung == Rung::Atlas && comparison.atlas.is_none() {
+            continue;
+        }
+        for &quantity in rung.quantities() {
+            section(&mut s, comparison, rung, quantity);
         }
     }
     let _ = writeln!(
         s,
-        "No model here predicts Dr/D0r; the Dr rows of the input are not compared."
+        "No closed form here predicts Dr/D0r; only the atlas's Dr rows are compared."
     );
     s
 }
 
-/// The section of one (model, quantity); nothing where the input has none of its points.
-fn section(s: &mut String, comparison: &Comparison, model: Model, quantity: Quantity) {
+/// The section of one (rung, quantity); nothing where the input has none of its points.
+fn section(s: &mut String, comparison: &Comparison, rung: Rung, quantity: Quantity) {
     let rows: Vec<&Row> = comparison
         .rows
         .iter()
-        .filter(|r| r.model == model && r.quantity == quantity)
+        .filter(|r| r.rung == rung && r.quantity == quantity)
         .collect();
     let n_undefined = comparison
         .undefined
         .iter()
-        .filter(|u| u.0 == model && u.1 == quantity)
+        .filter(|u| u.0 == rung && u.1 == quantity)
         .count();
     if rows.is_empty() && n_undefined == 0 {
         return;
     }
-    let _ = writeln!(s, "## {}: {}\n", model.title(), quantity.long_name());
+    let _ = writeln!(s, "## {}: {}\n", rung.title(), quantity.long_name());
     let n = rows.len();
     let _ = write!(s, "{n} points compared");
     if n_undefined > 0 {
-        let _ = write!(
-            s,
-            "; {n_undefined} more where the model gives no value (gamma_h < {LAMBDA_V_MIN_GAMMA_H})"
-        );
+        let _ = write!(s, "; {n_undefined} more where {}", rung.no_value());
     }
     let _ = writeln!(s, ".\n");
     if n == 0 {
@@ -219,6 +239,16 @@ fn section(s: &mut String, comparison: &Comparison, model: Model, quantity: Quan
         list.sort_by(|a, b| a.phi.total_cmp(&b.phi));
     }
     counts(s, &rows);
+    let stated: Vec<bool> = rows.iter().filter_map(|r| r.agrees()).collect();
+    if !stated.is_empty() {
+        let k = stated.iter().filter(|&&w| w).count();
+        let _ = writeln!(
+            s,
+            "- within its own total error combined with ours: {k} of {} ({:.0} %)",
+            stated.len(),
+            100.0 * k as f64 / stated.len() as f64
+        );
+    }
     regions(s, &by_particle, &all);
     failures(s, &by_particle, &all);
     let _ = writeln!(s);

@@ -58,6 +58,15 @@ pub struct AtlasValue {
     pub met: Option<bool>,
 }
 
+impl AtlasValue {
+    /// Whether an independent value with its own absolute total error agrees with this
+    /// answer: `|value - self.value| <= sqrt(total^2 + self.total^2)`. The rule of the
+    /// held-out validation and of the atlas's rows in `csm models`.
+    pub fn agrees_with(&self, value: f64, total: f64) -> bool {
+        (self.value - value).abs() <= self.total.hypot(total)
+    }
+}
+
 /// A node of the atlas and its weight in an estimate.
 #[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
