@@ -244,6 +244,31 @@ fn atlas_phi_max() -> f64 {
         .unwrap()
 }
 
+#[test]
+fn no_atlas_compares_the_closed_forms_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("models");
+    let run = Command::new(env!("CARGO_BIN_EXE_csm"))
+        .args(["models", "--no-atlas", "--precise", SAMPLE, "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let rows = read_rows(&out.join("models.csv"));
+    assert_eq!(rows.len(), 13 + 13 + 11 + 39 + 39 + 13);
+    assert!(rows.iter().all(|r| r["model"] != "atlas"));
+    assert!(!out.join("atlas_Dt.svg").exists());
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(summary.starts_with("# Closed-form models against our precise values"));
+    assert!(summary.contains("No atlas compared."));
+    assert!(summary.contains("the Dr rows of the input are not compared."));
+    assert!(!summary.contains("## The atlas"));
+}
+
 fn write_input(dir: &Path, body: &str) -> std::path::PathBuf {
     let path = dir.join("precise.csv");
     std::fs::write(&path, body).unwrap();

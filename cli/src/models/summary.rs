@@ -156,7 +156,12 @@ pub(super) fn summary(comparison: &Comparison, input: &Path) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "# Closed-form models and the atlas against our precise values\n"
+        "# Closed-form models{} against our precise values\n",
+        if comparison.atlas.is_some() {
+            " and the atlas"
+        } else {
+            ""
+        }
     );
     let _ = writeln!(
         s,
@@ -200,7 +205,12 @@ sqrt(atlas total^2 + our total^2).\n",
     }
     let _ = writeln!(
         s,
-        "No closed form here predicts Dr/D0r; only the atlas's Dr rows are compared."
+        "No closed form here predicts Dr/D0r; {}",
+        if comparison.atlas.is_some() {
+            "only the atlas's Dr rows are compared."
+        } else {
+            "the Dr rows of the input are not compared."
+        }
     );
     s
 }
