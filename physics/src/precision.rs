@@ -627,13 +627,8 @@ mod tests {
     /// a scatter that the systematic error, not the standard error, accounts for.)
     #[test]
     fn the_tail_s_statistical_error_is_in_the_standard_error() {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut uniform = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = csm_configs::rng::config_rng(17, 0);
+        let mut uniform = move || csm_configs::rng::uniform(&mut rng);
         let mut normal = move || {
             let (u, v) = (uniform().max(1e-300), uniform());
             (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
