@@ -2,9 +2,13 @@
 //! at every covered volume fraction, and the tensor-product weights over them (cubic in phi
 //! through the exact phi = 0, linear in the particle coordinate `s` along each line, linear
 //! across the lines in gamma: higher degrees there magnified the nodes' noise where nodes
-//! lie close in `s`, docs/atlas.md §4). The estimate (`atlas`) and the leave-out error
-//! measure (`loo`) both build on it.
+//! lie close in `s`, docs/atlas.md §4), applied to the nodes' residuals over their baselines
+//! (`baseline`). The estimate (`atlas`) and the leave-out error measure (`loo`) both build on
+//! it.
 
+use csm_shared::service::COEFFICIENTS;
+
+use crate::baseline::baseline;
 use crate::coordinate::Coordinate;
 use crate::error::AtlasError;
 use crate::file::{AtlasFile, FORMAT};
@@ -53,6 +57,8 @@ pub(crate) struct Arranged {
     pub phis: Vec<f64>,
     pub particles: Vec<Particle>,
     pub lines: Vec<Line>,
+    /// Per node, each coefficient's baseline there (in `COEFFICIENTS` order), computed once.
+    node_baselines: Vec<[f64; COEFFICIENTS.len()]>,
 }
 
 impl Arranged {
@@ -141,13 +147,24 @@ impl Arranged {
                 members: vec![h],
             });
         }
-        Ok(Arranged {
+        let mut arranged = Arranged {
             file,
             coordinate,
             phis,
             particles,
             lines,
-        })
+            node_baselines: Vec::new(),
+        };
+        arranged.node_baselines = arranged
+            .file
+            .nodes
+            .iter()
+            .map(|n| {
+                let omega = arranged.omega(n.gamma, n.y);
+                COEFFICIENTS.map(|q| baseline(q, omega, n.phi))
+            })
+            .collect();
+        Ok(arranged)
     }
 
     /// The interpolation weights at `(gamma, s)` and the phi weights `phi_w`, leaving out
@@ -205,24 +222,55 @@ impl Arranged {
             .map(|i| self.particles[particle].at_phi[i])
     }
 
+    /// `Omega_t` of the particle `(gamma, y)`, read from the coordinate table (exactly 1 for
+    /// the hard sphere).
+    pub(crate) fn omega(&self, gamma: f64, y: f64) -> f64 {
+        let (g, y) = particle_key(gamma, y);
+        if g >= 1.0 {
+            return 1.0;
+        }
+        g + self.coordinate.s(g, y) * (1.0 - g)
+    }
+
+    /// `Omega_t` of particle `p`.
+    pub(crate) fn omega_of(&self, p: usize) -> f64 {
+        self.omega(self.particles[p].gamma, self.particles[p].y)
+    }
+
     /// Value and node error of coefficient `q` under `weights` (`None` when a node used
-    /// lacks it).
-    pub(crate) fn apply(&self, weights: &Weights, q: &str) -> Option<(f64, f64)> {
+    /// lacks it) at a point of `Omega_t = omega` and volume fraction `phi`: the nodes'
+    /// values interpolated, plus the change of the coefficient's baseline from them to the
+    /// point (`baseline`), so that what is interpolated is the residual over the baseline. At
+    /// a node the change is exactly 0.
+    pub(crate) fn apply(
+        &self,
+        weights: &Weights,
+        q: &str,
+        omega: f64,
+        phi: f64,
+    ) -> Option<(f64, f64)> {
         if weights.iter().all(|w| w.1 == 0) {
             // phi = 0: exactly 1, whatever the particle.
             return Some((1.0, 0.0));
         }
-        let (mut value, mut var) = (0.0, 0.0);
+        let qi = COEFFICIENTS.iter().position(|&c| c == q)?;
+        let (mut value, mut var, mut nodes_baseline) = (0.0, 0.0, 0.0);
         for &(p, f, w) in weights {
             match self.node_of(p, f) {
-                None => value += w,
+                // The exact dilute limit: value and baseline 1.
+                None => {
+                    value += w;
+                    nodes_baseline += w;
+                }
                 Some(n) => {
                     let v = self.file.nodes[n].values.get(q)?;
                     value += w * v.value;
                     var += (w * v.total).powi(2);
+                    nodes_baseline += w * self.node_baselines[n][qi];
                 }
             }
         }
+        value += baseline(q, omega, phi) - nodes_baseline;
         Some((value, var.sqrt()))
     }
 }

@@ -4,9 +4,11 @@
 //! An estimate is a tensor product of local Lagrange interpolations: cubic in phi (through
 //! the exact dilute limit, every coefficient 1 at phi = 0), linear in the particle coordinate
 //! `s` along each line, linear across the lines in gamma (higher degrees there magnified the
-//! nodes' noise where nodes lie close in `s`: docs/atlas.md §4). Its value is linear in
-//! the nodes' values, so the nodes' errors are carried by the weights (the nodes' seeds are
-//! independent); the interpolation error is measured by leaving nodes out (`loo`).
+//! nodes' noise where nodes lie close in `s`: docs/atlas.md §4), of each coefficient's
+//! residual over a closed-form baseline taken at the particle's own `Omega_t` (`baseline`).
+//! Its value is linear in the nodes' values, so the nodes' errors are carried by the weights
+//! (the nodes' seeds are independent); the interpolation error is measured by leaving nodes
+//! out (`loo`).
 
 use std::collections::BTreeMap;
 
@@ -107,6 +109,7 @@ impl Atlas {
     ) -> Result<AtlasEstimate, AtlasError> {
         self.check(gamma, y, phi)?;
         let s = self.arranged.coordinate.s(gamma, y);
+        let omega = self.arranged.omega(gamma, y);
         let weights =
             self.arranged
                 .weights(gamma, s, &self.arranged.phi_weights(phi, None), None, None);
@@ -118,7 +121,7 @@ impl Atlas {
         let largest = weights.iter().map(|w| w.2.abs()).fold(0.0, f64::max);
         let shape = (2.0 * (norm - largest)).clamp(0.0, 1.0);
         for q in COEFFICIENTS {
-            let Some((value, node_error)) = self.arranged.apply(&weights, q) else {
+            let Some((value, node_error)) = self.arranged.apply(&weights, q, omega, phi) else {
                 continue;
             };
             let interp2: f64 = weights

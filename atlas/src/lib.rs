@@ -5,6 +5,7 @@
 
 mod arranged;
 mod atlas;
+mod baseline;
 mod coordinate;
 mod error;
 mod file;
@@ -13,6 +14,7 @@ mod loo;
 mod weights;
 
 pub use atlas::Atlas;
+pub use baseline::baseline;
 pub use error::AtlasError;
 pub use file::*;
 pub use grid::*;

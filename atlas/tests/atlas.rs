@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 
 use csm_atlas::{
     Atlas, AtlasError, AtlasFile, CoordinateTable, FORMAT, MadeBy, Node, NodeGrid, NodeValue,
-    node_seed,
+    baseline, node_seed,
 };
 
 /// A smooth stand-in for `Omega_t(gamma, y)`: `gamma` at y = 0, 1 at y = inf.
@@ -25,22 +25,24 @@ fn truth(gamma: f64, s: f64, phi: f64) -> f64 {
     1.0 - phi * h * (2.0 + 0.5 * g) + phi * phi * h * (3.0 + s * g) - 2.0 * phi.powi(3) * h
 }
 
+/// The synthetic coefficient `q`: its baseline at the particle's `Omega_t` plus the smooth
+/// residual `truth - 1`, the same for every coefficient.
+fn field(q: &str, gamma: f64, y: f64, phi: f64) -> f64 {
+    let w = omega(gamma, y);
+    let s = if gamma >= 1.0 {
+        1.0
+    } else {
+        (w - gamma) / (1.0 - gamma)
+    };
+    baseline(q, w, phi) + truth(gamma, s, phi) - 1.0
+}
+
 fn synthetic(noise: f64) -> AtlasFile {
     let coordinate = CoordinateTable::tabulate(|g, y| Ok::<f64, ()>(omega(g, y))).unwrap();
-    let atlas_s = |g: f64, y: f64| {
-        // The s the atlas reads: the same table, the same bilinear rule (checked below
-        // against the closed form within the table's resolution).
-        if g >= 1.0 || y == f64::INFINITY {
-            1.0
-        } else {
-            (omega(g, y) - g) / (1.0 - g)
-        }
-    };
     let mut nodes = Vec::new();
     let mut k = 0u64;
     for (g, y, phi) in NodeGrid::of_record().points() {
         let invisible = g == 0.0 && y == 0.0;
-        let s = atlas_s(g, y);
         let mut values = BTreeMap::new();
         for q in ["dt", "dr", "k", "eta"] {
             k += 1;
@@ -53,7 +55,7 @@ fn synthetic(noise: f64) -> AtlasFile {
             let value = if invisible {
                 1.0
             } else {
-                truth(g, s, phi) + wiggle
+                field(q, g, y, phi) + wiggle
             };
             values.insert(
                 q.to_string(),
@@ -109,21 +111,65 @@ fn a_smooth_function_is_interpolated_within_its_reported_error() {
         let y = 3.0 * ((i as f64 * 0.414_214) % 1.0) / (1.0 - (i as f64 * 0.414_214) % 1.0);
         let phi = 0.45 * ((i as f64 * 0.732_051) % 1.0);
         let e = atlas.estimate(g, y, phi, None).unwrap();
-        let s = (omega(g, y) - g) / (1.0 - g);
-        let exact = truth(g, s, phi);
-        let v = e.coefficients["dt"];
-        worst = worst.max((v.value - exact).abs());
-        // Noise-free nodes: the reported error is the leave-out measure of the interpolation
-        // alone, which must cover the actual error nearly everywhere.
-        if (v.value - exact).abs() <= v.total + 1e-3 * exact.abs() {
-            n += 1;
+        for q in ["dt", "dr", "k", "eta"] {
+            let exact = field(q, g, y, phi);
+            let v = e.coefficients[q];
+            worst = worst.max((v.value - exact).abs());
+            // Noise-free nodes: the reported error is the leave-out measure of the
+            // interpolation alone, which must cover the actual error nearly everywhere.
+            if (v.value - exact).abs() <= v.total + 1e-3 * exact.abs() {
+                n += 1;
+            }
         }
         let sum: f64 = e.nodes.iter().map(|w| w.weight).sum();
         assert!((sum - 1.0).abs() < 1e-9, "weights sum to {sum}");
     }
-    eprintln!("largest deviation {worst:.2e}, {n} of 200 within the reported error");
+    eprintln!("largest deviation {worst:.2e}, {n} of 800 within the reported error");
     assert!(worst < 0.02, "largest interpolation error {worst}");
-    assert!(n >= 190, "only {n} of 200 within the reported error");
+    assert!(n >= 760, "only {n} of 800 within the reported error");
+}
+
+/// A coefficient that is its baseline plus a residual the interpolation holds exactly (the
+/// same cubic in phi for every particle) is reproduced exactly everywhere, with no measured
+/// interpolation error: the baseline is taken at the point asked and at each node, and only
+/// the residual is interpolated. `Omega_t = gamma + (1 - gamma) t` is bilinear in
+/// `(gamma, t)`, so the coordinate table reads it exactly.
+#[test]
+fn the_residual_over_the_baseline_is_what_is_interpolated() {
+    let omega = |g: f64, y: f64| {
+        if g >= 1.0 || y == f64::INFINITY {
+            1.0
+        } else {
+            g + (1.0 - g) * y / (1.0 + y)
+        }
+    };
+    let residual = |phi: f64| phi * (0.3 - phi * (0.8 - 0.5 * phi));
+    let mut file = synthetic(0.0);
+    file.coordinate = CoordinateTable::tabulate(|g, y| Ok::<f64, ()>(omega(g, y))).unwrap();
+    for node in &mut file.nodes {
+        for (q, v) in node.values.iter_mut() {
+            v.value = baseline(q, omega(node.gamma, node.y), node.phi) + residual(node.phi);
+            v.total = 0.0;
+        }
+        node.source = "job".into();
+    }
+    let atlas = Atlas::new(file).unwrap();
+    for i in 0..100 {
+        let g = (i as f64 * 0.618_034) % 1.0;
+        let u = (i as f64 * 0.414_214) % 1.0;
+        let y = 3.0 * u / (1.0 - u);
+        let phi = 0.45 * ((i as f64 * 0.732_051) % 1.0);
+        let e = atlas.estimate(g, y, phi, None).unwrap();
+        for (q, v) in &e.coefficients {
+            let exact = baseline(q, omega(g, y), phi) + residual(phi);
+            assert!(
+                (v.value - exact).abs() < 1e-12,
+                "{q} at {g}, {y}, {phi}: {} against {exact}",
+                v.value
+            );
+            assert!(v.total < 1e-12, "{q}: reported {}", v.total);
+        }
+    }
 }
 
 #[test]

@@ -113,6 +113,16 @@ pub fn saito_hard_sphere(phi: f64) -> f64 {
     phi * (1.0 + 0.95 * phi - 2.15 * phi * phi)
 }
 
+/// Short-time rotational self-diffusion of hard spheres to second order in phi,
+/// `Dr/D0r = 1 - 0.631 phi - 0.726 phi^2`, the virial series usually quoted after Cichocki,
+/// Ekiel-Jeżewska & Wajnryb, J. Chem. Phys. 111, 3265 (1999) (our own pair integral gives
+/// -0.625 for the first coefficient, `csm virial`). Within 0.15 % of the hard-sphere rows of
+/// Abade et al., J. Chem. Phys. 136, 104902 (2012) up to phi = 0.35 and 1.3 % below them at
+/// 0.45 (tested).
+pub fn hard_sphere_dr(phi: f64) -> f64 {
+    1.0 - 0.631 * phi - 0.726 * phi * phi
+}
+
 /// The annulus model at a given hydrodynamic radius ratio `gamma_h` (see
 /// [`hydrodynamic_radius_model`]).
 pub fn annulus(gamma_h: f64, phi: f64) -> Prediction {
@@ -190,6 +200,25 @@ mod tests {
                 "gamma {gamma}, y {y}: {got} != {want}"
             );
         }
+    }
+
+    #[test]
+    fn the_hard_sphere_dr_series_follows_the_published_hard_sphere_rows() {
+        // Abade et al. (2012), hard spheres (gamma = 1): Dr/D0r at phi 0.05 ... 0.45.
+        let data = include_str!("../../tests/data/published-transport-coefficients.csv");
+        let mut seen = 0;
+        for line in data.lines().filter(|l| l.starts_with("Dr,")) {
+            let f: Vec<&str> = line.split(',').collect();
+            if f[2] != "1.00" {
+                continue;
+            }
+            let (phi, published): (f64, f64) = (f[3].parse().unwrap(), f[4].parse().unwrap());
+            let rel = hard_sphere_dr(phi) / published - 1.0;
+            let allowed = if phi <= 0.35 { 1.5e-3 } else { 1.5e-2 };
+            assert!(rel.abs() < allowed, "phi {phi}: {rel:+.2e}");
+            seen += 1;
+        }
+        assert!(seen >= 5, "only {seen} hard-sphere Dr rows");
     }
 
     #[test]

@@ -17,8 +17,8 @@ pub mod stats;
 
 pub use closed_form::{
     LAMBDA_V_MIN_GAMMA_H, Prediction, annulus, dt_fit, hard_sphere, hard_sphere_ah_model,
-    hard_sphere_b_model, hydrodynamic_radius_model, hydrodynamic_ratio, k_fit, lambda_k_fit,
-    lambda_t_fit, lambda_v_fit, saito_annulus, saito_hard_sphere, saito_viscosity,
+    hard_sphere_b_model, hard_sphere_dr, hydrodynamic_radius_model, hydrodynamic_ratio, k_fit,
+    lambda_k_fit, lambda_t_fit, lambda_v_fit, saito_annulus, saito_hard_sphere, saito_viscosity,
     stokes_einstein_model,
 };
 pub use error::ModelError;
