@@ -27,6 +27,18 @@ pub struct Atlas {
     info: AtlasInfo,
 }
 
+/// The commits the node jobs ran under, each once in the order of the nodes (an atlas built
+/// over several sessions has several), comma-separated; `None` when no node records one.
+fn node_commits(file: &AtlasFile) -> Option<String> {
+    let mut commits: Vec<&str> = Vec::new();
+    for c in file.nodes.iter().filter_map(|n| n.commit.as_deref()) {
+        if !commits.contains(&c) {
+            commits.push(c);
+        }
+    }
+    (!commits.is_empty()).then(|| commits.join(", "))
+}
+
 static EMBEDDED: std::sync::OnceLock<Result<Atlas, AtlasError>> = std::sync::OnceLock::new();
 
 impl Atlas {
@@ -52,7 +64,7 @@ impl Atlas {
             nodes: file.nodes.len(),
             phi_max: *arranged.phis.last().expect("phi 0"),
             node_targets: file.targets.clone(),
-            commit: file.nodes.iter().find_map(|n| n.commit.clone()),
+            commit: node_commits(file),
             written_at: file.made_by.written_at.clone(),
         };
         Ok(Atlas {

@@ -245,6 +245,25 @@ fn the_atlas_of_record_loads_and_answers_within_its_nodes() {
             "each node's own seed"
         );
     }
+    // Its build record names every build its nodes ran under, each once.
+    let commits: Vec<&str> = info
+        .commit
+        .as_deref()
+        .expect("nodes record a commit")
+        .split(", ")
+        .collect();
+    for node in &atlas.file().nodes {
+        if let Some(c) = &node.commit {
+            assert!(
+                commits.contains(&c.as_str()),
+                "{c} missing from {commits:?}"
+            );
+        }
+    }
+    let mut distinct = commits.clone();
+    distinct.sort_unstable();
+    distinct.dedup();
+    assert_eq!(distinct.len(), commits.len(), "{commits:?}");
     // Between nodes every answer is finite with a positive error.
     for (g, y, phi) in [(0.45, 1.7, 0.11), (0.93, 35.0, 0.2), (0.05, 0.3, 0.08)] {
         let e = atlas.estimate(g, y, phi, None).unwrap();

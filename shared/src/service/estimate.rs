@@ -92,7 +92,8 @@ pub struct AtlasInfo {
     pub phi_max: f64,
     /// The per-coefficient targets its node jobs were run at.
     pub node_targets: BTreeMap<String, f64>,
-    /// The commit of the server build its node jobs ran under (12 characters).
+    /// The commits of the server builds its node jobs ran under (12 characters each;
+    /// comma-separated, in node order, when the atlas was built over several builds).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub commit: Option<String>,
