@@ -48,6 +48,16 @@ fn particle_key(gamma: f64, y: f64) -> (f64, f64) {
     }
 }
 
+/// `Omega_t` of the particle `(gamma, y)` on the coordinate table (exactly 1 for the hard
+/// sphere).
+fn omega_on(coordinate: &Coordinate, gamma: f64, y: f64) -> f64 {
+    let (g, y) = particle_key(gamma, y);
+    if g >= 1.0 {
+        return 1.0;
+    }
+    g + coordinate.s(g, y) * (1.0 - g)
+}
+
 /// The nodes arranged.
 #[derive(Clone, Debug)]
 pub(crate) struct Arranged {
@@ -147,24 +157,22 @@ impl Arranged {
                 members: vec![h],
             });
         }
-        let mut arranged = Arranged {
+        let node_baselines = file
+            .nodes
+            .iter()
+            .map(|n| {
+                let omega = omega_on(&coordinate, n.gamma, n.y);
+                COEFFICIENTS.map(|q| baseline(q, omega, n.phi))
+            })
+            .collect();
+        Ok(Arranged {
             file,
             coordinate,
             phis,
             particles,
             lines,
-            node_baselines: Vec::new(),
-        };
-        arranged.node_baselines = arranged
-            .file
-            .nodes
-            .iter()
-            .map(|n| {
-                let omega = arranged.omega(n.gamma, n.y);
-                COEFFICIENTS.map(|q| baseline(q, omega, n.phi))
-            })
-            .collect();
-        Ok(arranged)
+            node_baselines,
+        })
     }
 
     /// The interpolation weights at `(gamma, s)` and the phi weights `phi_w`, leaving out
@@ -225,11 +233,7 @@ impl Arranged {
     /// `Omega_t` of the particle `(gamma, y)`, read from the coordinate table (exactly 1 for
     /// the hard sphere).
     pub(crate) fn omega(&self, gamma: f64, y: f64) -> f64 {
-        let (g, y) = particle_key(gamma, y);
-        if g >= 1.0 {
-            return 1.0;
-        }
-        g + self.coordinate.s(g, y) * (1.0 - g)
+        omega_on(&self.coordinate, gamma, y)
     }
 
     /// `Omega_t` of particle `p`.

@@ -16,6 +16,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use csm_atlas::Atlas;
+use csm_models::Quantity;
 use csm_shared::service::{AtlasEstimate, Estimate, JobView, ResultSource};
 
 use crate::accuracy_cost::parse_point;
@@ -338,12 +339,12 @@ fn atlas_rung(atlas: &Atlas, (gamma, y, phi): (f64, f64, f64)) -> Option<(AtlasE
 /// The coefficients of an atlas answer (its total error; no split into standard and
 /// systematic parts: nothing in it varies from seed to seed).
 fn atlas_answers(estimate: &AtlasEstimate) -> Vec<Answered> {
-    [("Dt", "dt"), ("Dr", "dr"), ("K", "k"), ("eta", "eta")]
+    Quantity::ALL
         .into_iter()
-        .filter_map(|(quantity, key)| {
-            let a = estimate.coefficients.get(key)?;
+        .filter_map(|q| {
+            let a = estimate.coefficients.get(q.key())?;
             Some(Answered {
-                quantity,
+                quantity: q.name(),
                 value: a.value,
                 stderr: None,
                 systematic: None,

@@ -59,7 +59,6 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
     }
 }
 
-/// Draws `series` into an SVG file.
 /// An axis label: plain decimals from 0.001 to 10^4 (at most four significant digits, no
 /// trailing zeros), `1e-5` style beyond, so that a log axis over many decades stays readable.
 fn tick(v: f64) -> String {
@@ -79,6 +78,7 @@ fn tick(v: f64) -> String {
     }
 }
 
+/// Draws `series` into an SVG file.
 pub fn chart(
     path: &Path,
     title: &str,

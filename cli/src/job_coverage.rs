@@ -14,13 +14,11 @@ use std::io::Write;
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
+use csm_models::Quantity;
 use csm_models::stats::{Coverage, coverage};
 use csm_shared::service::{Estimate, JobRequest, JobView, Plan};
 
 use crate::atlas_jobs::{Service, ServiceArgs, computed_request, run_requests};
-
-/// The coefficients in the order of the table, with their wire names.
-const QUANTITIES: [(&str, &str); 4] = [("Dt", "dt"), ("Dr", "dr"), ("K", "k"), ("eta", "eta")];
 
 /// One seed's job as the table needs it.
 struct SeedJob {
@@ -127,7 +125,7 @@ pub fn run(
         }
         let jobs: Vec<SeedJob> = jobs.into_iter().flatten().collect();
         for j in &jobs {
-            for (i, (name, _)) in QUANTITIES.iter().enumerate() {
+            for (i, name) in Quantity::ALL.map(Quantity::name).into_iter().enumerate() {
                 let Some(e) = &j.coefficients[i] else {
                     continue;
                 };
@@ -149,7 +147,7 @@ pub fn run(
         let configs = jobs.iter().map(|j| j.base_configs);
         let (configs_min, configs_max) = (configs.clone().min(), configs.max());
         let cpu_mean = jobs.iter().map(|j| j.cpu_seconds).sum::<f64>() / jobs.len() as f64;
-        for (i, (name, _)) in QUANTITIES.iter().enumerate() {
+        for (i, name) in Quantity::ALL.map(Quantity::name).into_iter().enumerate() {
             let label = format!("{gamma}:{y}:{phi}");
             let estimates: Vec<&Estimate> = jobs
                 .iter()

@@ -14,6 +14,9 @@ pub enum Quantity {
 }
 
 impl Quantity {
+    /// Every quantity, in table order.
+    pub const ALL: [Quantity; 4] = [Quantity::Dt, Quantity::Dr, Quantity::K, Quantity::Eta];
+
     /// The quantity named by [`Quantity::name`], if any.
     pub fn parse(s: &str) -> Option<Self> {
         match s {
@@ -33,6 +36,16 @@ impl Quantity {
             Quantity::Eta => "eta",
         }
     }
+    /// The key of the coefficient in the service's maps (`csm_shared::service::COEFFICIENTS`:
+    /// job results, atlas estimates).
+    pub fn key(self) -> &'static str {
+        match self {
+            Quantity::Dt => "dt",
+            Quantity::Dr => "dr",
+            Quantity::K => "k",
+            Quantity::Eta => "eta",
+        }
+    }
     /// The name with its normalization, for titles.
     pub fn long_name(self) -> &'static str {
         match self {
@@ -40,6 +53,19 @@ impl Quantity {
             Quantity::Dr => "Dr/D0r",
             Quantity::K => "K = U/U0",
             Quantity::Eta => "eta_inf/eta0",
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_and_keys_name_each_quantity_once() {
+        for q in Quantity::ALL {
+            assert_eq!(Quantity::parse(q.name()), Some(q));
+            assert_eq!(q.key(), q.name().to_lowercase());
         }
     }
 }

@@ -69,7 +69,7 @@ impl Rung {
     pub(super) fn quantities(self) -> &'static [Quantity] {
         match self {
             Rung::Closed(m) => m.quantities(),
-            Rung::Atlas => &[Quantity::Dt, Quantity::Dr, Quantity::K, Quantity::Eta],
+            Rung::Atlas => &Quantity::ALL,
         }
     }
     /// Why a point has no value, for legends and the summary.
@@ -132,16 +132,6 @@ pub(super) struct Comparison {
     pub(super) gamma_h: BTreeMap<Particle, f64>,
     /// The atlas compared, if any: its node count, largest phi and when it was written.
     pub(super) atlas: Option<csm_shared::service::AtlasInfo>,
-}
-
-/// The coefficient's key in an atlas estimate.
-fn atlas_key(q: Quantity) -> &'static str {
-    match q {
-        Quantity::Dt => "dt",
-        Quantity::Dr => "dr",
-        Quantity::K => "k",
-        Quantity::Eta => "eta",
-    }
 }
 
 pub(super) fn compare(precise: &Precise, atlas: Option<&Atlas>) -> Result<Comparison> {
@@ -219,7 +209,7 @@ pub(super) fn compare(precise: &Precise, atlas: Option<&Atlas>) -> Result<Compar
                 };
                 let answer = estimate
                     .as_ref()
-                    .and_then(|e| e.coefficients.get(atlas_key(quantity)));
+                    .and_then(|e| e.coefficients.get(quantity.key()));
                 match answer {
                     Some(a) => rows.push(Row {
                         rung: Rung::Atlas,
