@@ -18,6 +18,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.parse
 import urllib.request
 
 import websocket
@@ -96,12 +97,17 @@ def main(url, shot, browser="chromium"):
         page.call("Page.enable")
         page.call("Page.navigate", url=url)
         page.until("the form", "document.readyState==='complete' && !!document.getElementById('f-gamma')")
-        for field, text in (("f-gamma", "0.85"), ("f-y", "15"), ("f-phi", "0.12"), ("f-target", "0.2")):
-            page.type_into(field, text)
+        typed = (("gamma", "0.85"), ("y", "15"), ("phi", "0.12"), ("target", "0.2"))
+        for field, text in typed:
+            page.type_into("f-" + field, text)
+        query = urllib.parse.urlencode(typed)
+        # Only the answer to the final input counts: the page names the query an estimate
+        # answers and dims it while a newer one is on its way.
         estimate = page.until(
             "the atlas's estimate of what was typed",
-            "(()=>{const t=document.getElementById('estimate').textContent;"
-            "return t.includes('atlas estimate') && t.includes('the atlas meets this target') ? t : null;})()")
+            "(()=>{const e=document.getElementById('estimate');const t=e.textContent;"
+            "return !e.classList.contains('pending') && e.dataset.query===" + json.dumps(query) +
+            " && t.includes('atlas estimate') && t.includes('the atlas meets this target') ? t : null;})()")
         page.click("f-submit")
         job = page.until("the submitted job", "(()=>{const e=document.getElementById('submitted-job');return e?Number(e.dataset.id):null;})()")
         page.until("the job in the list", f"document.getElementById('jobs').textContent.includes('answered from the atlas')")

@@ -14,7 +14,7 @@ pub const PAGE: &str = r##"<!doctype html>
 body{font-family:system-ui,sans-serif;margin:2em;color:#222}
 table{border-collapse:collapse;width:100%}td,th{border-bottom:1px solid #ddd;padding:4px 8px;text-align:left;vertical-align:top}
 .bar{background:#eee;width:160px;height:12px;display:inline-block}.fill{background:#4a8;height:12px}
-.status-failed{color:#b22}.status-succeeded{color:#282}.status-canceled{color:#888}.small{font-size:85%;color:#666}.warn{color:#a60}
+.status-failed{color:#b22}.status-succeeded{color:#282}.status-canceled{color:#888}.small{font-size:85%;color:#666}.warn{color:#a60}.pending{opacity:.45}
 pre{background:#f6f6f6;padding:8px;max-height:30em;overflow:auto}
 #detail{border-top:2px solid #4a8;margin-top:1.5em;padding-top:.5em}.plots svg{margin:0 12px 12px 0;border:1px solid #ddd;background:#fff}
 .axis{font-size:10px;fill:#555}.band{fill:#4a8;fill-opacity:.25}.mean{fill:none;stroke:#286;stroke-width:1.5}
@@ -210,14 +210,18 @@ async function preview(){
   const seq=++previewSeq;const el=document.getElementById('estimate');
   const q=new URLSearchParams({gamma:document.getElementById('f-gamma').value.trim(),y:document.getElementById('f-y').value.trim(),phi:document.getElementById('f-phi').value.trim()});
   const t=document.getElementById('f-target').value.trim();if(t)q.set('target',t);
+  // The shown estimate is dimmed until the answer to what is typed now arrives, and names
+  // the query it answers: never older numbers under newer input.
+  el.classList.add('pending');
   try{
     const r=await fetch('/v1/estimate?'+q,{headers:headers()});const body=await r.json();
     if(seq!==previewSeq)return;
+    el.classList.remove('pending');el.dataset.query=q.toString();
     if(!r.ok){el.textContent='atlas: '+(body.message||r.status);return;}
     const names={dt:'Dt/D0t',dr:'Dr/D0r',k:'K',eta:'eta_inf/eta0'};
     el.innerHTML='atlas estimate: '+Object.entries(body.coefficients).map(([k,v])=>'<span class="atlas-value" data-q="'+k+'">'+names[k]+' = '+v.value.toFixed(4)+' &plusmn; '+v.total.toFixed(4)+' ('+(100*v.total/Math.abs(v.value)).toFixed(2)+' %)</span>').join(', ')+
       (body.job_needed==null?'':body.job_needed?' &mdash; <b class="warn">a job is needed for this target</b>':' &mdash; <b>the atlas meets this target: the job is answered at once</b>');
-  }catch(e){if(seq===previewSeq)el.textContent=String(e);}
+  }catch(e){if(seq===previewSeq){el.classList.remove('pending');el.dataset.query=q.toString();el.textContent=String(e);}}
 }
 async function submitJob(ev){
   ev.preventDefault();const el=document.getElementById('submitted');
