@@ -75,12 +75,13 @@ impl Arranged {
     /// Arranges a file's nodes. Volume fractions at which some particle has no node are left
     /// out (a build in progress); a particle is a line's member when its gamma is the line's.
     pub fn new(file: AtlasFile) -> Result<Arranged, AtlasError> {
-        if file.format != FORMAT {
+        if file.format != FORMAT && file.format != 1 {
             return Err(AtlasError::Invalid(format!(
-                "format {} (this build reads {FORMAT})",
+                "format {} (this build reads 1 and {FORMAT})",
                 file.format
             )));
         }
+        let file = file.upgraded();
         let coordinate = Coordinate::new(&file.coordinate).map_err(AtlasError::Invalid)?;
         for n in &file.nodes {
             let ok = (0.0..=1.0).contains(&n.gamma)

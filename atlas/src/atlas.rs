@@ -63,7 +63,7 @@ impl Atlas {
         let info = AtlasInfo {
             nodes: file.nodes.len(),
             phi_max: *arranged.phis.last().expect("phi 0"),
-            node_targets: file.targets.clone(),
+            node_targets: file.loosest_targets(),
             commit: node_commits(file),
             written_at: file.made_by.written_at.clone(),
         };

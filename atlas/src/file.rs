@@ -1,5 +1,5 @@
-//! The atlas file (`atlas/data/atlas.json`, format 1): the nodes with the job that computed
-//! each, and the table of the coordinate the particle models are interpolated in. Written by
+//! The atlas file (`atlas/data/atlas.json`, format 2): the nodes with the job that computed
+//! each (its targets included: they differ with phi), and the table of the coordinate the particle models are interpolated in. Written by
 //! `csm atlas build`, read here; every number is in the units of the API (b = 1, eta0 = 1,
 //! coefficients normalized as in the job results).
 
@@ -10,8 +10,10 @@ use csm_shared::seeds::point_seed;
 use csm_shared::service::{BuildInfo, LevelSpec};
 use serde::{Deserialize, Serialize};
 
-/// The format this crate reads and writes.
-pub const FORMAT: u32 = 1;
+/// The format this crate reads and writes. Format 1 held one set of targets for every node
+/// (`AtlasFile::targets`); format 2 holds each node's own ([`Node::targets`]).
+/// `csm atlas build` reads both and writes 2.
+pub const FORMAT: u32 = 2;
 
 /// The whole atlas file.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -19,7 +21,9 @@ pub const FORMAT: u32 = 1;
 pub struct AtlasFile {
     /// [`FORMAT`].
     pub format: u32,
-    /// The per-coefficient targets every node's job was run at (relative total errors).
+    /// Format 1 only: the per-coefficient targets every node's job was run at (relative
+    /// total errors). Format 2 leaves it empty and records them per node.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub targets: BTreeMap<String, f64>,
     /// The cap on a node job's base-level configurations.
     pub max_configs: u32,
@@ -108,6 +112,10 @@ pub struct Node {
     /// The job's id on the server that ran it (absent for an exact node).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub job: Option<i64>,
+    /// The per-coefficient targets the job was run at (relative total errors; absent for an
+    /// exact node, and in format 1, where the file's `targets` hold them).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub targets: BTreeMap<String, f64>,
     /// The job's final plan (absent for an exact node).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub plan: Vec<LevelSpec>,
@@ -134,6 +142,30 @@ pub struct NodeValue {
     pub total: f64,
     /// Its standard error, the part that differs from seed to seed.
     pub stderr: f64,
+}
+
+impl AtlasFile {
+    /// A file read in format 1 moved to format 2: every job node names its targets.
+    pub fn upgraded(mut self) -> AtlasFile {
+        if self.format == 1 {
+            let targets = std::mem::take(&mut self.targets);
+            for n in self.nodes.iter_mut().filter(|n| n.source == "job") {
+                n.targets = targets.clone();
+            }
+            self.format = FORMAT;
+        }
+        self
+    }
+
+    /// Per coefficient, the loosest target any node's job was run at.
+    pub fn loosest_targets(&self) -> BTreeMap<String, f64> {
+        let mut out = self.targets.clone();
+        for (q, &t) in self.nodes.iter().flat_map(|n| &n.targets) {
+            let e = out.entry(q.clone()).or_insert(t);
+            *e = e.max(t);
+        }
+        out
+    }
 }
 
 /// The seed of a node's job: the service's default seed of its state point (stream `0`,

@@ -78,6 +78,7 @@ fn synthetic(noise: f64) -> AtlasFile {
                 "job".into()
             },
             job: None,
+            targets: BTreeMap::new(),
             plan: Vec::new(),
             configurations: 0,
             solve_seconds: 0.0,
@@ -274,4 +275,37 @@ fn the_atlas_of_record_loads_and_answers_within_its_nodes() {
             );
         }
     }
+}
+
+#[test]
+fn a_format_1_file_reads_as_format_2_with_each_node_naming_its_targets() {
+    let targets: BTreeMap<String, f64> = [("dt", 0.01), ("k", 0.02)]
+        .into_iter()
+        .map(|(q, t)| (q.to_string(), t))
+        .collect();
+    let mut old = synthetic(1e-4);
+    old.format = 1;
+    old.targets = targets.clone();
+    let new = old.clone().upgraded();
+    assert_eq!(new.format, FORMAT);
+    assert!(new.targets.is_empty(), "format 2 keeps targets per node");
+    for n in &new.nodes {
+        let want = if n.source == "job" {
+            targets.clone()
+        } else {
+            BTreeMap::new()
+        };
+        assert_eq!(n.targets, want, "{} at {}, {}, {}", n.source, n.gamma, n.y, n.phi);
+    }
+    // A stricter node does not hide the loosest target; the old file answers as the new.
+    let mut mixed = new.clone();
+    mixed.nodes[1].targets.insert("k".into(), 0.01);
+    assert_eq!(mixed.loosest_targets(), targets);
+    let (a, b) = (Atlas::new(old).unwrap(), Atlas::new(new).unwrap());
+    assert_eq!(a.info().node_targets, targets);
+    let p = (0.45, 1.7, 0.11);
+    assert_eq!(
+        a.estimate(p.0, p.1, p.2, None).unwrap(),
+        b.estimate(p.0, p.1, p.2, None).unwrap()
+    );
 }

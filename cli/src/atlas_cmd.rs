@@ -87,6 +87,7 @@ pub fn node_of(job: &JobView) -> Result<Node> {
         values,
         source: "job".into(),
         job: Some(job.id),
+        targets: job.spec.targets.clone(),
         plan: job.spec.plan.clone(),
         configurations: job.result.provenance.counts.iter().sum(),
         solve_seconds: job.result.solve_seconds(),
@@ -113,6 +114,7 @@ fn exact_node(gamma: f64, y: f64, phi: f64) -> Node {
             .collect(),
         source: "exact".into(),
         job: None,
+        targets: BTreeMap::new(),
         plan: Vec::new(),
         configurations: 0,
         solve_seconds: 0.0,
@@ -148,20 +150,30 @@ fn build(args: BuildArgs) -> Result<()> {
         }
         grid.phis.retain(|p| phis.contains(p));
     }
-    let targets = node_targets();
     let old: Option<AtlasFile> = match std::fs::read_to_string(&args.out) {
         Ok(text) => Some(
-            serde_json::from_str(&text)
-                .with_context(|| format!("reading the atlas {}", args.out.display()))?,
+            serde_json::from_str::<AtlasFile>(&text)
+                .with_context(|| format!("reading the atlas {}", args.out.display()))?
+                .upgraded(),
         ),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
         Err(e) => return Err(e).with_context(|| format!("reading {}", args.out.display())),
     };
+    // A node is kept when its job ran at today's targets for its phi; the others are rerun
+    // (same seed), and replace it when they finish.
     let mut kept: Vec<Node> = old
         .as_ref()
-        .filter(|f| f.targets == targets && f.max_configs == NODE_MAX_CONFIGS)
+        .filter(|f| f.max_configs == NODE_MAX_CONFIGS)
         .map(|f| f.nodes.clone())
         .unwrap_or_default();
+    let mut stale: Vec<Node> = Vec::new();
+    kept.retain(|n| {
+        let current = n.source == "exact" || n.targets == node_targets(n.phi);
+        if !current {
+            stale.push(n.clone());
+        }
+        current
+    });
     let coordinate = match &old {
         Some(f) => f.coordinate.clone(),
         None => {
@@ -191,14 +203,24 @@ fn build(args: BuildArgs) -> Result<()> {
         .join(" ");
     let server = service.label.clone();
     eprintln!(
-        "atlas: {} nodes kept, {} jobs to run on {server}",
+        "atlas: {} nodes kept, {} jobs to run on {server} ({} of them rerun at new targets)",
         kept.len(),
-        todo.len()
+        todo.len(),
+        stale.len()
     );
     let mut server_build = old.as_ref().and_then(|f| f.made_by.server_build.clone());
     let write =
         |nodes: &[Node], server_build: &Option<csm_shared::service::BuildInfo>| -> Result<()> {
+            // A node waiting for its rerun stays in the file until the rerun replaces it.
+            let same = |a: &Node, b: &Node| (a.gamma, a.y, a.phi) == (b.gamma, b.y, b.phi);
             let mut nodes = nodes.to_vec();
+            nodes.extend(
+                stale
+                    .iter()
+                    .filter(|s| !nodes.iter().any(|n| same(n, s)))
+                    .cloned()
+                    .collect::<Vec<_>>(),
+            );
             nodes.sort_by(|a, b| {
                 (a.phi, a.gamma, a.y)
                     .partial_cmp(&(b.phi, b.gamma, b.y))
@@ -206,7 +228,7 @@ fn build(args: BuildArgs) -> Result<()> {
             });
             let file = AtlasFile {
                 format: csm_atlas::FORMAT,
-                targets: node_targets(),
+                targets: BTreeMap::new(),
                 max_configs: NODE_MAX_CONFIGS,
                 made_by: MadeBy {
                     command: command.clone(),

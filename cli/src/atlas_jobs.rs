@@ -31,11 +31,17 @@ pub struct ServiceArgs {
     pub threads: Option<u16>,
 }
 
-/// The per-coefficient targets of every node: the accuracy at which the published
-/// tables quote D_t, D_r and eta_inf (0.5 %) relaxed to 1 %, and K's 1 % to 2 %, so that the
-/// 200 nodes fit a working day of two cores.
-pub fn node_targets() -> BTreeMap<String, f64> {
-    [("dt", 0.01), ("dr", 0.01), ("k", 0.02), ("eta", 0.01)]
+/// The largest volume fraction at which a node's K is computed to the published 1 %.
+pub const K_PUBLISHED_PHI_MAX: f64 = 0.25;
+
+/// The per-coefficient targets of a node at `phi`: the accuracy at which the published tables
+/// quote D_t, D_r and eta_inf (0.5 %) relaxed to 1 %, so that the 200 nodes fit a working day
+/// of two cores; K at its published 1 % up to [`K_PUBLISHED_PHI_MAX`], where configurations
+/// are cheap and K scatters most (about 7 % per configuration at N = 27, so that 2 % nodes
+/// left the atlas's K short of 2 % on held-out points), and at 2 % beyond.
+pub fn node_targets(phi: f64) -> BTreeMap<String, f64> {
+    let k = if phi <= K_PUBLISHED_PHI_MAX { 0.01 } else { 0.02 };
+    [("dt", 0.01), ("dr", 0.01), ("k", k), ("eta", 0.01)]
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
         .collect()
@@ -110,10 +116,10 @@ pub fn computed_request(gamma: f64, y: f64, phi: f64, seed: u64) -> JobRequest {
     }
 }
 
-/// A target job at one state point with the nodes' targets and the given seed.
+/// A target job at one state point with the nodes' targets there and the given seed.
 pub fn point_request(gamma: f64, y: f64, phi: f64, seed: u64) -> JobRequest {
     JobRequest {
-        targets: Some(node_targets()),
+        targets: Some(node_targets(phi)),
         max_configs: Some(NODE_MAX_CONFIGS),
         ..computed_request(gamma, y, phi, seed)
     }

@@ -173,11 +173,13 @@ fn compare(
         }
     }
     let mut md = format!(
-        "# Atlas validation on held-out points\n\n`csm atlas validate` (atlas of {} nodes, phi <= {}, written {}): jobs at the nodes' targets {:?} with their own seeds, against the atlas's answers. `within`: |atlas - job| <= sqrt(atlas total^2 + job total^2).\n\n",
+        "# Atlas validation on held-out points\n\n`csm atlas validate` (atlas of {} nodes, phi <= {}, written {}): jobs at the nodes' targets at their phi ({:?} up to phi {}, {:?} beyond) with their own seeds, against the atlas's answers. `within`: |atlas - job| <= sqrt(atlas total^2 + job total^2).\n\n",
         atlas.info().nodes,
         atlas.info().phi_max,
         atlas.info().written_at,
-        atlas.info().node_targets
+        crate::atlas_jobs::node_targets(crate::atlas_jobs::K_PUBLISHED_PHI_MAX),
+        crate::atlas_jobs::K_PUBLISHED_PHI_MAX,
+        crate::atlas_jobs::node_targets(1.0),
     );
     for (band, title) in [
         (0, format!("phi in [0.02, {phi_max}]")),

@@ -90,7 +90,8 @@ pub struct AtlasInfo {
     pub nodes: usize,
     /// The largest volume fraction it covers.
     pub phi_max: f64,
-    /// The per-coefficient targets its node jobs were run at.
+    /// Per coefficient, the loosest target its node jobs were run at (relative total error;
+    /// nodes at small phi ran some coefficients stricter: the atlas file records each node's).
     pub node_targets: BTreeMap<String, f64>,
     /// The commits of the server builds its node jobs ran under (12 characters each;
     /// comma-separated, in node order, when the atlas was built over several builds).
