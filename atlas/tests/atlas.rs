@@ -295,7 +295,11 @@ fn a_format_1_file_reads_as_format_2_with_each_node_naming_its_targets() {
         } else {
             BTreeMap::new()
         };
-        assert_eq!(n.targets, want, "{} at {}, {}, {}", n.source, n.gamma, n.y, n.phi);
+        assert_eq!(
+            n.targets, want,
+            "{} at {}, {}, {}",
+            n.source, n.gamma, n.y, n.phi
+        );
     }
     // A stricter node does not hide the loosest target; the old file answers as the new.
     let mut mixed = new.clone();

@@ -136,6 +136,12 @@ pub fn coordinate_table() -> Result<CoordinateTable> {
     })
 }
 
+/// Whether a node was computed at today's targets for its volume fraction (an exact node
+/// always is).
+fn is_current(n: &Node) -> bool {
+    n.source == "exact" || n.targets == node_targets(n.phi)
+}
+
 fn build(args: BuildArgs) -> Result<()> {
     crate::service_cmd::init_tracing("warn");
     let mut grid = NodeGrid::of_record();
@@ -168,7 +174,7 @@ fn build(args: BuildArgs) -> Result<()> {
         .unwrap_or_default();
     let mut stale: Vec<Node> = Vec::new();
     kept.retain(|n| {
-        let current = n.source == "exact" || n.targets == node_targets(n.phi);
+        let current = is_current(n);
         if !current {
             stale.push(n.clone());
         }
@@ -260,4 +266,32 @@ fn build(args: BuildArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A node whose job ran at other targets than today's for its phi is rerun; an exact node
+    /// never is.
+    #[test]
+    fn a_node_at_old_targets_is_rerun() {
+        let job = |phi: f64, k: f64| Node {
+            targets: [("dt", 0.01), ("dr", 0.01), ("k", k), ("eta", 0.01)]
+                .into_iter()
+                .map(|(q, t)| (q.to_string(), t))
+                .collect(),
+            source: "job".into(),
+            ..exact_node(0.6, 20.0, phi)
+        };
+        assert!(!is_current(&job(0.05, 0.02)), "K at 2 % where 1 % is asked");
+        assert!(is_current(&job(0.05, 0.01)));
+        assert!(is_current(&job(0.25, 0.01)));
+        assert!(is_current(&job(0.35, 0.02)));
+        assert!(!is_current(&job(0.35, 0.01)));
+        assert!(is_current(&exact_node(0.0, 0.0, 0.05)));
+        let mut untargeted = job(0.45, 0.02);
+        untargeted.targets.clear();
+        assert!(!is_current(&untargeted), "a job node naming no targets");
+    }
 }

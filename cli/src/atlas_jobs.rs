@@ -40,7 +40,11 @@ pub const K_PUBLISHED_PHI_MAX: f64 = 0.25;
 /// are cheap and K scatters most (about 7 % per configuration at N = 27, so that 2 % nodes
 /// left the atlas's K short of 2 % on held-out points), and at 2 % beyond.
 pub fn node_targets(phi: f64) -> BTreeMap<String, f64> {
-    let k = if phi <= K_PUBLISHED_PHI_MAX { 0.01 } else { 0.02 };
+    let k = if phi <= K_PUBLISHED_PHI_MAX {
+        0.01
+    } else {
+        0.02
+    };
     [("dt", 0.01), ("dr", 0.01), ("k", k), ("eta", 0.01)]
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
