@@ -4,8 +4,10 @@
 //! The published grid of Abade et al. (J. Chem. Phys. 136, 104902, 2012; Tables I-II:
 //! gamma in {0, 0.6, 0.8, 0.9, 0.95, 0.97, 1}, y in {0, 10, 20, 50, 100}) leaves the
 //! strongest variation of a particle with y, between y = 0 and y = 10, and with gamma,
-//! between 0 and 0.6, without a node; the extra nodes at y = 3 and on the line gamma = 0.3
-//! are there for it.
+//! between 0 and 0.6, without a node; the extra nodes at y = 1, 3 and 6 and on the line
+//! gamma = 0.3 are there for it (y = 1 and 6 on the three lines of smallest gamma, where
+//! eta_inf and Dr bend most between y = 0 and 10 and held-out points found the atlas up to
+//! 3 % off with nodes at y = 0, 3 and 10 only).
 
 /// A particle model: `(gamma, y)`.
 pub type Particle = (f64, f64);
@@ -24,11 +26,18 @@ impl NodeGrid {
     /// The atlas of record's nodes.
     pub fn of_record() -> NodeGrid {
         let published_y = vec![0.0, 3.0, 10.0, 20.0, 50.0, 100.0];
+        let small_y = [1.0, 6.0];
+        let with_small_y = |ys: &[f64]| {
+            let mut ys: Vec<f64> = ys.iter().chain(&small_y).copied().collect();
+            ys.sort_by(f64::total_cmp);
+            ys
+        };
         let mut lines = vec![
-            (0.0, published_y.clone()),
-            (0.3, vec![0.0, 3.0, 10.0, 50.0]),
+            (0.0, with_small_y(&published_y)),
+            (0.3, with_small_y(&[0.0, 3.0, 10.0, 50.0])),
+            (0.6, with_small_y(&published_y)),
         ];
-        for gamma in [0.6, 0.8, 0.9, 0.95, 0.97] {
+        for gamma in [0.8, 0.9, 0.95, 0.97] {
             lines.push((gamma, published_y.clone()));
         }
         NodeGrid {
