@@ -211,7 +211,9 @@ async fn truncation_errors_escalate_the_order_series() {
     let (s, t) = app
         .post(
             "/v1/jobs",
-            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "targets": { "k": 0.01 }, "max_configs": 64 }),
+            // The escalation is what is tested: never an answer from the atlas (whose K nodes
+            // near this point meet 1 %).
+            json!({ "gamma": 0.9, "y": 10, "phi": 0.2, "targets": { "k": 0.01 }, "max_configs": 64, "compute": true }),
         )
         .await;
     assert_eq!(s, StatusCode::CREATED, "{t}");
