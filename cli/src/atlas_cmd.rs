@@ -167,19 +167,13 @@ fn build(args: BuildArgs) -> Result<()> {
     };
     // A node is kept when its job ran at today's targets for its phi; the others are rerun
     // (same seed), and replace it when they finish.
-    let mut kept: Vec<Node> = old
+    let (mut kept, stale): (Vec<Node>, Vec<Node>) = old
         .as_ref()
         .filter(|f| f.max_configs == NODE_MAX_CONFIGS)
         .map(|f| f.nodes.clone())
-        .unwrap_or_default();
-    let mut stale: Vec<Node> = Vec::new();
-    kept.retain(|n| {
-        let current = is_current(n);
-        if !current {
-            stale.push(n.clone());
-        }
-        current
-    });
+        .unwrap_or_default()
+        .into_iter()
+        .partition(is_current);
     let coordinate = match &old {
         Some(f) => f.coordinate.clone(),
         None => {
