@@ -8,7 +8,7 @@
 
 use csm_shared::service::COEFFICIENTS;
 
-use crate::baseline::baseline;
+use crate::baseline::{Ratios, baseline};
 use crate::coordinate::Coordinate;
 use crate::error::AtlasError;
 use crate::file::{AtlasFile, FORMAT};
@@ -48,14 +48,22 @@ fn particle_key(gamma: f64, y: f64) -> (f64, f64) {
     }
 }
 
-/// `Omega_t` of the particle `(gamma, y)` on the coordinate table (exactly 1 for the hard
-/// sphere).
-fn omega_on(coordinate: &Coordinate, gamma: f64, y: f64) -> f64 {
+/// The single-particle ratios of the particle `(gamma, y)` on the coordinate tables (exactly 1
+/// for the hard sphere); without a viscosity table (files before format 3) `[eta] / (5/2)` is
+/// taken as `Omega_t^3`, the baseline those files were built with.
+fn ratios_on(coordinate: &Coordinate, gamma: f64, y: f64) -> Ratios {
     let (g, y) = particle_key(gamma, y);
     if g >= 1.0 {
-        return 1.0;
+        return Ratios {
+            omega: 1.0,
+            viscosity: 1.0,
+        };
     }
-    g + coordinate.s(g, y) * (1.0 - g)
+    let omega = g + coordinate.s(g, y) * (1.0 - g);
+    Ratios {
+        omega,
+        viscosity: coordinate.viscosity_ratio(g, y).unwrap_or(omega.powi(3)),
+    }
 }
 
 /// The nodes arranged.
@@ -75,9 +83,9 @@ impl Arranged {
     /// Arranges a file's nodes. Volume fractions at which some particle has no node are left
     /// out (a build in progress); a particle is a line's member when its gamma is the line's.
     pub fn new(file: AtlasFile) -> Result<Arranged, AtlasError> {
-        if file.format != FORMAT && file.format != 1 {
+        if !(1..=FORMAT).contains(&file.format) {
             return Err(AtlasError::Invalid(format!(
-                "format {} (this build reads 1 and {FORMAT})",
+                "format {} (this build reads 1 to {FORMAT})",
                 file.format
             )));
         }
@@ -118,8 +126,9 @@ impl Arranged {
             .into_iter()
             .filter(|&p| keys.iter().all(|&k| node_at(k, p).is_some()))
             .collect();
-        // A covered phi above an uncovered one would leave a hole: cover only the run from
-        // the smallest.
+        // A volume fraction that some particle lacks (a layer still being built) is left out
+        // for every particle, so the interpolation in phi runs over the same fractions
+        // everywhere and bridges the missing layer.
         let mut phis = vec![0.0];
         for p in covered {
             phis.push(p);
@@ -162,8 +171,8 @@ impl Arranged {
             .nodes
             .iter()
             .map(|n| {
-                let omega = omega_on(&coordinate, n.gamma, n.y);
-                COEFFICIENTS.map(|q| baseline(q, omega, n.phi))
+                let ratios = ratios_on(&coordinate, n.gamma, n.y);
+                COEFFICIENTS.map(|q| baseline(q, ratios, n.phi))
             })
             .collect();
         Ok(Arranged {
@@ -231,19 +240,19 @@ impl Arranged {
             .map(|i| self.particles[particle].at_phi[i])
     }
 
-    /// `Omega_t` of the particle `(gamma, y)`, read from the coordinate table (exactly 1 for
-    /// the hard sphere).
-    pub(crate) fn omega(&self, gamma: f64, y: f64) -> f64 {
-        omega_on(&self.coordinate, gamma, y)
+    /// The single-particle ratios of the particle `(gamma, y)`, read from the coordinate
+    /// tables (exactly 1 for the hard sphere).
+    pub(crate) fn ratios(&self, gamma: f64, y: f64) -> Ratios {
+        ratios_on(&self.coordinate, gamma, y)
     }
 
-    /// `Omega_t` of particle `p`.
-    pub(crate) fn omega_of(&self, p: usize) -> f64 {
-        self.omega(self.particles[p].gamma, self.particles[p].y)
+    /// The single-particle ratios of particle `p`.
+    pub(crate) fn ratios_of(&self, p: usize) -> Ratios {
+        self.ratios(self.particles[p].gamma, self.particles[p].y)
     }
 
     /// Value and node error of coefficient `q` under `weights` (`None` when a node used
-    /// lacks it) at a point of `Omega_t = omega` and volume fraction `phi`: the nodes'
+    /// lacks it) at a point of single-particle ratios `ratios` and volume fraction `phi`: the nodes'
     /// values interpolated, plus the change of the coefficient's baseline from them to the
     /// point (`baseline`), so that what is interpolated is the residual over the baseline. At
     /// a node the change is exactly 0.
@@ -251,7 +260,7 @@ impl Arranged {
         &self,
         weights: &Weights,
         q: &str,
-        omega: f64,
+        ratios: Ratios,
         phi: f64,
     ) -> Option<(f64, f64)> {
         if weights.iter().all(|w| w.1 == 0) {
@@ -275,7 +284,7 @@ impl Arranged {
                 }
             }
         }
-        value += baseline(q, omega, phi) - nodes_baseline;
+        value += baseline(q, ratios, phi) - nodes_baseline;
         Some((value, var.sqrt()))
     }
 }

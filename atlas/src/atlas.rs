@@ -84,6 +84,12 @@ impl Atlas {
         &self.arranged.file
     }
 
+    /// Per node of [`Atlas::file`] (same order) and coefficient, the interpolation error
+    /// measured by leaving it out (absolute; docs/atlas.md §3).
+    pub fn leave_out_errors(&self) -> &[BTreeMap<String, f64>] {
+        &self.node_interp
+    }
+
     /// Validated state point: gamma in [0, 1], y in [0, inf], phi in [0, phi_max].
     fn check(&self, gamma: f64, y: f64, phi: f64) -> Result<(), AtlasError> {
         if !(0.0..=1.0).contains(&gamma) {
@@ -121,7 +127,7 @@ impl Atlas {
     ) -> Result<AtlasEstimate, AtlasError> {
         self.check(gamma, y, phi)?;
         let s = self.arranged.coordinate.s(gamma, y);
-        let omega = self.arranged.omega(gamma, y);
+        let ratios = self.arranged.ratios(gamma, y);
         let weights =
             self.arranged
                 .weights(gamma, s, &self.arranged.phi_weights(phi, None), None, None);
@@ -133,7 +139,7 @@ impl Atlas {
         let largest = weights.iter().map(|w| w.2.abs()).fold(0.0, f64::max);
         let shape = (2.0 * (norm - largest)).clamp(0.0, 1.0);
         for q in COEFFICIENTS {
-            let Some((value, node_error)) = self.arranged.apply(&weights, q, omega, phi) else {
+            let Some((value, node_error)) = self.arranged.apply(&weights, q, ratios, phi) else {
                 continue;
             };
             let interp2: f64 = weights

@@ -9,7 +9,10 @@
 //! * `Dt`: the hydrodynamic-radius (annulus) model of Riest et al. (2015);
 //! * `Dr`: hard spheres at the hydrodynamic volume fraction `Omega_t^3 phi` (second-order
 //!   virial series);
-//! * `eta_inf`: hard spheres at `Omega_t^3 phi` (the Saito form of Riest et al. 2015);
+//! * `eta_inf`: hard spheres (the Saito form of Riest et al. 2015) at the volume fraction
+//!   `([eta] / (5/2)) phi` of the particle's own intrinsic viscosity `[eta]`, so that the
+//!   baseline's dilute slope is the particle's exact `[eta]` (files before format 3, which have
+//!   no `[eta]` table, use `Omega_t^3 phi`);
 //! * `K`: none. The annulus model's K (up to 21 % off, docs/models.md) raised K's leave-out
 //!   error at phi = 0.35 above the plain interpolation's.
 //!
@@ -17,14 +20,23 @@
 
 use csm_models::{annulus, hard_sphere, hard_sphere_dr};
 
-/// The baseline of coefficient `q` for a particle of `Omega_t = omega` at volume fraction
-/// `phi` (1 where there is none).
-pub fn baseline(q: &str, omega: f64, phi: f64) -> f64 {
-    let hydrodynamic_phi = omega.powi(3) * phi;
+/// The single-particle ratios a baseline is taken at.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ratios {
+    /// `Omega_t`, the translational friction relative to a hard sphere of radius b.
+    pub omega: f64,
+    /// `[eta] / (5/2)`, the intrinsic viscosity relative to a hard sphere's.
+    pub viscosity: f64,
+}
+
+/// The baseline of coefficient `q` for a particle of single-particle ratios `r` at volume
+/// fraction `phi` (1 where there is none).
+pub fn baseline(q: &str, r: Ratios, phi: f64) -> f64 {
+    let hydrodynamic_phi = r.omega.powi(3) * phi;
     let value = match q {
-        "dt" => annulus(omega, phi).dt,
+        "dt" => annulus(r.omega, phi).dt,
         "dr" => Some(hard_sphere_dr(hydrodynamic_phi)),
-        "eta" => hard_sphere(hydrodynamic_phi).eta,
+        "eta" => hard_sphere(r.viscosity * phi).eta,
         _ => None,
     };
     value.unwrap_or(1.0)
@@ -36,15 +48,25 @@ mod tests {
 
     #[test]
     fn every_baseline_is_one_in_the_dilute_limit_and_hard_spheres_at_omega_one() {
+        let at = |omega: f64, viscosity: f64| Ratios { omega, viscosity };
         for q in ["dt", "dr", "k", "eta"] {
             for omega in [0.0, 0.3, 0.8, 1.0] {
-                assert_eq!(baseline(q, omega, 0.0), 1.0, "{q} at omega {omega}");
+                assert_eq!(
+                    baseline(q, at(omega, omega), 0.0),
+                    1.0,
+                    "{q} at omega {omega}"
+                );
             }
         }
         let hs = hard_sphere(0.3);
-        assert_eq!(baseline("dt", 1.0, 0.3), hs.dt.unwrap());
-        assert_eq!(baseline("eta", 1.0, 0.3), hs.eta.unwrap());
-        assert_eq!(baseline("dr", 1.0, 0.3), hard_sphere_dr(0.3));
-        assert_eq!(baseline("k", 0.7, 0.3), 1.0);
+        let sphere = at(1.0, 1.0);
+        assert_eq!(baseline("dt", sphere, 0.3), hs.dt.unwrap());
+        assert_eq!(baseline("eta", sphere, 0.3), hs.eta.unwrap());
+        assert_eq!(baseline("dr", sphere, 0.3), hard_sphere_dr(0.3));
+        assert_eq!(baseline("k", at(0.7, 0.4), 0.3), 1.0);
+        // eta_inf's dilute slope is the particle's intrinsic viscosity, 2.5 x its ratio.
+        let h = 1e-6;
+        let slope = (baseline("eta", at(0.7, 0.4), h) - 1.0) / h;
+        assert!((slope - 2.5 * 0.4).abs() < 1e-4, "{slope}");
     }
 }

@@ -8,12 +8,14 @@
 
 use crate::file::CoordinateTable;
 
-/// `s` on the table's grid, read bilinearly.
+/// `s`, and the intrinsic-viscosity ratio where the file has it, on the table's grid, read
+/// bilinearly.
 #[derive(Clone, Debug)]
 pub struct Coordinate {
     gamma: Vec<f64>,
     t: Vec<f64>,
     s: Vec<Vec<f64>>,
+    viscosity: Option<Vec<Vec<f64>>>,
 }
 
 impl Coordinate {
@@ -52,13 +54,24 @@ impl Coordinate {
             })
             .collect();
         s[ng - 1] = s[ng - 2].clone();
-        if s.iter().flatten().any(|v| !v.is_finite()) {
+        let viscosity = if table.viscosity.is_empty() {
+            None
+        } else if table.viscosity.len() != ng || table.viscosity.iter().any(|r| r.len() != nt) {
+            return Err(
+                "the coordinate table's viscosity must be gamma.len() rows of t.len()".into(),
+            );
+        } else {
+            Some(table.viscosity.clone())
+        };
+        let finite = |t: &[Vec<f64>]| t.iter().flatten().all(|v| v.is_finite());
+        if !finite(&s) || !viscosity.as_deref().is_none_or(finite) {
             return Err("the coordinate table holds a non-finite value".into());
         }
         Ok(Coordinate {
             gamma: table.gamma.clone(),
             t: table.t.clone(),
             s,
+            viscosity,
         })
     }
 
@@ -67,6 +80,21 @@ impl Coordinate {
         if gamma >= 1.0 || y == f64::INFINITY {
             return 1.0;
         }
+        self.read(&self.s, gamma, y)
+    }
+
+    /// `[eta] / (5/2)` at `(gamma, y)` (1 for the hard sphere), or `None` when the file has no
+    /// viscosity table (before format 3).
+    pub fn viscosity_ratio(&self, gamma: f64, y: f64) -> Option<f64> {
+        let table = self.viscosity.as_ref()?;
+        if gamma >= 1.0 || y == f64::INFINITY {
+            return Some(1.0);
+        }
+        Some(self.read(table, gamma, y))
+    }
+
+    /// A table on the grid, read bilinearly in `gamma` and `t = y / (1 + y)`.
+    fn read(&self, table: &[Vec<f64>], gamma: f64, y: f64) -> f64 {
         let t = y / (1.0 + y);
         let cell = |v: &[f64], x: f64| {
             let i = v.partition_point(|&a| a <= x).clamp(1, v.len() - 1) - 1;
@@ -74,8 +102,7 @@ impl Coordinate {
         };
         let (i, a) = cell(&self.gamma, gamma);
         let (j, b) = cell(&self.t, t);
-        let s = &self.s;
-        (1.0 - a) * ((1.0 - b) * s[i][j] + b * s[i][j + 1])
-            + a * ((1.0 - b) * s[i + 1][j] + b * s[i + 1][j + 1])
+        (1.0 - a) * ((1.0 - b) * table[i][j] + b * table[i][j + 1])
+            + a * ((1.0 - b) * table[i + 1][j] + b * table[i + 1][j + 1])
     }
 }

@@ -1,6 +1,6 @@
-//! The atlas file (`atlas/data/atlas.json`, format 2): the nodes with the job that computed
-//! each (its targets included: they differ with phi), and the table of the coordinate the
-//! particle models are interpolated in. Written by `csm atlas build`, read here; every number
+//! The atlas file (`atlas/data/atlas.json`, format 3): the nodes with the job that computed
+//! each (its targets included: they differ with phi), and the tables of the single-particle
+//! ratios the particle models are interpolated in and against. Written by `csm atlas build`, read here; every number
 //! is in the units of the API (b = 1, eta0 = 1, coefficients normalized as in the job
 //! results).
 
@@ -11,10 +11,11 @@ use csm_shared::seeds::point_seed;
 use csm_shared::service::{BuildInfo, LevelSpec};
 use serde::{Deserialize, Serialize};
 
-/// The format this crate reads and writes. Format 1 held one set of targets for every node
-/// (`AtlasFile::targets`); format 2 holds each node's own ([`Node::targets`]).
-/// `csm atlas build` reads both and writes 2.
-pub const FORMAT: u32 = 2;
+/// The format this crate writes. Format 1 held one set of targets for every node
+/// (`AtlasFile::targets`); format 2 holds each node's own ([`Node::targets`]); format 3 adds
+/// the intrinsic-viscosity table ([`CoordinateTable::viscosity`]). All three are read;
+/// `csm atlas build` writes 3.
+pub const FORMAT: u32 = 3;
 
 /// The whole atlas file.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -65,32 +66,42 @@ pub struct CoordinateTable {
     pub t: Vec<f64>,
     /// `omega[i][j]` at `gamma[i]`, `t[j]`.
     pub omega: Vec<Vec<f64>>,
+    /// Format 3: `[eta] / (5/2)` on the same grid, the isolated particle's intrinsic viscosity
+    /// relative to a hard sphere's (the dilute slope of `eta_inf/eta0` is `[eta]`), against
+    /// which `eta_inf` is interpolated (`crate::baseline`). Empty in older files, which
+    /// interpolate `eta_inf` against hard spheres at `Omega_t^3 phi` as they were built to.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub viscosity: Vec<Vec<f64>>,
 }
 
 impl CoordinateTable {
     /// The table of the atlas of record, 41 values of gamma by 81 of `t` (steps 1/40 and
-    /// 1/80), filled by `omega(gamma, y)` (y = inf at t = 1).
-    pub fn tabulate<E>(omega: impl Fn(f64, f64) -> Result<f64, E>) -> Result<CoordinateTable, E> {
+    /// 1/80), filled by `ratios(gamma, y) = (Omega_t, [eta] / (5/2))` (y = inf at t = 1).
+    pub fn tabulate<E>(
+        ratios: impl Fn(f64, f64) -> Result<(f64, f64), E>,
+    ) -> Result<CoordinateTable, E> {
         let gamma: Vec<f64> = (0..=40).map(|i| i as f64 / 40.0).collect();
         let t: Vec<f64> = (0..=80).map(|j| j as f64 / 80.0).collect();
-        let omega = gamma
+        let y_of = |tj: f64| {
+            if tj >= 1.0 {
+                f64::INFINITY
+            } else {
+                tj / (1.0 - tj)
+            }
+        };
+        let rows = gamma
             .iter()
-            .map(|&g| {
-                t.iter()
-                    .map(|&tj| {
-                        omega(
-                            g,
-                            if tj >= 1.0 {
-                                f64::INFINITY
-                            } else {
-                                tj / (1.0 - tj)
-                            },
-                        )
-                    })
-                    .collect()
-            })
-            .collect::<Result<Vec<Vec<f64>>, E>>()?;
-        Ok(CoordinateTable { gamma, t, omega })
+            .map(|&g| t.iter().map(|&tj| ratios(g, y_of(tj))).collect())
+            .collect::<Result<Vec<Vec<(f64, f64)>>, E>>()?;
+        let pick = |f: fn(&(f64, f64)) -> f64| -> Vec<Vec<f64>> {
+            rows.iter().map(|r| r.iter().map(f).collect()).collect()
+        };
+        Ok(CoordinateTable {
+            omega: pick(|r| r.0),
+            viscosity: pick(|r| r.1),
+            gamma,
+            t,
+        })
     }
 }
 
@@ -146,14 +157,15 @@ pub struct NodeValue {
 }
 
 impl AtlasFile {
-    /// A file read in format 1 moved to format 2: every job node names its targets.
+    /// A file read in format 1 moved to format 2: every job node names its targets. (Format 2
+    /// lacks only the viscosity table, which a build tabulates again.)
     pub fn upgraded(mut self) -> AtlasFile {
         if self.format == 1 {
             let targets = std::mem::take(&mut self.targets);
             for n in self.nodes.iter_mut().filter(|n| n.source == "job") {
                 n.targets = targets.clone();
             }
-            self.format = FORMAT;
+            self.format = 2;
         }
         self
     }

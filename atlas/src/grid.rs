@@ -7,7 +7,9 @@
 //! between 0 and 0.6, without a node; the extra nodes at y = 1, 3 and 6 and on the line
 //! gamma = 0.3 are there for it (y = 1 and 6 on the three lines of smallest gamma, where
 //! eta_inf and Dr bend most between y = 0 and 10 and held-out points found the atlas up to
-//! 3 % off with nodes at y = 0, 3 and 10 only).
+//! 3 % off with nodes at y = 0, 3 and 10 only). The layer at phi = 0.40 halves the widest
+//! step in phi where the coefficients curve most: without it every held-out miss lay between
+//! phi 0.38 and 0.43.
 
 /// A particle model: `(gamma, y)`.
 pub type Particle = (f64, f64);
@@ -42,7 +44,7 @@ impl NodeGrid {
         }
         NodeGrid {
             lines,
-            phis: vec![0.05, 0.15, 0.25, 0.35, 0.45],
+            phis: vec![0.05, 0.15, 0.25, 0.35, 0.4, 0.45],
         }
     }
 

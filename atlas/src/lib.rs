@@ -14,7 +14,7 @@ mod loo;
 mod weights;
 
 pub use atlas::Atlas;
-pub use baseline::baseline;
+pub use baseline::{Ratios, baseline};
 pub use error::AtlasError;
 pub use file::*;
 pub use grid::*;

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 
 use csm_atlas::{
     Atlas, AtlasError, AtlasFile, CoordinateTable, FORMAT, MadeBy, Node, NodeGrid, NodeValue,
-    baseline, node_seed,
+    Ratios, baseline, node_seed,
 };
 
 /// A smooth stand-in for `Omega_t(gamma, y)`: `gamma` at y = 0, 1 at y = inf.
@@ -14,6 +14,16 @@ fn omega(gamma: f64, y: f64) -> f64 {
         return 1.0;
     }
     gamma + (1.0 - gamma) * (y / (2.0 + y)).powf(0.7)
+}
+
+/// The stand-in's single-particle ratios: an intrinsic-viscosity ratio that is not
+/// `Omega_t^3`, so that the viscosity table is what the eta_inf baseline reads.
+fn ratios(gamma: f64, y: f64) -> Ratios {
+    let w = omega(gamma, y);
+    Ratios {
+        omega: w,
+        viscosity: w * w,
+    }
 }
 
 /// A smooth stand-in for a coefficient: 1 at phi = 0 and for the particle that does not
@@ -28,17 +38,22 @@ fn truth(gamma: f64, s: f64, phi: f64) -> f64 {
 /// The synthetic coefficient `q`: its baseline at the particle's `Omega_t` plus the smooth
 /// residual `truth - 1`, the same for every coefficient.
 fn field(q: &str, gamma: f64, y: f64, phi: f64) -> f64 {
-    let w = omega(gamma, y);
+    let r = ratios(gamma, y);
+    let w = r.omega;
     let s = if gamma >= 1.0 {
         1.0
     } else {
         (w - gamma) / (1.0 - gamma)
     };
-    baseline(q, w, phi) + truth(gamma, s, phi) - 1.0
+    baseline(q, r, phi) + truth(gamma, s, phi) - 1.0
 }
 
 fn synthetic(noise: f64) -> AtlasFile {
-    let coordinate = CoordinateTable::tabulate(|g, y| Ok::<f64, ()>(omega(g, y))).unwrap();
+    let coordinate = CoordinateTable::tabulate(|g, y| {
+        let r = ratios(g, y);
+        Ok::<_, ()>((r.omega, r.viscosity))
+    })
+    .unwrap();
     let mut nodes = Vec::new();
     let mut k = 0u64;
     for (g, y, phi) in NodeGrid::of_record().points() {
@@ -137,19 +152,26 @@ fn a_smooth_function_is_interpolated_within_its_reported_error() {
 /// `(gamma, t)`, so the coordinate table reads it exactly.
 #[test]
 fn the_residual_over_the_baseline_is_what_is_interpolated() {
-    let omega = |g: f64, y: f64| {
-        if g >= 1.0 || y == f64::INFINITY {
-            1.0
+    // Both ratios bilinear in (gamma, t = y / (1 + y)), so that the tables read them exactly.
+    let ratios = |g: f64, y: f64| {
+        let (omega, viscosity) = if g >= 1.0 || y == f64::INFINITY {
+            (1.0, 1.0)
         } else {
-            g + (1.0 - g) * y / (1.0 + y)
-        }
+            let t = y / (1.0 + y);
+            (g + (1.0 - g) * t, 1.0 - 0.8 * (1.0 - g) * (1.0 - t))
+        };
+        Ratios { omega, viscosity }
     };
     let residual = |phi: f64| phi * (0.3 - phi * (0.8 - 0.5 * phi));
     let mut file = synthetic(0.0);
-    file.coordinate = CoordinateTable::tabulate(|g, y| Ok::<f64, ()>(omega(g, y))).unwrap();
+    file.coordinate = CoordinateTable::tabulate(|g, y| {
+        let r = ratios(g, y);
+        Ok::<_, ()>((r.omega, r.viscosity))
+    })
+    .unwrap();
     for node in &mut file.nodes {
         for (q, v) in node.values.iter_mut() {
-            v.value = baseline(q, omega(node.gamma, node.y), node.phi) + residual(node.phi);
+            v.value = baseline(q, ratios(node.gamma, node.y), node.phi) + residual(node.phi);
             v.total = 0.0;
         }
         node.source = "job".into();
@@ -162,7 +184,7 @@ fn the_residual_over_the_baseline_is_what_is_interpolated() {
         let phi = 0.45 * ((i as f64 * 0.732_051) % 1.0);
         let e = atlas.estimate(g, y, phi, None).unwrap();
         for (q, v) in &e.coefficients {
-            let exact = baseline(q, omega(g, y), phi) + residual(phi);
+            let exact = baseline(q, ratios(g, y), phi) + residual(phi);
             assert!(
                 (v.value - exact).abs() < 1e-12,
                 "{q} at {g}, {y}, {phi}: {} against {exact}",
@@ -220,12 +242,15 @@ fn the_range_is_checked() {
             other => panic!("{g} {y} {phi}: {other:?}"),
         }
     }
-    // A volume fraction that not every particle has is not covered.
-    let mut partial = synthetic(0.0);
-    partial
-        .nodes
-        .retain(|n| !(n.phi == 0.45 && n.gamma == 0.6 && n.y == 10.0));
-    assert_eq!(Atlas::new(partial).unwrap().info().phi_max, 0.35);
+    // A volume fraction that not every particle has is left out: the largest one shortens
+    // the range, an inner one is bridged.
+    for (missing, phi_max) in [(0.45, 0.4), (0.4, 0.45)] {
+        let mut partial = synthetic(0.0);
+        partial
+            .nodes
+            .retain(|n| !(n.phi == missing && n.gamma == 0.6 && n.y == 10.0));
+        assert_eq!(Atlas::new(partial).unwrap().info().phi_max, phi_max);
+    }
 }
 
 #[test]
@@ -287,7 +312,7 @@ fn a_format_1_file_reads_as_format_2_with_each_node_naming_its_targets() {
     old.format = 1;
     old.targets = targets.clone();
     let new = old.clone().upgraded();
-    assert_eq!(new.format, FORMAT);
+    assert_eq!(new.format, 2);
     assert!(new.targets.is_empty(), "format 2 keeps targets per node");
     for n in &new.nodes {
         let want = if n.source == "job" {
@@ -312,4 +337,34 @@ fn a_format_1_file_reads_as_format_2_with_each_node_naming_its_targets() {
         a.estimate(p.0, p.1, p.2, None).unwrap(),
         b.estimate(p.0, p.1, p.2, None).unwrap()
     );
+}
+
+#[test]
+fn a_file_without_the_viscosity_table_interpolates_eta_against_omega_cubed() {
+    let with = synthetic(0.0);
+    let mut without = with.clone();
+    without.coordinate.viscosity.clear();
+    without.format = 2;
+    let (a, b) = (Atlas::new(with).unwrap(), Atlas::new(without).unwrap());
+    let (g, y, phi) = (0.37, 4.2, 0.3);
+    let (ea, eb) = (
+        a.estimate(g, y, phi, None).unwrap(),
+        b.estimate(g, y, phi, None).unwrap(),
+    );
+    // Only eta_inf's baseline reads the table.
+    for q in ["dt", "dr", "k"] {
+        assert_eq!(ea.coefficients[q].value, eb.coefficients[q].value, "{q}");
+    }
+    // The synthetic eta_inf is built over the table's ratio, so the file with the table
+    // recovers it more closely than the one that falls back to Omega_t^3.
+    let exact = field("eta", g, y, phi);
+    let (da, db) = (
+        (ea.coefficients["eta"].value - exact).abs(),
+        (eb.coefficients["eta"].value - exact).abs(),
+    );
+    assert!(da < db, "with the table {da:.2e}, without {db:.2e}");
+    // A viscosity table of the wrong shape is refused.
+    let mut bad = synthetic(0.0);
+    bad.coordinate.viscosity.pop();
+    assert!(matches!(Atlas::new(bad), Err(AtlasError::Invalid(_))));
 }

@@ -123,15 +123,15 @@ fn exact_node(gamma: f64, y: f64, phi: f64) -> Node {
     }
 }
 
-/// The hydrodynamic-ratio table of the atlas from the exact single-particle solution (a few
-/// seconds).
+/// The single-particle ratio tables of the atlas (`Omega_t` and `[eta] / (5/2)`) from the
+/// exact single-particle solution (a few seconds).
 pub fn coordinate_table() -> Result<CoordinateTable> {
     CoordinateTable::tabulate(|g, y| {
         if csm_physics::single_particle::is_invisible(g, y) {
-            Ok(0.0)
+            Ok((0.0, 0.0))
         } else {
-            csm_models::closed_form::hydrodynamic_ratio(g, y)
-                .map_err(|e| anyhow::anyhow!("Omega_t at gamma {g}, y {y}: {e}"))
+            csm_models::single_particle_ratios(g, y)
+                .map_err(|e| anyhow::anyhow!("single-particle ratios at gamma {g}, y {y}: {e}"))
         }
     })
 }
@@ -175,9 +175,9 @@ fn build(args: BuildArgs) -> Result<()> {
         .into_iter()
         .partition(is_current);
     let coordinate = match &old {
-        Some(f) => f.coordinate.clone(),
-        None => {
-            eprintln!("tabulating the hydrodynamic ratio Omega_t(gamma, y) ...");
+        Some(f) if !f.coordinate.viscosity.is_empty() => f.coordinate.clone(),
+        _ => {
+            eprintln!("tabulating the single-particle ratios Omega_t and [eta]/(5/2) ...");
             coordinate_table()?
         }
     };

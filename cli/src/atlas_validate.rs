@@ -185,6 +185,10 @@ fn compare(
         (0, format!("phi in [0.02, {phi_max}]")),
         (1, format!("phi in ({phi_max}, 0.55]")),
     ] {
+        if !rows.iter().any(|r| r.band == band) {
+            md += &format!("## {title}\n\nNo held-out points were drawn in this band.\n\n");
+            continue;
+        }
         md += &format!(
             "## {title}\n\n| coefficient | points | answered | largest |deviation| | within 1 % (K: 2 %) | within the combined error |\n|---|---|---|---|---|---|\n"
         );

@@ -47,11 +47,22 @@ pub const LAMBDA_V_MIN_GAMMA_H: f64 = 0.7;
 /// the hydrodynamic radius ratio `gamma_h = a_h / b` of the hydrodynamic-radius model: 1 for
 /// `y = inf` or `gamma = 1`, `gamma` for `y = 0` (only the core is seen), 0 for `gamma = y = 0`.
 pub fn hydrodynamic_ratio(gamma: f64, y: f64) -> Result<f64, ModelError> {
+    Ok(single_particle_ratios(gamma, y)?.0)
+}
+
+/// `(Omega_t, [eta] / (5/2))` from one single-particle solve: the translational friction
+/// ratio ([`hydrodynamic_ratio`]) and the intrinsic viscosity relative to a hard sphere's
+/// (1 for `y = inf` or `gamma = 1`, `gamma^3` for `y = 0`), the dilute slope of
+/// `eta_inf/eta0` over 5/2.
+pub fn single_particle_ratios(gamma: f64, y: f64) -> Result<(f64, f64), ModelError> {
     let particle = CoreShell::new(gamma, y)?;
     let coefficients = particle
         .coefficients(1)
         .map_err(|error| ModelError::Coefficients { gamma, y, error })?;
-    Ok(coefficients.a10_normalized())
+    Ok((
+        coefficients.a10_normalized(),
+        coefficients.intrinsic_viscosity() / 2.5,
+    ))
 }
 
 /// Translational self-diffusion virial coefficient `lambda_t(gamma_h)` of the annulus model:

@@ -19,7 +19,7 @@ pub use closed_form::{
     LAMBDA_V_MIN_GAMMA_H, Prediction, annulus, dt_fit, hard_sphere, hard_sphere_ah_model,
     hard_sphere_b_model, hard_sphere_dr, hydrodynamic_radius_model, hydrodynamic_ratio, k_fit,
     lambda_k_fit, lambda_t_fit, lambda_v_fit, saito_annulus, saito_hard_sphere, saito_viscosity,
-    stokes_einstein_model,
+    single_particle_ratios, stokes_einstein_model,
 };
 pub use error::ModelError;
 pub use model::{MODELS, Model};

@@ -1,0 +1,47 @@
+//! The leave-out interpolation error of an atlas file, root mean square per volume fraction
+//! and coefficient, relative to the nodes' values: the measure by which the baselines were
+//! chosen (docs/atlas.md §2).
+//!
+//!     cargo run --release -p csm-atlas --example leave_out -- [ATLAS_FILE]
+
+use std::collections::BTreeMap;
+
+use csm_atlas::{Atlas, AtlasFile};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let path = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "atlas/data/atlas.json".into());
+    let file: AtlasFile = serde_json::from_str(&std::fs::read_to_string(&path)?)?;
+    let atlas = Atlas::new(file)?;
+    let mut sums: BTreeMap<(u64, &str), (f64, usize)> = BTreeMap::new();
+    for (node, errors) in atlas.file().nodes.iter().zip(atlas.leave_out_errors()) {
+        if node.source == "exact" || node.phi > atlas.info().phi_max {
+            continue;
+        }
+        for q in ["dt", "dr", "k", "eta"] {
+            let (Some(e), Some(v)) = (errors.get(q), node.values.get(q)) else {
+                continue;
+            };
+            let entry = sums.entry((node.phi.to_bits(), q)).or_default();
+            entry.0 += (e / v.value).powi(2);
+            entry.1 += 1;
+        }
+    }
+    println!("{path}: rms leave-out interpolation error / value, per phi");
+    for q in ["dt", "dr", "k", "eta"] {
+        let row: Vec<String> = sums
+            .iter()
+            .filter(|((_, c), _)| *c == q)
+            .map(|((phi, _), (sum, n))| {
+                format!(
+                    "{}: {:.2} %",
+                    f64::from_bits(*phi),
+                    100.0 * (sum / *n as f64).sqrt()
+                )
+            })
+            .collect();
+        println!("{q:>4}  {}", row.join("  "));
+    }
+    Ok(())
+}
