@@ -7,6 +7,7 @@
 use std::collections::BTreeMap;
 
 use csm_atlas::{Atlas, AtlasFile};
+use csm_shared::service::COEFFICIENTS;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = std::env::args()
@@ -19,7 +20,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if node.source == "exact" || node.phi > atlas.info().phi_max {
             continue;
         }
-        for q in ["dt", "dr", "k", "eta"] {
+        for q in COEFFICIENTS {
             let (Some(e), Some(v)) = (errors.get(q), node.values.get(q)) else {
                 continue;
             };
@@ -29,7 +30,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     println!("{path}: rms leave-out interpolation error / value, per phi");
-    for q in ["dt", "dr", "k", "eta"] {
+    for q in COEFFICIENTS {
         let row: Vec<String> = sums
             .iter()
             .filter(|((_, c), _)| *c == q)

@@ -1,8 +1,8 @@
 //! The atlas file (`atlas/data/atlas.json`, format 3): the nodes with the job that computed
 //! each (its targets included: they differ with phi), and the tables of the single-particle
-//! ratios the particle models are interpolated in and against. Written by `csm atlas build`, read here; every number
-//! is in the units of the API (b = 1, eta0 = 1, coefficients normalized as in the job
-//! results).
+//! ratios the particle models are interpolated in and against. Written by `csm atlas build`,
+//! read here; every number is in the units of the API (b = 1, eta0 = 1, coefficients
+//! normalized as in the job results).
 
 use std::collections::BTreeMap;
 
