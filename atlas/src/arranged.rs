@@ -36,6 +36,14 @@ pub(crate) struct Line {
     pub members: Vec<usize>,
 }
 
+/// How a set of weights is applied: to each coefficient's difference from its baseline (the
+/// interpolation), or, beyond the densest nodes, to its ratio to it (the extrapolation).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Rule {
+    Interpolation,
+    Extrapolation,
+}
+
 /// A weight on a particle at a volume fraction (index into `phis`; 0 is the exact phi = 0).
 pub(crate) type Weights = Vec<(usize, usize, f64)>;
 
@@ -233,6 +241,15 @@ impl Arranged {
             .collect()
     }
 
+    /// The weights of the straight line in phi through the covered fractions `upper - 1` and
+    /// `upper` (indices into `phis`), at `phi`: how the atlas extrapolates beyond its densest
+    /// nodes (`extrapolation`).
+    pub(crate) fn line_weights(&self, phi: f64, upper: usize) -> Vec<(usize, f64)> {
+        let (lo, hi) = (self.phis[upper - 1], self.phis[upper]);
+        let t = (phi - lo) / (hi - lo);
+        vec![(upper - 1, 1.0 - t), (upper, t)]
+    }
+
     /// The node behind a weight (`None`: the exact dilute limit).
     pub(crate) fn node_of(&self, particle: usize, phi_index: usize) -> Option<usize> {
         phi_index
@@ -255,19 +272,38 @@ impl Arranged {
     /// lacks it) at a point of single-particle ratios `ratios` and volume fraction `phi`: the nodes'
     /// values interpolated, plus the change of the coefficient's baseline from them to the
     /// point (`baseline`), so that what is interpolated is the residual over the baseline. At
-    /// a node the change is exactly 0.
+    /// a node the change is exactly 0. Under [`Rule::Extrapolation`] the nodes' ratios to their
+    /// baselines are what the weights combine, times the baseline at the point.
     pub(crate) fn apply(
         &self,
         weights: &Weights,
         q: &str,
         ratios: Ratios,
         phi: f64,
+        rule: Rule,
     ) -> Option<(f64, f64)> {
         if weights.iter().all(|w| w.1 == 0) {
             // phi = 0: exactly 1, whatever the particle.
             return Some((1.0, 0.0));
         }
         let qi = COEFFICIENTS.iter().position(|&c| c == q)?;
+        if rule == Rule::Extrapolation {
+            // The ratio to the baseline: X(P) = B(P) sum_i w_i X_i / B_i.
+            let at_point = baseline(q, ratios, phi);
+            let (mut ratio, mut var) = (0.0, 0.0);
+            for &(p, f, w) in weights {
+                let (x, total, b) = match self.node_of(p, f) {
+                    None => (1.0, 0.0, 1.0),
+                    Some(n) => {
+                        let v = self.file.nodes[n].values.get(q)?;
+                        (v.value, v.total, self.node_baselines[n][qi])
+                    }
+                };
+                ratio += w * x / b;
+                var += (w * total / b).powi(2);
+            }
+            return Some((at_point * ratio, at_point.abs() * var.sqrt()));
+        }
         let (mut value, mut var, mut nodes_baseline) = (0.0, 0.0, 0.0);
         for &(p, f, w) in weights {
             match self.node_of(p, f) {

@@ -8,14 +8,17 @@
 //! residual over a closed-form baseline taken at the particle's own `Omega_t` (`baseline`).
 //! Its value is linear in the nodes' values, so the nodes' errors are carried by the weights
 //! (the nodes' seeds are independent); the interpolation error is measured by leaving nodes
-//! out (`loo`).
+//! out (`loo`). Beyond the densest nodes, up to `MAX_EXTRAPOLATION` more in phi, it
+//! extrapolates Dt, Dr and eta_inf along a straight line in phi instead, with the line's step
+//! as its error (`extrapolation`), and says so.
 
 use std::collections::BTreeMap;
 
 use csm_shared::service::{AtlasEstimate, AtlasInfo, AtlasNodeWeight, AtlasValue, COEFFICIENTS};
 
-use crate::arranged::Arranged;
+use crate::arranged::{Arranged, Rule, Weights};
 use crate::error::AtlasError;
+use crate::extrapolation::{EXTRAPOLATED, MAX_EXTRAPOLATION};
 use crate::file::AtlasFile;
 
 /// The atlas, ready to answer.
@@ -60,9 +63,16 @@ impl Atlas {
         let arranged = Arranged::new(file)?;
         let node_interp = crate::loo::measure(&arranged);
         let file = &arranged.file;
+        let phi_max = *arranged.phis.last().expect("phi 0");
         let info = AtlasInfo {
             nodes: file.nodes.len(),
-            phi_max: *arranged.phis.last().expect("phi 0"),
+            phi_max,
+            // A line needs two node layers. Rounded: 0.4 + 0.05 is 0.45000000000000007.
+            extrapolates_to: if arranged.phis.len() >= 3 {
+                ((phi_max + MAX_EXTRAPOLATION) * 1e9).round() / 1e9
+            } else {
+                phi_max
+            },
             node_targets: file.loosest_targets(),
             commit: node_commits(file),
             written_at: file.made_by.written_at.clone(),
@@ -74,7 +84,8 @@ impl Atlas {
         })
     }
 
-    /// What the atlas covers: `[0, phi_max]` in phi (every gamma and y).
+    /// What the atlas covers: `[0, phi_max]` in phi (every gamma and y), and up to
+    /// `extrapolates_to` by extrapolation.
     pub fn info(&self) -> &AtlasInfo {
         &self.info
     }
@@ -90,7 +101,7 @@ impl Atlas {
         &self.node_interp
     }
 
-    /// Validated state point: gamma in [0, 1], y in [0, inf], phi in [0, phi_max].
+    /// Validated state point: gamma in [0, 1], y in [0, inf], phi in [0, extrapolates_to].
     fn check(&self, gamma: f64, y: f64, phi: f64) -> Result<(), AtlasError> {
         if !(0.0..=1.0).contains(&gamma) {
             return Err(AtlasError::OutOfRange {
@@ -106,12 +117,12 @@ impl Atlas {
                 range: "[0, inf]".into(),
             });
         }
-        let phi_max = self.info.phi_max;
-        if !(0.0..=phi_max).contains(&phi) || self.arranged.phis.len() < 2 {
+        let phi_to = self.info.extrapolates_to;
+        if !(0.0..=phi_to).contains(&phi) || self.arranged.phis.len() < 2 {
             return Err(AtlasError::OutOfRange {
                 name: "phi",
                 value: phi,
-                range: format!("[0, {phi_max}]: a job computes points beyond it"),
+                range: format!("[0, {phi_to}]: a job computes points beyond it"),
             });
         }
         Ok(())
@@ -128,18 +139,37 @@ impl Atlas {
         self.check(gamma, y, phi)?;
         let s = self.arranged.coordinate.s(gamma, y);
         let ratios = self.arranged.ratios(gamma, y);
-        let weights =
-            self.arranged
-                .weights(gamma, s, &self.arranged.phi_weights(phi, None), None, None);
+        let top = self.arranged.phis.len() - 1;
+        let beyond = phi - self.info.phi_max;
+        let (rule, phi_weights) = if beyond > 0.0 {
+            (Rule::Extrapolation, self.arranged.line_weights(phi, top))
+        } else {
+            (Rule::Interpolation, self.arranged.phi_weights(phi, None))
+        };
+        let weights = self.arranged.weights(gamma, s, &phi_weights, None, None);
+        // Beyond the nodes: the particles' weights at the densest layer, what the line starts
+        // from.
+        let on_particles = (rule == Rule::Extrapolation)
+            .then(|| self.arranged.weights(gamma, s, &[(top, 1.0)], None, None));
         let mut coefficients = BTreeMap::new();
         let norm: f64 = weights.iter().map(|w| w.2.abs()).sum();
         // The interpolation error vanishes at a node and is what leaving nodes out measured
         // from half-way between two nodes on (the weights other than the largest summing to
         // 1/2 in magnitude).
-        let largest = weights.iter().map(|w| w.2.abs()).fold(0.0, f64::max);
-        let shape = (2.0 * (norm - largest)).clamp(0.0, 1.0);
+        // Beyond the nodes the line in phi is the extrapolation's to answer for: the shape
+        // is that of the weights across particles alone, 0 on a node's particle.
+        let shape_of = |w: &Weights| {
+            let norm: f64 = w.iter().map(|w| w.2.abs()).sum();
+            let largest = w.iter().map(|w| w.2.abs()).fold(0.0, f64::max);
+            (2.0 * (norm - largest)).clamp(0.0, 1.0)
+        };
+        let shape = shape_of(on_particles.as_ref().unwrap_or(&weights));
         for q in COEFFICIENTS {
-            let Some((value, node_error)) = self.arranged.apply(&weights, q, ratios, phi) else {
+            if rule == Rule::Extrapolation && !EXTRAPOLATED.contains(&q) {
+                continue;
+            }
+            let Some((value, node_error)) = self.arranged.apply(&weights, q, ratios, phi, rule)
+            else {
                 continue;
             };
             let interp2: f64 = weights
@@ -151,7 +181,19 @@ impl Atlas {
                 .sum::<f64>()
                 / norm.max(f64::MIN_POSITIVE);
             let interpolation_error = interp2.sqrt() * shape;
-            let total = node_error.hypot(interpolation_error);
+            // The line's step: its answer against the ratio held at the densest layer.
+            let extrapolation_error = match &on_particles {
+                Some(on) => {
+                    let Some((held, _)) = self.arranged.apply(on, q, ratios, phi, rule) else {
+                        continue;
+                    };
+                    Some((value - held).abs())
+                }
+                None => None,
+            };
+            let total = node_error
+                .hypot(interpolation_error)
+                .hypot(extrapolation_error.unwrap_or(0.0));
             coefficients.insert(
                 q.to_string(),
                 AtlasValue {
@@ -159,12 +201,15 @@ impl Atlas {
                     total,
                     node_error,
                     interpolation_error,
+                    extrapolation_error,
                     target,
                     met: target.map(|t| total <= t * value.abs()),
                 },
             );
         }
-        let job_needed = target.map(|_| coefficients.values().any(|v| v.met == Some(false)));
+        let extrapolated = rule == Rule::Extrapolation;
+        let job_needed =
+            target.map(|_| extrapolated || coefficients.values().any(|v| v.met == Some(false)));
         let mut nodes: Vec<AtlasNodeWeight> = weights
             .iter()
             .map(|&(p, f, w)| AtlasNodeWeight {
@@ -180,6 +225,7 @@ impl Atlas {
             y,
             phi,
             coefficients,
+            extrapolated,
             job_needed,
             nodes,
             atlas: self.info.clone(),

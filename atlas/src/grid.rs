@@ -4,12 +4,13 @@
 //! The published grid of Abade et al. (J. Chem. Phys. 136, 104902, 2012; Tables I-II:
 //! gamma in {0, 0.6, 0.8, 0.9, 0.95, 0.97, 1}, y in {0, 10, 20, 50, 100}) leaves the
 //! strongest variation of a particle with y, between y = 0 and y = 10, and with gamma,
-//! between 0 and 0.6, without a node; the extra nodes at y = 1, 3 and 6 and on the line
-//! gamma = 0.3 are there for it (y = 1 and 6 on the three lines of smallest gamma, where
-//! eta_inf and Dr bend most between y = 0 and 10 and held-out points found the atlas up to
-//! 3 % off with nodes at y = 0, 3 and 10 only). The layer at phi = 0.40 halves the widest
-//! step in phi where the coefficients curve most: without it every held-out miss lay between
-//! phi 0.38 and 0.43.
+//! between 0 and 0.6, without a node; the extra nodes at y = 1, 3 and 6 and the lines
+//! gamma = 0.15, 0.3 and 0.45 are there for it (y = 1 and 6 on the lines of smallest gamma,
+//! where eta_inf and Dr bend most between y = 0 and 10 and held-out points found the atlas up
+//! to 3 % off with nodes at y = 0, 3 and 10 only; the lines at 0.15 and 0.45 with every y of
+//! their neighbours, because lines that lacked y >= 50 made points between them worse, not
+//! better). The layer at phi = 0.40 halves the widest step in phi where the coefficients
+//! curve most: without it every held-out miss lay between phi 0.38 and 0.43.
 
 /// A particle model: `(gamma, y)`.
 pub type Particle = (f64, f64);
@@ -34,11 +35,10 @@ impl NodeGrid {
             ys.sort_by(f64::total_cmp);
             ys
         };
-        let mut lines = vec![
-            (0.0, with_small_y(&published_y)),
-            (0.3, with_small_y(&[0.0, 3.0, 10.0, 50.0])),
-            (0.6, with_small_y(&published_y)),
-        ];
+        let mut lines: Vec<(f64, Vec<f64>)> = [0.0, 0.15, 0.3, 0.45, 0.6]
+            .into_iter()
+            .map(|gamma| (gamma, with_small_y(&published_y)))
+            .collect();
         for gamma in [0.8, 0.9, 0.95, 0.97] {
             lines.push((gamma, published_y.clone()));
         }

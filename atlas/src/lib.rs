@@ -8,6 +8,7 @@ mod atlas;
 mod baseline;
 mod coordinate;
 mod error;
+mod extrapolation;
 mod file;
 mod grid;
 mod loo;

@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 
 use csm_shared::service::COEFFICIENTS;
 
-use crate::arranged::{Arranged, S_POINTS, Weights};
+use crate::arranged::{Arranged, Rule, S_POINTS, Weights};
 use crate::weights::local_weights;
 
 /// Per node and coefficient, the measured interpolation error (absolute).
@@ -72,7 +72,7 @@ pub(crate) fn measure(atlas: &Arranged) -> Vec<BTreeMap<String, f64>> {
                 let mut excess = 0.0;
                 for w in &predictions {
                     if let Some((pred, pred_err)) =
-                        atlas.apply(w, q, atlas.ratios_of(p), atlas.phis[f])
+                        atlas.apply(w, q, atlas.ratios_of(p), atlas.phis[f], Rule::Interpolation)
                     {
                         let noise = v.total.powi(2) + pred_err.powi(2);
                         excess += ((pred - v.value).powi(2) - noise).max(0.0);

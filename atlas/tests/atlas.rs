@@ -145,6 +145,37 @@ fn a_smooth_function_is_interpolated_within_its_reported_error() {
     assert!(n >= 760, "only {n} of 800 within the reported error");
 }
 
+/// Single-particle ratios bilinear in `(gamma, t = y / (1 + y))`, so that the coordinate
+/// tables read them exactly: `Omega_t = gamma + (1 - gamma) t`.
+fn bilinear_ratios(g: f64, y: f64) -> Ratios {
+    let (omega, viscosity) = if g >= 1.0 || y == f64::INFINITY {
+        (1.0, 1.0)
+    } else {
+        let t = y / (1.0 + y);
+        (g + (1.0 - g) * t, 1.0 - 0.8 * (1.0 - g) * (1.0 - t))
+    };
+    Ratios { omega, viscosity }
+}
+
+/// The synthetic nodes, with exact values `value(q, ratios, phi)` on the tables of
+/// [`bilinear_ratios`].
+fn exact_nodes(value: impl Fn(&str, Ratios, f64) -> f64) -> AtlasFile {
+    let mut file = synthetic(0.0);
+    file.coordinate = CoordinateTable::tabulate(|g, y| {
+        let r = bilinear_ratios(g, y);
+        Ok::<_, ()>((r.omega, r.viscosity))
+    })
+    .unwrap();
+    for node in &mut file.nodes {
+        for (q, v) in node.values.iter_mut() {
+            v.value = value(q, bilinear_ratios(node.gamma, node.y), node.phi);
+            v.total = 0.0;
+        }
+        node.source = "job".into();
+    }
+    file
+}
+
 /// A coefficient that is its baseline plus a residual the interpolation holds exactly (the
 /// same cubic in phi for every particle) is reproduced exactly everywhere, with no measured
 /// interpolation error: the baseline is taken at the point asked and at each node, and only
@@ -152,30 +183,9 @@ fn a_smooth_function_is_interpolated_within_its_reported_error() {
 /// `(gamma, t)`, so the coordinate table reads it exactly.
 #[test]
 fn the_residual_over_the_baseline_is_what_is_interpolated() {
-    // Both ratios bilinear in (gamma, t = y / (1 + y)), so that the tables read them exactly.
-    let ratios = |g: f64, y: f64| {
-        let (omega, viscosity) = if g >= 1.0 || y == f64::INFINITY {
-            (1.0, 1.0)
-        } else {
-            let t = y / (1.0 + y);
-            (g + (1.0 - g) * t, 1.0 - 0.8 * (1.0 - g) * (1.0 - t))
-        };
-        Ratios { omega, viscosity }
-    };
     let residual = |phi: f64| phi * (0.3 - phi * (0.8 - 0.5 * phi));
-    let mut file = synthetic(0.0);
-    file.coordinate = CoordinateTable::tabulate(|g, y| {
-        let r = ratios(g, y);
-        Ok::<_, ()>((r.omega, r.viscosity))
-    })
-    .unwrap();
-    for node in &mut file.nodes {
-        for (q, v) in node.values.iter_mut() {
-            v.value = baseline(q, ratios(node.gamma, node.y), node.phi) + residual(node.phi);
-            v.total = 0.0;
-        }
-        node.source = "job".into();
-    }
+    let file = exact_nodes(|q, r, phi| baseline(q, r, phi) + residual(phi));
+    let ratios = bilinear_ratios;
     let atlas = Atlas::new(file).unwrap();
     for i in 0..100 {
         let g = (i as f64 * 0.618_034) % 1.0;
@@ -193,6 +203,72 @@ fn the_residual_over_the_baseline_is_what_is_interpolated() {
             assert!(v.total < 1e-12, "{q}: reported {}", v.total);
         }
     }
+}
+
+/// Beyond the densest nodes the atlas extrapolates Dt, Dr and eta_inf as their ratio to the
+/// baseline along the line in phi through its two densest layers, and reports the line's
+/// step from the densest layer as its error. A ratio linear in phi is reproduced exactly,
+/// with exactly that step as the error; K is not answered there, and no answer beyond the
+/// nodes stands in for a job.
+#[test]
+fn beyond_the_nodes_a_line_in_the_ratio_is_extrapolated_and_its_step_is_the_error() {
+    let slope = -0.6;
+    let ratio = |phi: f64| 1.0 + slope * phi;
+    let file = exact_nodes(|q, r, phi| baseline(q, r, phi) * ratio(phi));
+    let ratios = bilinear_ratios;
+    let atlas = Atlas::new(file).unwrap();
+    assert_eq!(atlas.info().phi_max, 0.45);
+    assert_eq!(atlas.info().extrapolates_to, 0.5);
+    for (g, y) in [(0.6, 10.0), (0.0, 3.0), (0.95, 100.0), (1.0, f64::INFINITY)] {
+        for phi in [0.46, 0.48, 0.5] {
+            let e = atlas.estimate(g, y, phi, Some(0.2)).unwrap();
+            assert!(e.extrapolated);
+            assert_eq!(
+                e.job_needed,
+                Some(true),
+                "an extrapolation is never a result"
+            );
+            let keys: Vec<&str> = e.coefficients.keys().map(String::as_str).collect();
+            assert_eq!(keys, ["dr", "dt", "eta"], "K is not extrapolated");
+            for (q, v) in &e.coefficients {
+                let b = baseline(q, ratios(g, y), phi);
+                let exact = b * ratio(phi);
+                assert!(
+                    (v.value - exact).abs() < 1e-12,
+                    "{q} at {g}, {y}, {phi}: {} against {exact}",
+                    v.value
+                );
+                let step = (b * slope * (phi - 0.45)).abs();
+                let reported = v.extrapolation_error.expect("beyond the nodes");
+                assert!(
+                    (reported - step).abs() < 1e-12,
+                    "{q} at {g}, {y}, {phi}: reported {reported}, step {step}"
+                );
+                assert!((v.total - reported).abs() < 1e-12, "{q}: total {}", v.total);
+                assert_eq!(v.met, Some(v.total <= 0.2 * v.value.abs()));
+            }
+        }
+    }
+    let inside = atlas.estimate(0.6, 10.0, 0.45, Some(1.0)).unwrap();
+    assert!(!inside.extrapolated);
+    assert_eq!(inside.job_needed, Some(false));
+    assert_eq!(inside.coefficients.len(), 4);
+    assert!(
+        inside
+            .coefficients
+            .values()
+            .all(|v| v.extrapolation_error.is_none())
+    );
+    assert!(matches!(
+        atlas.estimate(0.6, 10.0, 0.5001, None),
+        Err(AtlasError::OutOfRange { name: "phi", .. })
+    ));
+    // A single node layer gives no line: no extrapolation.
+    let mut dilute = synthetic(0.0);
+    dilute.nodes.retain(|n| n.phi <= 0.05);
+    let dilute = Atlas::new(dilute).unwrap();
+    assert_eq!(dilute.info().extrapolates_to, dilute.info().phi_max);
+    assert!(dilute.estimate(0.6, 10.0, 0.06, None).is_err());
 }
 
 #[test]
@@ -234,7 +310,7 @@ fn the_range_is_checked() {
         (1.2, 1.0, 0.1, "gamma"),
         (0.5, -1.0, 0.1, "y"),
         (0.5, f64::NAN, 0.1, "y"),
-        (0.5, 1.0, 0.5, "phi"),
+        (0.5, 1.0, 0.5001, "phi"),
         (0.5, 1.0, -0.1, "phi"),
     ] {
         match atlas.estimate(g, y, phi, None) {

@@ -34,18 +34,28 @@ pub struct ServiceArgs {
 /// The largest volume fraction at which a node's K is computed to the published 1 %.
 pub const K_PUBLISHED_PHI_MAX: f64 = 0.25;
 
+/// The largest volume fraction of the atlas's nodes (`NodeGrid::of_record`): a held-out
+/// point beyond it lies in the dense band, where the atlas extrapolates.
+pub const NODE_PHI_MAX: f64 = 0.45;
+
 /// The per-coefficient targets of a node at `phi`: the accuracy at which the published tables
 /// quote D_t, D_r and eta_inf (0.5 %) relaxed to 1 %, so that the 200 nodes fit a working day
 /// of two cores; K at its published 1 % up to [`K_PUBLISHED_PHI_MAX`], where configurations
 /// are cheap and K scatters most (about 7 % per configuration at N = 27, so that 2 % nodes
-/// left the atlas's K short of 2 % on held-out points), and at 2 % beyond.
+/// left the atlas's K short of 2 % on held-out points), and at 2 % beyond. Beyond
+/// [`NODE_PHI_MAX`] (held-out points of the dense band, no node) 3 % and K 5 %: there every
+/// configuration needs N = 125 to L = 5, and a hard-sphere point at phi 0.5 took about
+/// 330 solver seconds at 3 %, so that a percent would take most of an hour per point,
+/// against an atlas whose answer there is an extrapolation good to several percent.
 pub fn node_targets(phi: f64) -> BTreeMap<String, f64> {
-    let k = if phi <= K_PUBLISHED_PHI_MAX {
-        0.01
+    let (d, k) = if phi <= K_PUBLISHED_PHI_MAX {
+        (0.01, 0.01)
+    } else if phi <= NODE_PHI_MAX {
+        (0.01, 0.02)
     } else {
-        0.02
+        (0.03, 0.05)
     };
-    [("dt", 0.01), ("dr", 0.01), ("k", k), ("eta", 0.01)]
+    [("dt", d), ("dr", d), ("k", k), ("eta", d)]
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
         .collect()

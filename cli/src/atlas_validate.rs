@@ -23,9 +23,12 @@ pub struct ValidateArgs {
     /// Volume fraction bound of those points.
     #[arg(long, default_value_t = 0.45)]
     phi_max: f64,
-    /// Points with phi in (--phi-max, 0.55], reported apart.
+    /// Points with phi in (--phi-max, --dense-max], reported apart.
     #[arg(long, default_value_t = 10)]
     dense_points: usize,
+    /// Volume fraction bound of the dense points (at most 0.55, the largest a job computes).
+    #[arg(long, default_value_t = 0.55)]
+    dense_max: f64,
     /// Seed of the points' draw.
     #[arg(long, default_value_t = 2026)]
     draw_seed: u64,
@@ -65,10 +68,22 @@ pub fn run(args: ValidateArgs) -> Result<()> {
     if !(0.02 < args.phi_max && args.phi_max < 0.55) {
         bail!("--phi-max must lie in (0.02, 0.55), got {}", args.phi_max);
     }
+    if !(args.phi_max < args.dense_max && args.dense_max <= csm_configs::PHI_MAX) {
+        bail!(
+            "--dense-max must lie in (--phi-max, {}], got {}",
+            csm_configs::PHI_MAX,
+            args.dense_max
+        );
+    }
     let atlas = crate::estimate::load(args.atlas.as_ref())?;
     let mut draw = SplitMix64::new(args.draw_seed);
     let mut points = held_out(args.points, 0.02, args.phi_max, &mut draw);
-    points.extend(held_out(args.dense_points, args.phi_max, 0.55, &mut draw));
+    points.extend(held_out(
+        args.dense_points,
+        args.phi_max,
+        args.dense_max,
+        &mut draw,
+    ));
     let jobs: Vec<(f64, f64, f64, u64)> = points
         .iter()
         .map(|&(g, y, p)| (g, y, p, node_seed(g, y, p, 1)))
@@ -86,7 +101,7 @@ pub fn run(args: ValidateArgs) -> Result<()> {
     });
     service.close();
     let failures = outcome?;
-    let (csv, summary) = compare(&atlas, &jobs, &views, args.phi_max)?;
+    let (csv, summary) = compare(&atlas, &jobs, &views, args.phi_max, args.dense_max)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     write_atomic(&args.out.join("validation.csv"), &csv)?;
@@ -115,6 +130,7 @@ fn compare(
     jobs: &[(f64, f64, f64, u64)],
     views: &[Option<JobView>],
     phi_max: f64,
+    dense_max: f64,
 ) -> Result<(String, String)> {
     let mut csv = String::from(
         "gamma,y,phi,seed,job,quantity,job_value,job_total,atlas_value,atlas_total,relative_deviation,combined_total,within,configurations\n",
@@ -173,25 +189,33 @@ fn compare(
         }
     }
     let mut md = format!(
-        "# Atlas validation on held-out points\n\n`csm atlas validate` (atlas of {} nodes, phi <= {}, written {}): jobs at the nodes' targets at their phi ({:?} up to phi {}, {:?} beyond) with their own seeds, against the atlas's answers. `within`: |atlas - job| <= sqrt(atlas total^2 + job total^2).\n\n",
+        "# Atlas validation on held-out points\n\n`csm atlas validate` (atlas of {} nodes, phi <= {}, written {}): jobs at the nodes' targets at their phi ({:?} up to phi {}, {:?} up to {}, {:?} in the dense band beyond) with their own seeds, against the atlas's answers. `within`: |atlas - job| <= sqrt(atlas total^2 + job total^2).\n\n",
         atlas.info().nodes,
         atlas.info().phi_max,
         atlas.info().written_at,
         crate::atlas_jobs::node_targets(crate::atlas_jobs::K_PUBLISHED_PHI_MAX),
         crate::atlas_jobs::K_PUBLISHED_PHI_MAX,
+        crate::atlas_jobs::node_targets(crate::atlas_jobs::NODE_PHI_MAX),
+        crate::atlas_jobs::NODE_PHI_MAX,
         crate::atlas_jobs::node_targets(1.0),
     );
     for (band, title) in [
         (0, format!("phi in [0.02, {phi_max}]")),
-        (1, format!("phi in ({phi_max}, 0.55]")),
+        (1, format!("phi in ({phi_max}, {dense_max}]")),
     ] {
         if !rows.iter().any(|r| r.band == band) {
             md += &format!("## {title}\n\nNo held-out points were drawn in this band.\n\n");
             continue;
         }
-        md += &format!(
-            "## {title}\n\n| coefficient | points | answered | largest |deviation| | within 1 % (K: 2 %) | within the combined error |\n|---|---|---|---|---|---|\n"
-        );
+        md += &format!("## {title}\n\n");
+        if band == 1 {
+            md += &format!(
+                "The atlas's nodes end at phi = {}: it answers up to phi = {} by extrapolation in phi (Dt, Dr and eta_inf; no K), and not beyond.\n\n",
+                atlas.info().phi_max,
+                atlas.info().extrapolates_to
+            );
+        }
+        md += "| coefficient | points | answered | largest |deviation| | within 1 % (K: 2 %) | within the combined error |\n|---|---|---|---|---|---|\n";
         for q in COEFFICIENTS {
             let r: Vec<&Row> = rows.iter().filter(|r| r.band == band && r.q == q).collect();
             let answered: Vec<f64> = r.iter().filter_map(|r| r.dev).collect();

@@ -63,7 +63,18 @@ pub fn render(e: &AtlasEstimate) -> String {
         "atlas estimate at gamma = {}, y = {}, phi = {} ({} nodes, phi <= {}, written {})\n",
         e.gamma, e.y, e.phi, e.atlas.nodes, e.atlas.phi_max, e.atlas.written_at
     );
-    out += "coefficient      value      total   (rel.)   node err.  interp. err.\n";
+    if e.extrapolated {
+        out += &format!(
+            "phi beyond the densest nodes ({}): extrapolated in phi (docs/atlas.md §5), a preview only\n",
+            e.atlas.phi_max
+        );
+    }
+    out += "coefficient      value      total   (rel.)   node err.  interp. err.";
+    out += if e.extrapolated {
+        "  extrap. err.\n"
+    } else {
+        "\n"
+    };
     for (q, v) in &e.coefficients {
         let name = match q.as_str() {
             "dt" => "Dt/D0t",
@@ -78,12 +89,14 @@ pub fn render(e: &AtlasEstimate) -> String {
             f64::NAN
         };
         out += &format!(
-            "{name:<12} {:>9.5}  {:>9.5}  {:>6.2} %  {:>9.5}  {:>9.5}{}\n",
+            "{name:<12} {:>9.5}  {:>9.5}  {:>6.2} %  {:>9.5}  {:>9.5}{}{}\n",
             v.value,
             v.total,
             100.0 * rel,
             v.node_error,
             v.interpolation_error,
+            v.extrapolation_error
+                .map_or(String::new(), |x| format!("  {x:>11.5}")),
             match v.met {
                 Some(true) => "   meets the target",
                 Some(false) => "   misses the target",
@@ -92,7 +105,9 @@ pub fn render(e: &AtlasEstimate) -> String {
         );
     }
     if let Some(needed) = e.job_needed {
-        out += if needed {
+        out += if needed && e.extrapolated {
+            "a job is needed for any target beyond the nodes (csm run ... --target T)\n"
+        } else if needed {
             "a job is needed for this target (csm run ... --target T)\n"
         } else {
             "the atlas meets this target: no job needed\n"

@@ -1180,6 +1180,35 @@ async fn the_atlas_answers_estimates_and_the_target_jobs_it_meets() {
         )
         .await;
     assert_eq!(tight["status"], "queued", "{tight}");
+    // Beyond the atlas's nodes its answer is an extrapolation: a preview that says so, never
+    // a job's result, however loose the target.
+    let (s, dense) = app
+        .get("/v1/estimate?gamma=0.85&y=15&phi=0.5&target=0.2")
+        .await;
+    assert_eq!(s, StatusCode::OK, "{dense}");
+    assert_eq!(dense["extrapolated"], true);
+    assert_eq!(dense["job_needed"], true);
+    for q in ["dt", "dr", "eta"] {
+        assert_eq!(dense["coefficients"][q]["met"], true, "{q}: {dense}");
+        assert!(dense["coefficients"][q]["extrapolation_error"].is_number());
+    }
+    assert!(
+        dense["coefficients"].get("k").is_none(),
+        "K is not extrapolated"
+    );
+    assert_eq!(one["extrapolated"], false);
+    assert!(
+        one["coefficients"]["k"]
+            .get("extrapolation_error")
+            .is_none()
+    );
+    let (_, dense_job) = app
+        .post(
+            "/v1/jobs",
+            json!({ "gamma": 0.85, "y": 15, "phi": 0.5, "target": 0.2 }),
+        )
+        .await;
+    assert_eq!(dense_job["status"], "queued", "{dense_job}");
 }
 
 /// What the server reports for a finished plan is the precision scheme's estimate of the same

@@ -147,7 +147,10 @@ class Client:
 
     def estimate(self, gamma, y, phi, target=None):
         """The atlas's estimate, at once (no job): per coefficient ``value``, ``total`` error
-        and its parts, the nodes used, and with ``target`` whether a job is needed.
+        and its parts, the nodes used, and with ``target`` whether a job is needed. Beyond
+        the atlas's densest nodes (``atlas.phi_max``) the answer is an extrapolation in phi
+        (``extrapolated`` true, an ``extrapolation_error`` per coefficient): a preview, for
+        which ``job_needed`` is true with any target.
 
         Scalars give one estimate (a dict, the JSON of ``GET /v1/estimate``). Sequences (of
         equal length, or scalars broadcast against them) give a list of estimates in order,

@@ -57,12 +57,14 @@ fn check_target(target: Option<f64>) -> Result<Option<f64>, ApiError> {
 /// Interpolated from the atlas of precise values (docs/atlas.md): per coefficient the value,
 /// its total error (the nodes' errors carried through the weights, and the interpolation
 /// error measured by leaving nodes out), the nodes used; with `target`, whether a job is
-/// needed. Costs microseconds; nothing is stored.
+/// needed. Beyond the densest nodes (`atlas.phi_max`, up to `atlas.extrapolates_to`) the
+/// answer is an extrapolation in phi of Dt, Dr and eta_inf with its own error
+/// (`extrapolated`), a preview that always calls for a job. Costs microseconds; nothing is stored.
 #[utoipa::path(get, path = "/v1/estimate", operation_id = "estimate", tag = "jobs", security(("clientToken" = [])),
     params(
         ("gamma" = f64, Query, description = "gamma = a/b in [0, 1].", minimum = 0, maximum = 1),
         ("y" = String, Query, description = "y = kappa b: a number >= 0, or inf for an impermeable shell."),
-        ("phi" = f64, Query, description = "Volume fraction at the outer radius b, in [0, phi_max] of the atlas (`atlas.phi_max`).", minimum = 0),
+        ("phi" = f64, Query, description = "Volume fraction at the outer radius b, in [0, atlas.extrapolates_to]: interpolated up to `atlas.phi_max`, extrapolated beyond.", minimum = 0),
         ("target" = Option<f64>, Query, description = "Relative total error a job would be run for: sets `job_needed` and each coefficient's `met`.")),
     responses(
         (status = 200, description = "The estimate.", body = AtlasEstimate),

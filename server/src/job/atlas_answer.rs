@@ -13,13 +13,17 @@ use csm_shared::service::{
 pub const ANSWERED_BY_ATLAS: &str = "atlas";
 
 /// The atlas's answer to `spec`, as the job to store (its plan emptied) and its result; `None`
-/// when the job must be computed: not a target job, `H(q)` asked for, outside the atlas, or
-/// a judged coefficient's target missed.
+/// when the job must be computed: not a target job, `H(q)` asked for, outside the atlas or
+/// beyond its nodes (an extrapolation is checked on a few held-out points only, so it is a
+/// preview, never a result), or a judged coefficient's target missed.
 pub fn answer(spec: &JobSpec, atlas: &Atlas) -> Option<(JobSpec, JobResult)> {
     if !spec.is_target_job() || spec.hq_qmax.is_some() {
         return None;
     }
     let estimate = atlas.estimate(spec.gamma, spec.y, spec.phi, None).ok()?;
+    if estimate.extrapolated {
+        return None;
+    }
     let judged = ["dt", "dr", "k", "eta"]
         .into_iter()
         .filter_map(|q| Some((q, spec.target_of(q)?)));

@@ -22,8 +22,14 @@ pub struct AtlasEstimate {
     /// Per coefficient (`dt` = Dt/D0t, `dr` = Dr/D0r, `k` = K, `eta` = eta_inf/eta0, each
     /// normalized as in a job's result).
     pub coefficients: BTreeMap<String, AtlasValue>,
-    /// With a target: whether some coefficient's relative total error exceeds it, so that a
-    /// job must compute the point (absent without a target).
+    /// Whether `phi` lies beyond the atlas's densest nodes (`atlas.phi_max` to
+    /// `atlas.extrapolates_to`), where the answer is an extrapolation in phi: Dt, Dr and
+    /// eta_inf only (no K), each with an `extrapolation_error`. Such an answer is a preview
+    /// and never stands in for a job (`job_needed` is true with any target).
+    #[serde(default)]
+    pub extrapolated: bool,
+    /// With a target: whether some coefficient's relative total error exceeds it, or the
+    /// answer is extrapolated, so that a job must compute the point (absent without a target).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
     pub job_needed: Option<bool>,
@@ -35,7 +41,7 @@ pub struct AtlasEstimate {
 }
 
 /// One coefficient of an atlas estimate. `total = sqrt(node_error^2 +
-/// interpolation_error^2)`, absolute.
+/// interpolation_error^2 + extrapolation_error^2)`, absolute.
 #[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct AtlasValue {
@@ -48,6 +54,11 @@ pub struct AtlasValue {
     pub node_error: f64,
     /// The interpolation error measured by leaving nodes out (docs/atlas.md).
     pub interpolation_error: f64,
+    /// Beyond the densest nodes only: the error taken for extrapolating in phi, the size of
+    /// the extrapolation's step from the densest layer (docs/atlas.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub extrapolation_error: Option<f64>,
     /// With a target: the target this coefficient is judged against (relative).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(nullable = false)]
@@ -88,8 +99,12 @@ pub struct AtlasNodeWeight {
 pub struct AtlasInfo {
     /// Nodes in the atlas (exact ones included).
     pub nodes: usize,
-    /// The largest volume fraction it covers.
+    /// The largest volume fraction of its nodes: it interpolates in `[0, phi_max]`.
     pub phi_max: f64,
+    /// The largest volume fraction it answers: beyond `phi_max` it extrapolates (equal to
+    /// `phi_max` when it has too few node layers to measure an extrapolation).
+    #[serde(default)]
+    pub extrapolates_to: f64,
     /// Per coefficient, the loosest target its node jobs were run at (relative total error;
     /// nodes at small phi ran some coefficients stricter: the atlas file records each node's).
     pub node_targets: BTreeMap<String, f64>,
