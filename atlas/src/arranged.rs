@@ -60,6 +60,11 @@ fn particle_key(gamma: f64, y: f64) -> (f64, f64) {
 /// for the hard sphere); without a viscosity table (files before format 3) `[eta] / (5/2)` is
 /// taken as `Omega_t^3`, the baseline those files were built with.
 fn ratios_on(coordinate: &Coordinate, gamma: f64, y: f64) -> Ratios {
+    ratios_at_s(coordinate, gamma, y, coordinate.s(gamma, y))
+}
+
+/// [`ratios_on`] for a caller that has read the particle's `s` already.
+fn ratios_at_s(coordinate: &Coordinate, gamma: f64, y: f64, s: f64) -> Ratios {
     let (g, y) = particle_key(gamma, y);
     if g >= 1.0 {
         return Ratios {
@@ -67,7 +72,7 @@ fn ratios_on(coordinate: &Coordinate, gamma: f64, y: f64) -> Ratios {
             viscosity: 1.0,
         };
     }
-    let omega = g + coordinate.s(g, y) * (1.0 - g);
+    let omega = g + s * (1.0 - g);
     Ratios {
         omega,
         viscosity: coordinate.viscosity_ratio(g, y).unwrap_or(omega.powi(3)),
@@ -257,15 +262,17 @@ impl Arranged {
             .map(|i| self.particles[particle].at_phi[i])
     }
 
-    /// The single-particle ratios of the particle `(gamma, y)`, read from the coordinate
-    /// tables (exactly 1 for the hard sphere).
-    pub(crate) fn ratios(&self, gamma: f64, y: f64) -> Ratios {
-        ratios_on(&self.coordinate, gamma, y)
+    /// The particle coordinate `s` of `(gamma, y)` and its single-particle ratios (exactly 1
+    /// for the hard sphere), the coordinate table read once for both.
+    pub(crate) fn coordinates(&self, gamma: f64, y: f64) -> (f64, Ratios) {
+        let s = self.coordinate.s(gamma, y);
+        (s, ratios_at_s(&self.coordinate, gamma, y, s))
     }
 
-    /// The single-particle ratios of particle `p`.
+    /// The single-particle ratios of particle `p` (at its stored `s`).
     pub(crate) fn ratios_of(&self, p: usize) -> Ratios {
-        self.ratios(self.particles[p].gamma, self.particles[p].y)
+        let particle = &self.particles[p];
+        ratios_at_s(&self.coordinate, particle.gamma, particle.y, particle.s)
     }
 
     /// Value and node error of coefficient `q` under `weights` (`None` when a node used

@@ -137,8 +137,7 @@ impl Atlas {
         target: Option<f64>,
     ) -> Result<AtlasEstimate, AtlasError> {
         self.check(gamma, y, phi)?;
-        let s = self.arranged.coordinate.s(gamma, y);
-        let ratios = self.arranged.ratios(gamma, y);
+        let (s, ratios) = self.arranged.coordinates(gamma, y);
         let top = self.arranged.phis.len() - 1;
         let beyond = phi - self.info.phi_max;
         let (rule, phi_weights) = if beyond > 0.0 {
@@ -152,16 +151,15 @@ impl Atlas {
         let on_particles = (rule == Rule::Extrapolation)
             .then(|| self.arranged.weights(gamma, s, &[(top, 1.0)], None, None));
         let mut coefficients = BTreeMap::new();
-        let norm: f64 = weights.iter().map(|w| w.2.abs()).sum();
+        let norm_of = |w: &Weights| w.iter().map(|w| w.2.abs()).sum::<f64>();
+        let norm = norm_of(&weights);
         // The interpolation error vanishes at a node and is what leaving nodes out measured
         // from half-way between two nodes on (the weights other than the largest summing to
-        // 1/2 in magnitude).
-        // Beyond the nodes the line in phi is the extrapolation's to answer for: the shape
-        // is that of the weights across particles alone, 0 on a node's particle.
+        // 1/2 in magnitude). Beyond the nodes the line in phi is the extrapolation's to answer
+        // for: the shape is that of the weights across particles alone, 0 on a node's particle.
         let shape_of = |w: &Weights| {
-            let norm: f64 = w.iter().map(|w| w.2.abs()).sum();
             let largest = w.iter().map(|w| w.2.abs()).fold(0.0, f64::max);
-            (2.0 * (norm - largest)).clamp(0.0, 1.0)
+            (2.0 * (norm_of(w) - largest)).clamp(0.0, 1.0)
         };
         let shape = shape_of(on_particles.as_ref().unwrap_or(&weights));
         for q in COEFFICIENTS {

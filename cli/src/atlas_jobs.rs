@@ -43,10 +43,10 @@ pub const NODE_PHI_MAX: f64 = 0.45;
 /// of two cores; K at its published 1 % up to [`K_PUBLISHED_PHI_MAX`], where configurations
 /// are cheap and K scatters most (about 7 % per configuration at N = 27, so that 2 % nodes
 /// left the atlas's K short of 2 % on held-out points), and at 2 % beyond. Beyond
-/// [`NODE_PHI_MAX`] (held-out points of the dense band, no node) 3 % and K 5 %: there every
-/// configuration needs N = 125 to L = 5, and a hard-sphere point at phi 0.5 took about
-/// 330 solver seconds at 3 %, so that a percent would take most of an hour per point,
-/// against an atlas whose answer there is an extrapolation good to several percent.
+/// [`NODE_PHI_MAX`] (held-out points of the dense band, no node) 3 % and K 5 %, against an
+/// atlas whose answer there is an extrapolation good to several percent: at 3 % the held-out
+/// jobs of the dense band took 2 to 207 solver seconds (N = 27 to 125), and the hard sphere
+/// at phi 0.5 about 330 (N = 125 to L = 5), which a percent would make most of an hour.
 pub fn node_targets(phi: f64) -> BTreeMap<String, f64> {
     let (d, k) = if phi <= K_PUBLISHED_PHI_MAX {
         (0.01, 0.01)
