@@ -10,7 +10,11 @@ A/eta_inf(L), so it moves from order to order with eta_inf; docs/precision.md se
 A mixed-N plan takes its order differences at a small N and adds them to a base level at a
 large N; the difference of a step between two N is the error of that assumption. Writes one
 row per particle, phi, coefficient, N and step, and prints each step's change from the
-smallest to the largest N in units of its standard error.
+smallest to the largest N in units of its standard error, and, for a step measured at three
+or more N, weighted straight-line fits of it in 1/N and in N^(-1/3) (the law of Hasimoto's and
+Ladd's leading finite-size term) with their chi-squared and their N -> infinity intercepts:
+which law the step follows decides whether a step measured at small N can be carried to a
+large one.
 
 Ladd's term (A. J. C. Ladd, J. Chem. Phys. 93, 3484 (1990); Hasimoto's constant 1.7601,
 H. Hasimoto, J. Fluid Mech. 5, 317 (1959)) needs the particle's D0t_hs/D0t; it is read from
@@ -62,6 +66,42 @@ def mean_se(xs):
         return m, float("nan")
     v = sum((x - m) ** 2 for x in xs) / (n - 1)
     return m, math.sqrt(v / n)
+
+
+def line_fit(xs, ms, ses):
+    """Weighted least-squares line m = a + b x: (a, se(a), b, chi-squared)."""
+    w = [1 / e ** 2 for e in ses]
+    sw = sum(w)
+    xm = sum(wi * x for wi, x in zip(w, xs)) / sw
+    ym = sum(wi * m for wi, m in zip(w, ms)) / sw
+    sxx = sum(wi * (x - xm) ** 2 for wi, x in zip(w, xs))
+    b = sum(wi * (x - xm) * (m - ym) for wi, x, m in zip(w, xs, ms)) / sxx
+    a = ym - b * xm
+    chi2 = sum(wi * (m - a - b * x) ** 2 for wi, x, m in zip(w, xs, ms))
+    se_a = math.sqrt(1 / sw + xm ** 2 / sxx)
+    return a, se_a, b, chi2
+
+
+def print_n_laws(by):
+    """Each step measured at three or more N, fitted in 1/N and in N^(-1/3)."""
+    laws = [("1/N", -1.0), ("N^-1/3", -1 / 3)]
+    print()
+    print(f"{'point':>16} {'q':>4} {'step':>5} {'terms':>6} {'Ns':>11}"
+          + "".join(f" {name + ' chi2':>12} {name + ' at inf':>14}" for name, _ in laws))
+    for key, per_n in sorted(by.items()):
+        ns = sorted(per_n)
+        if len(ns) < 3:
+            continue
+        for terms, (mi, si) in (("raw", (7, 8)), ("Ladd", (9, 10))):
+            ms = [per_n[n][mi] for n in ns]
+            ses = [per_n[n][si] for n in ns]
+            cells = ""
+            for _, power in laws:
+                a, se_a, _, chi2 = line_fit([n ** power for n in ns], ms, ses)
+                cells += f" {chi2:>12.1f} {a:>+8.5f}({se_a * 1e5:>4.0f})"
+            point = key[0] + ":" + key[1] + ":" + key[2]
+            print(f"{point:>16} {key[3]:>4} {key[4]:>5} {terms:>6} {','.join(map(str, ns)):>11}{cells}")
+    print("chi-squared on (number of N - 2) degrees of freedom per row; intercept errors in 1e-5")
 
 
 def main():
@@ -134,6 +174,7 @@ def main():
         zc = (b[9] - a[9]) / math.hypot(a[10], b[10])
         print(f"{key[0] + ':' + key[1] + ':' + key[2]:>16} {key[3]:>4} {key[4]:>5} {ns[0]:>5} {ns[-1]:>5}"
               f" {a[7]:>10.5f} {b[7]:>10.5f} {z:>9.1f} {a[9]:>10.5f} {b[9]:>10.5f} {zc:>9.1f}")
+    print_n_laws(by)
     print(f"wrote {out}")
 
 
