@@ -2,7 +2,11 @@
 //! and coefficient, relative to the nodes' values: the measure by which the baselines were
 //! chosen (docs/atlas.md §2).
 //!
-//!     cargo run --release -p csm-atlas --example leave_out -- [ATLAS_FILE]
+//!     cargo run --release -p csm-atlas --example leave_out -- [ATLAS_FILE [ONLY_NODES_OF]]
+//!
+//! With a second file, only the nodes that file also holds are counted: an atlas with nodes
+//! added is compared with the one before on the same nodes, since the added ones carry
+//! leave-out errors of their own that the one before never measured.
 
 use std::collections::BTreeMap;
 
@@ -13,11 +17,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = std::env::args()
         .nth(1)
         .unwrap_or_else(|| "atlas/data/atlas.json".into());
-    let file: AtlasFile = serde_json::from_str(&std::fs::read_to_string(&path)?)?;
-    let atlas = Atlas::new(file)?;
+    let read = |p: &str| -> Result<AtlasFile, Box<dyn std::error::Error>> {
+        Ok(serde_json::from_str(&std::fs::read_to_string(p)?)?)
+    };
+    let atlas = Atlas::new(read(&path)?)?;
+    let only: Option<Vec<(f64, f64, f64)>> = match std::env::args().nth(2) {
+        Some(p) => Some(
+            read(&p)?
+                .nodes
+                .iter()
+                .map(|n| (n.gamma, n.y, n.phi))
+                .collect(),
+        ),
+        None => None,
+    };
     let mut sums: BTreeMap<(u64, &str), (f64, usize)> = BTreeMap::new();
     for (node, errors) in atlas.file().nodes.iter().zip(atlas.leave_out_errors()) {
         if node.source == "exact" || node.phi > atlas.info().phi_max {
+            continue;
+        }
+        if let Some(only) = &only
+            && !only.contains(&(node.gamma, node.y, node.phi))
+        {
             continue;
         }
         for q in COEFFICIENTS {

@@ -4,7 +4,9 @@
 //! across the lines in gamma: higher degrees there magnified the nodes' noise where nodes
 //! lie close in `s`, docs/atlas.md §4), applied to the nodes' residuals over their baselines
 //! (`baseline`). The estimate (`atlas`) and the leave-out error measure (`loo`) both build on
-//! it.
+//! it. The dense band's layers (`AtlasFile::dense_from`), at looser targets, enter only the
+//! windows of points beyond the layers below them, so that a point at or below the densest
+//! precise layer is answered from precise nodes alone.
 
 use csm_shared::service::COEFFICIENTS;
 
@@ -86,6 +88,9 @@ pub(crate) struct Arranged {
     pub coordinate: Coordinate,
     /// Covered volume fractions, 0 first.
     pub phis: Vec<f64>,
+    /// The index in `phis` of the densest layer before the dense band (the last one when the
+    /// file has no dense band).
+    pub precise_top: usize,
     pub particles: Vec<Particle>,
     pub lines: Vec<Line>,
     /// Per node, each coefficient's baseline there (in `COEFFICIENTS` order), computed once.
@@ -146,6 +151,10 @@ impl Arranged {
         for p in covered {
             phis.push(p);
         }
+        let precise_top = match file.dense_from {
+            Some(from) => phis.iter().rposition(|&p| p < from).unwrap_or(0),
+            None => phis.len() - 1,
+        };
         let particles: Vec<Particle> = keys
             .iter()
             .map(|&(g, y)| Particle {
@@ -192,6 +201,7 @@ impl Arranged {
             file,
             coordinate,
             phis,
+            precise_top,
             particles,
             lines,
             node_baselines,
@@ -236,9 +246,27 @@ impl Arranged {
         out
     }
 
+    /// The densest layer (index into `phis`) whose nodes answer at `phi`: the densest precise
+    /// one up to it, the densest of all beyond.
+    fn window_top(&self, phi: f64) -> usize {
+        if phi <= self.phis[self.precise_top] {
+            self.precise_top
+        } else {
+            self.phis.len() - 1
+        }
+    }
+
+    /// Whether the layer `f` (index into `phis`) has layers of its own window on both sides,
+    /// so that leaving it out interpolates rather than extrapolates.
+    pub(crate) fn phi_interior(&self, f: usize) -> bool {
+        f < self.window_top(self.phis[f])
+    }
+
     /// The phi weights at `phi`, leaving out covered fraction `skip` (an index into `phis`).
     pub(crate) fn phi_weights(&self, phi: f64, skip: Option<usize>) -> Vec<(usize, f64)> {
-        let idx: Vec<usize> = (0..self.phis.len()).filter(|&i| Some(i) != skip).collect();
+        let idx: Vec<usize> = (0..=self.window_top(phi))
+            .filter(|&i| Some(i) != skip)
+            .collect();
         let xs: Vec<f64> = idx.iter().map(|&i| self.phis[i]).collect();
         local_weights(&xs, phi, PHI_POINTS)
             .into_iter()

@@ -8,7 +8,8 @@
 //! residual over a closed-form baseline taken at the particle's own `Omega_t` (`baseline`).
 //! Its value is linear in the nodes' values, so the nodes' errors are carried by the weights
 //! (the nodes' seeds are independent); the interpolation error is measured by leaving nodes
-//! out (`loo`). Beyond the densest nodes, up to `MAX_EXTRAPOLATION` more in phi, it
+//! out (`loo`). Beyond the densest nodes, up to `MAX_EXTRAPOLATION` more in phi (never beyond
+//! the densest phi a job computes), it
 //! extrapolates Dt, Dr and eta_inf along a straight line in phi instead, with the line's step
 //! as its error (`extrapolation`), and says so.
 
@@ -18,7 +19,7 @@ use csm_shared::service::{AtlasEstimate, AtlasInfo, AtlasNodeWeight, AtlasValue,
 
 use crate::arranged::{Arranged, Rule, Weights};
 use crate::error::AtlasError;
-use crate::extrapolation::{EXTRAPOLATED, MAX_EXTRAPOLATION};
+use crate::extrapolation::{EXTRAPOLATED, PHI_LIMIT, extrapolates_to};
 use crate::file::AtlasFile;
 
 /// The atlas, ready to answer.
@@ -67,13 +68,16 @@ impl Atlas {
         let info = AtlasInfo {
             nodes: file.nodes.len(),
             phi_max,
-            // A line needs two node layers. Rounded: 0.4 + 0.05 is 0.45000000000000007.
-            extrapolates_to: if arranged.phis.len() >= 3 {
-                ((phi_max + MAX_EXTRAPOLATION) * 1e9).round() / 1e9
-            } else {
-                phi_max
+            extrapolates_to: extrapolates_to(phi_max, arranged.phis.len() - 1),
+            node_targets: match file.dense_from {
+                Some(from) => file.loosest_targets(..from),
+                None => file.loosest_targets(..),
             },
-            node_targets: file.loosest_targets(),
+            dense_from: file.dense_from,
+            dense_node_targets: match file.dense_from {
+                Some(from) => file.loosest_targets(from..),
+                None => BTreeMap::new(),
+            },
             commit: node_commits(file),
             written_at: file.made_by.written_at.clone(),
         };
@@ -119,10 +123,15 @@ impl Atlas {
         }
         let phi_to = self.info.extrapolates_to;
         if !(0.0..=phi_to).contains(&phi) || self.arranged.phis.len() < 2 {
+            let beyond = if phi_to < PHI_LIMIT {
+                "a job computes points beyond it"
+            } else {
+                "the densest volume fraction a job computes"
+            };
             return Err(AtlasError::OutOfRange {
                 name: "phi",
                 value: phi,
-                range: format!("[0, {phi_to}]: a job computes points beyond it"),
+                range: format!("[0, {phi_to}]: {beyond}"),
             });
         }
         Ok(())

@@ -17,5 +17,21 @@
 /// How far beyond its densest nodes the atlas extrapolates in phi.
 pub(crate) const MAX_EXTRAPOLATION: f64 = 0.05;
 
+/// The densest volume fraction the atlas answers at all, by interpolation or extrapolation:
+/// the densest a job computes (the configurations' bound), beyond which nothing could check
+/// an answer.
+pub(crate) const PHI_LIMIT: f64 = csm_configs::PHI_MAX;
+
+/// The densest volume fraction answered when the nodes end at `phi_max` with `layers` covered
+/// volume fractions besides phi = 0: a line needs two.
+pub(crate) fn extrapolates_to(phi_max: f64, layers: usize) -> f64 {
+    if layers < 2 {
+        return phi_max;
+    }
+    // Rounded: 0.4 + 0.05 is 0.45000000000000007.
+    let reach = ((phi_max + MAX_EXTRAPOLATION) * 1e9).round() / 1e9;
+    reach.min(PHI_LIMIT).max(phi_max)
+}
+
 /// The coefficients the atlas extrapolates (K is not: module doc).
 pub(crate) const EXTRAPOLATED: [&str; 3] = ["dt", "dr", "eta"];

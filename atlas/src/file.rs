@@ -1,4 +1,4 @@
-//! The atlas file (`atlas/data/atlas.json`, format 3): the nodes with the job that computed
+//! The atlas file (`atlas/data/atlas.json`, format 4): the nodes with the job that computed
 //! each (its targets included: they differ with phi), and the tables of the single-particle
 //! ratios the particle models are interpolated in and against. Written by `csm atlas build`,
 //! read here; every number is in the units of the API (b = 1, eta0 = 1, coefficients
@@ -13,9 +13,10 @@ use serde::{Deserialize, Serialize};
 
 /// The format this crate writes. Format 1 held one set of targets for every node
 /// (`AtlasFile::targets`); format 2 holds each node's own ([`Node::targets`]); format 3 adds
-/// the intrinsic-viscosity table ([`CoordinateTable::viscosity`]). All three are read;
-/// `csm atlas build` writes 3.
-pub const FORMAT: u32 = 3;
+/// the intrinsic-viscosity table ([`CoordinateTable::viscosity`]); format 4 marks where the
+/// dense band's nodes start ([`AtlasFile::dense_from`]). All four are read; `csm atlas build`
+/// writes 4.
+pub const FORMAT: u32 = 4;
 
 /// The whole atlas file.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -29,6 +30,11 @@ pub struct AtlasFile {
     pub targets: BTreeMap<String, f64>,
     /// The cap on a node job's base-level configurations.
     pub max_configs: u32,
+    /// Format 4: the first volume fraction of the dense band, whose nodes ran at looser
+    /// targets than those below it; an answer at or below the densest layer before it never
+    /// reads them (`None`: every layer is at the same targets, as in formats 1 to 3).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dense_from: Option<f64>,
     /// How the file was made: the command, and the server build the jobs ran under.
     pub made_by: MadeBy,
     /// The hydrodynamic-ratio table the particle coordinate is read from.
@@ -170,10 +176,11 @@ impl AtlasFile {
         self
     }
 
-    /// Per coefficient, the loosest target any node's job was run at.
-    pub fn loosest_targets(&self) -> BTreeMap<String, f64> {
+    /// Per coefficient, the loosest target a job of a node with `phi` in `range` was run at.
+    pub fn loosest_targets(&self, range: impl std::ops::RangeBounds<f64>) -> BTreeMap<String, f64> {
         let mut out = self.targets.clone();
-        for (q, &t) in self.nodes.iter().flat_map(|n| &n.targets) {
+        let nodes = self.nodes.iter().filter(|n| range.contains(&n.phi));
+        for (q, &t) in nodes.flat_map(|n| &n.targets) {
             let e = out.entry(q.clone()).or_insert(t);
             *e = e.max(t);
         }

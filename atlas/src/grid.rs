@@ -10,7 +10,11 @@
 //! to 3 % off with nodes at y = 0, 3 and 10 only; the lines at 0.15 and 0.45 with every y of
 //! their neighbours, because lines that lacked y >= 50 made points between them worse, not
 //! better). The layer at phi = 0.40 halves the widest step in phi where the coefficients
-//! curve most: without it every held-out miss lay between phi 0.38 and 0.43.
+//! curve most: without it every held-out miss lay between phi 0.38 and 0.43. The line at
+//! gamma = 0.99 is there because the coefficients turn to the hard sphere's within the last
+//! percent of gamma (held-out points at gamma 0.98 to 0.99 found the atlas 1 % off without
+//! it). The dense layer at phi = 0.50, its nodes at looser targets, carries the atlas into the
+//! dense band without reaching the answers below it (`AtlasFile::dense_from`).
 
 /// A particle model: `(gamma, y)`.
 pub type Particle = (f64, f64);
@@ -21,8 +25,12 @@ pub struct NodeGrid {
     /// Lines of constant gamma below 1, each with its values of y (y = inf is the hard
     /// sphere, one node shared by every line).
     pub lines: Vec<(f64, Vec<f64>)>,
-    /// Volume fractions of every particle (phi = 0 is not listed: it is exact).
+    /// Volume fractions of every particle at the nodes' full targets (phi = 0 is not listed:
+    /// it is exact).
     pub phis: Vec<f64>,
+    /// Denser volume fractions of every particle, whose nodes run at the dense band's looser
+    /// targets; they start beyond the last of `phis`.
+    pub dense_phis: Vec<f64>,
 }
 
 impl NodeGrid {
@@ -39,12 +47,13 @@ impl NodeGrid {
             .into_iter()
             .map(|gamma| (gamma, with_small_y(&published_y)))
             .collect();
-        for gamma in [0.8, 0.9, 0.95, 0.97] {
+        for gamma in [0.8, 0.9, 0.95, 0.97, 0.99] {
             lines.push((gamma, published_y.clone()));
         }
         NodeGrid {
             lines,
             phis: vec![0.05, 0.15, 0.25, 0.35, 0.4, 0.45],
+            dense_phis: vec![0.5],
         }
     }
 
@@ -61,12 +70,19 @@ impl NodeGrid {
     }
 
     /// Every node, volume fraction by volume fraction (the dilute ones first, so that an
-    /// interrupted build has covered the dilute range of every particle).
+    /// interrupted build has covered the dilute range of every particle, and the dense band
+    /// last).
     pub fn points(&self) -> Vec<(f64, f64, f64)> {
         let particles = self.particles();
         self.phis
             .iter()
+            .chain(&self.dense_phis)
             .flat_map(|&phi| particles.iter().map(move |&(g, y)| (g, y, phi)))
             .collect()
+    }
+
+    /// Where the dense band's nodes start (`None`: the plan has none).
+    pub fn dense_from(&self) -> Option<f64> {
+        self.dense_phis.first().copied()
     }
 }

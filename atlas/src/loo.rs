@@ -25,7 +25,7 @@ pub(crate) fn measure(atlas: &Arranged) -> Vec<BTreeMap<String, f64>> {
             }
             let mut predictions: Vec<Weights> = Vec::new();
             // In phi, along the particle.
-            if f + 1 < atlas.phis.len() {
+            if atlas.phi_interior(f) {
                 let w = atlas.phi_weights(atlas.phis[f], Some(f));
                 predictions.push(w.into_iter().map(|(fi, w)| (p, fi, w)).collect());
             }

@@ -48,7 +48,14 @@ fn field(q: &str, gamma: f64, y: f64, phi: f64) -> f64 {
     baseline(q, r, phi) + truth(gamma, s, phi) - 1.0
 }
 
+/// Synthetic nodes over the node plan's layers at full targets (no dense band).
 fn synthetic(noise: f64) -> AtlasFile {
+    let mut grid = NodeGrid::of_record();
+    grid.dense_phis.clear();
+    synthetic_on(&grid, noise)
+}
+
+fn synthetic_on(grid: &NodeGrid, noise: f64) -> AtlasFile {
     let coordinate = CoordinateTable::tabulate(|g, y| {
         let r = ratios(g, y);
         Ok::<_, ()>((r.omega, r.viscosity))
@@ -56,7 +63,7 @@ fn synthetic(noise: f64) -> AtlasFile {
     .unwrap();
     let mut nodes = Vec::new();
     let mut k = 0u64;
-    for (g, y, phi) in NodeGrid::of_record().points() {
+    for (g, y, phi) in grid.points() {
         let invisible = g == 0.0 && y == 0.0;
         let mut values = BTreeMap::new();
         for q in ["dt", "dr", "k", "eta"] {
@@ -105,6 +112,7 @@ fn synthetic(noise: f64) -> AtlasFile {
         format: FORMAT,
         targets: BTreeMap::new(),
         max_configs: 0,
+        dense_from: grid.dense_from(),
         made_by: MadeBy {
             command: "synthetic".into(),
             server: "none".into(),
@@ -271,6 +279,80 @@ fn beyond_the_nodes_a_line_in_the_ratio_is_extrapolated_and_its_step_is_the_erro
     assert!(dilute.estimate(0.6, 10.0, 0.06, None).is_err());
 }
 
+/// The dense band's nodes, at looser targets, enter no answer at or below the densest layer
+/// before them: there the atlas answers exactly as without them, whatever they hold. Beyond
+/// it interpolates through them (K included), extrapolates beyond the densest of them, and
+/// never past the densest volume fraction a job computes.
+#[test]
+fn the_dense_band_s_nodes_stay_out_of_the_answers_below_it() {
+    let precise = synthetic(0.0);
+    let mut grid = NodeGrid::of_record();
+    grid.dense_phis = vec![0.5];
+    let mut dense = synthetic_on(&grid, 0.0);
+    assert_eq!(dense.dense_from, Some(0.5));
+    // The dense nodes off by 30 % with a 3 % error: no answer below the band may move.
+    for n in dense
+        .nodes
+        .iter_mut()
+        .filter(|n| n.phi >= 0.5 && n.source == "job")
+    {
+        for v in n.values.values_mut() {
+            v.value *= 1.3;
+            v.total = 0.03 * v.value.abs();
+        }
+        n.targets = [("dt", 0.03), ("k", 0.05)]
+            .into_iter()
+            .map(|(q, t)| (q.to_string(), t))
+            .collect();
+    }
+    let (a, b) = (
+        Atlas::new(precise).unwrap(),
+        Atlas::new(dense.clone()).unwrap(),
+    );
+    assert_eq!(b.info().phi_max, 0.5);
+    assert_eq!(b.info().dense_from, Some(0.5));
+    assert_eq!(b.info().dense_node_targets["dt"], 0.03);
+    assert!(
+        !b.info().node_targets.contains_key("dt"),
+        "the precise nodes name none"
+    );
+    assert_eq!(b.info().extrapolates_to, 0.55);
+    for i in 0..60 {
+        let g = (i as f64 * 0.618_034) % 1.0;
+        let u = (i as f64 * 0.414_214) % 1.0;
+        let y = 3.0 * u / (1.0 - u);
+        let phi = 0.45 * ((i as f64 * 0.732_051) % 1.0);
+        let (ea, eb) = (
+            a.estimate(g, y, phi, None).unwrap(),
+            b.estimate(g, y, phi, None).unwrap(),
+        );
+        assert_eq!(ea.coefficients, eb.coefficients, "at {g}, {y}, {phi}");
+        assert_eq!(ea.nodes, eb.nodes, "at {g}, {y}, {phi}");
+    }
+    // At the densest precise layer too, the leave-out error measure included.
+    let (ea, eb) = (
+        a.estimate(0.93, 35.0, 0.45, None).unwrap(),
+        b.estimate(0.93, 35.0, 0.45, None).unwrap(),
+    );
+    assert_eq!(ea.coefficients, eb.coefficients);
+    // Inside the band: interpolated, K answered, through the dense nodes.
+    let e = b.estimate(0.93, 35.0, 0.48, Some(0.5)).unwrap();
+    assert!(!e.extrapolated);
+    assert_eq!(e.coefficients.len(), 4);
+    assert!(e.nodes.iter().any(|w| w.phi == 0.5 && w.weight != 0.0));
+    // Beyond it the line through 0.45 and 0.50 extrapolates, up to 0.55 and no further.
+    let e = b.estimate(0.93, 35.0, 0.53, None).unwrap();
+    assert!(e.extrapolated);
+    assert!(!e.coefficients.contains_key("k"));
+    assert!(b.estimate(0.93, 35.0, 0.5501, None).is_err());
+    // A dense layer nearer the bound than the reach: the bound holds.
+    for n in dense.nodes.iter_mut().filter(|n| n.phi == 0.5) {
+        n.phi = 0.52;
+    }
+    dense.dense_from = Some(0.52);
+    assert_eq!(Atlas::new(dense).unwrap().info().extrapolates_to, 0.55);
+}
+
 #[test]
 fn answers_at_nodes_are_the_nodes_and_the_corners_are_exact() {
     let file = synthetic(0.003);
@@ -405,7 +487,7 @@ fn a_format_1_file_reads_as_format_2_with_each_node_naming_its_targets() {
     // A stricter node does not hide the loosest target; the old file answers as the new.
     let mut mixed = new.clone();
     mixed.nodes[1].targets.insert("k".into(), 0.01);
-    assert_eq!(mixed.loosest_targets(), targets);
+    assert_eq!(mixed.loosest_targets(..), targets);
     let (a, b) = (Atlas::new(old).unwrap(), Atlas::new(new).unwrap());
     assert_eq!(a.info().node_targets, targets);
     let p = (0.45, 1.7, 0.11);

@@ -145,16 +145,18 @@ fn is_current(n: &Node) -> bool {
 fn build(args: BuildArgs) -> Result<()> {
     crate::service_cmd::init_tracing("warn");
     let mut grid = NodeGrid::of_record();
+    let dense_from = grid.dense_from();
     if let Some(phis) = &args.phis {
         for p in phis {
-            if !grid.phis.contains(p) {
+            if !grid.phis.contains(p) && !grid.dense_phis.contains(p) {
                 bail!(
                     "--phis: {p} is not a volume fraction of the node plan {:?}",
-                    grid.phis
+                    grid.phis.iter().chain(&grid.dense_phis).collect::<Vec<_>>()
                 );
             }
         }
         grid.phis.retain(|p| phis.contains(p));
+        grid.dense_phis.retain(|p| phis.contains(p));
     }
     let old: Option<AtlasFile> = match std::fs::read_to_string(&args.out) {
         Ok(text) => Some(
@@ -230,6 +232,7 @@ fn build(args: BuildArgs) -> Result<()> {
                 format: csm_atlas::FORMAT,
                 targets: BTreeMap::new(),
                 max_configs: NODE_MAX_CONFIGS,
+                dense_from,
                 made_by: MadeBy {
                     command: command.clone(),
                     server: server.clone(),
@@ -287,5 +290,21 @@ mod tests {
         let mut untargeted = job(0.45, 0.02);
         untargeted.targets.clear();
         assert!(!is_current(&untargeted), "a job node naming no targets");
+    }
+
+    /// The node plan's layers at full targets end where the targets loosen, and its dense
+    /// band, at the looser ones, starts beyond them: the file's `dense_from` says where.
+    #[test]
+    fn the_dense_band_starts_where_the_targets_loosen() {
+        let grid = NodeGrid::of_record();
+        assert_eq!(grid.phis.last(), Some(&crate::atlas_jobs::NODE_PHI_MAX));
+        let from = grid.dense_from().expect("the plan has a dense band");
+        assert!(from > crate::atlas_jobs::NODE_PHI_MAX);
+        for &phi in &grid.phis {
+            assert_eq!(node_targets(phi)["dt"], 0.01, "{phi}");
+        }
+        for &phi in &grid.dense_phis {
+            assert_eq!(node_targets(phi)["dt"], 0.03, "{phi}");
+        }
     }
 }

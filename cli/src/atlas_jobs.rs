@@ -34,8 +34,8 @@ pub struct ServiceArgs {
 /// The largest volume fraction at which a node's K is computed to the published 1 %.
 pub const K_PUBLISHED_PHI_MAX: f64 = 0.25;
 
-/// The largest volume fraction of the atlas's nodes (`NodeGrid::of_record`): a held-out
-/// point beyond it lies in the dense band, where the atlas extrapolates.
+/// The largest volume fraction of the atlas's nodes at the full targets
+/// (`NodeGrid::of_record().phis`): a node or held-out point beyond it lies in the dense band.
 pub const NODE_PHI_MAX: f64 = 0.45;
 
 /// The per-coefficient targets of a node at `phi`: the accuracy at which the published tables
@@ -43,10 +43,11 @@ pub const NODE_PHI_MAX: f64 = 0.45;
 /// of two cores; K at its published 1 % up to [`K_PUBLISHED_PHI_MAX`], where configurations
 /// are cheap and K scatters most (about 7 % per configuration at N = 27, so that 2 % nodes
 /// left the atlas's K short of 2 % on held-out points), and at 2 % beyond. Beyond
-/// [`NODE_PHI_MAX`] (held-out points of the dense band, no node) 3 % and K 5 %, against an
-/// atlas whose answer there is an extrapolation good to several percent: at 3 % the held-out
-/// jobs of the dense band took 2 to 207 solver seconds (N = 27 to 125), and the hard sphere
-/// at phi 0.5 about 330 (N = 125 to L = 5), which a percent would make most of an hour.
+/// [`NODE_PHI_MAX`] (the dense band's nodes and held-out points) 3 % and K 5 %: at 3 % the
+/// held-out jobs of the dense band took 2 to 207 solver seconds (N = 27 to 125), and the hard
+/// sphere at phi 0.5 about 330 (N = 125 to L = 5), which a percent would make most of an
+/// hour; the atlas keeps those nodes out of its answers below the band
+/// (`AtlasFile::dense_from`).
 pub fn node_targets(phi: f64) -> BTreeMap<String, f64> {
     let (d, k) = if phi <= K_PUBLISHED_PHI_MAX {
         (0.01, 0.01)

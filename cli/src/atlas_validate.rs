@@ -209,11 +209,7 @@ fn compare(
         }
         md += &format!("## {title}\n\n");
         if band == 1 {
-            md += &format!(
-                "The atlas's nodes end at phi = {}: it answers up to phi = {} by extrapolation in phi (Dt, Dr and eta_inf; no K), and not beyond.\n\n",
-                atlas.info().phi_max,
-                atlas.info().extrapolates_to
-            );
+            md += &dense_band_note(atlas.info());
         }
         md += "| coefficient | points | answered | largest |deviation| | within 1 % (K: 2 %) | within the combined error |\n|---|---|---|---|---|---|\n";
         for q in COEFFICIENTS {
@@ -239,4 +235,22 @@ fn compare(
         md += "\n";
     }
     Ok((csv, md))
+}
+
+/// How the atlas answers in the dense band: from dense nodes, by extrapolation, or not.
+fn dense_band_note(info: &csm_shared::service::AtlasInfo) -> String {
+    let mut note = match info.dense_from {
+        Some(from) if info.phi_max >= from => format!(
+            "The atlas's dense band has nodes from phi = {from} to {} at the targets {:?}: it interpolates up to phi = {}",
+            info.phi_max, info.dense_node_targets, info.phi_max
+        ),
+        _ => format!("The atlas's nodes end at phi = {}", info.phi_max),
+    };
+    if info.extrapolates_to > info.phi_max {
+        note += &format!(
+            "; it extrapolates Dt, Dr and eta_inf (no K) up to phi = {}",
+            info.extrapolates_to
+        );
+    }
+    note + "; it answers nothing beyond.\n\n"
 }

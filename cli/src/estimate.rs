@@ -69,6 +69,14 @@ pub fn render(e: &AtlasEstimate) -> String {
             e.atlas.phi_max
         );
     }
+    if let Some(from) = e.atlas.dense_from
+        && e.nodes.iter().any(|w| w.phi >= from && w.weight != 0.0)
+    {
+        out += &format!(
+            "phi in the dense band: the answer reads nodes at phi >= {from}, computed at the looser targets {:?}\n",
+            e.atlas.dense_node_targets
+        );
+    }
     out += "coefficient      value      total   (rel.)   node err.  interp. err.";
     out += if e.extrapolated {
         "  extrap. err.\n"

@@ -322,7 +322,8 @@ pub struct JobArgs {
     /// `--level 64:3:32:tb --level 64:5:4:tb:r3`).
     #[arg(long, value_parser = level)]
     level: Vec<LevelSpec>,
-    /// Seed of the configuration streams (default 1).
+    /// Seed of the configuration streams (default: the state point's own, from gamma, y and
+    /// phi, `csm_shared::seeds::point_seed`; recorded in the job).
     #[arg(long)]
     seed: Option<u64>,
     /// Configurations per batch (default: from the cost of one).

@@ -1182,8 +1182,11 @@ async fn the_atlas_answers_estimates_and_the_target_jobs_it_meets() {
     assert_eq!(tight["status"], "queued", "{tight}");
     // Beyond the atlas's nodes its answer is an extrapolation: a preview that says so, never
     // a job's result, however loose the target.
+    let beyond = one["atlas"]["phi_max"].as_f64().unwrap() + 0.03;
     let (s, dense) = app
-        .get("/v1/estimate?gamma=0.85&y=15&phi=0.5&target=0.2")
+        .get(&format!(
+            "/v1/estimate?gamma=0.85&y=15&phi={beyond}&target=0.2"
+        ))
         .await;
     assert_eq!(s, StatusCode::OK, "{dense}");
     assert_eq!(dense["extrapolated"], true);
@@ -1205,7 +1208,7 @@ async fn the_atlas_answers_estimates_and_the_target_jobs_it_meets() {
     let (_, dense_job) = app
         .post(
             "/v1/jobs",
-            json!({ "gamma": 0.85, "y": 15, "phi": 0.5, "target": 0.2 }),
+            json!({ "gamma": 0.85, "y": 15, "phi": beyond, "target": 0.2 }),
         )
         .await;
     assert_eq!(dense_job["status"], "queued", "{dense_job}");

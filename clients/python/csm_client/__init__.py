@@ -150,7 +150,8 @@ class Client:
         and its parts, the nodes used, and with ``target`` whether a job is needed. Beyond
         the atlas's densest nodes (``atlas.phi_max``) the answer is an extrapolation in phi
         (``extrapolated`` true, an ``extrapolation_error`` per coefficient): a preview, for
-        which ``job_needed`` is true with any target.
+        which ``job_needed`` is true with any target. Beyond ``atlas.dense_from`` (when
+        present) it reads nodes computed at the looser ``atlas.dense_node_targets``.
 
         Scalars give one estimate (a dict, the JSON of ``GET /v1/estimate``). Sequences (of
         equal length, or scalars broadcast against them) give a list of estimates in order,

@@ -219,6 +219,7 @@ async function preview(){
     if(!r.ok){el.textContent='atlas: '+(body.message||r.status);return;}
     const names={dt:'Dt/D0t',dr:'Dr/D0r',k:'K',eta:'eta_inf/eta0'};
     el.innerHTML='atlas estimate: '+Object.entries(body.coefficients).map(([k,v])=>'<span class="atlas-value" data-q="'+k+'">'+names[k]+' = '+v.value.toFixed(4)+' &plusmn; '+v.total.toFixed(4)+' ('+(100*v.total/Math.abs(v.value)).toFixed(2)+' %)</span>').join(', ')+
+      (body.atlas.dense_from!=null&&!body.extrapolated&&body.nodes.some(w=>w.phi>=body.atlas.dense_from&&w.weight!==0)?' &mdash; dense band: read from nodes at the looser targets '+JSON.stringify(body.atlas.dense_node_targets):'')+
       (body.extrapolated?' &mdash; <b class="warn">extrapolated beyond the atlas&rsquo;s nodes (phi &gt; '+body.atlas.phi_max+'): a preview, the job is computed</b>':body.job_needed==null?'':body.job_needed?' &mdash; <b class="warn">a job is needed for this target</b>':' &mdash; <b>the atlas meets this target: the job is answered at once</b>');
   }catch(e){if(seq===previewSeq)el.textContent=String(e);}
   finally{if(seq===previewSeq){el.classList.remove('pending');el.dataset.query=q.toString();}}

@@ -105,9 +105,19 @@ pub struct AtlasInfo {
     /// `phi_max` when it has too few node layers to measure an extrapolation).
     #[serde(default)]
     pub extrapolates_to: f64,
-    /// Per coefficient, the loosest target its node jobs were run at (relative total error;
-    /// nodes at small phi ran some coefficients stricter: the atlas file records each node's).
+    /// Per coefficient, the loosest target its node jobs below the dense band were run at
+    /// (relative total error; nodes at small phi ran some coefficients stricter: the atlas
+    /// file records each node's).
     pub node_targets: BTreeMap<String, f64>,
+    /// Where its dense band starts, if it has one: the nodes from this volume fraction on ran
+    /// at the looser `dense_node_targets`, and an answer at or below the densest layer before
+    /// it never reads them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false)]
+    pub dense_from: Option<f64>,
+    /// Per coefficient, the loosest target of the dense band's node jobs (empty without one).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub dense_node_targets: BTreeMap<String, f64>,
     /// The commits of the server builds its node jobs ran under (12 characters each;
     /// comma-separated, in node order, when the atlas was built over several builds).
     #[serde(default, skip_serializing_if = "Option::is_none")]
