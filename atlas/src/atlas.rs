@@ -65,19 +65,16 @@ impl Atlas {
         let node_interp = crate::loo::measure(&arranged);
         let file = &arranged.file;
         let phi_max = *arranged.phis.last().expect("phi 0");
+        // Without a dense band every node lies below it (the file is upgraded: no format-1
+        // targets of its own to seed either set).
+        let dense_from = file.dense_from.unwrap_or(f64::INFINITY);
         let info = AtlasInfo {
             nodes: file.nodes.len(),
             phi_max,
             extrapolates_to: extrapolates_to(phi_max, arranged.phis.len() - 1),
-            node_targets: match file.dense_from {
-                Some(from) => file.loosest_targets(..from),
-                None => file.loosest_targets(..),
-            },
+            node_targets: file.loosest_targets(..dense_from),
             dense_from: file.dense_from,
-            dense_node_targets: match file.dense_from {
-                Some(from) => file.loosest_targets(from..),
-                None => BTreeMap::new(),
-            },
+            dense_node_targets: file.loosest_targets(dense_from..),
             commit: node_commits(file),
             written_at: file.made_by.written_at.clone(),
         };
