@@ -10,7 +10,7 @@
 
 use csm_shared::service::COEFFICIENTS;
 
-use crate::baseline::{Ratios, baseline};
+use crate::baseline::{Ratios, baseline, interpolated_as_ratio};
 use crate::coordinate::Coordinate;
 use crate::error::AtlasError;
 use crate::file::{AtlasFile, FORMAT};
@@ -38,8 +38,9 @@ pub(crate) struct Line {
     pub members: Vec<usize>,
 }
 
-/// How a set of weights is applied: to each coefficient's difference from its baseline (the
-/// interpolation), or, beyond the densest nodes, to its ratio to it (the extrapolation).
+/// How a set of weights is applied: to each coefficient's difference from its baseline, or
+/// its ratio for those `interpolated_as_ratio` names (the interpolation), or, beyond the
+/// densest nodes, to every coefficient's ratio (the extrapolation).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Rule {
     Interpolation,
@@ -307,8 +308,9 @@ impl Arranged {
     /// lacks it) at a point of single-particle ratios `ratios` and volume fraction `phi`: the nodes'
     /// values interpolated, plus the change of the coefficient's baseline from them to the
     /// point (`baseline`), so that what is interpolated is the residual over the baseline. At
-    /// a node the change is exactly 0. Under [`Rule::Extrapolation`] the nodes' ratios to their
-    /// baselines are what the weights combine, times the baseline at the point.
+    /// a node the change is exactly 0. Under [`Rule::Extrapolation`], and for a coefficient
+    /// interpolated as its ratio, the nodes' ratios to their baselines are what the weights
+    /// combine, times the baseline at the point.
     pub(crate) fn apply(
         &self,
         weights: &Weights,
@@ -322,10 +324,12 @@ impl Arranged {
             return Some((1.0, 0.0));
         }
         let qi = COEFFICIENTS.iter().position(|&c| c == q)?;
-        if rule == Rule::Extrapolation {
+        if rule == Rule::Extrapolation || interpolated_as_ratio(q) {
             // The ratio to the baseline: X(P) = B(P) sum_i w_i X_i / B_i.
+            // Each node scaled by B(P) / B_i, which is exactly 1 at the node itself, so that a
+            // node is answered by its own value to the bit.
             let at_point = baseline(q, ratios, phi);
-            let (mut ratio, mut var) = (0.0, 0.0);
+            let (mut value, mut var) = (0.0, 0.0);
             for &(p, f, w) in weights {
                 let (x, total, b) = match self.node_of(p, f) {
                     None => (1.0, 0.0, 1.0),
@@ -334,10 +338,11 @@ impl Arranged {
                         (v.value, v.total, self.node_baselines[n][qi])
                     }
                 };
-                ratio += w * x / b;
-                var += (w * total / b).powi(2);
+                let scale = at_point / b;
+                value += w * x * scale;
+                var += (w * total * scale).powi(2);
             }
-            return Some((at_point * ratio, at_point.abs() * var.sqrt()));
+            return Some((value, var.sqrt()));
         }
         let (mut value, mut var, mut nodes_baseline) = (0.0, 0.0, 0.0);
         for &(p, f, w) in weights {

@@ -17,6 +17,10 @@
 //!   error at phi = 0.35 above the plain interpolation's.
 //!
 //! Every baseline is 1 at phi = 0, where every coefficient is exactly 1.
+//!
+//! How a coefficient's nodes meet its baseline is chosen by the same leave-out measure
+//! ([`interpolated_as_ratio`]): `eta_inf` is interpolated as its ratio to the baseline, the
+//! others as their difference from it.
 
 use csm_models::{annulus, hard_sphere, hard_sphere_dr};
 
@@ -40,6 +44,16 @@ pub fn baseline(q: &str, r: Ratios, phi: f64) -> f64 {
         _ => None,
     };
     value.unwrap_or(1.0)
+}
+
+/// Whether coefficient `q` is interpolated as its ratio to its baseline, `X(P) = B(P) sum_i w_i
+/// X_i / B(P_i)`, rather than as its difference from it. Only `eta_inf`: it grows with phi
+/// much as its hard-sphere baseline does, and interpolating the ratio lowered its leave-out
+/// error at every volume fraction of the 497 nodes of record (by 19 to 81 %:
+/// 3.45 % to 2.49 % at phi = 0.45), while the ratio raised Dt's and Dr's (docs/atlas.md §2).
+/// Beyond the densest nodes every coefficient is extrapolated as its ratio.
+pub fn interpolated_as_ratio(q: &str) -> bool {
+    q == "eta"
 }
 
 #[cfg(test)]

@@ -15,7 +15,7 @@ mod loo;
 mod weights;
 
 pub use atlas::Atlas;
-pub use baseline::{Ratios, baseline};
+pub use baseline::{Ratios, baseline, interpolated_as_ratio};
 pub use error::AtlasError;
 pub use file::*;
 pub use grid::*;

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 
 use csm_atlas::{
     Atlas, AtlasError, AtlasFile, CoordinateTable, FORMAT, MadeBy, Node, NodeGrid, NodeValue,
-    Ratios, baseline, node_seed,
+    Ratios, baseline, interpolated_as_ratio, node_seed,
 };
 
 /// A smooth stand-in for `Omega_t(gamma, y)`: `gamma` at y = 0, 1 at y = inf.
@@ -36,7 +36,8 @@ fn truth(gamma: f64, s: f64, phi: f64) -> f64 {
 }
 
 /// The synthetic coefficient `q`: its baseline at the particle's `Omega_t` plus the smooth
-/// residual `truth - 1`, the same for every coefficient.
+/// residual `truth - 1`, or times `truth` for a coefficient interpolated as its ratio to the
+/// baseline, the same for every coefficient.
 fn field(q: &str, gamma: f64, y: f64, phi: f64) -> f64 {
     let r = ratios(gamma, y);
     let w = r.omega;
@@ -45,7 +46,12 @@ fn field(q: &str, gamma: f64, y: f64, phi: f64) -> f64 {
     } else {
         (w - gamma) / (1.0 - gamma)
     };
-    baseline(q, r, phi) + truth(gamma, s, phi) - 1.0
+    let (b, t) = (baseline(q, r, phi), truth(gamma, s, phi));
+    if interpolated_as_ratio(q) {
+        b * t
+    } else {
+        b + t - 1.0
+    }
 }
 
 /// Synthetic nodes over the node plan's layers at full targets (no dense band).
@@ -185,14 +191,25 @@ fn exact_nodes(value: impl Fn(&str, Ratios, f64) -> f64) -> AtlasFile {
 }
 
 /// A coefficient that is its baseline plus a residual the interpolation holds exactly (the
-/// same cubic in phi for every particle) is reproduced exactly everywhere, with no measured
-/// interpolation error: the baseline is taken at the point asked and at each node, and only
-/// the residual is interpolated. `Omega_t = gamma + (1 - gamma) t` is bilinear in
-/// `(gamma, t)`, so the coordinate table reads it exactly.
+/// same cubic in phi for every particle), or its baseline times one plus that residual where
+/// the coefficient is interpolated as its ratio (eta_inf), is reproduced exactly everywhere,
+/// with no measured interpolation error: the baseline is taken at the point asked and at each
+/// node, and only the residual (or the ratio) is interpolated; a ratio coefficient taken as
+/// a difference, or the other way round, would leave a residual that varies across particles.
+/// `Omega_t = gamma + (1 - gamma) t` is bilinear in `(gamma, t)`, so the coordinate table
+/// reads it exactly.
 #[test]
 fn the_residual_over_the_baseline_is_what_is_interpolated() {
     let residual = |phi: f64| phi * (0.3 - phi * (0.8 - 0.5 * phi));
-    let file = exact_nodes(|q, r, phi| baseline(q, r, phi) + residual(phi));
+    let exact_of = |q: &str, r: Ratios, phi: f64| {
+        if interpolated_as_ratio(q) {
+            baseline(q, r, phi) * (1.0 + residual(phi))
+        } else {
+            baseline(q, r, phi) + residual(phi)
+        }
+    };
+    assert!(interpolated_as_ratio("eta") && !interpolated_as_ratio("dt"));
+    let file = exact_nodes(exact_of);
     let ratios = bilinear_ratios;
     let atlas = Atlas::new(file).unwrap();
     for i in 0..100 {
@@ -202,7 +219,7 @@ fn the_residual_over_the_baseline_is_what_is_interpolated() {
         let phi = 0.45 * ((i as f64 * 0.732_051) % 1.0);
         let e = atlas.estimate(g, y, phi, None).unwrap();
         for (q, v) in &e.coefficients {
-            let exact = baseline(q, ratios(g, y), phi) + residual(phi);
+            let exact = exact_of(q, ratios(g, y), phi);
             assert!(
                 (v.value - exact).abs() < 1e-12,
                 "{q} at {g}, {y}, {phi}: {} against {exact}",

@@ -133,11 +133,32 @@ pub fn computed_request(gamma: f64, y: f64, phi: f64, seed: u64) -> JobRequest {
 
 /// A target job at one state point with the nodes' targets there and the given seed.
 pub fn point_request(gamma: f64, y: f64, phi: f64, seed: u64) -> JobRequest {
+    targeted_request(gamma, y, phi, seed, node_targets(phi))
+}
+
+/// A target job at one state point with the given per-coefficient targets and seed, at most
+/// [`NODE_MAX_CONFIGS`] base configurations.
+pub fn targeted_request(
+    gamma: f64,
+    y: f64,
+    phi: f64,
+    seed: u64,
+    targets: BTreeMap<String, f64>,
+) -> JobRequest {
     JobRequest {
-        targets: Some(node_targets(phi)),
+        targets: Some(targets),
         max_configs: Some(NODE_MAX_CONFIGS),
         ..computed_request(gamma, y, phi, seed)
     }
+}
+
+/// The published tables' accuracy as per-coefficient targets (`reproduce::published_accuracy`:
+/// Dt, Dr and eta_inf 0.5 %, K 1 %).
+pub fn published_targets() -> BTreeMap<String, f64> {
+    [("dt", "Dt"), ("dr", "Dr"), ("k", "K"), ("eta", "eta")]
+        .into_iter()
+        .map(|(key, q)| (key.to_string(), crate::reproduce::published_accuracy(q)))
+        .collect()
 }
 
 /// Submits the atlas jobs of `points` (`(gamma, y, phi, seed)`, [`point_request`]) and calls

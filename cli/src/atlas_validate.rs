@@ -1,17 +1,32 @@
 //! `csm atlas validate`: held-out state points, random in (gamma, y, phi) and off every node,
-//! computed by jobs of the service with their own seeds (the nodes' targets, stream 1 of
-//! `node_seed`), against the atlas's answers; never used to build it. Writes
-//! `validation.csv` (one row per point and coefficient) and `summary.md`.
+//! computed by jobs of the service with their own seeds (stream 1 of `node_seed`; at the
+//! published accuracy, or at the nodes' targets, `--accuracy`), against the atlas's answers;
+//! never used to build it. Writes `validation.csv` (one row per point and coefficient) and
+//! `summary.md`.
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use clap::Args;
+use clap::{Args, ValueEnum};
 use csm_atlas::{Atlas, NodeGrid, SplitMix64, node_seed};
 use csm_shared::service::{COEFFICIENTS, JobView};
 
-use crate::atlas_jobs::{Service, ServiceArgs, run_jobs, write_atomic};
+use crate::atlas_jobs::{
+    K_PUBLISHED_PHI_MAX, NODE_PHI_MAX, Service, ServiceArgs, node_targets, published_targets,
+    run_requests, targeted_request, write_atomic,
+};
+
+/// The accuracy of the held-out jobs in `[0.02, --phi-max]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Accuracy {
+    /// The published tables' accuracy: Dt, Dr and eta_inf 0.5 %, K 1 %, so that a job's own
+    /// error is well below the 1 % (K 2 %) the atlas is judged by.
+    Published,
+    /// The nodes' targets at the point's phi (the draws before seed 2035).
+    Nodes,
+}
 
 #[derive(Args, Debug)]
 pub struct ValidateArgs {
@@ -32,6 +47,10 @@ pub struct ValidateArgs {
     /// Seed of the points' draw.
     #[arg(long, default_value_t = 2026)]
     draw_seed: u64,
+    /// Targets of the held-out jobs in [0.02, --phi-max]; the dense points always run at the
+    /// dense band's node targets (the published accuracy there would cost hours a point).
+    #[arg(long, value_enum, default_value_t = Accuracy::Published)]
+    accuracy: Accuracy,
     /// The atlas compared (default: the embedded atlas of record).
     #[arg(long)]
     atlas: Option<PathBuf>,
@@ -61,6 +80,15 @@ fn held_out(n: usize, phi_lo: f64, phi_hi: f64, draw: &mut SplitMix64) -> Vec<(f
         }
     }
     out
+}
+
+/// The targets of a held-out job at `phi`: the published accuracy (or the nodes' targets) up
+/// to `phi_max`, the dense band's node targets beyond.
+fn held_out_targets(accuracy: Accuracy, phi: f64, phi_max: f64) -> BTreeMap<String, f64> {
+    match accuracy {
+        Accuracy::Published if phi <= phi_max => published_targets(),
+        _ => node_targets(phi),
+    }
 }
 
 pub fn run(args: ValidateArgs) -> Result<()> {
@@ -94,14 +122,27 @@ pub fn run(args: ValidateArgs) -> Result<()> {
         jobs.len(),
         service.label
     );
+    let targets_at = |phi: f64| held_out_targets(args.accuracy, phi, args.phi_max);
+    let requests: Vec<_> = jobs
+        .iter()
+        .map(|&(g, y, p, seed)| targeted_request(g, y, p, seed, targets_at(p)))
+        .collect();
     let mut views: Vec<Option<JobView>> = vec![None; jobs.len()];
-    let outcome = run_jobs(&service, &jobs, |i, job| {
+    let outcome = run_requests(&service, &requests, |i, job| {
         views[i] = Some(job.clone());
         Ok(())
     });
     service.close();
     let failures = outcome?;
-    let (csv, summary) = compare(&atlas, &jobs, &views, args.phi_max, args.dense_max)?;
+    let main_targets = targets_at(args.phi_max);
+    let (csv, summary) = compare(
+        &atlas,
+        &jobs,
+        &views,
+        (args.phi_max, args.dense_max),
+        args.accuracy,
+        &main_targets,
+    )?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     write_atomic(&args.out.join("validation.csv"), &csv)?;
@@ -129,11 +170,12 @@ fn compare(
     atlas: &Atlas,
     jobs: &[(f64, f64, f64, u64)],
     views: &[Option<JobView>],
-    phi_max: f64,
-    dense_max: f64,
+    (phi_max, dense_max): (f64, f64),
+    accuracy: Accuracy,
+    main_targets: &BTreeMap<String, f64>,
 ) -> Result<(String, String)> {
     let mut csv = String::from(
-        "gamma,y,phi,seed,job,quantity,job_value,job_total,atlas_value,atlas_total,relative_deviation,combined_total,within,configurations\n",
+        "gamma,y,phi,seed,job,quantity,job_value,job_total,atlas_value,atlas_total,relative_deviation,combined_total,within,configurations,base_n\n",
     );
     let mut rows = Vec::new();
     for (&(g, y, phi, seed), view) in jobs.iter().zip(views) {
@@ -145,6 +187,9 @@ fn compare(
             .context("a held-out job without coefficients")?;
         let est = atlas.estimate(g, y, phi, None).ok();
         let configurations: u64 = view.result.provenance.counts.iter().sum();
+        // The particles per cell of the plan's base level: held-out jobs at different targets
+        // may run at different N, whose finite-size errors differ.
+        let base_n = view.spec.plan.first().map_or(0, |l| l.n);
         for q in COEFFICIENTS {
             let e = match q {
                 "dt" => Some(&c.dt),
@@ -170,7 +215,7 @@ fn compare(
             let opt = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v:.6e}"));
             writeln!(
                 csv,
-                "{g},{y},{phi},{seed},{},{q},{:.8},{:.3e},{},{},{},{},{},{configurations}",
+                "{g},{y},{phi},{seed},{},{q},{:.8},{:.3e},{},{},{},{},{},{configurations},{base_n}",
                 view.id,
                 e.value,
                 job_total,
@@ -188,16 +233,25 @@ fn compare(
             });
         }
     }
+    let targets = match accuracy {
+        Accuracy::Published => format!(
+            "jobs at the published accuracy {main_targets:?} up to phi {phi_max}, at the dense band's node targets {:?} beyond",
+            node_targets(1.0)
+        ),
+        Accuracy::Nodes => format!(
+            "jobs at the nodes' targets at their phi ({:?} up to phi {}, {:?} up to {}, {:?} in the dense band beyond)",
+            node_targets(K_PUBLISHED_PHI_MAX),
+            K_PUBLISHED_PHI_MAX,
+            node_targets(NODE_PHI_MAX),
+            NODE_PHI_MAX,
+            node_targets(1.0),
+        ),
+    };
     let mut md = format!(
-        "# Atlas validation on held-out points\n\n`csm atlas validate` (atlas of {} nodes, phi <= {}, written {}): jobs at the nodes' targets at their phi ({:?} up to phi {}, {:?} up to {}, {:?} in the dense band beyond) with their own seeds, against the atlas's answers. `within`: |atlas - job| <= sqrt(atlas total^2 + job total^2).\n\n",
+        "# Atlas validation on held-out points\n\n`csm atlas validate` (atlas of {} nodes, phi <= {}, written {}): {targets}, with their own seeds, against the atlas's answers. `within`: |atlas - job| <= sqrt(atlas total^2 + job total^2).\n\n",
         atlas.info().nodes,
         atlas.info().phi_max,
         atlas.info().written_at,
-        crate::atlas_jobs::node_targets(crate::atlas_jobs::K_PUBLISHED_PHI_MAX),
-        crate::atlas_jobs::K_PUBLISHED_PHI_MAX,
-        crate::atlas_jobs::node_targets(crate::atlas_jobs::NODE_PHI_MAX),
-        crate::atlas_jobs::NODE_PHI_MAX,
-        crate::atlas_jobs::node_targets(1.0),
     );
     for (band, title) in [
         (0, format!("phi in [0.02, {phi_max}]")),
@@ -253,4 +307,35 @@ fn dense_band_note(info: &csm_shared::service::AtlasInfo) -> String {
         );
     }
     note + "; it answers nothing beyond.\n\n"
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Held-out jobs up to --phi-max run at the published accuracy (Dt, Dr, eta_inf 0.5 %,
+    /// K 1 %), tighter than every node's targets (K's as tight up to phi 0.25); the dense
+    /// points at the dense band's.
+    #[test]
+    fn held_out_jobs_run_at_the_published_accuracy_below_the_dense_band() {
+        let published = held_out_targets(Accuracy::Published, 0.3, 0.45);
+        let expected: BTreeMap<String, f64> =
+            [("dt", 0.005), ("dr", 0.005), ("k", 0.01), ("eta", 0.005)]
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect();
+        assert_eq!(published, expected);
+        for phi in [0.05, 0.3, 0.45] {
+            let nodes = node_targets(phi);
+            for (q, t) in &published {
+                assert!(*t <= nodes[q], "{q} at {phi}: {t} against {}", nodes[q]);
+                assert!(q == "k" || *t < nodes[q], "{q} at {phi}");
+            }
+            assert_eq!(held_out_targets(Accuracy::Nodes, phi, 0.45), nodes);
+        }
+        assert_eq!(
+            held_out_targets(Accuracy::Published, 0.5, 0.45),
+            node_targets(0.5)
+        );
+    }
 }
