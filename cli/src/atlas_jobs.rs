@@ -155,9 +155,12 @@ pub fn targeted_request(
 /// The published tables' accuracy as per-coefficient targets (`reproduce::published_accuracy`:
 /// Dt, Dr and eta_inf 0.5 %, K 1 %).
 pub fn published_targets() -> BTreeMap<String, f64> {
-    [("dt", "Dt"), ("dr", "Dr"), ("k", "K"), ("eta", "eta")]
+    csm_models::Quantity::ALL
         .into_iter()
-        .map(|(key, q)| (key.to_string(), crate::reproduce::published_accuracy(q)))
+        .map(|q| {
+            let accuracy = crate::reproduce::published_accuracy(q.name());
+            (q.key().to_string(), accuracy)
+        })
         .collect()
 }
 

@@ -134,14 +134,12 @@ pub fn run(args: ValidateArgs) -> Result<()> {
     });
     service.close();
     let failures = outcome?;
-    let main_targets = targets_at(args.phi_max);
     let (csv, summary) = compare(
         &atlas,
         &jobs,
         &views,
         (args.phi_max, args.dense_max),
         args.accuracy,
-        &main_targets,
     )?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -172,7 +170,6 @@ fn compare(
     views: &[Option<JobView>],
     (phi_max, dense_max): (f64, f64),
     accuracy: Accuracy,
-    main_targets: &BTreeMap<String, f64>,
 ) -> Result<(String, String)> {
     let mut csv = String::from(
         "gamma,y,phi,seed,job,quantity,job_value,job_total,atlas_value,atlas_total,relative_deviation,combined_total,within,configurations,base_n\n",
@@ -235,7 +232,8 @@ fn compare(
     }
     let targets = match accuracy {
         Accuracy::Published => format!(
-            "jobs at the published accuracy {main_targets:?} up to phi {phi_max}, at the dense band's node targets {:?} beyond",
+            "jobs at the published accuracy {:?} up to phi {phi_max}, at the dense band's node targets {:?} beyond",
+            published_targets(),
             node_targets(1.0)
         ),
         Accuracy::Nodes => format!(
