@@ -1,6 +1,6 @@
 //! `csm atlas validate`: held-out state points, random in (gamma, y, phi) and off every node,
 //! computed by jobs of the service with their own seeds (stream 1 of `node_seed`; at the
-//! published accuracy, or at the nodes' targets, `--accuracy`), against the atlas's answers;
+//! published accuracy, that with K to 0.5 %, or at the nodes' targets, `--accuracy`), against the atlas's answers;
 //! never used to build it. Writes `validation.csv` (one row per point and coefficient) and
 //! `summary.md`.
 
@@ -24,6 +24,10 @@ pub enum Accuracy {
     /// The published tables' accuracy: Dt, Dr and eta_inf 0.5 %, K 1 %, so that a job's own
     /// error is well below the 1 % (K 2 %) the atlas is judged by.
     Published,
+    /// The published accuracy with K to 0.5 % as well, so that a held-out job's K error lies
+    /// well below the 2 % bound on the atlas's K: at K's published 1 % a job's own
+    /// fluctuation, combined with the atlas's, exceeds 2 % at about one point in ten.
+    PreciseK,
     /// The nodes' targets at the point's phi (the draws before seed 2035).
     Nodes,
 }
@@ -82,11 +86,22 @@ fn held_out(n: usize, phi_lo: f64, phi_hi: f64, draw: &mut SplitMix64) -> Vec<(f
     out
 }
 
+/// K's target of `--accuracy precise-k`, that of the other coefficients at the published
+/// accuracy.
+const PRECISE_K: f64 = 0.005;
+
+fn precise_k_targets() -> BTreeMap<String, f64> {
+    let mut targets = published_targets();
+    targets.insert("k".to_string(), PRECISE_K);
+    targets
+}
+
 /// The targets of a held-out job at `phi`: the published accuracy (or the nodes' targets) up
 /// to `phi_max`, the dense band's node targets beyond.
 fn held_out_targets(accuracy: Accuracy, phi: f64, phi_max: f64) -> BTreeMap<String, f64> {
     match accuracy {
         Accuracy::Published if phi <= phi_max => published_targets(),
+        Accuracy::PreciseK if phi <= phi_max => precise_k_targets(),
         _ => node_targets(phi),
     }
 }
@@ -236,6 +251,12 @@ fn compare(
             published_targets(),
             node_targets(1.0)
         ),
+        Accuracy::PreciseK => format!(
+            "jobs at the published accuracy with K to {} % as well {:?} up to phi {phi_max}, at the dense band's node targets {:?} beyond",
+            100.0 * PRECISE_K,
+            precise_k_targets(),
+            node_targets(1.0)
+        ),
         Accuracy::Nodes => format!(
             "jobs at the nodes' targets at their phi ({:?} up to phi {}, {:?} up to {}, {:?} in the dense band beyond)",
             node_targets(K_PUBLISHED_PHI_MAX),
@@ -333,6 +354,15 @@ mod tests {
         }
         assert_eq!(
             held_out_targets(Accuracy::Published, 0.5, 0.45),
+            node_targets(0.5)
+        );
+        let precise = held_out_targets(Accuracy::PreciseK, 0.3, 0.45);
+        for (q, t) in &published {
+            let expected = if q == "k" { 0.005 } else { *t };
+            assert_eq!(precise[q], expected, "{q}");
+        }
+        assert_eq!(
+            held_out_targets(Accuracy::PreciseK, 0.5, 0.45),
             node_targets(0.5)
         );
     }
