@@ -50,6 +50,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             entry.1 += 1;
         }
     }
+    println!("{path}: K smoothed per layer (docs/atlas.md §2)");
+    for l in atlas.smoothing() {
+        println!(
+            "{:>4}  phi {}: degree {}, chi2/dof {:.2}, leave-one-out rms {:.2} %, misfit {:.2} %",
+            l.coefficient,
+            l.phi,
+            l.degree,
+            l.chi2,
+            100.0 * l.leave_out_rms,
+            100.0 * l.misfit
+        );
+    }
     println!("{path}: rms leave-out interpolation error / value, per phi");
     for q in COEFFICIENTS {
         let row: Vec<String> = sums

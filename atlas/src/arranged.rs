@@ -3,17 +3,20 @@
 //! through the exact phi = 0, linear in the particle coordinate `s` along each line, linear
 //! across the lines in gamma: higher degrees there magnified the nodes' noise where nodes
 //! lie close in `s`, docs/atlas.md §4), applied to the nodes' residuals over their baselines
-//! (`baseline`). The estimate (`atlas`) and the leave-out error measure (`loo`) both build on
+//! (`baseline`), K's after its smoothing across each layer (`smoothing`). The estimate (`atlas`) and the leave-out error measure (`loo`) both build on
 //! it. The dense band's layers (`AtlasFile::dense_from`), at looser targets, enter only the
 //! windows of points beyond the layers below them, so that a point at or below the densest
 //! precise layer is answered from precise nodes alone.
+
+use std::collections::BTreeMap;
 
 use csm_shared::service::COEFFICIENTS;
 
 use crate::baseline::{Ratios, baseline, interpolated_as_ratio};
 use crate::coordinate::Coordinate;
 use crate::error::AtlasError;
-use crate::file::{AtlasFile, FORMAT};
+use crate::file::{AtlasFile, FORMAT, NodeValue};
+use crate::smoothing::{LayerFit, LayerNode, SMOOTHED, fit_layer};
 use crate::weights::local_weights;
 
 /// Interpolation degrees + 1: points per window in phi, in s, in gamma.
@@ -96,6 +99,12 @@ pub(crate) struct Arranged {
     pub lines: Vec<Line>,
     /// Per node, each coefficient's baseline there (in `COEFFICIENTS` order), computed once.
     node_baselines: Vec<[f64; COEFFICIENTS.len()]>,
+    /// Per node, the values interpolated: the file's, with the coefficients of [`SMOOTHED`]
+    /// replaced by their layer's fitted surface (`smoothing`).
+    pub values: Vec<BTreeMap<String, NodeValue>>,
+    /// Per smoothed coefficient and covered volume fraction (`phis[1..]`), the fit taken
+    /// (`None`: the layer's nodes are interpolated as they are).
+    pub fits: BTreeMap<&'static str, Vec<Option<LayerFit>>>,
 }
 
 impl Arranged {
@@ -198,6 +207,39 @@ impl Arranged {
                 COEFFICIENTS.map(|q| baseline(q, ratios, n.phi))
             })
             .collect();
+        let mut values: Vec<BTreeMap<String, NodeValue>> =
+            file.nodes.iter().map(|n| n.values.clone()).collect();
+        let mut fits = BTreeMap::new();
+        for q in SMOOTHED {
+            let layers = (0..phis.len() - 1)
+                .map(|k| {
+                    let members: Option<Vec<(usize, LayerNode)>> = particles
+                        .iter()
+                        .map(|p| {
+                            let n = p.at_phi[k];
+                            let node = &file.nodes[n];
+                            Some((
+                                n,
+                                LayerNode {
+                                    gamma: p.gamma,
+                                    s: p.s,
+                                    value: *node.values.get(q)?,
+                                    exact: node.source == "exact",
+                                },
+                            ))
+                        })
+                        .collect();
+                    let members = members?;
+                    let layer: Vec<LayerNode> = members.iter().map(|m| m.1).collect();
+                    let fit = fit_layer(&layer)?;
+                    for ((n, _), v) in members.iter().zip(&fit.smoothed) {
+                        values[*n].insert(q.to_string(), *v);
+                    }
+                    Some(fit)
+                })
+                .collect();
+            fits.insert(q, layers);
+        }
         Ok(Arranged {
             file,
             coordinate,
@@ -206,7 +248,15 @@ impl Arranged {
             particles,
             lines,
             node_baselines,
+            values,
+            fits,
         })
+    }
+
+    /// Whether the nodes' errors of `q` are carried linearly rather than in quadrature: a
+    /// smoothed coefficient's nodes share their fit, so their errors are not independent.
+    fn correlated(q: &str) -> bool {
+        SMOOTHED.contains(&q)
     }
 
     /// The interpolation weights at `(gamma, s)` and the phi weights `phi_w`, leaving out
@@ -324,27 +374,28 @@ impl Arranged {
             return Some((1.0, 0.0));
         }
         let qi = COEFFICIENTS.iter().position(|&c| c == q)?;
+        let mut errors = Carried::new(Self::correlated(q));
         if rule == Rule::Extrapolation || interpolated_as_ratio(q) {
             // The ratio to the baseline: X(P) = B(P) sum_i w_i X_i / B_i.
             // Each node scaled by B(P) / B_i, which is exactly 1 at the node itself, so that a
             // node is answered by its own value to the bit.
             let at_point = baseline(q, ratios, phi);
-            let (mut value, mut var) = (0.0, 0.0);
+            let mut value = 0.0;
             for &(p, f, w) in weights {
                 let (x, total, b) = match self.node_of(p, f) {
                     None => (1.0, 0.0, 1.0),
                     Some(n) => {
-                        let v = self.file.nodes[n].values.get(q)?;
+                        let v = self.values[n].get(q)?;
                         (v.value, v.total, self.node_baselines[n][qi])
                     }
                 };
                 let scale = at_point / b;
                 value += w * x * scale;
-                var += (w * total * scale).powi(2);
+                errors.add(w * total * scale);
             }
-            return Some((value, var.sqrt()));
+            return Some((value, errors.total()));
         }
-        let (mut value, mut var, mut nodes_baseline) = (0.0, 0.0, 0.0);
+        let (mut value, mut nodes_baseline) = (0.0, 0.0);
         for &(p, f, w) in weights {
             match self.node_of(p, f) {
                 // The exact dilute limit: value and baseline 1.
@@ -353,14 +404,43 @@ impl Arranged {
                     nodes_baseline += w;
                 }
                 Some(n) => {
-                    let v = self.file.nodes[n].values.get(q)?;
+                    let v = self.values[n].get(q)?;
                     value += w * v.value;
-                    var += (w * v.total).powi(2);
+                    errors.add(w * v.total);
                     nodes_baseline += w * self.node_baselines[n][qi];
                 }
             }
         }
         value += baseline(q, ratios, phi) - nodes_baseline;
-        Some((value, var.sqrt()))
+        Some((value, errors.total()))
+    }
+}
+
+/// The nodes' errors carried through the weights: in quadrature when the nodes are
+/// independent, linearly (the bound for any correlation) when they share a fit.
+struct Carried {
+    linear: bool,
+    sum: f64,
+}
+
+impl Carried {
+    fn new(linear: bool) -> Carried {
+        Carried { linear, sum: 0.0 }
+    }
+
+    fn add(&mut self, weighted_error: f64) {
+        if self.linear {
+            self.sum += weighted_error.abs();
+        } else {
+            self.sum += weighted_error * weighted_error;
+        }
+    }
+
+    fn total(&self) -> f64 {
+        if self.linear {
+            self.sum
+        } else {
+            self.sum.sqrt()
+        }
     }
 }

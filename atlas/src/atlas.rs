@@ -6,9 +6,12 @@
 //! `s` along each line, linear across the lines in gamma (higher degrees there magnified the
 //! nodes' noise where nodes lie close in `s`: docs/atlas.md §4), of each coefficient's
 //! residual over a closed-form baseline taken at the particle's own `Omega_t` (`baseline`).
-//! Its value is linear in the nodes' values, so the nodes' errors are carried by the weights
-//! (the nodes' seeds are independent); the interpolation error is measured by leaving nodes
-//! out (`loo`). Beyond the densest nodes, up to `MAX_EXTRAPOLATION` more in phi (never beyond
+//! K's nodes are first smoothed across the particles of their layer (`smoothing`: its
+//! nodes' statistical errors are several times the others', while it varies gently with the
+//! particle). The value is linear in the nodes' values, so the nodes' errors are carried by
+//! the weights (in quadrature, the nodes' seeds being independent; linearly for K, whose
+//! smoothed nodes share a fit); the interpolation error is measured by leaving nodes out
+//! (`loo`). Beyond the densest nodes, up to `MAX_EXTRAPOLATION` more in phi (never beyond
 //! the densest phi a job computes), it
 //! extrapolates Dt, Dr and eta_inf along a straight line in phi instead, with the line's step
 //! as its error (`extrapolation`), and says so.
@@ -20,7 +23,8 @@ use csm_shared::service::{AtlasEstimate, AtlasInfo, AtlasNodeWeight, AtlasValue,
 use crate::arranged::{Arranged, Rule, Weights};
 use crate::error::AtlasError;
 use crate::extrapolation::{EXTRAPOLATED, PHI_LIMIT, extrapolates_to};
-use crate::file::AtlasFile;
+use crate::file::{AtlasFile, NodeValue};
+use crate::smoothing::LayerSmoothing;
 
 /// The atlas, ready to answer.
 #[derive(Clone, Debug)]
@@ -100,6 +104,33 @@ impl Atlas {
     /// measured by leaving it out (absolute; docs/atlas.md §3).
     pub fn leave_out_errors(&self) -> &[BTreeMap<String, f64>] {
         &self.node_interp
+    }
+
+    /// Per node of [`Atlas::file`] (same order), the values the interpolation takes: the
+    /// file's, but K's replaced by its layer's fitted surface (docs/atlas.md §2).
+    pub fn interpolated_values(&self) -> &[BTreeMap<String, NodeValue>] {
+        &self.arranged.values
+    }
+
+    /// Per smoothed coefficient and covered volume fraction, the fit its nodes were smoothed
+    /// with (layers too small for one, a build in progress, are absent).
+    pub fn smoothing(&self) -> Vec<LayerSmoothing> {
+        let mut out = Vec::new();
+        for (q, layers) in &self.arranged.fits {
+            for (k, fit) in layers.iter().enumerate() {
+                if let Some(fit) = fit {
+                    out.push(LayerSmoothing {
+                        coefficient: q,
+                        phi: self.arranged.phis[k + 1],
+                        degree: fit.degree,
+                        chi2: fit.chi2,
+                        leave_out_rms: fit.leave_out_rms,
+                        misfit: fit.misfit,
+                    });
+                }
+            }
+        }
+        out
     }
 
     /// Validated state point: gamma in [0, 1], y in [0, inf], phi in [0, extrapolates_to].

@@ -12,6 +12,7 @@ mod extrapolation;
 mod file;
 mod grid;
 mod loo;
+mod smoothing;
 mod weights;
 
 pub use atlas::Atlas;
@@ -19,4 +20,5 @@ pub use baseline::{Ratios, baseline, interpolated_as_ratio};
 pub use error::AtlasError;
 pub use file::*;
 pub use grid::*;
+pub use smoothing::LayerSmoothing;
 pub use weights::local_weights;

@@ -63,10 +63,9 @@ pub(crate) fn measure(atlas: &Arranged) -> Vec<BTreeMap<String, f64>> {
             if predictions.is_empty() {
                 continue;
             }
-            let node = &atlas.file.nodes[n];
             let mut errors = BTreeMap::new();
             for q in COEFFICIENTS {
-                let Some(v) = node.values.get(q) else {
+                let Some(v) = atlas.values[n].get(q) else {
                     continue;
                 };
                 let mut excess = 0.0;

@@ -374,17 +374,22 @@ fn the_dense_band_s_nodes_stay_out_of_the_answers_below_it() {
 fn answers_at_nodes_are_the_nodes_and_the_corners_are_exact() {
     let file = synthetic(0.003);
     let atlas = Atlas::new(file.clone()).unwrap();
-    for node in file.nodes.iter().step_by(7) {
+    for (n, node) in file.nodes.iter().enumerate().step_by(7) {
         let e = atlas.estimate(node.gamma, node.y, node.phi, None).unwrap();
         for (q, v) in &node.values {
             let got = e.coefficients[q];
+            // K is answered by its layer's smoothed surface, the others by the node's job.
+            let taken = atlas.interpolated_values()[n][q];
+            if q != "k" {
+                assert_eq!(&taken, v, "{q}: only K is smoothed");
+            }
             assert_eq!(
                 got.value,
-                v.value,
+                taken.value,
                 "{q} at {:?}",
                 (node.gamma, node.y, node.phi)
             );
-            assert_eq!(got.node_error, v.total);
+            assert_eq!(got.node_error, taken.total);
             assert_eq!(got.interpolation_error, 0.0, "a node is no interpolation");
         }
     }

@@ -34,7 +34,9 @@ pub struct AtlasEstimate {
     #[schema(nullable = false)]
     pub job_needed: Option<bool>,
     /// The nodes interpolated from, largest weight first (the weights of a coefficient's value
-    /// are these; they sum to 1).
+    /// are these; they sum to 1). K interpolates its nodes' values smoothed over each volume
+    /// fraction's layer, so every node of the layers named here enters K's answer
+    /// (docs/atlas.md §2).
     pub nodes: Vec<AtlasNodeWeight>,
     /// Which atlas answered.
     pub atlas: AtlasInfo,
@@ -49,8 +51,8 @@ pub struct AtlasValue {
     pub value: f64,
     /// The total error (absolute).
     pub total: f64,
-    /// The nodes' total errors carried through the interpolation weights (the nodes' seeds
-    /// are independent).
+    /// The nodes' total errors carried through the interpolation weights: in quadrature (the
+    /// nodes' seeds are independent), but linearly for K, whose smoothed nodes share a fit.
     pub node_error: f64,
     /// The interpolation error measured by leaving nodes out (docs/atlas.md).
     pub interpolation_error: f64,
