@@ -2,7 +2,7 @@
 //! computed by jobs of the service with their own seeds (stream 1 of `node_seed`; at the
 //! published accuracy, that with K to 0.5 %, or at the nodes' targets, `--accuracy`), against the atlas's answers;
 //! never used to build it. Writes `validation.csv` (one row per point and coefficient) and
-//! `summary.md`.
+//! `summary.md`, both rewritten as each job finishes (marked partial until the last).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -142,24 +142,32 @@ pub fn run(args: ValidateArgs) -> Result<()> {
         .iter()
         .map(|&(g, y, p, seed)| targeted_request(g, y, p, seed, targets_at(p)))
         .collect();
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let bands = (args.phi_max, args.dense_max);
+    // Both files are rewritten as each job finishes, so that an interrupted run (a crash, a
+    // lost machine, Ctrl-C) leaves every finished point on disk, marked partial.
+    let write = |views: &[Option<JobView>]| -> Result<String> {
+        let (csv, mut summary) = compare(&atlas, &jobs, views, bands, args.accuracy)?;
+        let finished = views.iter().filter(|v| v.is_some()).count();
+        if finished < views.len() {
+            summary = format!(
+                "**Partial: {finished} of {} held-out jobs have succeeded**; the others are running (the same command resumes them) or failed (it names them).\n\n{summary}",
+                views.len()
+            );
+        }
+        write_atomic(&args.out.join("validation.csv"), &csv)?;
+        write_atomic(&args.out.join("summary.md"), &summary)?;
+        Ok(summary)
+    };
     let mut views: Vec<Option<JobView>> = vec![None; jobs.len()];
     let outcome = run_requests(&service, &requests, |i, job| {
         views[i] = Some(job.clone());
-        Ok(())
+        write(&views).map(|_| ())
     });
     service.close();
     let failures = outcome?;
-    let (csv, summary) = compare(
-        &atlas,
-        &jobs,
-        &views,
-        (args.phi_max, args.dense_max),
-        args.accuracy,
-    )?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    write_atomic(&args.out.join("validation.csv"), &csv)?;
-    write_atomic(&args.out.join("summary.md"), &summary)?;
+    let summary = write(&views)?;
     print!("{summary}");
     if !failures.is_empty() {
         bail!(
