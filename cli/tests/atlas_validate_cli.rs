@@ -84,16 +84,14 @@ fn an_interrupted_run_keeps_its_finished_points_marked_partial() {
     let text = std::fs::read_to_string(&summary).unwrap();
     let finished = rows(dir.path()) / 4;
     assert!(finished >= 1, "{text}");
-    if finished < points {
-        assert!(!status.success(), "an interrupted run must fail");
-        assert!(
-            text.starts_with(&format!(
-                "**Partial: {finished} of {points} held-out jobs have succeeded**"
-            )),
-            "{text}"
-        );
-    } else {
-        // Every job finished before the signal arrived: a complete record.
-        assert!(!text.contains("Partial"), "{text}");
-    }
+    // The jobs take about a second each: the signal arrives long before the last (a run that
+    // wrote nothing until its end would show all of them, or none).
+    assert!(finished < points, "{text}");
+    assert!(!status.success(), "an interrupted run must fail");
+    assert!(
+        text.starts_with(&format!(
+            "**Partial: {finished} of {points} held-out jobs have succeeded**"
+        )),
+        "{text}"
+    );
 }
