@@ -56,10 +56,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "{:>4}  phi {}: degree {}, chi2/dof {:.2}, leave-one-out rms {:.2} %, misfit {:.2} %",
             l.coefficient,
             l.phi,
-            l.degree,
-            l.chi2,
-            100.0 * l.leave_out_rms,
-            100.0 * l.misfit
+            l.fit.degree,
+            l.fit.chi2,
+            100.0 * l.fit.leave_out_rms,
+            100.0 * l.fit.misfit
         );
     }
     println!("{path}: rms leave-out interpolation error / value, per phi");

@@ -8,6 +8,7 @@
 use std::collections::BTreeMap;
 
 use csm_atlas::Atlas;
+use csm_shared::service::held_out_bound;
 
 /// Per coefficient: deviations relative to the job, and how many lay within the combined error.
 #[derive(Default)]
@@ -45,7 +46,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             };
             let tally = tallies.entry(f[cq].to_string()).or_default();
             tally.deviations.push((v.value - job) / job);
-            tally.within += usize::from((v.value - job).abs() <= v.total.hypot(job_total));
+            tally.within += usize::from(v.agrees_with(job, job_total));
         }
         println!("{path} (phi <= {phi_max}):");
         for (q, t) in &tallies {
@@ -53,7 +54,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let rms = (t.deviations.iter().map(|d| d * d).sum::<f64>() / n).sqrt();
             let mean = t.deviations.iter().sum::<f64>() / n;
             let largest = t.deviations.iter().fold(0.0_f64, |a, d| a.max(d.abs()));
-            let bound = if q == "k" { 0.02 } else { 0.01 };
+            let bound = held_out_bound(q);
             let inside = t.deviations.iter().filter(|d| d.abs() <= bound).count();
             println!(
                 "  {q:>4}: {} points, largest |deviation| {:.2} %, rms {:.2} %, mean {:+.2} %, within {} %: {inside}, within the combined error: {}",

@@ -122,10 +122,7 @@ impl Atlas {
                     out.push(LayerSmoothing {
                         coefficient: q,
                         phi: self.arranged.phis[k + 1],
-                        degree: fit.degree,
-                        chi2: fit.chi2,
-                        leave_out_rms: fit.leave_out_rms,
-                        misfit: fit.misfit,
+                        fit: fit.quality,
                     });
                 }
             }

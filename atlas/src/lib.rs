@@ -20,5 +20,5 @@ pub use baseline::{Ratios, baseline, interpolated_as_ratio};
 pub use error::AtlasError;
 pub use file::*;
 pub use grid::*;
-pub use smoothing::LayerSmoothing;
+pub use smoothing::{FitQuality, LayerSmoothing};
 pub use weights::local_weights;

@@ -38,11 +38,9 @@ pub(crate) struct LayerNode {
     pub exact: bool,
 }
 
-/// What the smoothing of one coefficient at one covered volume fraction took (`Atlas::smoothing`).
-#[derive(Clone, Debug, PartialEq)]
-pub struct LayerSmoothing {
-    pub coefficient: &'static str,
-    pub phi: f64,
+/// How a layer's fit was chosen and how well it holds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FitQuality {
     /// Degree in `gamma` and in `s` of the Chebyshev tensor product.
     pub degree: usize,
     /// Weighted residual chi-squared per degree of freedom (on the nodes' standard errors).
@@ -50,23 +48,24 @@ pub struct LayerSmoothing {
     /// Root mean square of the leave-one-out deviations of the nodes from the fit without
     /// them, relative to their values: what chose the degree.
     pub leave_out_rms: f64,
-    /// The misfit added to every smoothed node's error, relative to its value.
+    /// The misfit added to every smoothed node's error, relative to its value: what the
+    /// leave-one-out deviations hold beyond the nodes' and the predictions' statistical
+    /// errors, root mean square relative to the nodes' values (as the degree is chosen).
     pub misfit: f64,
+}
+
+/// What the smoothing of one coefficient at one covered volume fraction took (`Atlas::smoothing`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LayerSmoothing {
+    pub coefficient: &'static str,
+    pub phi: f64,
+    pub fit: FitQuality,
 }
 
 /// The fit chosen at one layer.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct LayerFit {
-    /// Degree in `gamma` and in `s`.
-    pub degree: usize,
-    /// Weighted residual chi-squared per degree of freedom.
-    pub chi2: f64,
-    /// Root mean square of the leave-one-out deviations, relative to the nodes' values.
-    pub leave_out_rms: f64,
-    /// The misfit relative to the value: what the leave-one-out deviations hold beyond the
-    /// nodes' and the predictions' statistical errors, root mean square relative to the
-    /// nodes' values (as the degree is chosen).
-    pub misfit: f64,
+    pub quality: FitQuality,
     /// The smoothed value per node of the layer (same order as given).
     pub smoothed: Vec<NodeValue>,
 }
@@ -206,10 +205,12 @@ fn fit_of_degree(nodes: &[LayerNode], d: usize) -> Option<LayerFit> {
         })
         .collect();
     Some(LayerFit {
-        degree: d,
-        chi2,
-        leave_out_rms: (rel2 / count).sqrt(),
-        misfit,
+        quality: FitQuality {
+            degree: d,
+            chi2,
+            leave_out_rms: (rel2 / count).sqrt(),
+            misfit,
+        },
         smoothed,
     })
 }
@@ -220,7 +221,7 @@ fn fit_of_degree(nodes: &[LayerNode], d: usize) -> Option<LayerFit> {
 pub(crate) fn fit_layer(nodes: &[LayerNode]) -> Option<LayerFit> {
     DEGREES
         .filter_map(|d| fit_of_degree(nodes, d))
-        .min_by(|a, b| a.leave_out_rms.total_cmp(&b.leave_out_rms))
+        .min_by(|a, b| a.quality.leave_out_rms.total_cmp(&b.quality.leave_out_rms))
 }
 
 #[cfg(test)]
@@ -256,7 +257,11 @@ mod tests {
             }
         }
         let fit = fit_layer(&nodes).expect("fitted");
-        assert!((0.6..1.6).contains(&fit.chi2), "chi2 {}", fit.chi2);
+        assert!(
+            (0.6..1.6).contains(&fit.quality.chi2),
+            "chi2 {}",
+            fit.quality.chi2
+        );
         let rms = |f: &dyn Fn(usize) -> f64| {
             ((0..nodes.len()).map(|i| f(i).powi(2)).sum::<f64>() / nodes.len() as f64).sqrt()
         };

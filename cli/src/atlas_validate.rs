@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use csm_atlas::{Atlas, NodeGrid, SplitMix64, node_seed};
-use csm_shared::service::{COEFFICIENTS, JobView};
+use csm_shared::service::{COEFFICIENTS, JobView, held_out_bound};
 
 use crate::atlas_jobs::{
     K_PUBLISHED_PHI_MAX, NODE_PHI_MAX, Service, ServiceArgs, node_targets, published_targets,
@@ -296,7 +296,7 @@ fn compare(
         for q in COEFFICIENTS {
             let r: Vec<&Row> = rows.iter().filter(|r| r.band == band && r.q == q).collect();
             let answered: Vec<f64> = r.iter().filter_map(|r| r.dev).collect();
-            let bound = if q == "k" { 0.02 } else { 0.01 };
+            let bound = held_out_bound(q);
             let within = r.iter().filter(|r| r.within == Some(true)).count();
             let largest = answered.iter().fold(0.0f64, |m, d| m.max(d.abs()));
             md += &format!(

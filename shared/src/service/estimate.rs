@@ -80,6 +80,13 @@ impl AtlasValue {
     }
 }
 
+/// The bound on the atlas's relative deviation from a held-out job that its validation asks
+/// at every point (issue 28): 2 % for K, whose nodes are good to about 1 %, 1 % for the
+/// others.
+pub fn held_out_bound(coefficient: &str) -> f64 {
+    if coefficient == "k" { 0.02 } else { 0.01 }
+}
+
 /// A node of the atlas and its weight in an estimate.
 #[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
