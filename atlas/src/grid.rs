@@ -13,8 +13,12 @@
 //! curve most: without it every held-out miss lay between phi 0.38 and 0.43. The line at
 //! gamma = 0.99 is there because the coefficients turn to the hard sphere's within the last
 //! percent of gamma (held-out points at gamma 0.98 to 0.99 found the atlas 1 % off without
-//! it). The dense layer at phi = 0.50, its nodes at looser targets, carries the atlas into the
-//! dense band without reaching the answers below it (`AtlasFile::dense_from`).
+//! it). The line at gamma = 0.85 halves the step from 0.8 to 0.9, where the interpolation
+//! across lines errs most at phi >= 0.40 (the atlas without the line gamma = 0.9 missed its
+//! nodes at phi 0.45 by 2.2 % rms in eta_inf, and a held-out point at gamma 0.82, y 31,
+//! phi 0.44 found eta_inf 1.02 % off). The dense layer at phi = 0.50, its nodes at looser
+//! targets, carries the atlas into the dense band without reaching the answers below it
+//! (`AtlasFile::dense_from`).
 
 /// A particle model: `(gamma, y)`.
 pub type Particle = (f64, f64);
@@ -47,7 +51,7 @@ impl NodeGrid {
             .into_iter()
             .map(|gamma| (gamma, with_small_y(&published_y)))
             .collect();
-        for gamma in [0.8, 0.9, 0.95, 0.97, 0.99] {
+        for gamma in [0.8, 0.85, 0.9, 0.95, 0.97, 0.99] {
             lines.push((gamma, published_y.clone()));
         }
         NodeGrid {

@@ -284,8 +284,23 @@ fn compare(
         (0, format!("phi in [0.02, {phi_max}]")),
         (1, format!("phi in ({phi_max}, {dense_max}]")),
     ] {
-        if !rows.iter().any(|r| r.band == band) {
-            md += &format!("## {title}\n\nNo held-out points were drawn in this band.\n\n");
+        let in_band = |phi: f64| usize::from(phi > phi_max) == band;
+        let drawn = jobs.iter().filter(|j| in_band(j.2)).count();
+        let finished = jobs
+            .iter()
+            .zip(views)
+            .filter(|(j, v)| in_band(j.2) && v.is_some())
+            .count();
+        if finished == 0 {
+            md += &match drawn {
+                0 => format!("## {title}\n\nNo held-out points were drawn in this band.\n\n"),
+                1 => format!(
+                    "## {title}\n\n1 held-out point was drawn in this band; its job has not succeeded yet.\n\n"
+                ),
+                n => format!(
+                    "## {title}\n\n{n} held-out points were drawn in this band; none of their jobs has succeeded yet.\n\n"
+                ),
+            };
             continue;
         }
         md += &format!("## {title}\n\n");
@@ -372,6 +387,39 @@ mod tests {
         assert_eq!(
             held_out_targets(Accuracy::PreciseK, 0.5, 0.45),
             node_targets(0.5)
+        );
+    }
+
+    /// A band whose points are drawn but whose jobs have not finished says so, not that none
+    /// were drawn (a partial summary is written after each job).
+    #[test]
+    fn a_band_waiting_for_its_jobs_is_not_called_empty() {
+        let atlas = csm_atlas::Atlas::embedded().unwrap();
+        let jobs = [(0.5, 3.0, 0.2, 1), (0.5, 3.0, 0.5, 2), (0.6, 3.0, 0.52, 3)];
+        let (_, summary) = compare(
+            atlas,
+            &jobs,
+            &[None, None, None],
+            (0.45, 0.55),
+            Accuracy::Nodes,
+        )
+        .unwrap();
+        assert!(
+            summary.contains(
+                "## phi in [0.02, 0.45]\n\n1 held-out point was drawn in this band; its job has not succeeded yet."
+            ),
+            "{summary}"
+        );
+        assert!(
+            summary.contains("## phi in (0.45, 0.55]\n\n2 held-out points were drawn in this band; none of their jobs"),
+            "{summary}"
+        );
+        let (_, summary) =
+            compare(atlas, &jobs[..1], &[None], (0.45, 0.55), Accuracy::Nodes).unwrap();
+        assert!(
+            summary
+                .contains("## phi in (0.45, 0.55]\n\nNo held-out points were drawn in this band."),
+            "{summary}"
         );
     }
 }
