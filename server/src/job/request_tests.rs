@@ -293,6 +293,51 @@ fn rounds_meet_the_target_at_least_cost() {
 }
 
 /// A fixed pilot: N = 64, L = 3 with two-body on 16, L = 4, 5 on 4.
+/// Without a CPU cap a round's counts follow from the merged values alone, not from the
+/// solver seconds the batches took (which vary from run to run): the same seed gives the
+/// same plan on any machine. A rebuilt node once stopped at 128 base configurations instead of
+/// its 129 because the rule read the measured seconds.
+#[test]
+fn rounds_do_not_depend_on_the_measured_seconds() {
+    let spec = JobSpec {
+        plan: pilot(),
+        targets: COEFFICIENTS
+            .iter()
+            .map(|q| (q.to_string(), 0.004))
+            .collect(),
+        ..normalize(&req(
+            r#"{"gamma":0.9,"y":10,"phi":0.2,"target":0.01,"max_configs":1000}"#,
+        ))
+        .unwrap()
+    };
+    let se = (0.0004 / 16.0 + 1e-6 / 4.0_f64).sqrt();
+    let c = Coefficients {
+        dt: estimate(1.0, se, 0.001),
+        dr: estimate(1.0, se, 0.001),
+        k: estimate(1.0, se, 0.001),
+        eta: Some(estimate(1.0, se, 0.001)),
+    };
+    let at = |base: f64, series: f64| {
+        next_round(
+            &spec,
+            &c,
+            &[
+                (stats(16, 0.02), base),
+                (stats(4, 0.001), series),
+                (stats(4, 0.001), series),
+            ],
+        )
+    };
+    let round = at(1.6, 4.0);
+    assert!(
+        matches!(round, Round::Grow { base, .. } if base > 16 && base < 16 * 8),
+        "{round:?}"
+    );
+    for (base, series) in [(1.7, 4.0), (1.6, 9.0), (16.0, 0.4), (0.01, 100.0)] {
+        assert_eq!(at(base, series), round, "seconds {base}, {series}");
+    }
+}
+
 fn pilot() -> Vec<LevelSpec> {
     levels_of(&Scheme {
         n: 64,

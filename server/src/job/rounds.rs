@@ -63,14 +63,27 @@ struct Levels<'a> {
     /// Configurations of the base level and of the order series.
     m: u32,
     md: u32,
-    /// CPU seconds per configuration of the base level and of the whole series (whose
-    /// levels are solved together on the same configurations).
+    /// Modelled seconds per configuration of the base level and of the whole series (whose
+    /// levels are solved together on the same configurations, the base order's values reused):
+    /// the multilevel rule's costs. The model, not the measured seconds, so that a round's
+    /// counts follow from the seed alone (measured seconds vary from run to run and machine
+    /// to machine; only their ratio between levels enters the rule).
     c_base: f64,
     c_series: f64,
+    /// Measured CPU seconds per configuration of the same, for a CPU cap alone.
+    measured_base: f64,
+    measured_series: f64,
     spent: f64,
 }
 
 impl Levels<'_> {
+    /// The modelled seconds of one configuration of level `i`.
+    fn model_cost(&self, i: usize) -> f64 {
+        let level = &self.spec.plan[i];
+        estimated_seconds(level.n, level.order)
+    }
+
+    /// The measured CPU seconds per configuration of level `i`.
     fn cost(&self, i: usize) -> f64 {
         let (p, seconds) = &self.stats[i];
         let done = p.dt.count.max(1) as f64;
@@ -103,14 +116,15 @@ struct Wants {
 /// The next round of a target job from its current estimate: for every coefficient that
 /// misses the target, the counts that would meet it, by the multilevel Monte Carlo rule
 /// (configurations of each level in proportion to `sqrt(variance / cost)` per configuration,
-/// the variance budget `(target |value|)^2 - systematic^2`), scaled by the ratio of the
+/// the cost from the cost model, the variance budget `(target |value|)^2 - systematic^2`), scaled by the ratio of the
 /// reported variance to the levels' own (which carries the covariance and the finite-size
 /// terms), with a margin, at most `TARGET_MAX_GROWTH` times the current counts, at most
 /// `max_configs` and within what `max_cpu_seconds` leaves. When a systematic error alone
 /// misses a target and its truncation part (the systematic error less the finite-size
 /// residual) is what keeps it there, the order series is escalated one order (up to
 /// `ESCALATION_MAX_ORDER`) before anything else. `levels`: per level of the plan its merged
-/// statistics and solver seconds.
+/// statistics and solver seconds; the seconds count only against `max_cpu_seconds`, so that
+/// without a CPU cap the rounds depend on the seed alone.
 pub fn next_round(spec: &JobSpec, coefficients: &Coefficients, levels: &[(Partial, f64)]) -> Round {
     if !spec.is_target_job() {
         return Round::Stop("no target".into());
@@ -132,11 +146,15 @@ pub fn next_round(spec: &JobSpec, coefficients: &Coefficients, levels: &[(Partia
         md,
         c_base: 0.0,
         c_series: 0.0,
+        measured_base: 0.0,
+        measured_series: 0.0,
         spent: levels.iter().map(|(_, s)| s).sum(),
         series,
     };
-    l.c_base = l.cost(b);
-    l.c_series = l.series.iter().map(|&i| l.cost(i)).sum();
+    l.c_base = l.model_cost(b);
+    l.c_series = l.series.iter().map(|&i| l.model_cost(i)).sum();
+    l.measured_base = l.cost(b);
+    l.measured_series = l.series.iter().map(|&i| l.cost(i)).sum();
     let mut wants = wants(&l, coefficients);
     let cpu_left = spec.max_cpu_seconds.map(|c| c - l.spent);
     if wants.escalate {
@@ -233,7 +251,7 @@ fn escalation(l: &Levels, cpu_left: Option<f64>) -> Result<Round, String> {
         .unwrap_or(base_level.order);
     let order = high + 1;
     let dimension = dimension(base_level.n, order);
-    let last_cost = l.series.last().map_or(l.c_base, |&i| l.cost(i));
+    let last_cost = l.series.last().map_or(l.measured_base, |&i| l.cost(i));
     let predicted = l.md as f64 * last_cost * estimated_seconds(base_level.n, order)
         / estimated_seconds(base_level.n, high);
     let fits_cpu = cpu_left.is_none_or(|left| predicted <= left);
@@ -272,7 +290,8 @@ fn grow(l: &Levels, wants: Wants, cpu_left: Option<f64>) -> Round {
     let mut series_count = limited(md, wants.md).min(base).max(md);
     let mut cut_by_cpu = false;
     if let Some(left) = cpu_left {
-        let extra = (base - m) as f64 * l.c_base + (series_count - md) as f64 * l.c_series;
+        let extra =
+            (base - m) as f64 * l.measured_base + (series_count - md) as f64 * l.measured_series;
         if extra > left {
             let f = (left / extra).max(0.0);
             base = m + ((base - m) as f64 * f).floor() as u32;
