@@ -14,7 +14,9 @@ use csm_shared::service::COEFFICIENTS;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
-    let path = args.next().unwrap_or_else(|| "atlas/data/atlas.json".into());
+    let path = args
+        .next()
+        .unwrap_or_else(|| "atlas/data/atlas.json".into());
     let file: AtlasFile = serde_json::from_str(&std::fs::read_to_string(&path)?)?;
     let mut lines: Vec<f64> = args.map(|a| a.parse()).collect::<Result<_, _>>()?;
     if lines.is_empty() {

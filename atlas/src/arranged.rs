@@ -382,16 +382,16 @@ impl Arranged {
             let at_point = baseline(q, ratios, phi);
             let mut value = 0.0;
             for &(p, f, w) in weights {
-                let (x, total, b) = match self.node_of(p, f) {
-                    None => (1.0, 0.0, 1.0),
+                let (x, stderr, total, b) = match self.node_of(p, f) {
+                    None => (1.0, 0.0, 0.0, 1.0),
                     Some(n) => {
                         let v = self.values[n].get(q)?;
-                        (v.value, v.total, self.node_baselines[n][qi])
+                        (v.value, v.stderr, v.total, self.node_baselines[n][qi])
                     }
                 };
                 let scale = at_point / b;
                 value += w * x * scale;
-                errors.add(w * total * scale);
+                errors.add(w * scale, stderr, total);
             }
             return Some((value, errors.total()));
         }
@@ -406,7 +406,7 @@ impl Arranged {
                 Some(n) => {
                     let v = self.values[n].get(q)?;
                     value += w * v.value;
-                    errors.add(w * v.total);
+                    errors.add(w, v.stderr, v.total);
                     nodes_baseline += w * self.node_baselines[n][qi];
                 }
             }
@@ -416,31 +416,40 @@ impl Arranged {
     }
 }
 
-/// The nodes' errors carried through the weights: in quadrature when the nodes are
-/// independent, linearly (the bound for any correlation) when they share a fit.
+/// The nodes' errors carried through the weights. A node's statistical error (its seed's) is
+/// independent of every other node's and adds in quadrature; its systematic part
+/// `sqrt(total^2 - stderr^2)` (the truncation in L and the finite-size bound) is a smooth
+/// function of the particle and phi, alike for neighbouring nodes computed by the same method,
+/// so no weighted average shrinks it: it is interpolated like the values, `|sum w_i sys_i|`
+/// (the errors taken as fully correlated). The nodes of a shared fit (a smoothed coefficient)
+/// carry their whole totals as `sum |w_i| total_i`, the bound for any correlation.
 struct Carried {
     linear: bool,
-    sum: f64,
+    statistical2: f64,
+    systematic: f64,
 }
 
 impl Carried {
     fn new(linear: bool) -> Carried {
-        Carried { linear, sum: 0.0 }
+        Carried {
+            linear,
+            statistical2: 0.0,
+            systematic: 0.0,
+        }
     }
 
-    fn add(&mut self, weighted_error: f64) {
+    /// A node's errors (absolute) under its weight `w`.
+    fn add(&mut self, w: f64, stderr: f64, total: f64) {
         if self.linear {
-            self.sum += weighted_error.abs();
+            self.systematic += (w * total).abs();
         } else {
-            self.sum += weighted_error * weighted_error;
+            let systematic = (total * total - stderr * stderr).max(0.0).sqrt();
+            self.statistical2 += (w * stderr).powi(2);
+            self.systematic += w * systematic;
         }
     }
 
     fn total(&self) -> f64 {
-        if self.linear {
-            self.sum
-        } else {
-            self.sum.sqrt()
-        }
+        self.statistical2.sqrt().hypot(self.systematic.abs())
     }
 }

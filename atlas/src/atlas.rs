@@ -9,8 +9,9 @@
 //! K's nodes are first smoothed across the particles of their layer (`smoothing`: its
 //! nodes' statistical errors are several times the others', while it varies gently with the
 //! particle). The value is linear in the nodes' values, so the nodes' errors are carried by
-//! the weights (in quadrature, the nodes' seeds being independent; linearly for K, whose
-//! smoothed nodes share a fit); the interpolation error is measured by leaving nodes out
+//! the weights (their statistical parts in quadrature, the nodes' seeds being independent,
+//! their systematic parts as the weighted sum, alike for neighbouring nodes; linearly for K,
+//! whose smoothed nodes share a fit); the interpolation error is measured by leaving nodes out
 //! (`loo`). Beyond the densest nodes, up to `MAX_EXTRAPOLATION` more in phi (never beyond
 //! the densest phi a job computes), it
 //! extrapolates Dt, Dr and eta_inf along a straight line in phi instead, with the line's step

@@ -548,3 +548,45 @@ fn a_file_without_the_viscosity_table_interpolates_eta_against_omega_cubed() {
     bad.coordinate.viscosity.pop();
     assert!(matches!(Atlas::new(bad), Err(AtlasError::Invalid(_))));
 }
+
+/// A node's systematic error (its total beyond its standard error) is alike for its
+/// neighbours, so an answer between nodes carries it whole, as the weighted sum; only the
+/// statistical parts, independent from seed to seed, shrink in quadrature.
+#[test]
+fn systematic_errors_are_carried_whole_and_statistical_ones_in_quadrature() {
+    let systematic = synthetic(0.002);
+    let mut statistical = systematic.clone();
+    for n in &mut statistical.nodes {
+        for v in n.values.values_mut() {
+            v.stderr = v.total;
+        }
+    }
+    let (sys, stat) = (
+        Atlas::new(systematic).unwrap(),
+        Atlas::new(statistical).unwrap(),
+    );
+    // Off every node in gamma, s and phi; phi's window (0.15 to 0.40) leaves out the exact
+    // phi = 0.
+    let (g, y, phi) = (0.52, 4.4, 0.3);
+    for q in ["dt", "dr", "eta"] {
+        let a = sys.estimate(g, y, phi, None).unwrap().coefficients[q];
+        let b = stat.estimate(g, y, phi, None).unwrap().coefficients[q];
+        let e = sys.estimate(g, y, phi, None).unwrap();
+        let norm2: f64 = e.nodes.iter().map(|w| w.weight * w.weight).sum();
+        assert!(norm2 < 0.9, "{q}: the point lies between nodes ({norm2})");
+        // Every node's total is 0.002 (absolute); the eta nodes are scaled by their
+        // baselines' ratio, near 1 between close nodes.
+        let tol = if q == "eta" { 0.1 } else { 1e-9 };
+        assert!(
+            (a.node_error / 0.002 - 1.0).abs() < tol,
+            "{q}: systematic {:e}",
+            a.node_error
+        );
+        assert!(
+            (b.node_error / (0.002 * norm2.sqrt()) - 1.0).abs() < tol,
+            "{q}: statistical {:e} against {:e}",
+            b.node_error,
+            0.002 * norm2.sqrt()
+        );
+    }
+}
