@@ -36,20 +36,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut without = file.clone();
         without.nodes.retain(|n| n.gamma != line);
         let atlas = Atlas::new(without)?;
-        let mut phis: Vec<f64> = file
+        let on_line: Vec<_> = file
             .nodes
             .iter()
             .filter(|n| n.gamma == line && n.source == "job" && n.phi <= phi_max)
-            .map(|n| n.phi)
             .collect();
+        let mut phis: Vec<f64> = on_line.iter().map(|n| n.phi).collect();
         phis.sort_by(f64::total_cmp);
         phis.dedup();
         for phi in phis {
-            let nodes: Vec<_> = file
-                .nodes
-                .iter()
-                .filter(|n| n.gamma == line && n.phi == phi && n.source == "job")
-                .collect();
+            let nodes: Vec<_> = on_line.iter().filter(|n| n.phi == phi).collect();
             for q in COEFFICIENTS {
                 let mut devs = Vec::new();
                 for n in &nodes {

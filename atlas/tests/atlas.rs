@@ -569,9 +569,9 @@ fn systematic_errors_are_carried_whole_and_statistical_ones_in_quadrature() {
     // phi = 0.
     let (g, y, phi) = (0.52, 4.4, 0.3);
     for q in ["dt", "dr", "eta"] {
-        let a = sys.estimate(g, y, phi, None).unwrap().coefficients[q];
-        let b = stat.estimate(g, y, phi, None).unwrap().coefficients[q];
         let e = sys.estimate(g, y, phi, None).unwrap();
+        let a = e.coefficients[q];
+        let b = stat.estimate(g, y, phi, None).unwrap().coefficients[q];
         let norm2: f64 = e.nodes.iter().map(|w| w.weight * w.weight).sum();
         assert!(norm2 < 0.9, "{q}: the point lies between nodes ({norm2})");
         // Every node's total is 0.002 (absolute); the eta nodes are scaled by their

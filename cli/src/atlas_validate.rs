@@ -179,6 +179,11 @@ pub fn run(args: ValidateArgs) -> Result<()> {
     Ok(())
 }
 
+/// The band of a held-out point: 0 up to `phi_max`, 1 (the dense band) beyond.
+fn band_of(phi: f64, phi_max: f64) -> usize {
+    usize::from(phi > phi_max)
+}
+
 /// One coefficient at one held-out point.
 struct Row {
     band: usize,
@@ -246,7 +251,7 @@ fn compare(
                 within.map_or("outside the atlas".to_string(), |w| w.to_string()),
             )?;
             rows.push(Row {
-                band: usize::from(phi > phi_max),
+                band: band_of(phi, phi_max),
                 q,
                 dev,
                 within,
@@ -284,7 +289,7 @@ fn compare(
         (0, format!("phi in [0.02, {phi_max}]")),
         (1, format!("phi in ({phi_max}, {dense_max}]")),
     ] {
-        let in_band = |phi: f64| usize::from(phi > phi_max) == band;
+        let in_band = |phi: f64| band_of(phi, phi_max) == band;
         let drawn = jobs.iter().filter(|j| in_band(j.2)).count();
         let finished = jobs
             .iter()
